@@ -1,0 +1,1 @@
+//! Lemke (being written).

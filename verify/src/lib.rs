@@ -1,0 +1,13 @@
+//! `wholearm-verify`: the independent physics referee of wholearm plans.
+//!
+//! It owns the file formats ([`scenario`], [`plan`]) so that the planner
+//! crate depends on it and never the reverse, and it computes its own
+//! geometry, dynamics and contact forces: it shares no kinematics, dynamics or
+//! contact code with the planner (DESIGN.md, "Independence rule").
+#![warn(missing_docs)]
+#![allow(non_snake_case)]
+
+pub mod lemke;
+pub mod plan;
+pub mod pmatrix;
+pub mod scenario;

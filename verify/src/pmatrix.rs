@@ -1,0 +1,1 @@
+//! P-matrix test (being written).
