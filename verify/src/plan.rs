@@ -80,6 +80,10 @@ pub struct PlannedSample {
     pub t_s: f64,
     /// The state at `t_s`.
     pub state: State,
+    /// Planned object acceleration `(ẍ, z̈, φ̈)` during the step from `t_s`.
+    pub object_acceleration: [f64; 3],
+    /// Planned joint accelerations during the step from `t_s`, rad/s².
+    pub joint_accelerations_rad_s2: Vec<f64>,
     /// Contact forces applied to the object during the step starting at `t_s`.
     pub contacts: Vec<PlannedContact>,
 }
