@@ -1,0 +1,160 @@
+//! Grasp quantities of a contact mode — `G_A`, `G_Aμ`, `J_A`, `J_Aμ` of
+//! (12), (13), (18) — and the conditions (24)–(28) with their margins.
+//!
+//! Ordering of `f_A` (length `k = 2nR + nS`): contact by contact in the
+//! mode's order, `f_N` then (rolling only) `f_T`. A sliding contact's
+//! tangential force is `f_T = −μ σ f_N` with `σ = sgn(v_T)` (9)–(11).
+
+use nalgebra::{DMatrix, DVector};
+use wholearm_verify::pmatrix::{PMatrixReport, pmatrix_test};
+
+use crate::contact_mode::{ContactKind, Mode};
+use crate::geometry::ContactKinematics;
+use crate::model::Model;
+
+/// The grasp matrices of a mode at an instant.
+#[derive(Debug, Clone)]
+pub struct GraspMatrices {
+    /// `G_A` (3 × k): object wrenches of the constrained directions (18).
+    pub G_A: DMatrix<f64>,
+    /// `G_Aμ` (3 × k): object wrenches of the force components (12).
+    pub G_Amu: DMatrix<f64>,
+    /// `J_A` (k × nθ): hand Jacobian rows of the constrained directions (18).
+    pub J_A: DMatrix<f64>,
+    /// `J_Aμ` (k × nθ): hand Jacobian rows of the force components (13).
+    pub J_Amu: DMatrix<f64>,
+    /// Velocity-product terms `Ġ_Aᵀ q̇ − J̇_A θ̇` of (20) (length k).
+    pub bias: DVector<f64>,
+    /// Relative velocities of the constrained directions (length k).
+    pub velocity: DVector<f64>,
+    /// Gaps for the normal rows, 0 for tangential rows (length k).
+    pub gap: DVector<f64>,
+    /// For each row: `true` if it is a normal row.
+    pub is_normal: Vec<bool>,
+}
+
+/// Build the grasp matrices of `mode` from the contacts' kinematics `kin`
+/// (one per mode contact, same order) and the sliding signs `sigma`
+/// (`sgn(v_T)` per contact, ignored for rolling ones).
+pub fn grasp_matrices(mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu: f64) -> GraspMatrices {
+    let k = mode.k();
+    let n = kin.first().map_or(0, |c| c.j_n.len());
+    let mut g = GraspMatrices {
+        G_A: DMatrix::zeros(3, k),
+        G_Amu: DMatrix::zeros(3, k),
+        J_A: DMatrix::zeros(k, n),
+        J_Amu: DMatrix::zeros(k, n),
+        bias: DVector::zeros(k),
+        velocity: DVector::zeros(k),
+        gap: DVector::zeros(k),
+        is_normal: Vec::with_capacity(k),
+    };
+    let mut row = 0;
+    for (i, (c, kc)) in mode.contacts.iter().zip(kin).enumerate() {
+        g.G_A.set_column(row, &kc.g_n);
+        g.J_A.set_row(row, &kc.j_n.transpose());
+        g.bias[row] = kc.bias_n;
+        g.velocity[row] = kc.v_n;
+        g.gap[row] = kc.gap;
+        g.is_normal.push(true);
+        match c.kind {
+            ContactKind::Rolling => {
+                g.G_Amu.set_column(row, &kc.g_n);
+                g.J_Amu.set_row(row, &kc.j_n.transpose());
+                row += 1;
+                g.G_A.set_column(row, &kc.g_t);
+                g.G_Amu.set_column(row, &kc.g_t);
+                g.J_A.set_row(row, &kc.j_t.transpose());
+                g.J_Amu.set_row(row, &kc.j_t.transpose());
+                g.bias[row] = kc.bias_t;
+                g.velocity[row] = kc.v_t;
+                g.is_normal.push(false);
+            }
+            ContactKind::Sliding => {
+                let u = -mu * sigma[i];
+                g.G_Amu.set_column(row, &(kc.g_n + kc.g_t * u));
+                g.J_Amu.set_row(row, &(&kc.j_n + &kc.j_t * u).transpose());
+            }
+        }
+        row += 1;
+    }
+    g
+}
+
+/// Margins of the conditions (22)–(28) at an instant.
+#[derive(Debug, Clone, Copy)]
+pub struct ConditionMargins {
+    /// Smallest over largest singular value of `J_A` (24).
+    pub sigma_J_A: f64,
+    /// Same for `J_Aμ` (25).
+    pub sigma_J_Amu: f64,
+    /// Same for `G_A` (26).
+    pub sigma_G_A: f64,
+    /// Same for `G_Aμ` (27).
+    pub sigma_G_Amu: f64,
+    /// The P-matrix test of `A` (28), with its smallest principal minor.
+    pub pmatrix: PMatrixReport,
+}
+
+/// Which of (24)–(28) failed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ConditionFailure {
+    /// Counting conditions (22), (23).
+    Counts,
+    /// A rank condition: the matrix name and its relative smallest singular value.
+    Rank(&'static str, f64),
+    /// (28): `A` is not a P-matrix; its smallest principal minor.
+    NotPMatrix(f64),
+}
+
+/// Relative smallest singular value `σ_min/σ_max` of the `r`-th rank test:
+/// the `want`-th largest singular value over the largest.
+fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
+    let mut s: Vec<f64> = m.singular_values().iter().copied().collect();
+    s.sort_by(|a, b| b.total_cmp(a));
+    if s.len() < want || s[0] <= 0.0 {
+        return 0.0;
+    }
+    s[want - 1] / s[0]
+}
+
+/// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of (21), k × k, with
+/// `M = diag(Mo, Ma)`; `Ma_inv` is `Ma(θ)⁻¹`.
+pub fn lcp_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMatrix<f64> {
+    let mo = model.object_mass_matrix();
+    let mo_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+        1.0 / mo[(0, 0)],
+        1.0 / mo[(1, 1)],
+        1.0 / mo[(2, 2)],
+    ]));
+    g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose()
+}
+
+/// Check (22)–(28) for `mode` with grasp matrices `g`; rank tests use
+/// relative tolerance `tol` on singular values.
+pub fn check_conditions(
+    model: &Model,
+    mode: &Mode,
+    g: &GraspMatrices,
+    Ma_inv: &DMatrix<f64>,
+    tol: f64,
+) -> Result<ConditionMargins, ConditionFailure> {
+    if !crate::contact_mode::counts_allowed(mode, model.n_joints) {
+        return Err(ConditionFailure::Counts);
+    }
+    let k = mode.k();
+    let sigma_J_A = relative_sigma(&g.J_A, k);
+    let sigma_J_Amu = relative_sigma(&g.J_Amu, k);
+    let sigma_G_A = relative_sigma(&g.G_A, 3);
+    let sigma_G_Amu = relative_sigma(&g.G_Amu, 3);
+    for (name, s) in [("J_A", sigma_J_A), ("J_Amu", sigma_J_Amu), ("G_A", sigma_G_A), ("G_Amu", sigma_G_Amu)] {
+        if !(s > tol) {
+            return Err(ConditionFailure::Rank(name, s));
+        }
+    }
+    let pmatrix = pmatrix_test(&lcp_matrix(model, g, Ma_inv));
+    if !pmatrix.is_p {
+        return Err(ConditionFailure::NotPMatrix(pmatrix.min_minor));
+    }
+    Ok(ConditionMargins { sigma_J_A, sigma_J_Amu, sigma_G_A, sigma_G_Amu, pmatrix })
+}

@@ -1,0 +1,424 @@
+//! The initial grasp: joint angles that put the task's initial contact links
+//! on the object at its start pose, at rest and in static equilibrium.
+//!
+//! The family is searched over the contact location on the object's boundary
+//! (parameter `ψ` of `c + a cos ψ u + b sin ψ v`), the link's direction along
+//! the tangent (two), and the two solutions for where the contact link's
+//! joint sits (the "elbow" branch). For a contact on link `k ≥ 2` the earlier
+//! joints are sampled. Each candidate is checked for zero gap, contact inside
+//! the link, no penetration (object, palm, links), and static equilibrium
+//! inside the friction cones; the candidates are ranked by the stated
+//! criterion, the largest friction margin `1 − max_i |f_T,i| / (μ f_N,i)` of
+//! the best static force distribution whose total force is within a grip
+//! budget of [`GRIP_BUDGET`] times the object's weight (without the budget
+//! the margin grows without bound by squeezing).
+
+use std::f64::consts::PI;
+
+use nalgebra::{DMatrix, DVector};
+use wholearm_verify::scenario::{FieldError, LinkRef, Scenario};
+
+use crate::contact_mode::{ContactKind, Mode, ModeContact};
+use crate::geometry::{contact_kinematics, contact_side, link_object_distance};
+use crate::inverse::{HandObjectState, check_geometry};
+use crate::model::Model;
+
+/// Number of samples of the boundary parameter ψ per contact.
+const BOUNDARY_SAMPLES: usize = 240;
+/// Grip budget of the static grasp: the contact forces together may be at
+/// most this many times the object's weight.
+pub const GRIP_BUDGET: f64 = 3.0;
+/// Samples per sampled earlier joint (contacts on link 3 or later).
+const JOINT_SAMPLES: usize = 12;
+
+/// One candidate initial grasp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspCandidate {
+    /// Joint angles, rad.
+    pub theta: Vec<f64>,
+    /// Contact position along each contact link, m (same order as the
+    /// scenario's `initial_contacts`, sorted by link).
+    pub contact_s: Vec<f64>,
+    /// Contact sides (±1).
+    pub sides: Vec<f64>,
+    /// Contact links, sorted.
+    pub links: Vec<LinkRef>,
+    /// Static contact forces `(f_N, f_T)` per contact.
+    pub forces: Vec<[f64; 2]>,
+    /// Friction margin `1 − max |f_T|/(μ f_N)`.
+    pub friction_margin: f64,
+}
+
+/// Angle wrapped to `(−π, π]`.
+fn wrap(a: f64) -> f64 {
+    let mut x = a % (2.0 * PI);
+    if x > PI {
+        x -= 2.0 * PI;
+    } else if x <= -PI {
+        x += 2.0 * PI;
+    }
+    x
+}
+
+/// Candidate joint angles of one finger with a contact on link `l.link ≥ 1`.
+/// Returns full-length θ vectors in which only this finger's joints are set.
+fn finger_candidates(model: &Model, settings_margin: f64, l: LinkRef, q: [f64; 3]) -> Vec<(Vec<f64>, f64)> {
+    let finger = &model.fingers[l.finger];
+    let k = l.link;
+    let (a, b) = (model.object.a, model.object.b);
+    let (sphi, cphi) = q[2].sin_cos();
+    let u = [cphi, sphi];
+    let v = [-sphi, cphi];
+    let r = finger.links[k].radius;
+    let lk = finger.links[k].length;
+    let l_prev = finger.links[k - 1].length;
+    // Earlier joints (0..k-1) sampled when k ≥ 2.
+    let n_sampled = k - 1;
+    let combos = JOINT_SAMPLES.pow(n_sampled as u32);
+    let mut out = Vec::new();
+    for combo in 0..combos {
+        let mut theta = vec![0.0; model.n_joints];
+        let mut idx = combo;
+        let mut p = finger.base;
+        let mut alpha = 0.0;
+        for j in 0..n_sampled {
+            let th = -PI + 2.0 * PI * ((idx % JOINT_SAMPLES) as f64 + 0.5) / JOINT_SAMPLES as f64;
+            idx /= JOINT_SAMPLES;
+            theta[finger.offset + j] = th;
+            alpha += th;
+            p = [p[0] + finger.links[j].length * alpha.cos(), p[1] + finger.links[j].length * alpha.sin()];
+        }
+        for i in 0..BOUNDARY_SAMPLES {
+            let psi = 2.0 * PI * i as f64 / BOUNDARY_SAMPLES as f64;
+            let (sp, cp) = psi.sin_cos();
+            let x_o = [q[0] + a * cp * u[0] + b * sp * v[0], q[1] + a * cp * u[1] + b * sp * v[1]];
+            let no = [(cp / a) * u[0] + (sp / b) * v[0], (cp / a) * u[1] + (sp / b) * v[1]];
+            let nn = (no[0] * no[0] + no[1] * no[1]).sqrt();
+            let n_out = [no[0] / nn, no[1] / nn];
+            let x_line = [x_o[0] + r * n_out[0], x_o[1] + r * n_out[1]];
+            for dir in [1.0, -1.0] {
+                // e_k along the tangent.
+                let e = [-n_out[1] * dir, n_out[0] * dir];
+                let d = [x_line[0] - p[0], x_line[1] - p[1]];
+                let de = d[0] * e[0] + d[1] * e[1];
+                let disc = de * de - (d[0] * d[0] + d[1] * d[1]) + l_prev * l_prev;
+                if disc < 0.0 {
+                    continue;
+                }
+                for s in [de - disc.sqrt(), de + disc.sqrt()] {
+                    if s < settings_margin || s > lk - settings_margin {
+                        continue;
+                    }
+                    let pk = [x_line[0] - s * e[0], x_line[1] - s * e[1]];
+                    let alpha_prev = (pk[1] - p[1]).atan2(pk[0] - p[0]);
+                    let alpha_k = e[1].atan2(e[0]);
+                    let mut th = theta.clone();
+                    th[finger.offset + k - 1] = wrap(alpha_prev - alpha);
+                    th[finger.offset + k] = wrap(alpha_k - alpha_prev);
+                    out.push((th, s));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Park a finger without contacts: its first link along the palm, pointing
+/// away from the palm's middle, the rest straight.
+fn park_finger(model: &Model, finger: usize, theta: &mut [f64]) {
+    let f = &model.fingers[finger];
+    let mid = [0.5 * (model.palm[0][0] + model.palm[1][0]), 0.5 * (model.palm[0][1] + model.palm[1][1])];
+    let d = [f.base[0] - mid[0], f.base[1] - mid[1]];
+    let a = if d[0] == 0.0 && d[1] == 0.0 { -PI / 2.0 } else { d[1].atan2(d[0]) };
+    theta[f.offset] = a;
+}
+
+/// Best static force distribution: `G f = −go` with `f_N ≥ 0` and a grip
+/// budget `‖f‖ ≤ f_max`, minimising `ρ = max_i |f_T,i| / (μ f_N,i)`. Exact for a null space of dimension ≤ 1
+/// (golden-section search on the quasi-convex `ρ(λ)`); for larger null spaces
+/// the least-norm solution is used. Returns the forces and `ρ`.
+pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f64) -> Option<(DVector<f64>, f64)> {
+    let svd = G.clone().svd(true, true);
+    let f0 = svd.solve(wrench, 1e-12).ok()?;
+    if (G * &f0 - wrench).norm() > 1e-8 * (1.0 + wrench.norm()) {
+        return None;
+    }
+    let nc = G.ncols() / 2;
+    let rho = |f: &DVector<f64>| -> f64 {
+        (0..nc)
+            .map(|i| if f[2 * i] <= 0.0 { f64::INFINITY } else { f[2 * i + 1].abs() / (mu * f[2 * i]) })
+            .fold(0.0, f64::max)
+    };
+    let rank = svd.singular_values.iter().filter(|&&s| s > 1e-12 * svd.singular_values.max()).count();
+    let nullity = G.ncols() - rank;
+    if f0.norm() > f_max {
+        return None;
+    }
+    if nullity != 1 {
+        let r = rho(&f0);
+        return r.is_finite().then_some((f0, r));
+    }
+    // The null direction: eigenvector of GᵀG with the smallest eigenvalue
+    // (the thin SVD of a wide G does not carry it).
+    let eig = (G.transpose() * G).symmetric_eigen();
+    let imin = eig.eigenvalues.imin();
+    let z: DVector<f64> = eig.eigenvectors.column(imin).into_owned();
+    // Interval of λ with every f_N > 0.
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for i in 0..nc {
+        let (c, d) = (f0[2 * i], z[2 * i]);
+        if d.abs() < 1e-14 {
+            if c <= 0.0 {
+                return None;
+            }
+        } else if d > 0.0 {
+            lo = lo.max(-c / d);
+        } else {
+            hi = hi.min(-c / d);
+        }
+    }
+    // f0 is the least-norm solution, orthogonal to z: ‖f‖² = ‖f0‖² + λ².
+    let reach = (f_max * f_max - f0.norm_squared()).max(0.0).sqrt();
+    lo = lo.max(-reach);
+    hi = hi.min(reach);
+    if lo >= hi {
+        return None;
+    }
+    let f_at = |l: f64| &f0 + &z * l;
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (lo, hi);
+    for _ in 0..200 {
+        let x1 = b - g * (b - a);
+        let x2 = a + g * (b - a);
+        if rho(&f_at(x1)) <= rho(&f_at(x2)) {
+            b = x2;
+        } else {
+            a = x1;
+        }
+    }
+    let f = f_at(0.5 * (a + b));
+    let r = rho(&f);
+    r.is_finite().then_some((f, r))
+}
+
+/// Search the initial-grasp family of `scenario` at its start pose; the
+/// candidates that pass every check, best friction margin first (at most
+/// `limit` of them, spread over the family).
+pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Result<Vec<GraspCandidate>, FieldError> {
+    let settings = &scenario.planner;
+    let q = scenario.task.start.to_q();
+    let mut links = scenario.task.initial_contacts.clone();
+    links.sort();
+    if let Some(angles) = &scenario.task.initial_joint_angles_deg {
+        let theta: Vec<f64> = angles.iter().map(|a| a.to_radians()).collect();
+        return given_grasp(model, scenario, &links, theta).map(|c| vec![c]);
+    }
+    for w in links.windows(2) {
+        if w[0].finger == w[1].finger {
+            return Err(FieldError::new(
+                "task.initial_contacts",
+                "the grasp search handles one initial contact per finger; give task.initial_joint_angles_deg",
+            ));
+        }
+    }
+    if let Some(l) = links.iter().find(|l| l.link == 0) {
+        return Err(FieldError::new(
+            "task.initial_contacts",
+            format!(
+                "the grasp search needs contacts on a finger's second link or later (finger {} link {} is a first link); give task.initial_joint_angles_deg",
+                l.finger, l.link
+            ),
+        ));
+    }
+    let mut base = vec![0.0; model.n_joints];
+    for f in 0..model.fingers.len() {
+        if !links.iter().any(|l| l.finger == f) {
+            park_finger(model, f, &mut base);
+        }
+    }
+    // Per-finger candidates, pre-filtered on that finger's own links.
+    let mut per_finger: Vec<Vec<(Vec<f64>, f64)>> = Vec::new();
+    for &l in &links {
+        let cands: Vec<(Vec<f64>, f64)> = finger_candidates(model, settings.link_end_margin_m, l, q)
+            .into_iter()
+            .filter(|(th, _)| {
+                let finger = &model.fingers[l.finger];
+                (0..finger.links.len()).filter(|&j| j != l.link).all(|j| {
+                    link_object_distance(model, LinkRef { finger: l.finger, link: j }, q, th) > 0.0
+                })
+            })
+            .collect();
+        if cands.is_empty() {
+            return Err(FieldError::new(
+                "task.initial_contacts",
+                format!(
+                    "finger {} link {} cannot touch the object at the start pose without another link entering it",
+                    l.finger, l.link
+                ),
+            ));
+        }
+        per_finger.push(cands);
+    }
+    let mode = Mode {
+        contacts: links.iter().map(|&link| ModeContact { link, kind: ContactKind::Rolling }).collect(),
+    };
+    let mut found = Vec::new();
+    let mut idx = vec![0usize; links.len()];
+    'outer: loop {
+        let mut theta = base.clone();
+        let mut contact_s = Vec::with_capacity(links.len());
+        for (i, &l) in links.iter().enumerate() {
+            let (th, s) = &per_finger[i][idx[i]];
+            let off = model.fingers[l.finger].offset;
+            let n = model.fingers[l.finger].links.len();
+            theta[off..off + n].copy_from_slice(&th[off..off + n]);
+            contact_s.push(*s);
+        }
+        if let Some(c) = evaluate(model, scenario, &mode, &links, theta, contact_s)
+            && c.friction_margin >= 1.0 - settings.rolling_friction_margin
+        {
+            found.push(c);
+        }
+        // Next combination.
+        for i in 0..links.len() {
+            idx[i] += 1;
+            if idx[i] < per_finger[i].len() {
+                continue 'outer;
+            }
+            idx[i] = 0;
+        }
+        break;
+    }
+    if found.is_empty() {
+        return Err(FieldError::new(
+            "task.initial_contacts",
+            format!(
+                "no initial grasp holds the object at the start pose within {:.0}% of the friction cone (searched {} contact placements)",
+                100.0 * settings.rolling_friction_margin,
+                per_finger.iter().map(|c| c.len()).product::<usize>()
+            ),
+        ));
+    }
+    found.sort_by(|a, b| b.friction_margin.total_cmp(&a.friction_margin));
+    if found.len() > limit && limit > 0 {
+        // Keep the best, then spread the rest over the ranking.
+        let stride = found.len() as f64 / limit as f64;
+        found = (0..limit).map(|i| found[(i as f64 * stride) as usize].clone()).collect();
+    }
+    Ok(found)
+}
+
+/// Check one candidate and compute its static forces.
+fn evaluate(
+    model: &Model,
+    scenario: &Scenario,
+    mode: &Mode,
+    links: &[LinkRef],
+    theta: Vec<f64>,
+    contact_s: Vec<f64>,
+) -> Option<GraspCandidate> {
+    let q = scenario.task.start.to_q();
+    let zero_t = vec![0.0; model.n_joints];
+    let sides: Vec<f64> = links.iter().map(|&l| contact_side(model, l, q, &theta)).collect();
+    let kin: Vec<_> = links
+        .iter()
+        .zip(&sides)
+        .map(|(&l, &side)| contact_kinematics(model, l, side, q, [0.0; 3], &theta, &zero_t))
+        .collect();
+    if kin.iter().any(|k| k.gap.abs() > 1e-9) {
+        return None;
+    }
+    check_geometry(model, &scenario.planner, links, &kin, q, &theta).ok()?;
+    let mut G = DMatrix::zeros(3, 2 * links.len());
+    for (i, k) in kin.iter().enumerate() {
+        G.set_column(2 * i, &k.g_n);
+        G.set_column(2 * i + 1, &k.g_t);
+    }
+    let go = model.object_gravity();
+    let wrench = DVector::from_vec(vec![-go[0], -go[1], -go[2]]);
+    let (f, rho) = static_forces(&G, &wrench, model.mu, grip_limit(model))?;
+    let _ = mode;
+    Some(GraspCandidate {
+        theta,
+        contact_s: kin.iter().map(|k| k.s).collect::<Vec<_>>().into_iter().zip(contact_s).map(|(a, _)| a).collect(),
+        sides,
+        links: links.to_vec(),
+        forces: (0..links.len()).map(|i| [f[2 * i], f[2 * i + 1]]).collect(),
+        friction_margin: 1.0 - rho,
+    })
+}
+
+/// The scenario's fixed initial joint angles, checked.
+fn given_grasp(model: &Model, scenario: &Scenario, links: &[LinkRef], theta: Vec<f64>) -> Result<GraspCandidate, FieldError> {
+    let q = scenario.task.start.to_q();
+    let field = "task.initial_joint_angles_deg";
+    for &l in links {
+        let side = contact_side(model, l, q, &theta);
+        let k = contact_kinematics(model, l, side, q, [0.0; 3], &theta, &vec![0.0; model.n_joints]);
+        if k.gap.abs() > 1e-6 {
+            return Err(FieldError::new(
+                field,
+                format!("finger {} link {} does not touch the object: gap {:.6} m", l.finger, l.link, k.gap),
+            ));
+        }
+    }
+    let mode = Mode {
+        contacts: links.iter().map(|&link| ModeContact { link, kind: ContactKind::Rolling }).collect(),
+    };
+    let s = vec![0.0; links.len()];
+    evaluate_relaxed(model, scenario, &mode, links, theta, s).map_err(|r| FieldError::new(field, r))
+}
+
+fn evaluate_relaxed(
+    model: &Model,
+    scenario: &Scenario,
+    mode: &Mode,
+    links: &[LinkRef],
+    theta: Vec<f64>,
+    s: Vec<f64>,
+) -> Result<GraspCandidate, String> {
+    let q = scenario.task.start.to_q();
+    let sides: Vec<f64> = links.iter().map(|&l| contact_side(model, l, q, &theta)).collect();
+    let kin: Vec<_> = links
+        .iter()
+        .zip(&sides)
+        .map(|(&l, &side)| contact_kinematics(model, l, side, q, [0.0; 3], &theta, &vec![0.0; model.n_joints]))
+        .collect();
+    check_geometry(model, &scenario.planner, links, &kin, q, &theta).map_err(|e| format!("the grasp is invalid: {e}"))?;
+    // Gaps were checked to 1e-6 by the caller; accept them here.
+    let mut c = evaluate(model, scenario, mode, links, theta.clone(), s.clone());
+    if c.is_none() {
+        let mut G = DMatrix::zeros(3, 2 * links.len());
+        for (i, k) in kin.iter().enumerate() {
+            G.set_column(2 * i, &k.g_n);
+            G.set_column(2 * i + 1, &k.g_t);
+        }
+        let go = model.object_gravity();
+        let wrench = DVector::from_vec(vec![-go[0], -go[1], -go[2]]);
+        c = static_forces(&G, &wrench, model.mu, grip_limit(model)).map(|(f, rho)| GraspCandidate {
+            theta,
+            contact_s: kin.iter().map(|k| k.s).collect(),
+            sides,
+            links: links.to_vec(),
+            forces: (0..links.len()).map(|i| [f[2 * i], f[2 * i + 1]]).collect(),
+            friction_margin: 1.0 - rho,
+        });
+    }
+    let c = c.ok_or("no contact forces inside the friction cones hold the object at rest".to_string())?;
+    if c.friction_margin < 0.0 {
+        return Err(format!("the grasp needs more friction than μ (margin {:.3})", c.friction_margin));
+    }
+    Ok(c)
+}
+
+/// The grip budget in N: [`GRIP_BUDGET`] times the object's weight.
+pub fn grip_limit(model: &Model) -> f64 {
+    GRIP_BUDGET * model.object.mass * (model.gravity[0].hypot(model.gravity[1])).max(1e-9)
+}
+
+impl GraspCandidate {
+    /// The state at rest in this grasp at the start pose.
+    pub fn state(&self, q: [f64; 3]) -> HandObjectState {
+        HandObjectState { q, q_dot: [0.0; 3], theta: self.theta.clone(), theta_dot: vec![0.0; self.theta.len()] }
+    }
+}

@@ -1,0 +1,598 @@
+//! The inverse problem (section 4.3): given the object's motion and a contact
+//! mode, the joint accelerations (33), the contact forces (32) and the joint
+//! torques (13), instant by instant over a rest-to-rest segment.
+//!
+//! Discretisation (shared with the verifier's semi-implicit Euler, so that a
+//! forward rollout with the same step reproduces the plan): at step `k` the
+//! state is `(q_k, q̇_k, θ_k, θ̇_k)`; the object's acceleration is chosen so
+//! that `q_{k+1} = q_k + dt (q̇_k + dt q̈_k)` lands on the segment's pose at
+//! `t_{k+1}`; the hand integrates `θ̇_{k+1} = θ̇_k + dt θ̈_k`,
+//! `θ_{k+1} = θ_k + dt θ̇_{k+1}`; the torque `τ_k` is held over the step.
+
+use std::fmt;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
+};
+use nalgebra::{DMatrix, DVector, Vector3};
+use wholearm_verify::scenario::{LinkRef, PlannerSettings};
+
+use crate::contact_mode::{ContactKind, Mode, contact_token};
+use crate::geometry::{
+    ContactKinematics, contact_kinematics, link_object_distance, link_segment, palm_object_distance, segment_distance,
+};
+use crate::grasp::{ConditionFailure, check_conditions, grasp_matrices};
+use crate::model::Model;
+use crate::trajectory::RestToRest;
+
+/// Object and hand state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandObjectState {
+    /// Object pose `(x, z, φ)`.
+    pub q: [f64; 3],
+    /// Object velocity.
+    pub q_dot: [f64; 3],
+    /// Joint angles, rad.
+    pub theta: Vec<f64>,
+    /// Joint velocities, rad/s.
+    pub theta_dot: Vec<f64>,
+}
+
+/// A body of the scene, for naming penetrations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Body {
+    /// The object.
+    Object,
+    /// The palm.
+    Palm,
+    /// A link.
+    Link(LinkRef),
+}
+
+impl fmt::Display for Body {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Body::Object => f.write_str("object"),
+            Body::Palm => f.write_str("palm"),
+            Body::Link(l) => write!(f, "link {}.{}", l.finger + 1, l.link + 1),
+        }
+    }
+}
+
+/// Why a segment failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Failure {
+    /// No force inside the friction cones balances the object (QP (32)
+    /// infeasible); the contact whose cone the least-norm force violates most.
+    FrictionCone {
+        /// The contact's link.
+        link: LinkRef,
+    },
+    /// The contact point left its link (or came within the end margin).
+    ContactOffLink {
+        /// The link.
+        link: LinkRef,
+        /// Position along the link, m.
+        s: f64,
+    },
+    /// Two bodies overlap.
+    Penetration {
+        /// One body.
+        a: Body,
+        /// The other.
+        b: Body,
+        /// Overlap depth, m.
+        depth: f64,
+    },
+    /// A link that is not in contact touches the object (a whole-arm contact).
+    NewContact {
+        /// The link.
+        link: LinkRef,
+    },
+    /// A rank condition (24)–(27) fails.
+    Rank {
+        /// Which matrix.
+        matrix: &'static str,
+        /// Its relative smallest singular value.
+        sigma: f64,
+    },
+    /// (28): `A` is not a P-matrix.
+    NotPMatrix {
+        /// Smallest principal minor.
+        min_minor: f64,
+    },
+    /// (22)/(23) rule the mode out.
+    Counts,
+    /// The QP solver did not converge.
+    QpFailed {
+        /// clarabel's status.
+        status: String,
+    },
+    /// A sliding contact's direction reverses inside the segment.
+    SlidingReversal {
+        /// The link.
+        link: LinkRef,
+    },
+    /// A contact declared sliding does not slide.
+    NoSlip {
+        /// The link.
+        link: LinkRef,
+    },
+    /// A joint leaves its limits.
+    JointLimit {
+        /// Joint index in θ.
+        joint: usize,
+    },
+    /// A non-finite number appeared.
+    NonFinite {
+        /// Stage where it was seen.
+        stage: &'static str,
+    },
+}
+
+impl Failure {
+    /// A short name of the cause, for failure tables.
+    pub fn cause(&self) -> String {
+        match self {
+            Failure::FrictionCone { link } => format!("friction cone at link {}.{}", link.finger + 1, link.link + 1),
+            Failure::ContactOffLink { link, .. } => format!("contact off link {}.{}", link.finger + 1, link.link + 1),
+            Failure::Penetration { a, b, .. } => format!("penetration of {a} into {b}"),
+            Failure::NewContact { link } => format!("new contact of link {}.{}", link.finger + 1, link.link + 1),
+            Failure::Rank { matrix, .. } => format!("rank of {matrix}"),
+            Failure::NotPMatrix { .. } => "A not a P-matrix".into(),
+            Failure::Counts => "contact counts (22)-(23)".into(),
+            Failure::QpFailed { .. } => "QP".into(),
+            Failure::SlidingReversal { link } => {
+                format!("sliding reverses at link {}.{}", link.finger + 1, link.link + 1)
+            }
+            Failure::NoSlip { link } => format!("no slip at sliding link {}.{}", link.finger + 1, link.link + 1),
+            Failure::JointLimit { joint } => format!("joint limit of joint {}", joint + 1),
+            Failure::NonFinite { stage } => format!("non-finite value in {stage}"),
+        }
+    }
+}
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Failure::ContactOffLink { s, .. } => write!(f, "{} (s = {s:.4} m)", self.cause()),
+            Failure::Penetration { depth, .. } => write!(f, "{} by {depth:.2e} m", self.cause()),
+            Failure::Rank { sigma, .. } => write!(f, "{} (relative smallest singular value {sigma:.2e})", self.cause()),
+            Failure::NotPMatrix { min_minor } => write!(f, "{} (smallest principal minor {min_minor:.3e})", self.cause()),
+            Failure::QpFailed { status } => write!(f, "QP failed: {status}"),
+            _ => f.write_str(&self.cause()),
+        }
+    }
+}
+
+/// A failure with the time at which it happened.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimedFailure {
+    /// Time, s.
+    pub t: f64,
+    /// What failed.
+    pub failure: Failure,
+}
+
+impl fmt::Display for TimedFailure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} at t = {:.3} s", self.failure, self.t)
+    }
+}
+
+/// A planned contact force at a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactForce {
+    /// Link.
+    pub link: LinkRef,
+    /// Rolling or sliding.
+    pub kind: ContactKind,
+    /// Normal force on the object, N.
+    pub f_n: f64,
+    /// Tangential force on the object along `T`, N.
+    pub f_t: f64,
+    /// Contact point on the object.
+    pub point: [f64; 2],
+}
+
+/// One planned step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    /// Time at the start of the step, s.
+    pub t: f64,
+    /// State at `t`.
+    pub state: HandObjectState,
+    /// Object acceleration over the step.
+    pub q_ddot: [f64; 3],
+    /// Joint accelerations over the step.
+    pub theta_ddot: Vec<f64>,
+    /// Joint torques over the step.
+    pub tau: Vec<f64>,
+    /// Contact forces.
+    pub contacts: Vec<ContactForce>,
+}
+
+/// Extremes seen over a segment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SegmentStats {
+    /// Smallest friction margin `1 − |f_T|/(μ f_N)` of rolling contacts.
+    pub min_friction_margin: f64,
+    /// Smallest principal minor of `A`.
+    pub min_principal_minor: f64,
+    /// Smallest relative singular value over the rank tests.
+    pub min_sigma: f64,
+    /// Largest |gap| of a contact, m.
+    pub max_gap: f64,
+}
+
+/// A feasible segment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentOutcome {
+    /// One record per step.
+    pub steps: Vec<StepRecord>,
+    /// State at the segment's end.
+    pub end: HandObjectState,
+    /// `Σ τᵀτ dt` over the segment.
+    pub cost_tau_squared: f64,
+    /// `Σ |τᵀθ̇| dt` over the segment.
+    pub cost_abs_power: f64,
+    /// Extremes.
+    pub stats: SegmentStats,
+}
+
+/// Velocity below which a sliding contact counts as not (yet) sliding, m/s.
+const SLIP_EPS: f64 = 1e-9;
+/// Largest relative angle between jointed links (170°): beyond it the two
+/// links fold onto each other.
+pub const MAX_FOLD_RAD: f64 = 170.0 * std::f64::consts::PI / 180.0;
+/// A link not in contact that is found this little inside the object has
+/// just touched it (within a step): a new contact, not a penetration, m.
+pub const TOUCH_DEPTH: f64 = 1e-4;
+/// Penetration depth tolerated as round-off, m.
+const PENETRATION_TOL: f64 = 1e-9;
+
+/// Check the geometry of a state: contacts on their links, no penetration of
+/// any other body, no new contact, joint limits.
+pub fn check_geometry(
+    model: &Model,
+    settings: &PlannerSettings,
+    contacts: &[LinkRef],
+    kin: &[ContactKinematics],
+    q: [f64; 3],
+    theta: &[f64],
+) -> Result<(), Failure> {
+    for kc in kin {
+        let len = model.link(kc.link).length;
+        if kc.s < settings.link_end_margin_m || kc.s > len - settings.link_end_margin_m {
+            return Err(Failure::ContactOffLink { link: kc.link, s: kc.s });
+        }
+    }
+    let palm_gap = palm_object_distance(model, q);
+    if palm_gap < -PENETRATION_TOL {
+        return Err(Failure::Penetration { a: Body::Object, b: Body::Palm, depth: -palm_gap });
+    }
+    let links: Vec<LinkRef> = model.links().collect();
+    for &l in &links {
+        if let Some((lo, hi)) = model.link(l).limits {
+            let j = model.joint_index(l);
+            if theta[j] < lo || theta[j] > hi {
+                return Err(Failure::JointLimit { joint: j });
+            }
+        }
+        if !contacts.contains(&l) {
+            let d = link_object_distance(model, l, q, theta);
+            if d < -TOUCH_DEPTH {
+                return Err(Failure::Penetration { a: Body::Link(l), b: Body::Object, depth: -d });
+            }
+            if d <= 0.0 {
+                return Err(Failure::NewContact { link: l });
+            }
+        }
+        let (mut a0, a1) = link_segment(model, l, theta);
+        if l.link == 0 {
+            // The first link is jointed to the palm at its base: test from just past it.
+            let trim = 1e-6;
+            a0 = [a0[0] + trim * (a1[0] - a0[0]), a0[1] + trim * (a1[1] - a0[1])];
+        }
+        let d = segment_distance(a0, a1, model.palm[0], model.palm[1]) - model.link(l).radius;
+        if d <= 0.0 {
+            return Err(Failure::Penetration { a: Body::Link(l), b: Body::Palm, depth: -d });
+        }
+    }
+    for (i, &la) in links.iter().enumerate() {
+        for &lb in &links[i + 1..] {
+            if la.finger == lb.finger && lb.link == la.link + 1 {
+                // Jointed neighbours may not fold onto each other.
+                let bend = theta[model.joint_index(lb)].sin().atan2(theta[model.joint_index(lb)].cos());
+                if bend.abs() > MAX_FOLD_RAD {
+                    return Err(Failure::Penetration { a: Body::Link(la), b: Body::Link(lb), depth: 0.0 });
+                }
+                continue;
+            }
+            let (a0, a1) = link_segment(model, la, theta);
+            let (b0, b1) = link_segment(model, lb, theta);
+            let d = segment_distance(a0, a1, b0, b1) - model.link(la).radius - model.link(lb).radius;
+            if d <= 0.0 {
+                return Err(Failure::Penetration { a: Body::Link(la), b: Body::Link(lb), depth: -d });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Joint accelerations (33): `θ̈ = J_A⁺ (G_Aᵀ q̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ − a*) + (I − J_A⁺J_A)(−c θ̇)`,
+/// where `a* = −2ω v − ω² d` stabilises gaps and velocities and the last
+/// term damps null-space joint motion in redundant modes (c =
+/// `nullspace_damping`). `rows` are the constrained directions (k of them).
+fn joint_accelerations(
+    settings: &PlannerSettings,
+    G_A: &DMatrix<f64>,
+    J_A: &DMatrix<f64>,
+    bias: &DVector<f64>,
+    velocity: &DVector<f64>,
+    gap: &DVector<f64>,
+    q_ddot: &Vector3<f64>,
+    theta_dot: &DVector<f64>,
+) -> Result<DVector<f64>, Failure> {
+    let w = settings.stabilisation_omega;
+    let target = velocity * (-2.0 * w) - gap * (w * w);
+    let rhs = G_A.transpose() * q_ddot + bias - target;
+    let svd = J_A.clone().svd(true, true);
+    let pinv = svd.pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite { stage: "pseudo-inverse" })?;
+    let n = J_A.ncols();
+    let null = DMatrix::identity(n, n) - &pinv * J_A;
+    Ok(&pinv * rhs + null * (theta_dot * -settings.nullspace_damping))
+}
+
+/// Contact forces by QP (32): `min ½ f_Aᵀ f_A` s.t. `G_Aμ f_A = Mo q̈ − go`
+/// (12) and the friction constraints (14): `f_N ≥ 0`, and for rolling
+/// contacts `|f_T| ≤ μ_r f_N`. The least-norm solution of the equality is
+/// taken when it already satisfies the cones (then it is the QP's optimum).
+pub fn contact_forces(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Result<DVector<f64>, Failure> {
+    let k = mode.k();
+    let pinv = G_Amu.clone().pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite { stage: "force pseudo-inverse" })?;
+    let f0 = pinv * wrench;
+    let violation = cone_violations(mode, &f0, mu_r);
+    let eq_residual = (G_Amu * &f0 - wrench).norm();
+    if eq_residual <= 1e-9 * (1.0 + wrench.norm()) && violation.iter().all(|&v| v <= 0.0) {
+        return Ok(f0);
+    }
+    // Inequalities A_in f ≤ 0.
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut row = 0;
+    for c in &mode.contacts {
+        let mut r = vec![0.0; k];
+        r[row] = -1.0;
+        rows.push(r);
+        if c.kind == ContactKind::Rolling {
+            let mut up = vec![0.0; k];
+            up[row + 1] = 1.0;
+            up[row] = -mu_r;
+            let mut lo = vec![0.0; k];
+            lo[row + 1] = -1.0;
+            lo[row] = -mu_r;
+            rows.push(up);
+            rows.push(lo);
+            row += 2;
+        } else {
+            row += 1;
+        }
+    }
+    let mut all: Vec<Vec<f64>> = (0..3).map(|i| G_Amu.row(i).iter().copied().collect()).collect();
+    all.extend(rows.iter().cloned());
+    let a = CscMatrix::from(all.iter().map(|r| r.iter()));
+    let mut b = vec![wrench[0], wrench[1], wrench[2]];
+    b.extend(std::iter::repeat_n(0.0, rows.len()));
+    let p = CscMatrix::identity(k);
+    let cones: [SupportedConeT<f64>; 2] = [ZeroConeT(3), NonnegativeConeT(rows.len())];
+    let settings = DefaultSettingsBuilder::default().verbose(false).build().expect("valid clarabel settings");
+    let mut solver = DefaultSolver::new(&p, &vec![0.0; k], &a, &b, &cones, settings)
+        .map_err(|e| Failure::QpFailed { status: format!("{e:?}") })?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(DVector::from_vec(solver.solution.x.clone())),
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            let worst = violation
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .map(|(i, _)| i)
+                .unwrap_or(0);
+            Err(Failure::FrictionCone { link: mode.contacts[worst].link })
+        }
+        s => Err(Failure::QpFailed { status: format!("{s:?}") }),
+    }
+}
+
+/// Per contact of `mode`: how far `f` is outside its friction constraints
+/// (positive: violated), relative to `f_N`'s scale.
+fn cone_violations(mode: &Mode, f: &DVector<f64>, mu_r: f64) -> Vec<f64> {
+    let mut out = Vec::with_capacity(mode.contacts.len());
+    let mut row = 0;
+    for c in &mode.contacts {
+        let f_n = f[row];
+        let mut v = -f_n;
+        if c.kind == ContactKind::Rolling {
+            v = v.max(f[row + 1].abs() - mu_r * f_n);
+            row += 2;
+        } else {
+            row += 1;
+        }
+        out.push(v);
+    }
+    out
+}
+
+/// Everything the kinematic pass stores for one step.
+struct KinematicStep {
+    t: f64,
+    state: HandObjectState,
+    q_ddot: [f64; 3],
+    theta_ddot: DVector<f64>,
+    kin: Vec<ContactKinematics>,
+}
+
+/// Run the inverse problem over a segment in one mode.
+///
+/// `sides` gives each mode contact's side of its link (±1). Steps `k0..k1`
+/// (global step indices, `t = k·dt`) are planned; `start` is the state at
+/// `k0·dt`. The object follows `traj`. Returns every step's torque and the
+/// state at `k1·dt`, or the first failure with its time.
+#[allow(clippy::too_many_arguments)]
+pub fn run_segment(
+    model: &Model,
+    settings: &PlannerSettings,
+    mode: &Mode,
+    sides: &[f64],
+    traj: &RestToRest,
+    k0: usize,
+    k1: usize,
+    start: &HandObjectState,
+) -> Result<SegmentOutcome, TimedFailure> {
+    let dt = settings.dt_s;
+    let links = mode.links();
+    let mut state = start.clone();
+    let mut pass1 = Vec::with_capacity(k1 - k0);
+    let kin_of = |s: &HandObjectState| -> Vec<ContactKinematics> {
+        links
+            .iter()
+            .zip(sides)
+            .map(|(&l, &side)| contact_kinematics(model, l, side, s.q, s.q_dot, &s.theta, &s.theta_dot))
+            .collect()
+    };
+    // Pass 1: kinematics, (33), integration, geometry.
+    for k in k0..k1 {
+        let t = k as f64 * dt;
+        let fail = |failure| TimedFailure { t, failure };
+        let kin = kin_of(&state);
+        check_geometry(model, settings, &links, &kin, state.q, &state.theta).map_err(fail)?;
+        let next = traj.at((k + 1) as f64 * dt);
+        let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt);
+        let g = grasp_matrices(mode, &kin, &vec![0.0; links.len()], model.mu);
+        let theta_ddot = joint_accelerations(
+            settings,
+            &g.G_A,
+            &g.J_A,
+            &g.bias,
+            &g.velocity,
+            &g.gap,
+            &Vector3::from(q_ddot),
+            &DVector::from_column_slice(&state.theta_dot),
+        )
+        .map_err(fail)?;
+        if theta_ddot.iter().any(|x| !x.is_finite()) {
+            return Err(fail(Failure::NonFinite { stage: "joint accelerations (33)" }));
+        }
+        let mut nxt = state.clone();
+        for i in 0..3 {
+            nxt.q_dot[i] += dt * q_ddot[i];
+            nxt.q[i] += dt * nxt.q_dot[i];
+        }
+        for j in 0..model.n_joints {
+            nxt.theta_dot[j] += dt * theta_ddot[j];
+            nxt.theta[j] += dt * nxt.theta_dot[j];
+        }
+        pass1.push(KinematicStep { t, state, q_ddot, theta_ddot, kin });
+        state = nxt;
+    }
+    let t_end = k1 as f64 * dt;
+    let end_kin = kin_of(&state);
+    check_geometry(model, settings, &links, &end_kin, state.q, &state.theta)
+        .map_err(|failure| TimedFailure { t: t_end, failure })?;
+
+    // Sliding directions: the sign of v_T once it is clear of round-off; the
+    // first steps, at rest, take the sign the motion then takes.
+    let mut sigma = vec![vec![0.0; links.len()]; pass1.len()];
+    for (i, c) in mode.contacts.iter().enumerate() {
+        if c.kind != ContactKind::Sliding {
+            continue;
+        }
+        let Some(first) = pass1.iter().position(|s| s.kin[i].v_t.abs() > SLIP_EPS) else {
+            return Err(TimedFailure { t: k0 as f64 * dt, failure: Failure::NoSlip { link: c.link } });
+        };
+        let sign = pass1[first].kin[i].v_t.signum();
+        for (k, step) in pass1.iter().enumerate() {
+            if step.kin[i].v_t * sign < -SLIP_EPS {
+                return Err(TimedFailure { t: step.t, failure: Failure::SlidingReversal { link: c.link } });
+            }
+            sigma[k][i] = sign;
+        }
+    }
+
+    // Pass 2: conditions (22)–(28), forces (32), torques (13).
+    let mu_r = settings.rolling_friction_margin * model.mu;
+    let mo = model.object_mass_matrix();
+    let go = model.object_gravity();
+    let mut steps = Vec::with_capacity(pass1.len());
+    let mut stats = SegmentStats {
+        min_friction_margin: f64::INFINITY,
+        min_principal_minor: f64::INFINITY,
+        min_sigma: f64::INFINITY,
+        max_gap: 0.0,
+    };
+    let (mut cost_sq, mut cost_pow) = (0.0, 0.0);
+    for (step, sig) in pass1.into_iter().zip(&sigma) {
+        let fail = |failure| TimedFailure { t: step.t, failure };
+        let g = grasp_matrices(mode, &step.kin, sig, model.mu);
+        let ma = model.mass_matrix(&step.state.theta);
+        let ma_inv = ma.clone().try_inverse().ok_or(fail(Failure::NonFinite { stage: "Ma inverse" }))?;
+        let margins = check_conditions(model, mode, &g, &ma_inv, settings.rank_tolerance).map_err(|e| {
+            fail(match e {
+                ConditionFailure::Counts => Failure::Counts,
+                ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
+                ConditionFailure::NotPMatrix(min_minor) => Failure::NotPMatrix { min_minor },
+            })
+        })?;
+        let wrench = mo * Vector3::from(step.q_ddot) - go;
+        let f = contact_forces(mode, &g.G_Amu, &wrench, mu_r).map_err(fail)?;
+        let ga = model.bias_torques(&step.state.theta, &step.state.theta_dot);
+        let tau = &ma * &step.theta_ddot + g.J_Amu.transpose() * &f + ga;
+        if tau.iter().any(|x| !x.is_finite()) {
+            return Err(fail(Failure::NonFinite { stage: "torques (13)" }));
+        }
+        // Record.
+        let mut contacts = Vec::with_capacity(mode.contacts.len());
+        let mut row = 0;
+        for ((c, kc), s) in mode.contacts.iter().zip(&step.kin).zip(sig) {
+            let f_n = f[row];
+            let f_t = match c.kind {
+                ContactKind::Rolling => {
+                    let f_t = f[row + 1];
+                    row += 2;
+                    if f_n > 0.0 {
+                        stats.min_friction_margin = stats.min_friction_margin.min(1.0 - f_t.abs() / (model.mu * f_n));
+                    }
+                    f_t
+                }
+                ContactKind::Sliding => {
+                    row += 1;
+                    -model.mu * s * f_n
+                }
+            };
+            stats.max_gap = stats.max_gap.max(kc.gap.abs());
+            contacts.push(ContactForce { link: c.link, kind: c.kind, f_n, f_t, point: kc.point });
+        }
+        stats.min_principal_minor = stats.min_principal_minor.min(margins.pmatrix.min_minor);
+        stats.min_sigma = stats
+            .min_sigma
+            .min(margins.sigma_J_A.min(margins.sigma_J_Amu).min(margins.sigma_G_A).min(margins.sigma_G_Amu));
+        let td = DVector::from_column_slice(&step.state.theta_dot);
+        cost_sq += tau.norm_squared() * dt;
+        cost_pow += tau.dot(&td).abs() * dt;
+        steps.push(StepRecord {
+            t: step.t,
+            state: step.state,
+            q_ddot: step.q_ddot,
+            theta_ddot: step.theta_ddot.iter().copied().collect(),
+            tau: tau.iter().copied().collect(),
+            contacts,
+        });
+    }
+    Ok(SegmentOutcome { steps, end: state, cost_tau_squared: cost_sq, cost_abs_power: cost_pow, stats })
+}
+
+/// Label of a contact, for messages: `R1`, `S2.1`, …
+pub fn contact_label(model: &Model, c: &ContactForce) -> String {
+    contact_token(model, c.link, c.kind)
+}

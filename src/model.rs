@@ -1,0 +1,282 @@
+//! The planar whole-arm hand and the object: kinematics and dynamics (12), (13).
+//!
+//! Notation: `θ ∈ R^nθ` stacks the relative joint angles of all fingers in
+//! finger order; link `k` of a finger has absolute angle `α_k = Σ_{i≤k} θ_i`
+//! and runs from joint point `p_k` to `p_{k+1} = p_k + l_k e_k`, with
+//! `e_k = (cos α_k, sin α_k)`. Its centre of mass is at the midpoint. Points
+//! are in the world (palm) frame, `(x, z)`.
+//!
+//! The hand's equation of motion is `Ma(θ) θ̈ = τ − J_Aμᵀ f_A − ga(θ, θ̇)` (13);
+//! the object's is `Mo q̈ = G_Aμ f_A + go` (12).
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use wholearm_verify::scenario::{LinkRef, Scenario, Shape};
+
+use crate::dual::{Dual, Real, V2};
+
+/// One link of the model, in SI units.
+#[derive(Debug, Clone)]
+pub struct LinkModel {
+    /// Length, m.
+    pub length: f64,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Inertia about the centre of mass, kg·m².
+    pub inertia: f64,
+    /// Half-thickness, m.
+    pub radius: f64,
+    /// Joint limits, rad.
+    pub limits: Option<(f64, f64)>,
+}
+
+/// One finger: base point, links, and where its joints sit in `θ`.
+#[derive(Debug, Clone)]
+pub struct FingerModel {
+    /// First joint position, m.
+    pub base: [f64; 2],
+    /// Links from base to tip.
+    pub links: Vec<LinkModel>,
+    /// Index of its first joint in the full joint vector.
+    pub offset: usize,
+}
+
+/// The object: an ellipse (a disk has equal semi-axes).
+#[derive(Debug, Clone, Copy)]
+pub struct ObjectModel {
+    /// Semi-axis along the body's first axis, m.
+    pub a: f64,
+    /// Semi-axis along the body's second axis, m.
+    pub b: f64,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Inertia about the centre, kg·m².
+    pub inertia: f64,
+}
+
+/// The immutable model built once from a validated scenario.
+#[derive(Debug, Clone)]
+pub struct Model {
+    /// The fingers.
+    pub fingers: Vec<FingerModel>,
+    /// The object.
+    pub object: ObjectModel,
+    /// Total number of joints `nθ`.
+    pub n_joints: usize,
+    /// Gravity `(g_x, g_z)`, m/s².
+    pub gravity: [f64; 2],
+    /// Friction coefficient μ.
+    pub mu: f64,
+    /// Palm segment ends.
+    pub palm: [[f64; 2]; 2],
+}
+
+impl Model {
+    /// Build the model of a validated scenario.
+    pub fn new(scenario: &Scenario) -> Self {
+        let mut offset = 0;
+        let fingers = scenario
+            .fingers
+            .iter()
+            .map(|f| {
+                let finger = FingerModel {
+                    base: f.base_m,
+                    links: f
+                        .links
+                        .iter()
+                        .map(|l| LinkModel {
+                            length: l.length_m,
+                            mass: l.mass_kg,
+                            inertia: l.inertia_kg_m2,
+                            radius: l.radius_m,
+                            limits: l.joint_limits_deg.map(|[a, b]| (a.to_radians(), b.to_radians())),
+                        })
+                        .collect(),
+                    offset,
+                };
+                offset += f.links.len();
+                finger
+            })
+            .collect();
+        let (a, b) = match scenario.object.shape {
+            Shape::Ellipse { semi_axes_m } => (semi_axes_m[0], semi_axes_m[1]),
+            Shape::Disk { radius_m } => (radius_m, radius_m),
+        };
+        Self {
+            fingers,
+            object: ObjectModel { a, b, mass: scenario.object.mass_kg, inertia: scenario.object.inertia_kg_m2 },
+            n_joints: offset,
+            gravity: scenario.gravity_m_s2,
+            mu: scenario.friction,
+            palm: [scenario.palm.from_m, scenario.palm.to_m],
+        }
+    }
+
+    /// All links, in finger order.
+    pub fn links(&self) -> impl Iterator<Item = LinkRef> + '_ {
+        self.fingers
+            .iter()
+            .enumerate()
+            .flat_map(|(f, finger)| (0..finger.links.len()).map(move |link| LinkRef { finger: f, link }))
+    }
+
+    /// The link model of `l`.
+    pub fn link(&self, l: LinkRef) -> &LinkModel {
+        &self.fingers[l.finger].links[l.link]
+    }
+
+    /// Index in `θ` of the joint of link `l`.
+    pub fn joint_index(&self, l: LinkRef) -> usize {
+        self.fingers[l.finger].offset + l.link
+    }
+
+    /// Joint points `p_0 … p_n` and absolute angles `α_0 … α_{n−1}` of a
+    /// finger for the full joint vector `theta` (length `nθ`).
+    pub fn finger_points<T: Real>(&self, finger: usize, theta: &[T]) -> (Vec<V2<T>>, Vec<T>) {
+        let f = &self.fingers[finger];
+        let mut points = Vec::with_capacity(f.links.len() + 1);
+        let mut angles = Vec::with_capacity(f.links.len());
+        let mut p = V2::cst(f.base);
+        let mut alpha = T::cst(0.0);
+        points.push(p);
+        for (k, link) in f.links.iter().enumerate() {
+            alpha = alpha + theta[f.offset + k];
+            p = p + V2::unit(alpha).scale(T::cst(link.length));
+            angles.push(alpha);
+            points.push(p);
+        }
+        (points, angles)
+    }
+
+    /// Frame of link `l`: its joint point `p_k` and unit direction `e_k`.
+    pub fn link_frame<T: Real>(&self, l: LinkRef, theta: &[T]) -> (V2<T>, V2<T>) {
+        let f = &self.fingers[l.finger];
+        let mut p = V2::cst(f.base);
+        let mut alpha = T::cst(0.0);
+        for k in 0..l.link {
+            alpha = alpha + theta[f.offset + k];
+            p = p + V2::unit(alpha).scale(T::cst(f.links[k].length));
+        }
+        alpha = alpha + theta[f.offset + l.link];
+        (p, V2::unit(alpha))
+    }
+
+    /// Columns of the translational Jacobian `J_p = ∂p/∂θ` (2 × nθ, as `nθ`
+    /// vectors) of the material point `p` of link `l` (given in the world
+    /// frame): `∂p/∂θ_j = (p − p_j)^⊥` for the joints `j ≤ k` of its finger.
+    pub fn point_jacobian<T: Real>(&self, l: LinkRef, p: V2<T>, theta: &[T]) -> Vec<V2<T>> {
+        let f = &self.fingers[l.finger];
+        let (points, _) = self.finger_points(l.finger, theta);
+        let zero = V2::new(T::cst(0.0), T::cst(0.0));
+        let mut cols = vec![zero; self.n_joints];
+        for j in 0..=l.link {
+            cols[f.offset + j] = (p - points[j]).perp();
+        }
+        cols
+    }
+
+    /// Velocity of the material point of link `l` that is at `p` now.
+    pub fn point_velocity<T: Real>(&self, l: LinkRef, p: V2<T>, theta: &[T], theta_dot: &[f64]) -> V2<T> {
+        let f = &self.fingers[l.finger];
+        let (points, _) = self.finger_points(l.finger, theta);
+        let mut v = V2::new(T::cst(0.0), T::cst(0.0));
+        for j in 0..=l.link {
+            v = v + (p - points[j]).perp().scale(T::cst(theta_dot[f.offset + j]));
+        }
+        v
+    }
+
+    /// Centre of mass of link `l`.
+    pub fn link_com<T: Real>(&self, l: LinkRef, theta: &[T]) -> V2<T> {
+        let (p, e) = self.link_frame(l, theta);
+        p + e.scale(T::cst(0.5 * self.link(l).length))
+    }
+
+    /// Hand inertia matrix `Ma(θ)` (nθ × nθ, symmetric positive definite):
+    /// `Σ_links m J_cᵀ J_c + I J_ωᵀ J_ω`.
+    pub fn mass_matrix(&self, theta: &[f64]) -> DMatrix<f64> {
+        let n = self.n_joints;
+        let mut m = DMatrix::zeros(n, n);
+        for l in self.links() {
+            let link = self.link(l);
+            let cols = self.point_jacobian(l, self.link_com(l, theta), theta);
+            let f = &self.fingers[l.finger];
+            for i in 0..=l.link {
+                for j in 0..=l.link {
+                    let (ci, cj) = (cols[f.offset + i], cols[f.offset + j]);
+                    m[(f.offset + i, f.offset + j)] += link.mass * ci.dot(cj) + link.inertia;
+                }
+            }
+        }
+        m
+    }
+
+    /// Coriolis matrix `C(θ, θ̇) = Σ m J_cᵀ J̇_c` (nθ × nθ), so that the
+    /// velocity-product torque is `C θ̇` and `Ṁa − 2C` is skew-symmetric.
+    pub fn coriolis_matrix(&self, theta: &[f64], theta_dot: &[f64]) -> DMatrix<f64> {
+        let n = self.n_joints;
+        let td: Vec<Dual> = theta.iter().zip(theta_dot).map(|(&t, &v)| Dual::new(t, v)).collect();
+        let mut c = DMatrix::zeros(n, n);
+        for l in self.links() {
+            let link = self.link(l);
+            let cols = self.point_jacobian(l, self.link_com(l, &td), &td);
+            let f = &self.fingers[l.finger];
+            for i in 0..=l.link {
+                for j in 0..=l.link {
+                    let (ci, cj) = (cols[f.offset + i], cols[f.offset + j]);
+                    c[(f.offset + i, f.offset + j)] += link.mass * (ci.x.re * cj.x.du + ci.z.re * cj.z.du);
+                }
+            }
+        }
+        c
+    }
+
+    /// `ga(θ, θ̇)` of (13): velocity-product and gravity torques,
+    /// `Σ m J_cᵀ (J̇_c θ̇ − g)`; length nθ.
+    pub fn bias_torques(&self, theta: &[f64], theta_dot: &[f64]) -> DVector<f64> {
+        let mut ga = self.coriolis_matrix(theta, theta_dot) * DVector::from_column_slice(theta_dot);
+        let g = V2::cst(self.gravity);
+        for l in self.links() {
+            let cols = self.point_jacobian(l, self.link_com(l, theta), theta);
+            let m = self.link(l).mass;
+            for (j, c) in cols.iter().enumerate() {
+                ga[j] -= m * c.dot(g);
+            }
+        }
+        ga
+    }
+
+    /// Hand kinetic energy `½ θ̇ᵀ Ma θ̇`.
+    pub fn kinetic_energy(&self, theta: &[f64], theta_dot: &[f64]) -> f64 {
+        let v = DVector::from_column_slice(theta_dot);
+        0.5 * (v.transpose() * self.mass_matrix(theta) * &v)[0]
+    }
+
+    /// Hand potential energy in gravity, `−Σ m gᵀ c`.
+    pub fn potential_energy(&self, theta: &[f64]) -> f64 {
+        let g = V2::cst(self.gravity);
+        self.links().map(|l| -self.link(l).mass * g.dot(self.link_com(l, theta))).sum()
+    }
+
+    /// Object mass matrix `Mo = diag(m, m, I)`.
+    pub fn object_mass_matrix(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal(&Vector3::new(self.object.mass, self.object.mass, self.object.inertia))
+    }
+
+    /// External wrench on the object `go = (m g_x, m g_z, 0)` of (12).
+    pub fn object_gravity(&self) -> Vector3<f64> {
+        Vector3::new(self.object.mass * self.gravity[0], self.object.mass * self.gravity[1], 0.0)
+    }
+
+    /// The object's boundary point farthest along unit direction `d`
+    /// (support point), at pose `q = (x, z, φ)`.
+    pub fn object_support<T: Real>(&self, q: [T; 3], d: V2<T>) -> V2<T> {
+        let (a, b) = (self.object.a, self.object.b);
+        let u = V2::unit(q[2]);
+        let v = u.perp();
+        let du = d.dot(u);
+        let dv = d.dot(v);
+        let h = (du * du * (a * a) + dv * dv * (b * b)).sqrt();
+        let c = V2::new(q[0], q[1]);
+        c + u.scale(du * (a * a) / h) + v.scale(dv * (b * b) / h)
+    }
+}

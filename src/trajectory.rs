@@ -1,0 +1,82 @@
+//! The nominal object trajectory `q̃(t)` and the rest-to-rest segments
+//! between its samples (29), (30).
+
+use wholearm_verify::scenario::{Nominal, Task};
+
+/// Minimum-jerk blend `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` on `τ ∈ [0, 1]`, clamped.
+pub fn min_jerk(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+}
+
+/// The nominal trajectory from the task's start to its goal.
+#[derive(Debug, Clone, Copy)]
+pub struct NominalTrajectory {
+    /// Start pose `(x, z, φ)`, φ in rad.
+    pub start: [f64; 3],
+    /// Goal pose.
+    pub goal: [f64; 3],
+    /// Duration `t_goal`, s.
+    pub duration: f64,
+    /// Shape.
+    pub shape: Nominal,
+}
+
+impl NominalTrajectory {
+    /// The nominal trajectory of a task.
+    pub fn new(task: &Task, shape: Nominal) -> Self {
+        Self { start: task.start.to_q(), goal: task.goal.to_q(), duration: task.duration_s, shape }
+    }
+
+    /// `q̃(t)`.
+    pub fn at(&self, t: f64) -> [f64; 3] {
+        let tau = (t / self.duration).clamp(0.0, 1.0);
+        let s = match self.shape {
+            Nominal::Linear => tau,
+            Nominal::MinJerk => min_jerk(tau),
+        };
+        std::array::from_fn(|i| self.start[i] + (self.goal[i] - self.start[i]) * s)
+    }
+}
+
+/// A rest-to-rest segment from `q̃(t0)` to `q̃(t1)` with the minimum-jerk
+/// blend: boundary values (29) and zero velocity at both ends (30).
+#[derive(Debug, Clone, Copy)]
+pub struct RestToRest {
+    /// Start time, s.
+    pub t0: f64,
+    /// End time, s.
+    pub t1: f64,
+    /// Pose at `t0`.
+    pub q0: [f64; 3],
+    /// Pose at `t1`.
+    pub q1: [f64; 3],
+}
+
+impl RestToRest {
+    /// The segment of `nominal` over `[t0, t1]`.
+    pub fn new(nominal: &NominalTrajectory, t0: f64, t1: f64) -> Self {
+        Self { t0, t1, q0: nominal.at(t0), q1: nominal.at(t1) }
+    }
+
+    /// Pose at `t` (clamped to the segment).
+    pub fn at(&self, t: f64) -> [f64; 3] {
+        let s = min_jerk((t - self.t0) / (self.t1 - self.t0));
+        std::array::from_fn(|i| self.q0[i] + (self.q1[i] - self.q0[i]) * s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn min_jerk_is_rest_to_rest() {
+        assert_eq!(min_jerk(0.0), 0.0);
+        assert_eq!(min_jerk(1.0), 1.0);
+        let h = 1e-6;
+        let v0 = (min_jerk(h) - min_jerk(0.0)) / h;
+        let v1 = (min_jerk(1.0) - min_jerk(1.0 - h)) / h;
+        assert!(v0.abs() < 1e-9 && v1.abs() < 1e-9);
+    }
+}
