@@ -61,7 +61,10 @@ impl Mode {
 
     /// The label of this mode for `model` (see the module docs).
     pub fn label(&self, model: &Model) -> String {
-        self.contacts.iter().map(|c| contact_token(model, c.link, c.kind)).collect()
+        self.contacts
+            .iter()
+            .map(|c| contact_token(model, c.link, c.kind))
+            .collect()
     }
 
     /// Parse a label such as `S1R2` for `model`.
@@ -79,14 +82,19 @@ impl Mode {
                 c => return Err(format!("expected R or S at position {}, found '{c}'", i + 1)),
             };
             i += 1;
-            let finger = read_number(&chars, &mut i).ok_or_else(|| format!("expected a finger number at position {}", i + 1))?;
+            let finger =
+                read_number(&chars, &mut i).ok_or_else(|| format!("expected a finger number at position {}", i + 1))?;
             if finger == 0 || finger > model.fingers.len() {
-                return Err(format!("finger {finger} does not exist (the hand has {})", model.fingers.len()));
+                return Err(format!(
+                    "finger {finger} does not exist (the hand has {})",
+                    model.fingers.len()
+                ));
             }
             let n_links = model.fingers[finger - 1].links.len();
             let link = if i < chars.len() && chars[i] == '.' {
                 i += 1;
-                let link = read_number(&chars, &mut i).ok_or_else(|| format!("expected a link number at position {}", i + 1))?;
+                let link = read_number(&chars, &mut i)
+                    .ok_or_else(|| format!("expected a link number at position {}", i + 1))?;
                 if link == 0 || link > n_links {
                     return Err(format!("finger {finger} has no link {link} (it has {n_links})"));
                 }
@@ -94,7 +102,10 @@ impl Mode {
             } else {
                 n_links
             };
-            let link = LinkRef { finger: finger - 1, link: link - 1 };
+            let link = LinkRef {
+                finger: finger - 1,
+                link: link - 1,
+            };
             if contacts.iter().any(|c: &ModeContact| c.link == link) {
                 return Err(format!("link {}.{} appears twice", link.finger + 1, link.link + 1));
             }
@@ -152,7 +163,11 @@ pub fn allowed_modes(model: &Model, links: &[LinkRef]) -> Vec<Mode> {
             .enumerate()
             .map(|(i, &link)| ModeContact {
                 link,
-                kind: if mask & (1 << i) == 0 { ContactKind::Rolling } else { ContactKind::Sliding },
+                kind: if mask & (1 << i) == 0 {
+                    ContactKind::Rolling
+                } else {
+                    ContactKind::Sliding
+                },
             })
             .collect();
         let mode = Mode { contacts };

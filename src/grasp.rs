@@ -147,8 +147,14 @@ pub fn check_conditions(
     let sigma_J_Amu = relative_sigma(&g.J_Amu, k);
     let sigma_G_A = relative_sigma(&g.G_A, 3);
     let sigma_G_Amu = relative_sigma(&g.G_Amu, 3);
-    for (name, s) in [("J_A", sigma_J_A), ("J_Amu", sigma_J_Amu), ("G_A", sigma_G_A), ("G_Amu", sigma_G_Amu)] {
-        if !(s > tol) {
+    for (name, s) in [
+        ("J_A", sigma_J_A),
+        ("J_Amu", sigma_J_Amu),
+        ("G_A", sigma_G_A),
+        ("G_Amu", sigma_G_Amu),
+    ] {
+        // NaN fails too.
+        if s.is_nan() || s <= tol {
             return Err(ConditionFailure::Rank(name, s));
         }
     }
@@ -156,5 +162,11 @@ pub fn check_conditions(
     if !pmatrix.is_p {
         return Err(ConditionFailure::NotPMatrix(pmatrix.min_minor));
     }
-    Ok(ConditionMargins { sigma_J_A, sigma_J_Amu, sigma_G_A, sigma_G_Amu, pmatrix })
+    Ok(ConditionMargins {
+        sigma_J_A,
+        sigma_J_Amu,
+        sigma_G_A,
+        sigma_G_Amu,
+        pmatrix,
+    })
 }

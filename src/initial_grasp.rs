@@ -86,12 +86,18 @@ fn finger_candidates(model: &Model, settings_margin: f64, l: LinkRef, q: [f64; 3
             idx /= JOINT_SAMPLES;
             theta[finger.offset + j] = th;
             alpha += th;
-            p = [p[0] + finger.links[j].length * alpha.cos(), p[1] + finger.links[j].length * alpha.sin()];
+            p = [
+                p[0] + finger.links[j].length * alpha.cos(),
+                p[1] + finger.links[j].length * alpha.sin(),
+            ];
         }
         for i in 0..BOUNDARY_SAMPLES {
             let psi = 2.0 * PI * i as f64 / BOUNDARY_SAMPLES as f64;
             let (sp, cp) = psi.sin_cos();
-            let x_o = [q[0] + a * cp * u[0] + b * sp * v[0], q[1] + a * cp * u[1] + b * sp * v[1]];
+            let x_o = [
+                q[0] + a * cp * u[0] + b * sp * v[0],
+                q[1] + a * cp * u[1] + b * sp * v[1],
+            ];
             let no = [(cp / a) * u[0] + (sp / b) * v[0], (cp / a) * u[1] + (sp / b) * v[1]];
             let nn = (no[0] * no[0] + no[1] * no[1]).sqrt();
             let n_out = [no[0] / nn, no[1] / nn];
@@ -127,9 +133,16 @@ fn finger_candidates(model: &Model, settings_margin: f64, l: LinkRef, q: [f64; 3
 /// away from the palm's middle, the rest straight.
 fn park_finger(model: &Model, finger: usize, theta: &mut [f64]) {
     let f = &model.fingers[finger];
-    let mid = [0.5 * (model.palm[0][0] + model.palm[1][0]), 0.5 * (model.palm[0][1] + model.palm[1][1])];
+    let mid = [
+        0.5 * (model.palm[0][0] + model.palm[1][0]),
+        0.5 * (model.palm[0][1] + model.palm[1][1]),
+    ];
     let d = [f.base[0] - mid[0], f.base[1] - mid[1]];
-    let a = if d[0] == 0.0 && d[1] == 0.0 { -PI / 2.0 } else { d[1].atan2(d[0]) };
+    let a = if d[0] == 0.0 && d[1] == 0.0 {
+        -PI / 2.0
+    } else {
+        d[1].atan2(d[0])
+    };
     theta[f.offset] = a;
 }
 
@@ -146,10 +159,20 @@ pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f6
     let nc = G.ncols() / 2;
     let rho = |f: &DVector<f64>| -> f64 {
         (0..nc)
-            .map(|i| if f[2 * i] <= 0.0 { f64::INFINITY } else { f[2 * i + 1].abs() / (mu * f[2 * i]) })
+            .map(|i| {
+                if f[2 * i] <= 0.0 {
+                    f64::INFINITY
+                } else {
+                    f[2 * i + 1].abs() / (mu * f[2 * i])
+                }
+            })
             .fold(0.0, f64::max)
     };
-    let rank = svd.singular_values.iter().filter(|&&s| s > 1e-12 * svd.singular_values.max()).count();
+    let rank = svd
+        .singular_values
+        .iter()
+        .filter(|&&s| s > 1e-12 * svd.singular_values.max())
+        .count();
     let nullity = G.ncols() - rank;
     if f0.norm() > f_max {
         return None;
@@ -244,7 +267,15 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
             .filter(|(th, _)| {
                 let finger = &model.fingers[l.finger];
                 (0..finger.links.len()).filter(|&j| j != l.link).all(|j| {
-                    link_object_distance(model, LinkRef { finger: l.finger, link: j }, q, th) > 0.0
+                    link_object_distance(
+                        model,
+                        LinkRef {
+                            finger: l.finger,
+                            link: j,
+                        },
+                        q,
+                        th,
+                    ) > 0.0
                 })
             })
             .collect();
@@ -260,7 +291,13 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
         per_finger.push(cands);
     }
     let mode = Mode {
-        contacts: links.iter().map(|&link| ModeContact { link, kind: ContactKind::Rolling }).collect(),
+        contacts: links
+            .iter()
+            .map(|&link| ModeContact {
+                link,
+                kind: ContactKind::Rolling,
+            })
+            .collect(),
     };
     let mut found = Vec::new();
     let mut idx = vec![0usize; links.len()];
@@ -303,7 +340,9 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
     if found.len() > limit && limit > 0 {
         // Keep the best, then spread the rest over the ranking.
         let stride = found.len() as f64 / limit as f64;
-        found = (0..limit).map(|i| found[(i as f64 * stride) as usize].clone()).collect();
+        found = (0..limit)
+            .map(|i| found[(i as f64 * stride) as usize].clone())
+            .collect();
     }
     Ok(found)
 }
@@ -340,7 +379,14 @@ fn evaluate(
     let _ = mode;
     Some(GraspCandidate {
         theta,
-        contact_s: kin.iter().map(|k| k.s).collect::<Vec<_>>().into_iter().zip(contact_s).map(|(a, _)| a).collect(),
+        contact_s: kin
+            .iter()
+            .map(|k| k.s)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .zip(contact_s)
+            .map(|(a, _)| a)
+            .collect(),
         sides,
         links: links.to_vec(),
         forces: (0..links.len()).map(|i| [f[2 * i], f[2 * i + 1]]).collect(),
@@ -349,7 +395,12 @@ fn evaluate(
 }
 
 /// The scenario's fixed initial joint angles, checked.
-fn given_grasp(model: &Model, scenario: &Scenario, links: &[LinkRef], theta: Vec<f64>) -> Result<GraspCandidate, FieldError> {
+fn given_grasp(
+    model: &Model,
+    scenario: &Scenario,
+    links: &[LinkRef],
+    theta: Vec<f64>,
+) -> Result<GraspCandidate, FieldError> {
     let q = scenario.task.start.to_q();
     let field = "task.initial_joint_angles_deg";
     for &l in links {
@@ -358,12 +409,21 @@ fn given_grasp(model: &Model, scenario: &Scenario, links: &[LinkRef], theta: Vec
         if k.gap.abs() > 1e-6 {
             return Err(FieldError::new(
                 field,
-                format!("finger {} link {} does not touch the object: gap {:.6} m", l.finger, l.link, k.gap),
+                format!(
+                    "finger {} link {} does not touch the object: gap {:.6} m",
+                    l.finger, l.link, k.gap
+                ),
             ));
         }
     }
     let mode = Mode {
-        contacts: links.iter().map(|&link| ModeContact { link, kind: ContactKind::Rolling }).collect(),
+        contacts: links
+            .iter()
+            .map(|&link| ModeContact {
+                link,
+                kind: ContactKind::Rolling,
+            })
+            .collect(),
     };
     let s = vec![0.0; links.len()];
     evaluate_relaxed(model, scenario, &mode, links, theta, s).map_err(|r| FieldError::new(field, r))
@@ -384,7 +444,8 @@ fn evaluate_relaxed(
         .zip(&sides)
         .map(|(&l, &side)| contact_kinematics(model, l, side, q, [0.0; 3], &theta, &vec![0.0; model.n_joints]))
         .collect();
-    check_geometry(model, &scenario.planner, links, &kin, q, &theta).map_err(|e| format!("the grasp is invalid: {e}"))?;
+    check_geometry(model, &scenario.planner, links, &kin, q, &theta)
+        .map_err(|e| format!("the grasp is invalid: {e}"))?;
     // Gaps were checked to 1e-6 by the caller; accept them here.
     let mut c = evaluate(model, scenario, mode, links, theta.clone(), s.clone());
     if c.is_none() {
@@ -406,7 +467,10 @@ fn evaluate_relaxed(
     }
     let c = c.ok_or("no contact forces inside the friction cones hold the object at rest".to_string())?;
     if c.friction_margin < 0.0 {
-        return Err(format!("the grasp needs more friction than μ (margin {:.3})", c.friction_margin));
+        return Err(format!(
+            "the grasp needs more friction than μ (margin {:.3})",
+            c.friction_margin
+        ));
     }
     Ok(c)
 }
@@ -419,6 +483,11 @@ pub fn grip_limit(model: &Model) -> f64 {
 impl GraspCandidate {
     /// The state at rest in this grasp at the start pose.
     pub fn state(&self, q: [f64; 3]) -> HandObjectState {
-        HandObjectState { q, q_dot: [0.0; 3], theta: self.theta.clone(), theta_dot: vec![0.0; self.theta.len()] }
+        HandObjectState {
+            q,
+            q_dot: [0.0; 3],
+            theta: self.theta.clone(),
+            theta_dot: vec![0.0; self.theta.len()],
+        }
     }
 }

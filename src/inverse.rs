@@ -159,7 +159,9 @@ impl fmt::Display for Failure {
             Failure::ContactOffLink { s, .. } => write!(f, "{} (s = {s:.4} m)", self.cause()),
             Failure::Penetration { depth, .. } => write!(f, "{} by {depth:.2e} m", self.cause()),
             Failure::Rank { sigma, .. } => write!(f, "{} (relative smallest singular value {sigma:.2e})", self.cause()),
-            Failure::NotPMatrix { min_minor } => write!(f, "{} (smallest principal minor {min_minor:.3e})", self.cause()),
+            Failure::NotPMatrix { min_minor } => {
+                write!(f, "{} (smallest principal minor {min_minor:.3e})", self.cause())
+            }
             Failure::QpFailed { status } => write!(f, "QP failed: {status}"),
             _ => f.write_str(&self.cause()),
         }
@@ -270,7 +272,11 @@ pub fn check_geometry(
     }
     let palm_gap = palm_object_distance(model, q);
     if palm_gap < -PENETRATION_TOL {
-        return Err(Failure::Penetration { a: Body::Object, b: Body::Palm, depth: -palm_gap });
+        return Err(Failure::Penetration {
+            a: Body::Object,
+            b: Body::Palm,
+            depth: -palm_gap,
+        });
     }
     let links: Vec<LinkRef> = model.links().collect();
     for &l in &links {
@@ -283,7 +289,11 @@ pub fn check_geometry(
         if !contacts.contains(&l) {
             let d = link_object_distance(model, l, q, theta);
             if d < -TOUCH_DEPTH {
-                return Err(Failure::Penetration { a: Body::Link(l), b: Body::Object, depth: -d });
+                return Err(Failure::Penetration {
+                    a: Body::Link(l),
+                    b: Body::Object,
+                    depth: -d,
+                });
             }
             if d <= 0.0 {
                 return Err(Failure::NewContact { link: l });
@@ -297,16 +307,26 @@ pub fn check_geometry(
         }
         let d = segment_distance(a0, a1, model.palm[0], model.palm[1]) - model.link(l).radius;
         if d <= 0.0 {
-            return Err(Failure::Penetration { a: Body::Link(l), b: Body::Palm, depth: -d });
+            return Err(Failure::Penetration {
+                a: Body::Link(l),
+                b: Body::Palm,
+                depth: -d,
+            });
         }
     }
     for (i, &la) in links.iter().enumerate() {
         for &lb in &links[i + 1..] {
             if la.finger == lb.finger && lb.link == la.link + 1 {
                 // Jointed neighbours may not fold onto each other.
-                let bend = theta[model.joint_index(lb)].sin().atan2(theta[model.joint_index(lb)].cos());
+                let bend = theta[model.joint_index(lb)]
+                    .sin()
+                    .atan2(theta[model.joint_index(lb)].cos());
                 if bend.abs() > MAX_FOLD_RAD {
-                    return Err(Failure::Penetration { a: Body::Link(la), b: Body::Link(lb), depth: 0.0 });
+                    return Err(Failure::Penetration {
+                        a: Body::Link(la),
+                        b: Body::Link(lb),
+                        depth: 0.0,
+                    });
                 }
                 continue;
             }
@@ -314,7 +334,11 @@ pub fn check_geometry(
             let (b0, b1) = link_segment(model, lb, theta);
             let d = segment_distance(a0, a1, b0, b1) - model.link(la).radius - model.link(lb).radius;
             if d <= 0.0 {
-                return Err(Failure::Penetration { a: Body::Link(la), b: Body::Link(lb), depth: -d });
+                return Err(Failure::Penetration {
+                    a: Body::Link(la),
+                    b: Body::Link(lb),
+                    depth: -d,
+                });
             }
         }
     }
@@ -325,6 +349,7 @@ pub fn check_geometry(
 /// where `a* = −2ω v − ω² d` stabilises gaps and velocities and the last
 /// term damps null-space joint motion in redundant modes (c =
 /// `nullspace_damping`). `rows` are the constrained directions (k of them).
+#[allow(clippy::too_many_arguments)]
 fn joint_accelerations(
     settings: &PlannerSettings,
     G_A: &DMatrix<f64>,
@@ -339,7 +364,9 @@ fn joint_accelerations(
     let target = velocity * (-2.0 * w) - gap * (w * w);
     let rhs = G_A.transpose() * q_ddot + bias - target;
     let svd = J_A.clone().svd(true, true);
-    let pinv = svd.pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite { stage: "pseudo-inverse" })?;
+    let pinv = svd.pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite {
+        stage: "pseudo-inverse",
+    })?;
     let n = J_A.ncols();
     let null = DMatrix::identity(n, n) - &pinv * J_A;
     Ok(&pinv * rhs + null * (theta_dot * -settings.nullspace_damping))
@@ -349,9 +376,16 @@ fn joint_accelerations(
 /// (12) and the friction constraints (14): `f_N ≥ 0`, and for rolling
 /// contacts `|f_T| ≤ μ_r f_N`. The least-norm solution of the equality is
 /// taken when it already satisfies the cones (then it is the QP's optimum).
-pub fn contact_forces(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Result<DVector<f64>, Failure> {
+pub fn contact_forces(
+    mode: &Mode,
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+    mu_r: f64,
+) -> Result<DVector<f64>, Failure> {
     let k = mode.k();
-    let pinv = G_Amu.clone().pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite { stage: "force pseudo-inverse" })?;
+    let pinv = G_Amu.clone().pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite {
+        stage: "force pseudo-inverse",
+    })?;
     let f0 = pinv * wrench;
     let violation = cone_violations(mode, &f0, mu_r);
     let eq_residual = (G_Amu * &f0 - wrench).norm();
@@ -386,9 +420,14 @@ pub fn contact_forces(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, 
     b.extend(std::iter::repeat_n(0.0, rows.len()));
     let p = CscMatrix::identity(k);
     let cones: [SupportedConeT<f64>; 2] = [ZeroConeT(3), NonnegativeConeT(rows.len())];
-    let settings = DefaultSettingsBuilder::default().verbose(false).build().expect("valid clarabel settings");
-    let mut solver = DefaultSolver::new(&p, &vec![0.0; k], &a, &b, &cones, settings)
-        .map_err(|e| Failure::QpFailed { status: format!("{e:?}") })?;
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .expect("valid clarabel settings");
+    let mut solver =
+        DefaultSolver::new(&p, &vec![0.0; k], &a, &b, &cones, settings).map_err(|e| Failure::QpFailed {
+            status: format!("{e:?}"),
+        })?;
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(DVector::from_vec(solver.solution.x.clone())),
@@ -399,9 +438,13 @@ pub fn contact_forces(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, 
                 .max_by(|a, b| a.1.total_cmp(b.1))
                 .map(|(i, _)| i)
                 .unwrap_or(0);
-            Err(Failure::FrictionCone { link: mode.contacts[worst].link })
+            Err(Failure::FrictionCone {
+                link: mode.contacts[worst].link,
+            })
         }
-        s => Err(Failure::QpFailed { status: format!("{s:?}") }),
+        s => Err(Failure::QpFailed {
+            status: format!("{s:?}"),
+        }),
     }
 }
 
@@ -482,18 +525,26 @@ pub fn run_segment(
         )
         .map_err(fail)?;
         if theta_ddot.iter().any(|x| !x.is_finite()) {
-            return Err(fail(Failure::NonFinite { stage: "joint accelerations (33)" }));
+            return Err(fail(Failure::NonFinite {
+                stage: "joint accelerations (33)",
+            }));
         }
         let mut nxt = state.clone();
-        for i in 0..3 {
-            nxt.q_dot[i] += dt * q_ddot[i];
-            nxt.q[i] += dt * nxt.q_dot[i];
+        for ((v, x), a) in nxt.q_dot.iter_mut().zip(nxt.q.iter_mut()).zip(q_ddot) {
+            *v += dt * a;
+            *x += dt * *v;
         }
         for j in 0..model.n_joints {
             nxt.theta_dot[j] += dt * theta_ddot[j];
             nxt.theta[j] += dt * nxt.theta_dot[j];
         }
-        pass1.push(KinematicStep { t, state, q_ddot, theta_ddot, kin });
+        pass1.push(KinematicStep {
+            t,
+            state,
+            q_ddot,
+            theta_ddot,
+            kin,
+        });
         state = nxt;
     }
     let t_end = k1 as f64 * dt;
@@ -509,12 +560,18 @@ pub fn run_segment(
             continue;
         }
         let Some(first) = pass1.iter().position(|s| s.kin[i].v_t.abs() > SLIP_EPS) else {
-            return Err(TimedFailure { t: k0 as f64 * dt, failure: Failure::NoSlip { link: c.link } });
+            return Err(TimedFailure {
+                t: k0 as f64 * dt,
+                failure: Failure::NoSlip { link: c.link },
+            });
         };
         let sign = pass1[first].kin[i].v_t.signum();
         for (k, step) in pass1.iter().enumerate() {
             if step.kin[i].v_t * sign < -SLIP_EPS {
-                return Err(TimedFailure { t: step.t, failure: Failure::SlidingReversal { link: c.link } });
+                return Err(TimedFailure {
+                    t: step.t,
+                    failure: Failure::SlidingReversal { link: c.link },
+                });
             }
             sigma[k][i] = sign;
         }
@@ -536,7 +593,10 @@ pub fn run_segment(
         let fail = |failure| TimedFailure { t: step.t, failure };
         let g = grasp_matrices(mode, &step.kin, sig, model.mu);
         let ma = model.mass_matrix(&step.state.theta);
-        let ma_inv = ma.clone().try_inverse().ok_or(fail(Failure::NonFinite { stage: "Ma inverse" }))?;
+        let ma_inv = ma
+            .clone()
+            .try_inverse()
+            .ok_or(fail(Failure::NonFinite { stage: "Ma inverse" }))?;
         let margins = check_conditions(model, mode, &g, &ma_inv, settings.rank_tolerance).map_err(|e| {
             fail(match e {
                 ConditionFailure::Counts => Failure::Counts,
@@ -571,12 +631,22 @@ pub fn run_segment(
                 }
             };
             stats.max_gap = stats.max_gap.max(kc.gap.abs());
-            contacts.push(ContactForce { link: c.link, kind: c.kind, f_n, f_t, point: kc.point });
+            contacts.push(ContactForce {
+                link: c.link,
+                kind: c.kind,
+                f_n,
+                f_t,
+                point: kc.point,
+            });
         }
         stats.min_principal_minor = stats.min_principal_minor.min(margins.pmatrix.min_minor);
-        stats.min_sigma = stats
-            .min_sigma
-            .min(margins.sigma_J_A.min(margins.sigma_J_Amu).min(margins.sigma_G_A).min(margins.sigma_G_Amu));
+        stats.min_sigma = stats.min_sigma.min(
+            margins
+                .sigma_J_A
+                .min(margins.sigma_J_Amu)
+                .min(margins.sigma_G_A)
+                .min(margins.sigma_G_Amu),
+        );
         let td = DVector::from_column_slice(&step.state.theta_dot);
         cost_sq += tau.norm_squared() * dt;
         cost_pow += tau.dot(&td).abs() * dt;
@@ -589,7 +659,13 @@ pub fn run_segment(
             contacts,
         });
     }
-    Ok(SegmentOutcome { steps, end: state, cost_tau_squared: cost_sq, cost_abs_power: cost_pow, stats })
+    Ok(SegmentOutcome {
+        steps,
+        end: state,
+        cost_tau_squared: cost_sq,
+        cost_abs_power: cost_pow,
+        stats,
+    })
 }
 
 /// Label of a contact, for messages: `R1`, `S2.1`, …

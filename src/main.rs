@@ -10,7 +10,9 @@ use clap::{Parser, Subcommand};
 use wholearm::initial_grasp::initial_grasps;
 use wholearm::model::Model;
 use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
+use wholearm_verify::plan::Plan;
 use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_verify::{VerifySettings, verify_plan};
 
 /// Plan and verify whole-arm manipulation with switching contact modes.
 #[derive(Parser)]
@@ -49,6 +51,31 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Verify a plan with the independent forward simulation (Lemke's method
+    /// on the contact LCP every step, P-matrix test of A along the way).
+    ///
+    /// Exit 0 when the object reaches the goal within tolerance with A a
+    /// P-matrix throughout and no LCP failure, 1 when verification fails,
+    /// 2 on bad input.
+    Verify {
+        /// The plan file written by `wholearm plan`.
+        plan: PathBuf,
+        /// Print the JSON report on stdout instead of the verdict.
+        #[arg(long)]
+        json: bool,
+        /// Also write the JSON report to this file.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Goal position tolerance, m.
+        #[arg(long, default_value_t = 0.002)]
+        position_tolerance_m: f64,
+        /// Goal angle tolerance, degrees.
+        #[arg(long, default_value_t = 0.5)]
+        angle_tolerance_deg: f64,
+        /// Integration substeps per plan step.
+        #[arg(long, default_value_t = 1)]
+        substeps: usize,
+    },
 }
 
 /// Bad input: exit code 2.
@@ -57,16 +84,114 @@ struct BadInput(String);
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Plan { scenario, out, seed, sequence, grasp, quiet } => {
-            match cmd_plan(scenario.as_deref(), &out, seed, sequence.as_deref(), grasp, quiet) {
+        Command::Plan {
+            scenario,
+            out,
+            seed,
+            sequence,
+            grasp,
+            quiet,
+        } => match cmd_plan(scenario.as_deref(), &out, seed, sequence.as_deref(), grasp, quiet) {
+            Ok(code) => code,
+            Err(BadInput(msg)) => bad_input(&msg),
+        },
+        Command::Verify {
+            plan,
+            json,
+            report,
+            position_tolerance_m,
+            angle_tolerance_deg,
+            substeps,
+        } => {
+            let settings = VerifySettings {
+                position_tolerance_m,
+                angle_tolerance_deg,
+                substeps,
+                ..VerifySettings::default()
+            };
+            match cmd_verify(&plan, json, report.as_deref(), settings) {
                 Ok(code) => code,
-                Err(BadInput(msg)) => {
-                    eprintln!("error: {msg}");
-                    ExitCode::from(2)
-                }
+                Err(BadInput(msg)) => bad_input(&msg),
             }
         }
     }
+}
+
+fn bad_input(msg: &str) -> ExitCode {
+    eprintln!("error: {msg}");
+    ExitCode::from(2)
+}
+
+fn cmd_verify(
+    path: &Path,
+    json: bool,
+    report_path: Option<&Path>,
+    settings: VerifySettings,
+) -> Result<ExitCode, BadInput> {
+    if !(settings.position_tolerance_m > 0.0 && settings.position_tolerance_m.is_finite()) {
+        return Err(BadInput("--position-tolerance-m: must be a finite number > 0".into()));
+    }
+    if !(settings.angle_tolerance_deg > 0.0 && settings.angle_tolerance_deg.is_finite()) {
+        return Err(BadInput("--angle-tolerance-deg: must be a finite number > 0".into()));
+    }
+    if settings.substeps == 0 {
+        return Err(BadInput("--substeps: must be at least 1".into()));
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| BadInput(format!("{}: cannot read: {e}", path.display())))?;
+    let plan = Plan::from_json(&text).map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
+    let started = Instant::now();
+    let report = verify_plan(&plan, &settings);
+    let elapsed = started.elapsed();
+    let text = serde_json::to_string_pretty(&report).expect("reports serialise");
+    if let Some(p) = report_path {
+        write_atomic(p, &(text.clone() + "\n"))?;
+    }
+    if json {
+        println!("{text}");
+    } else {
+        let modes = |spans: &[wholearm_verify::ModeSpan]| {
+            spans
+                .iter()
+                .map(|s| format!("{} [{:.3}, {:.3}]", s.mode, s.t0_s, s.t1_s))
+                .collect::<Vec<_>>()
+                .join(" -> ")
+        };
+        println!(
+            "{}: {}",
+            path.display(),
+            if report.passed { "PASSED" } else { "FAILED" }
+        );
+        println!(
+            "reached: {} (final error {:.3e} m, {:.3e} deg); pmatrix_held: {} (min principal minor {:.3e}); lcp_failures: {}; max penetration {:.2e} m",
+            report.reached,
+            report.final_position_error_m,
+            report.final_angle_error_deg,
+            report.pmatrix_held,
+            report.min_principal_minor,
+            report.lcp_failures,
+            report.max_penetration_m
+        );
+        println!("planned modes:  {}", modes(&report.planned_modes));
+        println!("realised modes: {}", modes(&report.realised_modes));
+        println!(
+            "largest deviation from the plan: object {:.3e} m, {:.3e} deg; joints {:.3e} rad",
+            report.max_object_deviation_m, report.max_object_angle_deviation_deg, report.max_joint_deviation_rad
+        );
+        for f in &report.failures {
+            println!("failure: {f}");
+        }
+        println!(
+            "verified {} steps ({} substeps each) in {:.2} ms",
+            report.steps,
+            report.substeps,
+            elapsed.as_secs_f64() * 1e3
+        );
+    }
+    Ok(if report.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn load_scenario(path: Option<&Path>) -> Result<Scenario, BadInput> {
@@ -82,8 +207,13 @@ fn load_scenario(path: Option<&Path>) -> Result<Scenario, BadInput> {
 
 /// Write `text` to `path` atomically: a temporary file beside it, then rename.
 fn write_atomic(path: &Path, text: &str) -> Result<(), BadInput> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().ok_or_else(|| BadInput(format!("{}: not a file path", path.display())))?;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .ok_or_else(|| BadInput(format!("{}: not a file path", path.display())))?;
     let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
     std::fs::write(&tmp, text).map_err(|e| BadInput(format!("{}: cannot write: {e}", tmp.display())))?;
     std::fs::rename(&tmp, path).map_err(|e| {
@@ -114,21 +244,42 @@ fn cmd_plan(
     let segments = parse_sequence(spec, &scenario, &model).map_err(|e| BadInput(format!("--sequence: {e}")))?;
     let grasps = initial_grasps(&model, &scenario, 64).map_err(|e| BadInput(e.to_string()))?;
     let grasp = grasps.get(grasp_rank).ok_or_else(|| {
-        BadInput(format!("--grasp {grasp_rank}: only {} initial grasps were found", grasps.len()))
+        BadInput(format!(
+            "--grasp {grasp_rank}: only {} initial grasps were found",
+            grasps.len()
+        ))
     })?;
     if !quiet {
         println!(
             "initial grasp: {} candidates; chosen joint angles [{}] deg, contacts at [{}] m along their links, friction margin {:.3}",
             grasps.len(),
-            grasp.theta.iter().map(|t| format!("{:.2}", t.to_degrees())).collect::<Vec<_>>().join(", "),
-            grasp.contact_s.iter().map(|s| format!("{s:.4}")).collect::<Vec<_>>().join(", "),
+            grasp
+                .theta
+                .iter()
+                .map(|t| format!("{:.2}", t.to_degrees()))
+                .collect::<Vec<_>>()
+                .join(", "),
+            grasp
+                .contact_s
+                .iter()
+                .map(|s| format!("{s:.4}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             grasp.friction_margin
         );
     }
     match run_sequence(&model, &scenario, grasp, &segments) {
         Ok(run) => {
             let generator = format!("wholearm {} plan --sequence {spec}", env!("CARGO_PKG_VERSION"));
-            let plan = build_plan(&model, &scenario, grasp, grasps.len(), &run, generator, serde_json::Value::Null);
+            let plan = build_plan(
+                &model,
+                &scenario,
+                grasp,
+                grasps.len(),
+                &run,
+                generator,
+                serde_json::Value::Null,
+            );
             let text = serde_json::to_string_pretty(&plan).expect("plans serialise");
             write_atomic(out, &text)?;
             if !quiet {
@@ -136,11 +287,18 @@ fn cmd_plan(
                 println!("sequence: {}", labels.join(" -> "));
                 println!(
                     "switching times: [{}] s",
-                    plan.segments[1..].iter().map(|s| format!("{:.3}", s.t0_s)).collect::<Vec<_>>().join(", ")
+                    plan.segments[1..]
+                        .iter()
+                        .map(|s| format!("{:.3}", s.t0_s))
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 );
                 println!(
                     "cost (tau^2): {:.4} N^2 m^2 s; min friction margin {:.3}; min principal minor of A {:.3e}; max |gap| {:.2e} m",
-                    run.cost_tau_squared, run.stats.min_friction_margin, run.stats.min_principal_minor, run.stats.max_gap
+                    run.cost_tau_squared,
+                    run.stats.min_friction_margin,
+                    run.stats.min_principal_minor,
+                    run.stats.max_gap
                 );
                 println!("wrote {} in {:.2} s", out.display(), started.elapsed().as_secs_f64());
             }

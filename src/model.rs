@@ -103,7 +103,12 @@ impl Model {
         };
         Self {
             fingers,
-            object: ObjectModel { a, b, mass: scenario.object.mass_kg, inertia: scenario.object.inertia_kg_m2 },
+            object: ObjectModel {
+                a,
+                b,
+                mass: scenario.object.mass_kg,
+                inertia: scenario.object.inertia_kg_m2,
+            },
             n_joints: offset,
             gravity: scenario.gravity_m_s2,
             mu: scenario.friction,
@@ -254,7 +259,9 @@ impl Model {
     /// Hand potential energy in gravity, `−Σ m gᵀ c`.
     pub fn potential_energy(&self, theta: &[f64]) -> f64 {
         let g = V2::cst(self.gravity);
-        self.links().map(|l| -self.link(l).mass * g.dot(self.link_com(l, theta))).sum()
+        self.links()
+            .map(|l| -self.link(l).mass * g.dot(self.link_com(l, theta)))
+            .sum()
     }
 
     /// Object mass matrix `Mo = diag(m, m, I)`.
@@ -264,7 +271,11 @@ impl Model {
 
     /// External wrench on the object `go = (m g_x, m g_z, 0)` of (12).
     pub fn object_gravity(&self) -> Vector3<f64> {
-        Vector3::new(self.object.mass * self.gravity[0], self.object.mass * self.gravity[1], 0.0)
+        Vector3::new(
+            self.object.mass * self.gravity[0],
+            self.object.mass * self.gravity[1],
+            0.0,
+        )
     }
 
     /// The object's boundary point farthest along unit direction `d`

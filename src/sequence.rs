@@ -35,13 +35,19 @@ pub fn parse_sequence(spec: &str, scenario: &Scenario, model: &Model) -> Result<
     let dt = scenario.planner.dt_s;
     let n = scenario.n_steps();
     let to_step = |s: &str, what: &str, i: usize| -> Result<usize, String> {
-        let t: f64 = s.trim().parse().map_err(|_| format!("segment {}: {what} '{s}' is not a number", i + 1))?;
+        let t: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("segment {}: {what} '{s}' is not a number", i + 1))?;
         if !t.is_finite() || t < 0.0 {
             return Err(format!("segment {}: {what} {t} must be a finite time >= 0", i + 1));
         }
         let k = t / dt;
         if (k - k.round()).abs() > 1e-6 {
-            return Err(format!("segment {}: {what} {t} s is not a whole number of steps of {dt} s", i + 1));
+            return Err(format!(
+                "segment {}: {what} {t} s is not a whole number of steps of {dt} s",
+                i + 1
+            ));
         }
         Ok(k.round() as usize)
     };
@@ -65,7 +71,8 @@ pub fn parse_sequence(spec: &str, scenario: &Scenario, model: &Model) -> Result<
                 expected as f64 * dt
             ));
         }
-        let mode = Mode::parse(fields[2], model).map_err(|e| format!("segment {}: mode '{}': {e}", i + 1, fields[2]))?;
+        let mode =
+            Mode::parse(fields[2], model).map_err(|e| format!("segment {}: mode '{}': {e}", i + 1, fields[2]))?;
         out.push(SegmentSpec { k0, k1, mode });
     }
     match out.last() {
@@ -118,9 +125,22 @@ pub fn run_one(
 ) -> Result<SegmentOutcome, TimedFailure> {
     let dt = scenario.planner.dt_s;
     let traj = RestToRest::new(nominal, spec.k0 as f64 * dt, spec.k1 as f64 * dt);
-    let sides: Vec<f64> =
-        spec.mode.links().iter().map(|&l| contact_side(model, l, start.q, &start.theta)).collect();
-    run_segment(model, &scenario.planner, &spec.mode, &sides, &traj, spec.k0, spec.k1, start)
+    let sides: Vec<f64> = spec
+        .mode
+        .links()
+        .iter()
+        .map(|&l| contact_side(model, l, start.q, &start.theta))
+        .collect();
+    run_segment(
+        model,
+        &scenario.planner,
+        &spec.mode,
+        &sides,
+        &traj,
+        spec.k0,
+        spec.k1,
+        start,
+    )
 }
 
 /// Run `segments` in order from the initial grasp.
@@ -147,7 +167,11 @@ pub fn run_sequence(
     };
     let mut contacts: Vec<LinkRef> = grasp.links.clone();
     for (i, spec) in segments.iter().enumerate() {
-        let fail = |failure| SequenceFailure { segment: i, mode: spec.mode.label(model), failure };
+        let fail = |failure| SequenceFailure {
+            segment: i,
+            mode: spec.mode.label(model),
+            failure,
+        };
         let links = spec.mode.links();
         if let Some(missing) = contacts.iter().find(|l| !links.contains(l)) {
             return Err(fail(TimedFailure {
@@ -236,10 +260,17 @@ pub fn build_plan(
         segments: run
             .segments
             .iter()
-            .map(|s| Segment { t0_s: s.k0 as f64 * dt, t1_s: s.k1 as f64 * dt, mode: s.mode.label(model) })
+            .map(|s| Segment {
+                t0_s: s.k0 as f64 * dt,
+                t1_s: s.k1 as f64 * dt,
+                mode: s.mode.label(model),
+            })
             .collect(),
         states,
-        cost: Cost { kind: "tau_squared".into(), value: run.cost_tau_squared },
+        cost: Cost {
+            kind: "tau_squared".into(),
+            value: run.cost_tau_squared,
+        },
         seed: scenario.planner.seed,
         generator,
         initial_grasp: Some(InitialGraspReport {

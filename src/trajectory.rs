@@ -25,7 +25,12 @@ pub struct NominalTrajectory {
 impl NominalTrajectory {
     /// The nominal trajectory of a task.
     pub fn new(task: &Task, shape: Nominal) -> Self {
-        Self { start: task.start.to_q(), goal: task.goal.to_q(), duration: task.duration_s, shape }
+        Self {
+            start: task.start.to_q(),
+            goal: task.goal.to_q(),
+            duration: task.duration_s,
+            shape,
+        }
     }
 
     /// `q̃(t)`.
@@ -56,7 +61,12 @@ pub struct RestToRest {
 impl RestToRest {
     /// The segment of `nominal` over `[t0, t1]`.
     pub fn new(nominal: &NominalTrajectory, t0: f64, t1: f64) -> Self {
-        Self { t0, t1, q0: nominal.at(t0), q1: nominal.at(t1) }
+        Self {
+            t0,
+            t1,
+            q0: nominal.at(t0),
+            q1: nominal.at(t1),
+        }
     }
 
     /// Pose at `t` (clamped to the segment).
@@ -74,9 +84,12 @@ mod tests {
     fn min_jerk_is_rest_to_rest() {
         assert_eq!(min_jerk(0.0), 0.0);
         assert_eq!(min_jerk(1.0), 1.0);
-        let h = 1e-6;
-        let v0 = (min_jerk(h) - min_jerk(0.0)) / h;
-        let v1 = (min_jerk(1.0) - min_jerk(1.0 - h)) / h;
-        assert!(v0.abs() < 1e-9 && v1.abs() < 1e-9);
+        // Flat to third order at both ends (zero velocity and acceleration):
+        // s(h) = 10h³ − 15h⁴ + 6h⁵ and 1 − s(1 − h) equal it by symmetry.
+        for h in [1e-2, 1e-3] {
+            let expect = h * h * h * (10.0 - 15.0 * h + 6.0 * h * h);
+            assert!((min_jerk(h) - expect).abs() < 1e-15);
+            assert!((1.0 - min_jerk(1.0 - h) - expect).abs() < 1e-13);
+        }
     }
 }

@@ -7,7 +7,15 @@
 #![warn(missing_docs)]
 #![allow(non_snake_case)]
 
+pub mod contact;
+pub mod forward;
+pub mod jet;
 pub mod lemke;
 pub mod plan;
 pub mod pmatrix;
 pub mod scenario;
+pub mod verifier;
+pub mod world;
+
+pub use forward::{ForwardOptions, InstantResult, forward_instant};
+pub use verifier::{ModeSpan, Trajectory, VerifyReport, VerifySettings, rollout, verify_plan};

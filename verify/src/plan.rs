@@ -146,10 +146,15 @@ impl Plan {
         if self.format != PLAN_FORMAT {
             return Err(FieldError::new(
                 "format",
-                format!("unsupported plan format {} (this build reads {PLAN_FORMAT})", self.format),
+                format!(
+                    "unsupported plan format {} (this build reads {PLAN_FORMAT})",
+                    self.format
+                ),
             ));
         }
-        self.scenario.validate().map_err(|e| FieldError::new(format!("scenario.{}", e.field), e.reason))?;
+        self.scenario
+            .validate()
+            .map_err(|e| FieldError::new(format!("scenario.{}", e.field), e.reason))?;
         positive("dt_s", self.dt_s)?;
         let n = self.scenario.n_joints();
         let s = &self.initial_state;
@@ -161,7 +166,10 @@ impl Plan {
             ("initial_state.joint_velocities_rad_s", &s.joint_velocities_rad_s),
         ] {
             if v.len() != n {
-                return Err(FieldError::new(name, format!("has {} values, the hand has {n} joints", v.len())));
+                return Err(FieldError::new(
+                    name,
+                    format!("has {} values, the hand has {n} joints", v.len()),
+                ));
             }
             for (j, x) in v.iter().enumerate() {
                 finite(&format!("{name}[{j}]"), *x)?;

@@ -286,10 +286,7 @@ impl Scenario {
         Ok(scenario)
     }
 
-    /// How far the object may reach past the palm's line and still count as touching, m.
-pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
-
-/// The built-in paper scenario.
+    /// The built-in paper scenario.
     pub fn paper() -> Self {
         Self::from_json(PAPER_SCENARIO_JSON).expect("the built-in paper scenario is valid")
     }
@@ -314,7 +311,10 @@ pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
         if self.format != SCENARIO_FORMAT {
             return Err(FieldError::new(
                 "format",
-                format!("unsupported format {} (this build reads {SCENARIO_FORMAT})", self.format),
+                format!(
+                    "unsupported format {} (this build reads {SCENARIO_FORMAT})",
+                    self.format
+                ),
             ));
         }
         finite_vec("gravity_m_s2", &self.gravity_m_s2)?;
@@ -332,7 +332,10 @@ pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
             let f = format!("fingers[{i}]");
             finite_vec(&format!("{f}.base_m"), &finger.base_m)?;
             if finger.links.is_empty() {
-                return Err(FieldError::new(format!("{f}.links"), "a finger needs at least one link"));
+                return Err(FieldError::new(
+                    format!("{f}.links"),
+                    "a finger needs at least one link",
+                ));
             }
             for (k, link) in finger.links.iter().enumerate() {
                 let l = format!("{f}.links[{k}]");
@@ -380,14 +383,21 @@ pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
         }
         positive("task.duration_s", t.duration_s)?;
         if t.initial_contacts.is_empty() {
-            return Err(FieldError::new("task.initial_contacts", "at least one contact is needed"));
+            return Err(FieldError::new(
+                "task.initial_contacts",
+                "at least one contact is needed",
+            ));
         }
         for (c, link_ref) in t.initial_contacts.iter().enumerate() {
             let name = format!("task.initial_contacts[{c}]");
             let Some(finger) = self.fingers.get(link_ref.finger) else {
                 return Err(FieldError::new(
                     format!("{name}.finger"),
-                    format!("no finger {} (the scenario has {})", link_ref.finger, self.fingers.len()),
+                    format!(
+                        "no finger {} (the scenario has {})",
+                        link_ref.finger,
+                        self.fingers.len()
+                    ),
                 ));
             };
             if link_ref.link >= finger.links.len() {
@@ -442,7 +452,10 @@ pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
     /// the finger's length up to and including that link.
     fn check_reach(&self, name: &str, link_ref: &LinkRef) -> Result<(), FieldError> {
         let finger = &self.fingers[link_ref.finger];
-        let reach: f64 = finger.links[..=link_ref.link].iter().map(|l| l.length_m + l.radius_m).sum();
+        let reach: f64 = finger.links[..=link_ref.link]
+            .iter()
+            .map(|l| l.length_m + l.radius_m)
+            .sum();
         let start = &self.task.start;
         let (a, b) = self.object.shape.semi_axes();
         let nearest = dist(finger.base_m, [start.x_m, start.z_m]) - a.max(b);
@@ -464,7 +477,10 @@ impl PlannerSettings {
     pub fn validate(&self, duration_s: f64) -> Result<(), FieldError> {
         positive("planner.dt_s", self.dt_s)?;
         if self.dt_s > duration_s {
-            return Err(FieldError::new("planner.dt_s", "the step is longer than task.duration_s"));
+            return Err(FieldError::new(
+                "planner.dt_s",
+                "the step is longer than task.duration_s",
+            ));
         }
         let steps = duration_s / self.dt_s;
         if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
@@ -483,10 +499,16 @@ impl PlannerSettings {
         positive("planner.segment_min_s", self.segment_min_s)?;
         positive("planner.segment_max_s", self.segment_max_s)?;
         if self.segment_min_s > self.segment_max_s {
-            return Err(FieldError::new("planner.segment_min_s", "must not exceed planner.segment_max_s"));
+            return Err(FieldError::new(
+                "planner.segment_min_s",
+                "must not exceed planner.segment_max_s",
+            ));
         }
         if self.segment_min_s < self.dt_s {
-            return Err(FieldError::new("planner.segment_min_s", "must be at least one step (planner.dt_s)"));
+            return Err(FieldError::new(
+                "planner.segment_min_s",
+                "must be at least one step (planner.dt_s)",
+            ));
         }
         finite("planner.goal_bias", self.goal_bias)?;
         if !(0.0..=1.0).contains(&self.goal_bias) {

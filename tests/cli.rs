@@ -1,0 +1,295 @@
+//! The command line driven through its real binary in a temporary folder:
+//! bad input exits 2 naming the field, infeasible plans exit 1 writing
+//! nothing, feasible ones write a valid, deterministic plan file.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use wholearm_verify::plan::Plan;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_wholearm"))
+}
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(name)
+}
+
+fn run(args: &[&str], dir: &Path) -> Output {
+    bin().args(args).current_dir(dir).output().expect("the binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn paper_json() -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(data("paper_2002.json")).unwrap()).unwrap()
+}
+
+/// Every case: (what is wrong, how to break the paper scenario, the field the
+/// message must name).
+#[allow(clippy::type_complexity)]
+fn bad_cases() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'static str)> {
+    use serde_json::json;
+    vec![
+        (
+            "missing field",
+            Box::new(|s| {
+                s.as_object_mut().unwrap().remove("friction");
+            }),
+            "friction",
+        ),
+        ("wrong type", Box::new(|s| s["friction"] = json!("high")), "friction"),
+        ("unknown field", Box::new(|s| s["colour"] = json!("red")), "colour"),
+        (
+            "unknown nested field",
+            Box::new(|s| s["fingers"][1]["links"][0]["mas_kg"] = json!(1.0)),
+            "fingers[1].links[0]",
+        ),
+        (
+            "negative mass",
+            Box::new(|s| s["fingers"][1]["links"][0]["mass_kg"] = json!(-0.5)),
+            "fingers[1].links[0].mass_kg",
+        ),
+        (
+            "zero link length",
+            Box::new(|s| s["fingers"][0]["links"][1]["length_m"] = json!(0.0)),
+            "fingers[0].links[1].length_m",
+        ),
+        (
+            "zero inertia",
+            Box::new(|s| s["object"]["inertia_kg_m2"] = json!(0.0)),
+            "object.inertia_kg_m2",
+        ),
+        (
+            "zero object mass",
+            Box::new(|s| s["object"]["mass_kg"] = json!(0)),
+            "object.mass_kg",
+        ),
+        (
+            "negative friction",
+            Box::new(|s| s["friction"] = json!(-0.2)),
+            "friction",
+        ),
+        (
+            "negative semi-axis",
+            Box::new(|s| s["object"]["shape"]["semi_axes_m"][1] = json!(-0.15)),
+            "object.shape.semi_axes_m[1]",
+        ),
+        (
+            "unknown shape",
+            Box::new(|s| s["object"]["shape"] = json!({"type": "torus", "radius_m": 0.1})),
+            "object.shape",
+        ),
+        (
+            "start pose penetrating the palm",
+            Box::new(|s| s["task"]["start"]["z_m"] = json!(0.05)),
+            "task.start",
+        ),
+        (
+            "goal pose penetrating the palm",
+            Box::new(|s| s["task"]["goal"]["z_m"] = json!(-0.3)),
+            "task.goal",
+        ),
+        (
+            "zero duration",
+            Box::new(|s| s["task"]["duration_s"] = json!(0.0)),
+            "task.duration_s",
+        ),
+        (
+            "negative duration",
+            Box::new(|s| s["task"]["duration_s"] = json!(-2.0)),
+            "task.duration_s",
+        ),
+        (
+            "step longer than the duration",
+            Box::new(|s| s["planner"]["dt_s"] = json!(5.0)),
+            "planner.dt_s",
+        ),
+        (
+            "duration not a whole number of steps",
+            Box::new(|s| s["planner"]["dt_s"] = json!(0.0007)),
+            "planner.dt_s",
+        ),
+        (
+            "contact on a missing finger",
+            Box::new(|s| s["task"]["initial_contacts"][1]["finger"] = json!(5)),
+            "task.initial_contacts[1].finger",
+        ),
+        (
+            "contact on a missing link",
+            Box::new(|s| s["task"]["initial_contacts"][0]["link"] = json!(7)),
+            "task.initial_contacts[0].link",
+        ),
+        (
+            "links that cannot reach the object",
+            Box::new(|s| {
+                s["fingers"][0]["links"][0]["length_m"] = json!(0.01);
+                s["fingers"][0]["links"][1]["length_m"] = json!(0.01);
+            }),
+            "task.initial_contacts[0]",
+        ),
+        ("no fingers", Box::new(|s| s["fingers"] = json!([])), "fingers"),
+        (
+            "wrong number of initial angles",
+            Box::new(|s| s["task"]["initial_joint_angles_deg"] = json!([1.0, 2.0])),
+            "task.initial_joint_angles_deg",
+        ),
+        (
+            "format from the future",
+            Box::new(|s| s["format"] = json!(99)),
+            "format",
+        ),
+        (
+            "radius thicker than the link",
+            Box::new(|s| s["fingers"][0]["links"][0]["radius_m"] = json!(0.2)),
+            "fingers[0].links[0].radius_m",
+        ),
+        (
+            "joint limits reversed",
+            Box::new(|s| s["fingers"][0]["links"][0]["joint_limits_deg"] = json!([90.0, -90.0])),
+            "fingers[0].links[0].joint_limits_deg",
+        ),
+    ]
+}
+
+#[test]
+fn bad_scenarios_exit_2_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = bad_cases();
+    assert!(cases.len() >= 15);
+    for (what, breaker, field) in cases {
+        let mut s = paper_json();
+        breaker(&mut s);
+        let path = dir.path().join("bad.json");
+        std::fs::write(&path, serde_json::to_string(&s).unwrap()).unwrap();
+        let o = run(
+            &[
+                "plan",
+                path.to_str().unwrap(),
+                "--sequence",
+                "0:2:R1R2",
+                "--out",
+                "p.json",
+            ],
+            dir.path(),
+        );
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{what}: exit {:?}, stderr {}",
+            o.status.code(),
+            stderr(&o)
+        );
+        assert!(
+            stderr(&o).contains(field),
+            "{what}: message does not name {field}: {}",
+            stderr(&o)
+        );
+        assert!(!stderr(&o).contains("panicked"), "{what}: {}", stderr(&o));
+        assert!(!dir.path().join("p.json").exists(), "{what}: a plan was written");
+    }
+}
+
+#[test]
+fn malformed_json_and_non_finite_numbers_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(data("paper_2002.json")).unwrap();
+    for (what, broken) in [
+        ("truncated", text[..text.len() / 2].to_string()),
+        ("NaN literal", text.replace("\"friction\": 0.2", "\"friction\": NaN")),
+        (
+            "infinite number",
+            text.replace("\"friction\": 0.2", "\"friction\": 1e999"),
+        ),
+        ("not JSON", "hello".to_string()),
+    ] {
+        let path = dir.path().join("bad.json");
+        std::fs::write(&path, broken).unwrap();
+        let o = run(&["plan", path.to_str().unwrap(), "--sequence", "0:2:R1R2"], dir.path());
+        assert_eq!(o.status.code(), Some(2), "{what}: {}", stderr(&o));
+        assert!(stderr(&o).starts_with("error: "), "{what}: {}", stderr(&o));
+    }
+    let o = run(&["plan", "no/such/file.json"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn bad_sequences_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    for spec in [
+        "0:1:R1R2",
+        "0:1:R1R2,1.5:2:R1R2",
+        "0:2:X1",
+        "0:2",
+        "0:2:R1R3",
+        "0:0.0005:R1R2,0.0005:2:R1R2",
+        "1:2:R1R2",
+    ] {
+        let o = run(&["plan", "--sequence", spec, "--out", "p.json"], dir.path());
+        assert_eq!(o.status.code(), Some(2), "{spec}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--sequence"), "{spec}: {}", stderr(&o));
+        assert!(!dir.path().join("p.json").exists());
+    }
+}
+
+#[test]
+fn infeasible_sequence_exits_1_naming_cause_and_time_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    // The paper task in one rolling segment: the first link of finger 1 comes to touch the object.
+    let o = run(&["plan", "--sequence", "0:2:R1R2", "--out", "p.json"], dir.path());
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("segment 1 (R1R2)") && err.contains("at t = "), "{err}");
+    assert!(!dir.path().join("p.json").exists());
+}
+
+#[test]
+fn feasible_sequence_writes_a_valid_deterministic_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = data("lift_only.json");
+    let args = |out: &'static str| {
+        vec![
+            "plan".to_string(),
+            scenario.display().to_string(),
+            "--sequence".into(),
+            "0:2:R1R2".into(),
+            "--out".into(),
+            out.into(),
+            "--quiet".into(),
+        ]
+    };
+    let o = bin().args(args("a.json")).current_dir(dir.path()).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = bin().args(args("b.json")).current_dir(dir.path()).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let a = std::fs::read(dir.path().join("a.json")).unwrap();
+    let b = std::fs::read(dir.path().join("b.json")).unwrap();
+    assert!(a == b, "two runs differ");
+    let plan = Plan::from_json(std::str::from_utf8(&a).unwrap()).expect("the plan file is valid");
+    assert_eq!(plan.tau.len(), 2000);
+    assert_eq!(plan.segments.len(), 1);
+    assert_eq!(plan.segments[0].mode, "R1R2");
+    let last = plan.states.last().unwrap();
+    let goal = plan.scenario.task.goal.to_q();
+    for i in 0..3 {
+        assert!(
+            (last.state.object[i] - goal[i]).abs() < 1e-9,
+            "planned end {:?} vs goal {goal:?}",
+            last.state.object
+        );
+    }
+    assert!(plan.cost.value > 0.0 && plan.cost.value.is_finite());
+    let grasp = plan.initial_grasp.expect("the grasp is reported");
+    assert!(grasp.friction_margin > 0.1 && grasp.friction_margin <= 1.0);
+}
+
+#[test]
+fn help_is_complete() {
+    let o = bin().args(["plan", "--help"]).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    for flag in ["--out", "--seed", "--sequence", "--quiet", "--grasp", "[SCENARIO]"] {
+        assert!(text.contains(flag), "plan --help lacks {flag}");
+    }
+}

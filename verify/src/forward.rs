@@ -1,0 +1,584 @@
+//! The forward hybrid dynamics at one instant: the acceleration-level
+//! contact LCP, solved with Lemke's method, and the paper's `A` (21) for the
+//! realised contact mode.
+//!
+//! Stages of [`Forward::instant`] (a recipe, in order):
+//! 1. `assemble_dynamics`: `M = diag(Mo, Ma(θ))` and the free generalised
+//!    force `F₀ = [go; τ − ga(θ, θ̇)]` of (12), (13); `ẍ₀ = M⁻¹ F₀`.
+//! 2. `detect_contacts`: every link and the palm whose gap is at most the
+//!    activation gap becomes a contact, with its frame ([`crate::contact`]).
+//! 3. `classify`: a contact whose relative tangential velocity is at most
+//!    [`ForwardOptions::stick_velocity_m_s`] (or that the caller forces) is a
+//!    *stick candidate*, with unknowns `f_N, f_T⁺, f_T⁻, λ`; any other is
+//!    *sliding* with `f_T = −μ f_N sgn(v_T)` (9)–(11) and the single unknown
+//!    `f_N`.
+//! 4. `build_lcp`: with `W_N = [G_N; −J_Nᵀ]`, `W_T = [G_T; −J_Tᵀ]` and
+//!    `ẍ = ẍ₀ + M⁻¹ Σ W f`, the relative accelerations `a_N = W_Nᵀẍ + b_N`,
+//!    `a_T = W_Tᵀẍ + b_T` (20) give the LCP `w = 𝕄 z + 𝕢`, `z ≥ 0, w ≥ 0,
+//!    zᵀw = 0`, rows per stick candidate
+//!    `w_N = a_N + s_N`, `w_T⁺ = λ + a_T + s_T`, `w_T⁻ = λ − a_T − s_T`,
+//!    `w_λ = μ f_N − f_T⁺ − f_T⁻`, and per sliding contact `w_N = a_N + s_N`,
+//!    with the stabilisation `s_N = 2ω v_N + ω² d` (Baumgarte) and
+//!    `s_T = β v_T`, both zero when switched off.
+//! 5. `solve`: [`Lemke::solve`].
+//! 6. `extract`: forces, accelerations and each contact's mode: separated
+//!    (`f_N ≈ 0`), sliding (`λ > 0`: sliding starts in the direction the
+//!    LCP picks; or already sliding), otherwise rolling.
+//! 7. `realised_a`: the paper's `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` (21)
+//!    over the non-separated contacts (rolling: `N` and `T` rows/columns;
+//!    sliding: the `N` row and the column `W_N − μ sgn(v_T) W_T`), tested by
+//!    [`pmatrix_test`].
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::contact::{
+    ContactBody, ContactFrame, ContactScratch, all_bodies, body_gap, contact_frame,
+};
+use crate::lemke::{LcpStatus, Lemke, SolvePath};
+use crate::plan::State;
+use crate::pmatrix::{PMatrixReport, pmatrix_test};
+use crate::scenario::Scenario;
+use crate::world::{ChainPose, Model};
+
+/// The mode a contact is in, as the LCP solution says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactMode {
+    /// `f_N = 0`: the bodies are apart or separating.
+    Separated,
+    /// Relative tangential velocity and acceleration zero, `|f_T| ≤ μ f_N`.
+    Rolling,
+    /// Sliding with `v_T > 0` (object moves along `+T` relative to the link),
+    /// `f_T = −μ f_N`.
+    SlidingPositive,
+    /// Sliding with `v_T < 0`, `f_T = +μ f_N`.
+    SlidingNegative,
+}
+
+impl ContactMode {
+    /// `'R'`, `'S'`, or `None` when separated.
+    pub fn letter(self) -> Option<char> {
+        match self {
+            ContactMode::Separated => None,
+            ContactMode::Rolling => Some('R'),
+            ContactMode::SlidingPositive | ContactMode::SlidingNegative => Some('S'),
+        }
+    }
+
+    /// `+1` sliding positive, `−1` sliding negative, `0` otherwise.
+    pub fn sign(self) -> f64 {
+        match self {
+            ContactMode::SlidingPositive => 1.0,
+            ContactMode::SlidingNegative => -1.0,
+            _ => 0.0,
+        }
+    }
+}
+
+/// Options of the forward LCP. Defaults ([`Default`]) are those of an exact
+/// instant: no stabilisation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForwardOptions {
+    /// Natural frequency ω of the critically damped gap stabilisation
+    /// `s_N = 2ω v_N + ω² d`, rad/s; 0 switches it off [0].
+    pub gap_omega_rad_s: f64,
+    /// Gain β of the tangential slip-velocity stabilisation of stick
+    /// candidates `s_T = β v_T`, 1/s; 0 switches it off [0]. The rollout uses
+    /// `1/h` (a residual slip is stopped within one step if friction allows).
+    pub slip_gain_per_s: f64,
+    /// A link or the palm with gap `d ≤` this is a contact, m [1e-4].
+    pub activation_gap_m: f64,
+    /// Contacts with `|v_T| ≤` this are stick candidates, m/s [1e-5].
+    pub stick_velocity_m_s: f64,
+    /// Relative tolerance of the mode decision from the LCP solution: a
+    /// contact is separated when `f_N ≤ tol·(1 + max f_N)` and starts to slide
+    /// when `λ > tol·(1 + max |a|)` [1e-9].
+    pub mode_tolerance: f64,
+    /// Form `A` (21) of the realised mode and test the P-matrix property [true].
+    pub check_pmatrix: bool,
+}
+
+impl Default for ForwardOptions {
+    fn default() -> Self {
+        ForwardOptions {
+            gap_omega_rad_s: 0.0,
+            slip_gain_per_s: 0.0,
+            activation_gap_m: 1e-4,
+            stick_velocity_m_s: 1e-5,
+            mode_tolerance: 1e-9,
+            check_pmatrix: true,
+        }
+    }
+}
+
+/// One contact in the solution of an instant.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ContactResult {
+    /// Finger index, 0-based (`None` for the palm).
+    pub finger: Option<usize>,
+    /// Link index, 0-based (`None` for the palm).
+    pub link: Option<usize>,
+    /// The mode from the LCP solution.
+    pub mode: ContactMode,
+    /// Normal force on the object along `N`, N.
+    pub f_n: f64,
+    /// Tangential force on the object along `T`, N.
+    pub f_t: f64,
+    /// Contact point on the object, world frame, m.
+    pub point_m: [f64; 2],
+    /// Inward normal `N` of the object.
+    pub normal: [f64; 2],
+    /// Signed gap, m.
+    pub gap_m: f64,
+    /// Relative normal velocity (object minus link), m/s.
+    pub v_n: f64,
+    /// Relative tangential velocity, m/s.
+    pub v_t: f64,
+    /// Relative normal acceleration `a_N` (20), without stabilisation, m/s².
+    pub a_n: f64,
+    /// Relative tangential acceleration `a_T` of the material points, m/s².
+    pub a_t: f64,
+}
+
+/// The result of one forward instant.
+#[derive(Debug, Clone)]
+pub struct InstantResult {
+    /// Object acceleration `q̈ = (ẍ, z̈, φ̈)`.
+    pub object_acceleration: [f64; 3],
+    /// Joint accelerations `θ̈` (`nθ`), rad/s².
+    pub joint_accelerations: Vec<f64>,
+    /// Every contact that took part in the LCP, in (finger, link) order, palm last.
+    pub contacts: Vec<ContactResult>,
+    /// Status of the LCP solve (`Solved` when there are no contacts).
+    pub status: LcpStatus,
+    /// Which path of the solver produced the solution.
+    pub path: SolvePath,
+    /// Size of the LCP.
+    pub lcp_size: usize,
+    /// The P-matrix test of `A` (21) for the realised mode; `None` when not
+    /// asked for or when no contact is closed.
+    pub pmatrix: Option<PMatrixReport>,
+    /// Mode label of the realised mode (see [`mode_label`]).
+    pub mode: String,
+    /// Delassus matrix `D = Wᵀ M⁻¹ W` of the contacts (`2nc × 2nc`; rows and
+    /// columns `N, T` per contact in the order of `contacts`), for
+    /// [`a_matrix`] with other modes.
+    pub delassus: DMatrix<f64>,
+}
+
+/// How the caller wants a body's tangential behaviour treated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TangentialHint {
+    /// Decide from `|v_T|` ([`ForwardOptions::stick_velocity_m_s`]).
+    Auto,
+    /// Treat as a stick candidate regardless of `v_T` (a sliding contact whose
+    /// slip velocity would reverse within the step).
+    Stick,
+}
+
+/// The mode label of a set of contacts: in (finger, link) order, each
+/// closed contact gives `R` or `S`, the 1-based finger number, and
+/// `.<1-based link>` when the link is not the finger's last; a palm contact
+/// gives `RP` or `SP` (last). Separated contacts give nothing; no contact at
+/// all is `-`. Examples: `R1R2`, `S1R2`, `S1.1S1R2`.
+pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
+    let mut s = String::new();
+    for c in contacts {
+        let Some(letter) = c.mode.letter() else {
+            continue;
+        };
+        s.push(letter);
+        match (c.finger, c.link) {
+            (Some(f), Some(k)) => {
+                s.push_str(&(f + 1).to_string());
+                if k + 1 != model.fingers[f].links.len() {
+                    s.push('.');
+                    s.push_str(&(k + 1).to_string());
+                }
+            }
+            _ => s.push('P'),
+        }
+    }
+    if s.is_empty() {
+        s.push('-');
+    }
+    s
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Stick,
+    Slide(i8),
+}
+
+/// Reusable workspace of the forward dynamics for one model.
+#[derive(Debug, Clone)]
+pub struct Forward {
+    /// The model.
+    pub model: Model,
+    bodies: Vec<ContactBody>,
+    frames: Vec<ContactFrame>,
+    active: Vec<(usize, Kind)>,
+    poses: Vec<ChainPose>,
+    scratch: ContactScratch,
+    M: DMatrix<f64>,
+    bias: DVector<f64>,
+    lemke: Lemke,
+}
+
+/// A state by reference: `q, q̇` (3 each), `θ, θ̇` (`nθ` each).
+#[derive(Debug, Clone, Copy)]
+pub struct StateRef<'a> {
+    /// Object pose.
+    pub q: &'a [f64; 3],
+    /// Object velocity.
+    pub qd: &'a [f64; 3],
+    /// Joint angles.
+    pub theta: &'a [f64],
+    /// Joint velocities.
+    pub theta_dot: &'a [f64],
+}
+
+impl<'a> StateRef<'a> {
+    /// View a plan-file state.
+    pub fn of(s: &'a State) -> Self {
+        StateRef {
+            q: &s.object,
+            qd: &s.object_velocity,
+            theta: &s.joint_angles_rad,
+            theta_dot: &s.joint_velocities_rad_s,
+        }
+    }
+}
+
+impl Forward {
+    /// A workspace for `model`.
+    pub fn new(model: Model) -> Self {
+        let bodies = all_bodies(&model);
+        let n = model.n_dof();
+        let frames = bodies
+            .iter()
+            .map(|_| ContactFrame::empty(model.n_joints))
+            .collect();
+        Forward {
+            bodies,
+            frames,
+            active: Vec::new(),
+            poses: Vec::new(),
+            scratch: ContactScratch::default(),
+            M: DMatrix::zeros(n, n),
+            bias: DVector::zeros(n),
+            lemke: Lemke::new(4 * (model.n_joints + 1)),
+            model,
+        }
+    }
+
+    /// The bodies in label order (links by finger and link, then the palm);
+    /// `hints` passed to [`Forward::instant`] are indexed like this list.
+    pub fn bodies(&self) -> &[ContactBody] {
+        &self.bodies
+    }
+
+    /// The forward LCP at state `s` under joint torques `tau` (`nθ`, N·m),
+    /// stages 1–7 of the module doc. `hints`: one per body of
+    /// [`Forward::bodies`], or empty for all [`TangentialHint::Auto`].
+    /// `predict_s`: when `Some(h)`, a body also becomes a contact if its gap
+    /// would close within `h` at the current normal velocity.
+    pub fn instant(
+        &mut self,
+        s: StateRef<'_>,
+        tau: &[f64],
+        opts: &ForwardOptions,
+        hints: &[TangentialHint],
+        predict_s: Option<f64>,
+    ) -> InstantResult {
+        let n = self.model.n_dof();
+        let nj = self.model.n_joints;
+        // 1. Dynamics: M ẍ = F₀ + Σ W f.
+        self.assemble_dynamics(s, tau);
+        let chol = self.M.clone().cholesky();
+        let Some(chol) = chol else {
+            return self.failed(LcpStatus::NonFinite, nj);
+        };
+        let x0 = chol.solve(&self.bias);
+        // 2. Contacts.
+        self.detect_contacts(s, opts, predict_s);
+        // 3. Classification.
+        for (slot, (i, kind)) in self.active.iter_mut().enumerate() {
+            let _ = slot;
+            let fr = &self.frames[*i];
+            let hint = hints.get(*i).copied().unwrap_or(TangentialHint::Auto);
+            *kind = if hint == TangentialHint::Stick || fr.v_T.abs() <= opts.stick_velocity_m_s {
+                Kind::Stick
+            } else {
+                Kind::Slide(if fr.v_T > 0.0 { 1 } else { -1 })
+            };
+        }
+        // 4. LCP. Columns W_N, W_T and Y = M⁻¹ W for each contact.
+        let nc = self.active.len();
+        let mut W = DMatrix::zeros(n, 2 * nc);
+        for (ci, (i, _)) in self.active.iter().enumerate() {
+            let fr = &self.frames[*i];
+            for r in 0..3 {
+                W[(r, 2 * ci)] = fr.G_N[r];
+                W[(r, 2 * ci + 1)] = fr.G_T[r];
+            }
+            for j in 0..nj {
+                W[(3 + j, 2 * ci)] = -fr.J_N[j];
+                W[(3 + j, 2 * ci + 1)] = -fr.J_T[j];
+            }
+        }
+        let Y = chol.solve(&W);
+        let D = W.transpose() * &Y; // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact
+        let a_free: DVector<f64> = W.transpose() * &x0;
+        let mu = self.model.mu;
+        // Variable layout.
+        let mut var0 = Vec::with_capacity(nc);
+        let mut m = 0;
+        for (_, kind) in &self.active {
+            var0.push(m);
+            m += if *kind == Kind::Stick { 4 } else { 1 };
+        }
+        let mut L = DMatrix::zeros(m, m);
+        let mut lq = DVector::zeros(m);
+        // Generalised-force effect of each variable on (a_N, a_T) of contact ci:
+        // coefficient of variable into D-columns: f_N → col N (+ −μσ col T if sliding), f_T± → ±col T.
+        let col = |cj: usize, kind: Kind, which: usize| -> Vec<(usize, f64)> {
+            match (kind, which) {
+                (Kind::Stick, 0) => vec![(2 * cj, 1.0)],
+                (Kind::Stick, 1) => vec![(2 * cj + 1, 1.0)],
+                (Kind::Stick, 2) => vec![(2 * cj + 1, -1.0)],
+                (Kind::Stick, _) => vec![],
+                (Kind::Slide(sg), _) => vec![(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)],
+            }
+        };
+        for (ci, &(i, kind)) in self.active.iter().enumerate() {
+            let fr = &self.frames[i];
+            let sN = opts.gap_omega_rad_s * (2.0 * fr.v_N + opts.gap_omega_rad_s * fr.gap);
+            let sT = opts.slip_gain_per_s * fr.v_T;
+            let r0 = var0[ci];
+            let rowN = 2 * ci;
+            let rowT = 2 * ci + 1;
+            lq[r0] = a_free[rowN] + fr.b_N + sN;
+            if kind == Kind::Stick {
+                lq[r0 + 1] = a_free[rowT] + fr.b_T + sT;
+                lq[r0 + 2] = -(a_free[rowT] + fr.b_T + sT);
+                L[(r0 + 1, r0 + 3)] = 1.0;
+                L[(r0 + 2, r0 + 3)] = 1.0;
+                L[(r0 + 3, r0)] = mu;
+                L[(r0 + 3, r0 + 1)] = -1.0;
+                L[(r0 + 3, r0 + 2)] = -1.0;
+            }
+            for (cj, &(_, kj)) in self.active.iter().enumerate() {
+                let nv = if kj == Kind::Stick { 3 } else { 1 };
+                for v in 0..nv {
+                    let c = var0[cj] + v;
+                    for (dc, k) in col(cj, kj, v) {
+                        L[(r0, c)] += k * D[(rowN, dc)];
+                        if kind == Kind::Stick {
+                            L[(r0 + 1, c)] += k * D[(rowT, dc)];
+                            L[(r0 + 2, c)] -= k * D[(rowT, dc)];
+                        }
+                    }
+                }
+            }
+        }
+        // 5. Solve.
+        let (z, status, path) = if m == 0 {
+            (DVector::zeros(0), LcpStatus::Solved, SolvePath::Trivial)
+        } else {
+            let sol = self.lemke.solve(&L, &lq);
+            let z = if sol.status == LcpStatus::Solved || sol.z.iter().all(|v| v.is_finite()) {
+                sol.z.map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 })
+            } else {
+                DVector::zeros(m)
+            };
+            (z, sol.status, sol.path)
+        };
+        // 6. Extract forces (f_N, f_T per contact) and accelerations.
+        let mut f = DVector::zeros(2 * nc);
+        for (ci, &(_, kind)) in self.active.iter().enumerate() {
+            let r0 = var0[ci];
+            f[2 * ci] = z[r0];
+            f[2 * ci + 1] = match kind {
+                Kind::Stick => z[r0 + 1] - z[r0 + 2],
+                Kind::Slide(sg) => -mu * sg as f64 * z[r0],
+            };
+        }
+        let xdd = &x0 + &Y * &f;
+        let a_rel: DVector<f64> = &a_free + &D * &f;
+        let f_max = (0..nc).map(|ci| f[2 * ci]).fold(0.0f64, f64::max);
+        let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let f_tol = opts.mode_tolerance * (1.0 + f_max);
+        let l_tol = opts.mode_tolerance * (1.0 + a_max);
+        let mut contacts = Vec::with_capacity(nc);
+        for (ci, &(i, kind)) in self.active.iter().enumerate() {
+            let fr = &self.frames[i];
+            let r0 = var0[ci];
+            let mode = if f[2 * ci] <= f_tol {
+                ContactMode::Separated
+            } else {
+                match kind {
+                    Kind::Slide(sg) if sg > 0 => ContactMode::SlidingPositive,
+                    Kind::Slide(_) => ContactMode::SlidingNegative,
+                    Kind::Stick if z[r0 + 3] > l_tol => {
+                        // f_T⁻ active: friction along −T, the object slips along +T.
+                        if z[r0 + 2] > z[r0 + 1] {
+                            ContactMode::SlidingPositive
+                        } else {
+                            ContactMode::SlidingNegative
+                        }
+                    }
+                    Kind::Stick => ContactMode::Rolling,
+                }
+            };
+            let (finger, link) = match fr.body {
+                ContactBody::Link { finger, link } => (Some(finger), Some(link)),
+                ContactBody::Palm => (None, None),
+            };
+            contacts.push(ContactResult {
+                finger,
+                link,
+                mode,
+                f_n: f[2 * ci],
+                f_t: f[2 * ci + 1],
+                point_m: fr.point_object,
+                normal: fr.normal,
+                gap_m: fr.gap,
+                v_n: fr.v_N,
+                v_t: fr.v_T,
+                a_n: a_rel[2 * ci] + fr.b_N,
+                a_t: a_rel[2 * ci + 1] + fr.b_T,
+            });
+        }
+        // 7. A (21) of the realised mode.
+        let pmatrix = if opts.check_pmatrix {
+            a_matrix(&contacts, &D, mu).map(|A| pmatrix_test(&A))
+        } else {
+            None
+        };
+        let mode = mode_label(&self.model, &contacts);
+        InstantResult {
+            object_acceleration: [xdd[0], xdd[1], xdd[2]],
+            joint_accelerations: xdd.iter().skip(3).copied().collect(),
+            contacts,
+            status,
+            path,
+            lcp_size: m,
+            pmatrix,
+            mode,
+            delassus: D,
+        }
+    }
+
+    fn failed(&self, status: LcpStatus, nj: usize) -> InstantResult {
+        InstantResult {
+            object_acceleration: [f64::NAN; 3],
+            joint_accelerations: vec![f64::NAN; nj],
+            contacts: Vec::new(),
+            status,
+            path: SolvePath::None,
+            lcp_size: 0,
+            pmatrix: None,
+            mode: "-".into(),
+            delassus: DMatrix::zeros(0, 0),
+        }
+    }
+
+    /// Stage 1: `M` and `F₀ = [go; τ − ga]` into `self.M`, `self.bias`.
+    fn assemble_dynamics(&mut self, s: StateRef<'_>, tau: &[f64]) {
+        let mo = self.model.object_mass();
+        let go = self.model.object_gravity();
+        self.M.fill(0.0);
+        for r in 0..3 {
+            self.M[(r, r)] = mo[r];
+            self.bias[r] = go[r];
+        }
+        self.model
+            .hand_dynamics(s.theta, s.theta_dot, &mut self.M, &mut self.bias, 3);
+        for (j, t) in tau.iter().enumerate().take(self.model.n_joints) {
+            self.bias[3 + j] = t - self.bias[3 + j];
+        }
+        self.poses.clear();
+        for f in 0..self.model.fingers.len() {
+            let p = self.model.chain_pose(f, s.theta, s.theta_dot);
+            self.poses.push(p);
+        }
+    }
+
+    /// Stage 2: contact candidates and their frames.
+    fn detect_contacts(&mut self, s: StateRef<'_>, opts: &ForwardOptions, predict_s: Option<f64>) {
+        self.active.clear();
+        for (i, &body) in self.bodies.iter().enumerate() {
+            let d = body_gap(&self.model, body, *s.q, s.theta).d;
+            // Cheap pre-filter: anything farther than a generous bound is out.
+            if !d.is_finite() || d > opts.activation_gap_m + 0.05 {
+                continue;
+            }
+            contact_frame(
+                &self.model,
+                body,
+                s.q,
+                s.qd,
+                s.theta,
+                s.theta_dot,
+                &self.poses,
+                &mut self.scratch,
+                &mut self.frames[i],
+            );
+            let fr = &self.frames[i];
+            let ahead = predict_s.map_or(0.0, |h| (fr.v_N * h).min(0.0));
+            if fr.gap + ahead <= opts.activation_gap_m {
+                self.active.push((i, Kind::Stick));
+            }
+        }
+    }
+}
+
+/// The paper's `A` (21) for the modes in `contacts` (separated ones are left
+/// out; rolling: `N`, `T` rows and columns; sliding `±`: the `N` row and the
+/// column `W_N ∓ μ W_T`), from the Delassus matrix `D = Wᵀ M⁻¹ W`
+/// (`2nc × 2nc`, [`InstantResult::delassus`]) of the same contacts. Size
+/// `k = 2 nR + nS`. `None` when no contact is closed.
+pub fn a_matrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<DMatrix<f64>> {
+    // (row index into D, column combination)
+    let mut rows: Vec<usize> = Vec::new();
+    let mut cols: Vec<[(usize, f64); 2]> = Vec::new();
+    for (ci, c) in contacts.iter().enumerate() {
+        match c.mode {
+            ContactMode::Separated => {}
+            ContactMode::Rolling => {
+                rows.push(2 * ci);
+                rows.push(2 * ci + 1);
+                cols.push([(2 * ci, 1.0), (2 * ci + 1, 0.0)]);
+                cols.push([(2 * ci + 1, 1.0), (2 * ci, 0.0)]);
+            }
+            m => {
+                rows.push(2 * ci);
+                cols.push([(2 * ci, 1.0), (2 * ci + 1, -mu * m.sign())]);
+            }
+        }
+    }
+    if rows.is_empty() {
+        return None;
+    }
+    let k = rows.len();
+    Some(DMatrix::from_fn(k, k, |r, c| {
+        cols[c].iter().map(|&(j, w)| w * D[(rows[r], j)]).sum()
+    }))
+}
+
+/// One forward instant without integration (the forward/inverse consistency
+/// check): at `state` under joint torques `tau` (`nθ`, N·m), the contact
+/// LCP's accelerations, forces and modes. Pass `ForwardOptions::default()`
+/// for the exact problem (no stabilisation, no smoothing). Precondition:
+/// `scenario` is validated, `state` has `nθ` joints.
+pub fn forward_instant(
+    scenario: &Scenario,
+    state: &State,
+    tau: &[f64],
+    opts: &ForwardOptions,
+) -> InstantResult {
+    let mut fw = Forward::new(Model::new(scenario));
+    fw.instant(StateRef::of(state), tau, opts, &[], None)
+}

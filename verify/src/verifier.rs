@@ -1,0 +1,455 @@
+//! The verdict on a plan: roll the plan's torques out through the forward
+//! hybrid dynamics ([`crate::forward`]), check every step, compare with the
+//! goal and with the planner's expectations.
+//!
+//! [`rollout`] integrates with semi-implicit Euler (`v += a h; x += v h`),
+//! `h = dt / substeps`; torque row `tau[k]` is held over `[k·dt, (k+1)·dt)`.
+//! At each substep: the LCP with stabilisation (gap Baumgarte `ω`, slip
+//! velocity gain `1/h`) and predictive activation (a body whose gap closes
+//! within `h` joins); a sliding contact whose slip velocity would reverse
+//! within the step is re-solved as a stick candidate (so it may stick or slide
+//! back, as the LCP says). The paper's `A` (21) of the realised mode is tested
+//! at every substep.
+//!
+//! The verifier reads only the scenario, `dt_s`, the initial state and the
+//! torques of a plan; the planned states and segments are used only to
+//! compare afterwards.
+
+use serde::Serialize;
+
+use crate::forward::{ContactMode, Forward, ForwardOptions, StateRef, TangentialHint};
+use crate::lemke::LcpStatus;
+use crate::plan::{Plan, State};
+use crate::scenario::Scenario;
+use crate::world::Model;
+
+/// Settings of the verifier. Every field has a default (in brackets).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VerifySettings {
+    /// The object's final position must be within this of the goal, m [0.002].
+    pub position_tolerance_m: f64,
+    /// The object's final angle must be within this of the goal, degrees [0.5].
+    pub angle_tolerance_deg: f64,
+    /// Integration substeps per plan step (`h = dt / substeps`) [1].
+    pub substeps: usize,
+    /// Natural frequency of the critically damped gap stabilisation, rad/s
+    /// [50]. Must satisfy `ω·h ≪ 1`.
+    pub gap_omega_rad_s: f64,
+    /// A body with gap at most this is a contact, m [1e-4].
+    pub activation_gap_m: f64,
+    /// Contacts with `|v_T|` at most this are stick candidates, m/s [1e-5].
+    pub stick_velocity_m_s: f64,
+    /// Relative tolerance of the mode decision (see [`ForwardOptions`]) [1e-9].
+    pub mode_tolerance: f64,
+    /// Penetration beyond this fails the plan, m [0.001].
+    pub max_penetration_m: f64,
+    /// Realised mode spans shorter than this many plan steps are merged into
+    /// the span before them (chatter at a switching time) [3].
+    pub min_span_steps: usize,
+    /// Test `A` (21) for the P-matrix property at every substep [true].
+    pub check_pmatrix: bool,
+}
+
+impl Default for VerifySettings {
+    fn default() -> Self {
+        VerifySettings {
+            position_tolerance_m: 0.002,
+            angle_tolerance_deg: 0.5,
+            substeps: 1,
+            gap_omega_rad_s: 50.0,
+            activation_gap_m: 1e-4,
+            stick_velocity_m_s: 1e-5,
+            mode_tolerance: 1e-9,
+            max_penetration_m: 1e-3,
+            min_span_steps: 3,
+            check_pmatrix: true,
+        }
+    }
+}
+
+/// A time span in one contact mode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModeSpan {
+    /// Start, s.
+    pub t0_s: f64,
+    /// End, s.
+    pub t1_s: f64,
+    /// Mode label (see [`crate::forward::mode_label`]).
+    pub mode: String,
+}
+
+/// The per-step states of a rollout and what was seen along it.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    /// Plan step, s.
+    pub dt_s: f64,
+    /// States at `t = k·dt`, `k = 0 …` (one more than the torque rows, unless
+    /// the rollout stopped on a non-finite state).
+    pub states: Vec<State>,
+    /// Realised mode spans, merged as [`VerifySettings::min_span_steps`] says.
+    pub modes: Vec<ModeSpan>,
+    /// Substeps whose LCP was not solved.
+    pub lcp_failures: usize,
+    /// First LCP failure: time and status.
+    pub first_lcp_failure: Option<(f64, LcpStatus)>,
+    /// Substeps at which `A` (21) of the realised mode was not a P-matrix.
+    pub pmatrix_failures: usize,
+    /// First such substep: time and mode label.
+    pub first_pmatrix_failure: Option<(f64, String)>,
+    /// Smallest principal minor of `A` over the rollout (`+∞` if never formed).
+    pub min_principal_minor: f64,
+    /// Smallest principal minor of `A / max|aᵢⱼ|` (scale-free margin).
+    pub min_scaled_principal_minor: f64,
+    /// Largest penetration seen, m (≥ 0).
+    pub max_penetration_m: f64,
+    /// Largest positive gap of a closed (force-carrying) contact, m.
+    pub max_closed_gap_m: f64,
+    /// Time at which the state became non-finite, if it did.
+    pub non_finite_at_s: Option<f64>,
+    /// Substeps integrated.
+    pub substeps: usize,
+}
+
+/// The verifier's report (serialised by the CLI with `--json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct VerifyReport {
+    /// Object pose at `t_goal` within tolerance of the goal.
+    pub reached: bool,
+    /// Distance of the final object position from the goal, m.
+    pub final_position_error_m: f64,
+    /// Final angle error, degrees (wrapped to ±180).
+    pub final_angle_error_deg: f64,
+    /// Final object speed `|(ẋ, ż)|`, m/s (informative; the task ends at rest).
+    pub final_object_speed_m_s: f64,
+    /// `A` (21) of the realised mode was a P-matrix at every substep.
+    pub pmatrix_held: bool,
+    /// Substeps at which it was not.
+    pub pmatrix_failures: usize,
+    /// Smallest principal minor of `A` seen (`null`/∞ if `A` was never formed).
+    pub min_principal_minor: f64,
+    /// Smallest principal minor of the normalised `A / max|aᵢⱼ|`.
+    pub min_scaled_principal_minor: f64,
+    /// Substeps whose LCP was not solved.
+    pub lcp_failures: usize,
+    /// Largest penetration between the object and a link or the palm, m.
+    pub max_penetration_m: f64,
+    /// Largest gap of a force-carrying contact, m.
+    pub max_closed_gap_m: f64,
+    /// The realised mode sequence.
+    pub realised_modes: Vec<ModeSpan>,
+    /// The plan's mode sequence (its segments).
+    pub planned_modes: Vec<ModeSpan>,
+    /// Largest distance between realised and planned object positions over
+    /// the planned samples, m.
+    pub max_object_deviation_m: f64,
+    /// Largest difference of realised and planned object angles, degrees.
+    pub max_object_angle_deviation_deg: f64,
+    /// Largest difference of realised and planned joint angles, rad.
+    pub max_joint_deviation_rad: f64,
+    /// Plan steps integrated.
+    pub steps: usize,
+    /// Substeps per plan step.
+    pub substeps: usize,
+    /// Every check passed.
+    pub passed: bool,
+    /// Why it failed, one human-readable line per failed check.
+    pub failures: Vec<String>,
+}
+
+/// Roll out the torques `tau` (one row of `nθ` per step of `dt_s`) from
+/// `initial`, with the forward hybrid dynamics. Preconditions: `scenario`
+/// validated, `initial` and every row sized for its `nθ`, `dt_s > 0`,
+/// `settings.substeps ≥ 1` (0 is treated as 1).
+pub fn rollout(
+    scenario: &Scenario,
+    initial: &State,
+    tau: &[Vec<f64>],
+    dt_s: f64,
+    settings: &VerifySettings,
+) -> Trajectory {
+    let model = Model::new(scenario);
+    let nj = model.n_joints;
+    let mut fw = Forward::new(model);
+    let substeps = settings.substeps.max(1);
+    let h = dt_s / substeps as f64;
+    let opts = ForwardOptions {
+        gap_omega_rad_s: settings.gap_omega_rad_s,
+        slip_gain_per_s: 1.0 / h,
+        activation_gap_m: settings.activation_gap_m,
+        stick_velocity_m_s: settings.stick_velocity_m_s,
+        mode_tolerance: settings.mode_tolerance,
+        check_pmatrix: settings.check_pmatrix,
+    };
+    let mut traj = Trajectory {
+        dt_s,
+        states: Vec::with_capacity(tau.len() + 1),
+        modes: Vec::new(),
+        lcp_failures: 0,
+        first_lcp_failure: None,
+        pmatrix_failures: 0,
+        first_pmatrix_failure: None,
+        min_principal_minor: f64::INFINITY,
+        min_scaled_principal_minor: f64::INFINITY,
+        max_penetration_m: 0.0,
+        max_closed_gap_m: 0.0,
+        non_finite_at_s: None,
+        substeps: 0,
+    };
+    let (mut q, mut qd) = (initial.object, initial.object_velocity);
+    let mut th = initial.joint_angles_rad.clone();
+    let mut thd = initial.joint_velocities_rad_s.clone();
+    let mut hints = vec![TangentialHint::Auto; fw.bodies().len()];
+    let mut raw_modes: Vec<(usize, String)> = Vec::new(); // (substep index of start, label)
+    traj.states.push(initial.clone());
+    'steps: for (k, row) in tau.iter().enumerate() {
+        for sub in 0..substeps {
+            let t = (k * substeps + sub) as f64 * h;
+            hints.fill(TangentialHint::Auto);
+            let mut res = fw.instant(
+                StateRef {
+                    q: &q,
+                    qd: &qd,
+                    theta: &th,
+                    theta_dot: &thd,
+                },
+                row,
+                &opts,
+                &hints,
+                Some(h),
+            );
+            // A sliding contact whose slip would reverse within h: re-solve as a stick candidate.
+            let mut resolve = false;
+            for c in &res.contacts {
+                let sg = c.mode.sign();
+                if sg != 0.0
+                    && c.v_t.abs() > opts.stick_velocity_m_s
+                    && sg * (c.v_t + h * c.a_t) < 0.0
+                {
+                    let body = fw.bodies().iter().position(|b| match *b {
+                        crate::contact::ContactBody::Link { finger, link } => {
+                            c.finger == Some(finger) && c.link == Some(link)
+                        }
+                        crate::contact::ContactBody::Palm => c.finger.is_none(),
+                    });
+                    if let Some(i) = body {
+                        hints[i] = TangentialHint::Stick;
+                        resolve = true;
+                    }
+                }
+            }
+            if resolve {
+                res = fw.instant(
+                    StateRef {
+                        q: &q,
+                        qd: &qd,
+                        theta: &th,
+                        theta_dot: &thd,
+                    },
+                    row,
+                    &opts,
+                    &hints,
+                    Some(h),
+                );
+            }
+            // Checks.
+            if res.status != LcpStatus::Solved {
+                traj.lcp_failures += 1;
+                traj.first_lcp_failure.get_or_insert((t, res.status));
+            }
+            if let Some(p) = &res.pmatrix {
+                traj.min_principal_minor = traj.min_principal_minor.min(p.min_minor);
+                traj.min_scaled_principal_minor =
+                    traj.min_scaled_principal_minor.min(p.min_scaled_minor);
+                if !p.is_p {
+                    traj.pmatrix_failures += 1;
+                    traj.first_pmatrix_failure
+                        .get_or_insert_with(|| (t, res.mode.clone()));
+                }
+            }
+            for c in &res.contacts {
+                traj.max_penetration_m = traj.max_penetration_m.max(-c.gap_m);
+                if c.mode != ContactMode::Separated {
+                    traj.max_closed_gap_m = traj.max_closed_gap_m.max(c.gap_m);
+                }
+            }
+            if raw_modes.last().is_none_or(|(_, m)| *m != res.mode) {
+                raw_modes.push((k * substeps + sub, res.mode.clone()));
+            }
+            // Semi-implicit Euler.
+            let a = res.object_acceleration;
+            let mut finite = a.iter().all(|v| v.is_finite());
+            for i in 0..3 {
+                qd[i] += h * a[i];
+                q[i] += h * qd[i];
+            }
+            for j in 0..nj {
+                let aj = res.joint_accelerations[j];
+                finite &= aj.is_finite();
+                thd[j] += h * aj;
+                th[j] += h * thd[j];
+            }
+            traj.substeps += 1;
+            if !finite {
+                traj.non_finite_at_s = Some(t);
+                break 'steps;
+            }
+        }
+        traj.states.push(State {
+            object: q,
+            object_velocity: qd,
+            joint_angles_rad: th.clone(),
+            joint_velocities_rad_s: thd.clone(),
+        });
+    }
+    traj.modes = merge_spans(
+        &raw_modes,
+        traj.substeps,
+        h,
+        settings.min_span_steps * substeps,
+    );
+    traj
+}
+
+/// Raw mode changes `(substep, label)` to spans; spans shorter than
+/// `min_len` substeps are absorbed by the span before them (the first by the
+/// one after), then equal neighbours are joined.
+fn merge_spans(raw: &[(usize, String)], total: usize, h: f64, min_len: usize) -> Vec<ModeSpan> {
+    let mut spans: Vec<(usize, usize, String)> = Vec::new();
+    for (i, (s0, m)) in raw.iter().enumerate() {
+        let s1 = raw.get(i + 1).map_or(total, |r| r.0);
+        spans.push((*s0, s1, m.clone()));
+    }
+    let mut out: Vec<(usize, usize, String)> = Vec::new();
+    for (s0, s1, m) in spans {
+        let short = s1 - s0 < min_len;
+        match out.last_mut() {
+            Some(last) if short || last.2 == m => last.1 = s1,
+            _ => out.push((s0, s1, m)),
+        }
+    }
+    // A short first span joins the next one.
+    if out.len() > 1 && out[0].1 - out[0].0 < min_len {
+        let first = out.remove(0);
+        out[0].0 = first.0;
+    }
+    out.into_iter()
+        .map(|(s0, s1, mode)| ModeSpan {
+            t0_s: s0 as f64 * h,
+            t1_s: s1 as f64 * h,
+            mode,
+        })
+        .collect()
+}
+
+/// Verify a plan: roll out its torques from its initial state and judge.
+/// Precondition: `plan` validated ([`Plan::validate`]).
+///
+/// Checks (each failing one adds a line to [`VerifyReport::failures`]): the
+/// final pose within tolerance of the goal, `A` (21) a P-matrix at every
+/// substep, no LCP failure, penetration within
+/// [`VerifySettings::max_penetration_m`], a finite state throughout.
+pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
+    let scenario = &plan.scenario;
+    let traj = rollout(
+        scenario,
+        &plan.initial_state,
+        &plan.tau,
+        plan.dt_s,
+        settings,
+    );
+    let last = traj
+        .states
+        .last()
+        .expect("the initial state is always recorded");
+    let goal = scenario.task.goal;
+    let pos_err =
+        ((last.object[0] - goal.x_m).powi(2) + (last.object[1] - goal.z_m).powi(2)).sqrt();
+    let ang_err = wrap_deg((last.object[2] - goal.angle_deg.to_radians()).to_degrees());
+    let complete = traj.non_finite_at_s.is_none() && traj.states.len() == plan.tau.len() + 1;
+    let reached = complete
+        && pos_err <= settings.position_tolerance_m
+        && ang_err.abs() <= settings.angle_tolerance_deg;
+    // Deviation from the planned samples.
+    let (mut dev_p, mut dev_a, mut dev_j) = (0.0f64, 0.0f64, 0.0f64);
+    for s in &plan.states {
+        let k = (s.t_s / plan.dt_s).round() as usize;
+        let Some(r) = traj.states.get(k) else {
+            continue;
+        };
+        dev_p = dev_p.max(
+            ((r.object[0] - s.state.object[0]).powi(2) + (r.object[1] - s.state.object[1]).powi(2))
+                .sqrt(),
+        );
+        dev_a = dev_a.max(wrap_deg((r.object[2] - s.state.object[2]).to_degrees()).abs());
+        for (a, b) in r.joint_angles_rad.iter().zip(&s.state.joint_angles_rad) {
+            dev_j = dev_j.max((a - b).abs());
+        }
+    }
+    let mut failures = Vec::new();
+    if let Some(t) = traj.non_finite_at_s {
+        failures.push(format!("the state became non-finite at t = {t:.4} s"));
+    }
+    if !reached {
+        failures.push(format!(
+            "goal not reached: final position error {pos_err:.5} m (tolerance {} m), angle error {ang_err:.3}° (tolerance {}°)",
+            settings.position_tolerance_m, settings.angle_tolerance_deg
+        ));
+    }
+    if traj.pmatrix_failures > 0 {
+        let (t, m) = traj.first_pmatrix_failure.clone().unwrap_or_default();
+        failures.push(format!(
+            "A (21) was not a P-matrix at {} substeps, first at t = {t:.4} s in mode {m}",
+            traj.pmatrix_failures
+        ));
+    }
+    if traj.lcp_failures > 0 {
+        let (t, st) = traj.first_lcp_failure.unwrap_or((0.0, LcpStatus::Solved));
+        failures.push(format!(
+            "{} contact LCPs were not solved, first at t = {t:.4} s ({st:?})",
+            traj.lcp_failures
+        ));
+    }
+    if traj.max_penetration_m > settings.max_penetration_m {
+        failures.push(format!(
+            "penetration {:.5} m exceeds {} m",
+            traj.max_penetration_m, settings.max_penetration_m
+        ));
+    }
+    let final_speed = (last.object_velocity[0].powi(2) + last.object_velocity[1].powi(2)).sqrt();
+    VerifyReport {
+        reached,
+        final_position_error_m: pos_err,
+        final_angle_error_deg: ang_err,
+        final_object_speed_m_s: final_speed,
+        pmatrix_held: traj.pmatrix_failures == 0,
+        pmatrix_failures: traj.pmatrix_failures,
+        min_principal_minor: traj.min_principal_minor,
+        min_scaled_principal_minor: traj.min_scaled_principal_minor,
+        lcp_failures: traj.lcp_failures,
+        max_penetration_m: traj.max_penetration_m,
+        max_closed_gap_m: traj.max_closed_gap_m,
+        realised_modes: traj.modes.clone(),
+        planned_modes: plan
+            .segments
+            .iter()
+            .map(|s| ModeSpan {
+                t0_s: s.t0_s,
+                t1_s: s.t1_s,
+                mode: s.mode.clone(),
+            })
+            .collect(),
+        max_object_deviation_m: dev_p,
+        max_object_angle_deviation_deg: dev_a,
+        max_joint_deviation_rad: dev_j,
+        steps: traj.states.len() - 1,
+        substeps: settings.substeps.max(1),
+        passed: failures.is_empty(),
+        failures,
+    }
+}
+
+/// An angle difference in degrees wrapped to `(−180, 180]`.
+fn wrap_deg(d: f64) -> f64 {
+    let w = d.rem_euclid(360.0);
+    if w > 180.0 { w - 360.0 } else { w }
+}
