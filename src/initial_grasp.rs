@@ -18,7 +18,6 @@ use std::f64::consts::PI;
 use nalgebra::{DMatrix, DVector};
 use wholearm_verify::scenario::{FieldError, LinkRef, Scenario};
 
-use crate::contact_mode::{ContactKind, Mode, ModeContact};
 use crate::geometry::{contact_kinematics, contact_side, link_object_distance};
 use crate::inverse::{HandObjectState, check_geometry};
 use crate::model::Model;
@@ -290,28 +289,17 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
         }
         per_finger.push(cands);
     }
-    let mode = Mode {
-        contacts: links
-            .iter()
-            .map(|&link| ModeContact {
-                link,
-                kind: ContactKind::Rolling,
-            })
-            .collect(),
-    };
     let mut found = Vec::new();
     let mut idx = vec![0usize; links.len()];
     'outer: loop {
         let mut theta = base.clone();
-        let mut contact_s = Vec::with_capacity(links.len());
         for (i, &l) in links.iter().enumerate() {
-            let (th, s) = &per_finger[i][idx[i]];
+            let (th, _) = &per_finger[i][idx[i]];
             let off = model.fingers[l.finger].offset;
             let n = model.fingers[l.finger].links.len();
             theta[off..off + n].copy_from_slice(&th[off..off + n]);
-            contact_s.push(*s);
         }
-        if let Some(c) = evaluate(model, scenario, &mode, &links, theta, contact_s)
+        if let Ok(c) = evaluate(model, scenario, &links, theta, 1e-9)
             && c.friction_margin >= 1.0 - settings.rolling_friction_margin
         {
             found.push(c);
@@ -347,15 +335,15 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
     Ok(found)
 }
 
-/// Check one candidate and compute its static forces.
+/// Check one candidate — gaps within `gap_tol`, geometry, static forces
+/// inside the friction cones within the grip budget — and report it.
 fn evaluate(
     model: &Model,
     scenario: &Scenario,
-    mode: &Mode,
     links: &[LinkRef],
     theta: Vec<f64>,
-    contact_s: Vec<f64>,
-) -> Option<GraspCandidate> {
+    gap_tol: f64,
+) -> Result<GraspCandidate, String> {
     let q = scenario.task.start.to_q();
     let zero_t = vec![0.0; model.n_joints];
     let sides: Vec<f64> = links.iter().map(|&l| contact_side(model, l, q, &theta)).collect();
@@ -364,10 +352,14 @@ fn evaluate(
         .zip(&sides)
         .map(|(&l, &side)| contact_kinematics(model, l, side, q, [0.0; 3], &theta, &zero_t))
         .collect();
-    if kin.iter().any(|k| k.gap.abs() > 1e-9) {
-        return None;
+    if let Some(k) = kin.iter().find(|k| k.gap.abs() > gap_tol) {
+        return Err(format!(
+            "finger {} link {} does not touch the object: gap {:.6} m",
+            k.link.finger, k.link.link, k.gap
+        ));
     }
-    check_geometry(model, &scenario.planner, links, &kin, q, &theta).ok()?;
+    check_geometry(model, &scenario.planner, links, &kin, q, &theta)
+        .map_err(|e| format!("the grasp is invalid: {e}"))?;
     let mut G = DMatrix::zeros(3, 2 * links.len());
     for (i, k) in kin.iter().enumerate() {
         G.set_column(2 * i, &k.g_n);
@@ -375,18 +367,12 @@ fn evaluate(
     }
     let go = model.object_gravity();
     let wrench = DVector::from_vec(vec![-go[0], -go[1], -go[2]]);
-    let (f, rho) = static_forces(&G, &wrench, model.mu, grip_limit(model))?;
-    let _ = mode;
-    Some(GraspCandidate {
+    let (f, rho) = static_forces(&G, &wrench, model.mu, grip_limit(model)).ok_or_else(|| {
+        "no contact forces inside the friction cones and the grip budget hold the object at rest".to_string()
+    })?;
+    Ok(GraspCandidate {
         theta,
-        contact_s: kin
-            .iter()
-            .map(|k| k.s)
-            .collect::<Vec<_>>()
-            .into_iter()
-            .zip(contact_s)
-            .map(|(a, _)| a)
-            .collect(),
+        contact_s: kin.iter().map(|k| k.s).collect(),
         sides,
         links: links.to_vec(),
         forces: (0..links.len()).map(|i| [f[2 * i], f[2 * i + 1]]).collect(),
@@ -394,82 +380,19 @@ fn evaluate(
     })
 }
 
-/// The scenario's fixed initial joint angles, checked.
+/// The scenario's fixed initial joint angles, checked (gaps to 1e-6 m).
 fn given_grasp(
     model: &Model,
     scenario: &Scenario,
     links: &[LinkRef],
     theta: Vec<f64>,
 ) -> Result<GraspCandidate, FieldError> {
-    let q = scenario.task.start.to_q();
     let field = "task.initial_joint_angles_deg";
-    for &l in links {
-        let side = contact_side(model, l, q, &theta);
-        let k = contact_kinematics(model, l, side, q, [0.0; 3], &theta, &vec![0.0; model.n_joints]);
-        if k.gap.abs() > 1e-6 {
-            return Err(FieldError::new(
-                field,
-                format!(
-                    "finger {} link {} does not touch the object: gap {:.6} m",
-                    l.finger, l.link, k.gap
-                ),
-            ));
-        }
-    }
-    let mode = Mode {
-        contacts: links
-            .iter()
-            .map(|&link| ModeContact {
-                link,
-                kind: ContactKind::Rolling,
-            })
-            .collect(),
-    };
-    let s = vec![0.0; links.len()];
-    evaluate_relaxed(model, scenario, &mode, links, theta, s).map_err(|r| FieldError::new(field, r))
-}
-
-fn evaluate_relaxed(
-    model: &Model,
-    scenario: &Scenario,
-    mode: &Mode,
-    links: &[LinkRef],
-    theta: Vec<f64>,
-    s: Vec<f64>,
-) -> Result<GraspCandidate, String> {
-    let q = scenario.task.start.to_q();
-    let sides: Vec<f64> = links.iter().map(|&l| contact_side(model, l, q, &theta)).collect();
-    let kin: Vec<_> = links
-        .iter()
-        .zip(&sides)
-        .map(|(&l, &side)| contact_kinematics(model, l, side, q, [0.0; 3], &theta, &vec![0.0; model.n_joints]))
-        .collect();
-    check_geometry(model, &scenario.planner, links, &kin, q, &theta)
-        .map_err(|e| format!("the grasp is invalid: {e}"))?;
-    // Gaps were checked to 1e-6 by the caller; accept them here.
-    let mut c = evaluate(model, scenario, mode, links, theta.clone(), s.clone());
-    if c.is_none() {
-        let mut G = DMatrix::zeros(3, 2 * links.len());
-        for (i, k) in kin.iter().enumerate() {
-            G.set_column(2 * i, &k.g_n);
-            G.set_column(2 * i + 1, &k.g_t);
-        }
-        let go = model.object_gravity();
-        let wrench = DVector::from_vec(vec![-go[0], -go[1], -go[2]]);
-        c = static_forces(&G, &wrench, model.mu, grip_limit(model)).map(|(f, rho)| GraspCandidate {
-            theta,
-            contact_s: kin.iter().map(|k| k.s).collect(),
-            sides,
-            links: links.to_vec(),
-            forces: (0..links.len()).map(|i| [f[2 * i], f[2 * i + 1]]).collect(),
-            friction_margin: 1.0 - rho,
-        });
-    }
-    let c = c.ok_or("no contact forces inside the friction cones hold the object at rest".to_string())?;
+    let c = evaluate(model, scenario, links, theta, 1e-6).map_err(|r| FieldError::new(field, r))?;
     if c.friction_margin < 0.0 {
-        return Err(format!(
-            "the grasp needs more friction than μ (margin {:.3})",
-            c.friction_margin
+        return Err(FieldError::new(
+            field,
+            format!("the grasp needs more friction than μ (margin {:.3})", c.friction_margin),
         ));
     }
     Ok(c)

@@ -78,6 +78,15 @@ enum Command {
     },
 }
 
+/// Print a line on stdout; a closed stdout (e.g. piped into `head`) is not
+/// an error worth a panic.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 /// Bad input: exit code 2.
 struct BadInput(String);
 
@@ -147,7 +156,7 @@ fn cmd_verify(
         write_atomic(p, &(text.clone() + "\n"))?;
     }
     if json {
-        println!("{text}");
+        out!("{text}");
     } else {
         let modes = |spans: &[wholearm_verify::ModeSpan]| {
             spans
@@ -156,12 +165,12 @@ fn cmd_verify(
                 .collect::<Vec<_>>()
                 .join(" -> ")
         };
-        println!(
+        out!(
             "{}: {}",
             path.display(),
             if report.passed { "PASSED" } else { "FAILED" }
         );
-        println!(
+        out!(
             "reached: {} (final error {:.3e} m, {:.3e} deg); pmatrix_held: {} (min principal minor {:.3e}); lcp_failures: {}; max penetration {:.2e} m",
             report.reached,
             report.final_position_error_m,
@@ -171,16 +180,18 @@ fn cmd_verify(
             report.lcp_failures,
             report.max_penetration_m
         );
-        println!("planned modes:  {}", modes(&report.planned_modes));
-        println!("realised modes: {}", modes(&report.realised_modes));
-        println!(
+        out!("planned modes:  {}", modes(&report.planned_modes));
+        out!("realised modes: {}", modes(&report.realised_modes));
+        out!(
             "largest deviation from the plan: object {:.3e} m, {:.3e} deg; joints {:.3e} rad",
-            report.max_object_deviation_m, report.max_object_angle_deviation_deg, report.max_joint_deviation_rad
+            report.max_object_deviation_m,
+            report.max_object_angle_deviation_deg,
+            report.max_joint_deviation_rad
         );
         for f in &report.failures {
-            println!("failure: {f}");
+            out!("failure: {f}");
         }
-        println!(
+        out!(
             "verified {} steps ({} substeps each) in {:.2} ms",
             report.steps,
             report.substeps,
@@ -250,7 +261,7 @@ fn cmd_plan(
         ))
     })?;
     if !quiet {
-        println!(
+        out!(
             "initial grasp: {} candidates; chosen joint angles [{}] deg, contacts at [{}] m along their links, friction margin {:.3}",
             grasps.len(),
             grasp
@@ -284,8 +295,8 @@ fn cmd_plan(
             write_atomic(out, &text)?;
             if !quiet {
                 let labels: Vec<String> = plan.segments.iter().map(|s| s.mode.clone()).collect();
-                println!("sequence: {}", labels.join(" -> "));
-                println!(
+                out!("sequence: {}", labels.join(" -> "));
+                out!(
                     "switching times: [{}] s",
                     plan.segments[1..]
                         .iter()
@@ -293,14 +304,14 @@ fn cmd_plan(
                         .collect::<Vec<_>>()
                         .join(", ")
                 );
-                println!(
+                out!(
                     "cost (tau^2): {:.4} N^2 m^2 s; min friction margin {:.3}; min principal minor of A {:.3e}; max |gap| {:.2e} m",
                     run.cost_tau_squared,
                     run.stats.min_friction_margin,
                     run.stats.min_principal_minor,
                     run.stats.max_gap
                 );
-                println!("wrote {} in {:.2} s", out.display(), started.elapsed().as_secs_f64());
+                out!("wrote {} in {:.2} s", out.display(), started.elapsed().as_secs_f64());
             }
             Ok(ExitCode::SUCCESS)
         }
