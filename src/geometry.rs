@@ -7,8 +7,11 @@
 //! `d = min_{x ∈ object} Nᵀ(x − p_k) − r`, attained at the object's support
 //! point in direction `−N` — exact for a smooth convex object.
 //!
-//! Velocities and the velocity-product terms of (20) are computed exactly by
-//! evaluating [`contact_velocity`] with dual numbers (see [`crate::dual`]).
+//! Velocities and the velocity-product terms of (20) are computed exactly with
+//! dual numbers (see [`crate::dual`]): the normal one as `d̈` at zero
+//! accelerations ([`contact_velocity`] seeded along the motion), the
+//! tangential one as the tangential relative acceleration of the two material
+//! points at zero accelerations (see [`ContactKinematics::bias_t`]).
 
 use nalgebra::{DVector, Vector3};
 use wholearm_verify::scenario::LinkRef;
@@ -39,7 +42,10 @@ pub fn edge_contact<T: Real>(model: &Model, l: LinkRef, side: f64, q: [T; 3], th
 /// the contact minus the link's material point there (15), for the state
 /// `(q, θ)` (any [`Real`]) and velocities `(q̇, θ̇)`. With `Dual` inputs seeded
 /// along `(q̇, θ̇)` the dual parts are the exact time derivatives along the
-/// motion at fixed velocities, i.e. `Ġᵀq̇ − J̇θ̇` of (20).
+/// motion at fixed velocities; the normal one is the `ġ_nᵀq̇ − j̇_nᵀθ̇` of (20)
+/// (`d̈` at zero accelerations). The tangential one includes the rotation of
+/// `T` and is not used: [`contact_kinematics`] takes the material points'
+/// relative acceleration instead.
 pub fn contact_velocity<T: Real>(
     model: &Model,
     l: LinkRef,
@@ -52,7 +58,10 @@ pub fn contact_velocity<T: Real>(
     let (gap, n, x_o, _) = edge_contact(model, l, side, q, theta);
     let c = V2::new(q[0], q[1]);
     let v_o = V2::cst([q_dot[0], q_dot[1]]) + (x_o - c).perp().scale(T::cst(q_dot[2]));
-    let v_l = model.point_velocity(l, x_o, theta, theta_dot);
+    // The link's material point is the one nearest the object: its surface
+    // point across the gap (the same point as x_o when the contact is closed).
+    let x_l = x_o - n.scale(gap);
+    let v_l = model.point_velocity(l, x_l, theta, theta_dot);
     let dv = v_o - v_l;
     (gap, n.dot(dv), n.perp().dot(dv))
 }
@@ -88,7 +97,10 @@ pub struct ContactKinematics {
     pub v_t: f64,
     /// Velocity-product term of (20) along `N`: `ġ_nᵀ q̇ − j̇_nᵀ θ̇`, m/s².
     pub bias_n: f64,
-    /// Velocity-product term of (20) along `T`.
+    /// Velocity-product term of (20) along `T`: the tangential relative
+    /// acceleration of the two material points at zero accelerations,
+    /// `Tᵀ(−φ̇²(x_o − c) − J̇_p θ̇)`, with `J̇_p θ̇` that of the link's material
+    /// point `x_l = x_o − d N` (so no rotating-frame term `Ṫᵀ(v_o − v_l)`).
     pub bias_t: f64,
 }
 
@@ -107,12 +119,25 @@ pub fn contact_kinematics(
     let r = x_o - V2::new(q[0], q[1]);
     let g_n = Vector3::new(n.x, n.z, r.cross(n));
     let g_t = Vector3::new(t.x, t.z, r.cross(t));
-    let cols = model.point_jacobian(l, x_o, theta);
+    let x_l = x_o - n.scale(gap);
+    let cols = model.point_jacobian(l, x_l, theta);
     let j_n = DVector::from_iterator(cols.len(), cols.iter().map(|c| n.dot(*c)));
     let j_t = DVector::from_iterator(cols.len(), cols.iter().map(|c| t.dot(*c)));
     let qd: [Dual; 3] = std::array::from_fn(|i| Dual::new(q[i], q_dot[i]));
     let td: Vec<Dual> = theta.iter().zip(theta_dot).map(|(&x, &v)| Dual::new(x, v)).collect();
     let (_, vn, vt) = contact_velocity(model, l, side, qd, &td, q_dot, theta_dot);
+    // Tangential velocity-product term: relative acceleration of the material
+    // points. The object point's is `−φ̇² (x_o − c)`; the link point's, `J̇_p θ̇`,
+    // is the derivative along θ̇ of its velocity with the point carried by the
+    // link (fixed link-frame coordinates `(a, b)` along `e_k`, `e_k^⊥`).
+    let a_o = r.scale(-q_dot[2] * q_dot[2]);
+    let (p_k, e_k) = model.link_frame(l, theta);
+    let (a, b) = (e_k.dot(x_l - p_k), e_k.perp().dot(x_l - p_k));
+    let (pd, ed) = model.link_frame(l, &td);
+    let x_l_moving = pd + ed.scale(Dual::cst(a)) + ed.perp().scale(Dual::cst(b));
+    let v_l = model.point_velocity(l, x_l_moving, &td, theta_dot);
+    let a_l = V2::new(v_l.x.du, v_l.z.du);
+    let bias_t = t.dot(a_o - a_l);
     ContactKinematics {
         link: l,
         side,
@@ -128,7 +153,7 @@ pub fn contact_kinematics(
         v_n: vn.re,
         v_t: vt.re,
         bias_n: vn.du,
-        bias_t: vt.du,
+        bias_t,
     }
 }
 
@@ -147,7 +172,11 @@ pub fn point_object_distance(model: &Model, q: [f64; 3], p: [f64; 2]) -> f64 {
 /// Geometric Tools), accurate to round-off.
 pub fn point_ellipse_signed_distance(a: f64, b: f64, u: f64, v: f64) -> f64 {
     // Work with e0 >= e1 and the point in the first quadrant.
-    let (e0, e1, y0, y1) = if a >= b { (a, b, u.abs(), v.abs()) } else { (b, a, v.abs(), u.abs()) };
+    let (e0, e1, y0, y1) = if a >= b {
+        (a, b, u.abs(), v.abs())
+    } else {
+        (b, a, v.abs(), u.abs())
+    };
     let inside = (y0 / e0).powi(2) + (y1 / e1).powi(2) < 1.0;
     let dist = if y1 > 0.0 {
         if y0 > 0.0 {
@@ -256,7 +285,11 @@ pub fn segment_distance(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) 
 fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dz * dz;
-    let t = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dz) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dz) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dz).powi(2)).sqrt()
 }
 

@@ -6,7 +6,8 @@
 //! [`geometry`] contact kinematics (15)–(20); [`contact_mode`] modes and
 //! (22), (23); [`grasp`] `G_A, J_A` and (24)–(28); [`inverse`] the inverse
 //! problem (32), (33); [`trajectory`] (29), (30); [`initial_grasp`];
-//! [`sequence`] running a given segment sequence into a plan file.
+//! [`sequence`] running a given segment sequence into a plan file;
+//! [`planner`] the randomized subgoal search (section 4.2).
 
 pub mod contact_mode;
 pub mod dual;
@@ -15,5 +16,6 @@ pub mod grasp;
 pub mod initial_grasp;
 pub mod inverse;
 pub mod model;
+pub mod planner;
 pub mod sequence;
 pub mod trajectory;

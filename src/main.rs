@@ -7,8 +7,9 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
-use wholearm::initial_grasp::initial_grasps;
+use wholearm::initial_grasp::{GraspCandidate, initial_grasps};
 use wholearm::model::Model;
+use wholearm::planner::{self, SearchReport};
 use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
 use wholearm_verify::plan::Plan;
 use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
@@ -233,6 +234,98 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), BadInput> {
     })
 }
 
+fn print_grasp(grasp: &GraspCandidate, candidates: usize) {
+    out!(
+        "initial grasp: {} candidates; chosen joint angles [{}] deg, contacts at [{}] m along their links, friction margin {:.3}",
+        candidates,
+        grasp
+            .theta
+            .iter()
+            .map(|t| format!("{:.2}", t.to_degrees()))
+            .collect::<Vec<_>>()
+            .join(", "),
+        grasp
+            .contact_s
+            .iter()
+            .map(|s| format!("{s:.4}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        grasp.friction_margin
+    );
+}
+
+fn print_failures(report: &SearchReport) {
+    let mut rows: Vec<(&String, &usize)> = report.failures.iter().collect();
+    rows.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    out!(
+        "failure table ({} segment tries, {} expansions, {} initial grasps):",
+        report.segment_tries,
+        report.expansions,
+        report.grasps_tried
+    );
+    for (cause, n) in rows {
+        out!("  {n:>6}  {cause}");
+    }
+}
+
+fn run_planner(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    out: &Path,
+    quiet: bool,
+    started: Instant,
+) -> Result<ExitCode, BadInput> {
+    let (report, chosen) = planner::plan(model, scenario, grasps, |_| {});
+    let Some(chosen) = chosen else {
+        if !quiet {
+            print_failures(&report);
+        }
+        eprintln!(
+            "infeasible: no complete sequence within the budget; the furthest time reached is {:.3} s of {} s",
+            report.furthest_time_s, scenario.task.duration_s
+        );
+        return Ok(ExitCode::from(1));
+    };
+    let grasp = &grasps[chosen.grasp];
+    let run = run_sequence(model, scenario, grasp, &chosen.segments).map_err(|f| {
+        BadInput(format!(
+            "internal error: the chosen sequence does not rerun: segment {} fails: {}",
+            f.segment + 1,
+            f.failure
+        ))
+    })?;
+    let generator = format!(
+        "wholearm {} plan (seed {})",
+        env!("CARGO_PKG_VERSION"),
+        scenario.planner.seed
+    );
+    let search = serde_json::to_value(&report).expect("reports serialise");
+    let plan = build_plan(model, scenario, grasp, grasps.len(), &run, generator, search);
+    let text = serde_json::to_string_pretty(&plan).expect("plans serialise");
+    write_atomic(out, &(text + "\n"))?;
+    if !quiet {
+        print_grasp(grasp, grasps.len());
+        for (i, s) in report.sequences.iter().enumerate() {
+            out!(
+                "sequence {}{}: {} (switching at [{}] s), cost {:.4}",
+                i + 1,
+                if report.chosen == Some(i) { " (chosen)" } else { "" },
+                s.modes.join(" -> "),
+                s.switching_times_s
+                    .iter()
+                    .map(|t| format!("{t:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                s.cost
+            );
+        }
+        print_failures(&report);
+        out!("wrote {} in {:.2} s", out.display(), started.elapsed().as_secs_f64());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 fn cmd_plan(
     scenario_path: Option<&Path>,
     out: &Path,
@@ -247,13 +340,16 @@ fn cmd_plan(
         scenario.planner.seed = seed;
     }
     let model = Model::new(&scenario);
-    let Some(spec) = sequence else {
-        return Err(BadInput(
-            "the randomized planner is not built yet: give --sequence T0:T1:MODE,... (see --help)".into(),
-        ));
+    let segments = match sequence {
+        Some(spec) => Some(parse_sequence(spec, &scenario, &model).map_err(|e| BadInput(format!("--sequence: {e}")))?),
+        None => None,
     };
-    let segments = parse_sequence(spec, &scenario, &model).map_err(|e| BadInput(format!("--sequence: {e}")))?;
-    let grasps = initial_grasps(&model, &scenario, 64).map_err(|e| BadInput(e.to_string()))?;
+    let grasps =
+        initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).map_err(|e| BadInput(e.to_string()))?;
+    let Some(segments) = segments else {
+        return run_planner(&model, &scenario, &grasps, out, quiet, started);
+    };
+    let spec = sequence.unwrap_or_default();
     let grasp = grasps.get(grasp_rank).ok_or_else(|| {
         BadInput(format!(
             "--grasp {grasp_rank}: only {} initial grasps were found",
@@ -261,23 +357,7 @@ fn cmd_plan(
         ))
     })?;
     if !quiet {
-        out!(
-            "initial grasp: {} candidates; chosen joint angles [{}] deg, contacts at [{}] m along their links, friction margin {:.3}",
-            grasps.len(),
-            grasp
-                .theta
-                .iter()
-                .map(|t| format!("{:.2}", t.to_degrees()))
-                .collect::<Vec<_>>()
-                .join(", "),
-            grasp
-                .contact_s
-                .iter()
-                .map(|s| format!("{s:.4}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-            grasp.friction_margin
-        );
+        print_grasp(grasp, grasps.len());
     }
     match run_sequence(&model, &scenario, grasp, &segments) {
         Ok(run) => {

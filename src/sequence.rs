@@ -9,7 +9,7 @@
 use wholearm_verify::plan::{
     Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedContact, PlannedSample, Segment, State,
 };
-use wholearm_verify::scenario::{LinkRef, Scenario};
+use wholearm_verify::scenario::{CostKind, LinkRef, Scenario};
 
 use crate::contact_mode::Mode;
 use crate::geometry::contact_side;
@@ -268,8 +268,11 @@ pub fn build_plan(
             .collect(),
         states,
         cost: Cost {
-            kind: "tau_squared".into(),
-            value: run.cost_tau_squared,
+            kind: scenario.planner.cost.name().into(),
+            value: match scenario.planner.cost {
+                CostKind::TauSquared => run.cost_tau_squared,
+                CostKind::AbsPower => run.cost_abs_power,
+            },
         },
         seed: scenario.planner.seed,
         generator,

@@ -247,6 +247,36 @@ pub struct PlannerSettings {
     pub link_end_margin_m: f64,
     /// Planned states are written every this many steps [10].
     pub sample_every: usize,
+    /// Subgoal expansions per initial grasp before the search gives up on it [400].
+    pub max_expansions: usize,
+    /// Members of the initial-grasp family the search tries, best first [24].
+    pub grasp_candidates: usize,
+    /// Integrand `P` of the cost (31) [tau_squared].
+    pub cost: CostKind,
+    /// A link that comes this close to the object at the end of a shortened
+    /// segment becomes a new (whole-arm) contact there, m [1e-4].
+    pub touch_tolerance_m: f64,
+}
+
+/// The integrand `P` of the cost (31).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CostKind {
+    /// `P = τᵀτ`.
+    #[default]
+    TauSquared,
+    /// `P = |τᵀθ̇|` (mechanical power).
+    AbsPower,
+}
+
+impl CostKind {
+    /// The name used in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            CostKind::TauSquared => "tau_squared",
+            CostKind::AbsPower => "abs_power",
+        }
+    }
 }
 
 impl Default for PlannerSettings {
@@ -266,6 +296,10 @@ impl Default for PlannerSettings {
             nullspace_damping: 20.0,
             link_end_margin_m: 0.005,
             sample_every: 10,
+            max_expansions: 400,
+            grasp_candidates: 24,
+            cost: CostKind::TauSquared,
+            touch_tolerance_m: 1e-4,
         }
     }
 }
@@ -521,6 +555,13 @@ impl PlannerSettings {
         nonneg("planner.stabilisation_omega", self.stabilisation_omega)?;
         nonneg("planner.nullspace_damping", self.nullspace_damping)?;
         nonneg("planner.link_end_margin_m", self.link_end_margin_m)?;
+        if self.max_expansions == 0 {
+            return Err(FieldError::new("planner.max_expansions", "must be at least 1"));
+        }
+        if self.grasp_candidates == 0 {
+            return Err(FieldError::new("planner.grasp_candidates", "must be at least 1"));
+        }
+        positive("planner.touch_tolerance_m", self.touch_tolerance_m)?;
         if self.sample_every == 0 {
             return Err(FieldError::new("planner.sample_every", "must be at least 1"));
         }

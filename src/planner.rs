@@ -1,0 +1,419 @@
+//! The hybrid planner (section 4.2): randomized switching times along the
+//! nominal trajectory, the inverse problem per contact mode over each
+//! segment, a graph of subgoals, and the minimum-cost selection (31).
+//!
+//! Search: from a subgoal at `t_j` (state at rest, a contact set) the next
+//! switching time `t_{j+1}` is drawn at random (segment length uniform in
+//! `[segment_min_s, segment_max_s]` in whole steps, or `t_goal` with
+//! probability `goal_bias`); every mode that (22), (23) allow for the contact
+//! set is run over the segment (in parallel, results kept in mode order); each
+//! mode feasible at every instant yields a subgoal at `t_{j+1}` (Fig. 7). When
+//! none does, the time is drawn again, up to `max_draws` times. A link that
+//! comes to touch the object during a segment (a whole-arm contact) is made a
+//! new contact: the segment is shortened, by bisection on its end step, to
+//! end where the link is within `touch_tolerance_m` of the object, at rest,
+//! and the subgoal there carries the larger contact set. Subgoals are
+//! expanded latest-time first (ties: lower cost, then creation order) until
+//! `itmax` complete sequences are found or `max_expansions` is spent; the
+//! initial-grasp family is tried best first. Everything is seeded: the same
+//! scenario and seed give the same graph and plan, whatever the thread count.
+
+use std::collections::BTreeMap;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use wholearm_verify::scenario::{CostKind, LinkRef, Scenario};
+
+use crate::contact_mode::{Mode, allowed_modes};
+use crate::geometry::link_object_distance;
+use crate::initial_grasp::GraspCandidate;
+use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
+use crate::model::Model;
+use crate::sequence::{SegmentSpec, run_one};
+use crate::trajectory::NominalTrajectory;
+
+/// A subgoal of the graph (a node of Fig. 10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphNode {
+    /// Node id (index in [`SearchGraph::nodes`]).
+    pub id: usize,
+    /// Which initial grasp's tree it belongs to (rank in the family).
+    pub grasp: usize,
+    /// Time of the subgoal, s.
+    pub t_s: f64,
+    /// Step index of the subgoal.
+    pub step: usize,
+    /// Mode of the segment that reached it (`"start"` for a root).
+    pub mode: String,
+    /// Contacts at the subgoal, as `finger.link` (1-based).
+    pub contacts: Vec<String>,
+    /// Parent node, `None` for a root.
+    pub parent: Option<usize>,
+    /// Cost (31) accumulated from the root.
+    pub cost: f64,
+}
+
+/// A segment of the graph (an edge of Fig. 10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphEdge {
+    /// From node.
+    pub from: usize,
+    /// To node.
+    pub to: usize,
+    /// Mode of the segment.
+    pub mode: String,
+    /// Order of switching: the depth of the segment in its sequence (1 = first).
+    pub order: usize,
+    /// Cost of the segment.
+    pub cost: f64,
+    /// Whether a new whole-arm contact was made at its end.
+    pub new_contact: bool,
+}
+
+/// The contact-mode transition graph.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SearchGraph {
+    /// Subgoals.
+    pub nodes: Vec<GraphNode>,
+    /// Segments.
+    pub edges: Vec<GraphEdge>,
+}
+
+/// A complete sequence found by the search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FoundSequence {
+    /// Rank of its initial grasp in the family.
+    pub grasp: usize,
+    /// Node ids from the root to the goal.
+    pub nodes: Vec<usize>,
+    /// Mode labels of the segments.
+    pub modes: Vec<String>,
+    /// Switching times (interior), s.
+    pub switching_times_s: Vec<f64>,
+    /// Cost (31).
+    pub cost: f64,
+}
+
+/// Everything the search produced (the plan file's `search` field).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SearchReport {
+    /// Seed used.
+    pub seed: u64,
+    /// Cost integrand.
+    pub cost_kind: String,
+    /// The complete sequences, in the order found.
+    pub sequences: Vec<FoundSequence>,
+    /// Index in `sequences` of the chosen (minimum-cost) one.
+    pub chosen: Option<usize>,
+    /// The transition graph.
+    pub graph: SearchGraph,
+    /// How many segment tries each cause ended.
+    pub failures: BTreeMap<String, usize>,
+    /// Segment tries in all.
+    pub segment_tries: usize,
+    /// Subgoal expansions in all.
+    pub expansions: usize,
+    /// Initial grasps tried.
+    pub grasps_tried: usize,
+    /// The furthest time any subgoal reached, s.
+    pub furthest_time_s: f64,
+}
+
+/// The chosen sequence, ready to be run into a plan.
+#[derive(Debug, Clone)]
+pub struct Chosen {
+    /// Rank of its grasp.
+    pub grasp: usize,
+    /// Its segments.
+    pub segments: Vec<SegmentSpec>,
+}
+
+struct Node {
+    k: usize,
+    state: HandObjectState,
+    contacts: Vec<LinkRef>,
+    cost: f64,
+    depth: usize,
+    /// The segment that reached it.
+    segment: Option<SegmentSpec>,
+    parent: Option<usize>,
+}
+
+/// What one mode did over one drawn segment.
+enum Try {
+    Reached(SegmentSpec, Box<SegmentOutcome>, Option<LinkRef>),
+    Failed(Vec<TimedFailure>),
+}
+
+fn segment_cost(kind: CostKind, out: &SegmentOutcome) -> f64 {
+    match kind {
+        CostKind::TauSquared => out.cost_tau_squared,
+        CostKind::AbsPower => out.cost_abs_power,
+    }
+}
+
+fn link_name(l: LinkRef) -> String {
+    format!("{}.{}", l.finger + 1, l.link + 1)
+}
+
+/// Run `mode` from `node` to step `k1`; on a new whole-arm contact, shorten
+/// the segment by bisection to end at the touch. Every failure met is
+/// returned for the failure table.
+fn try_mode(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    node: &Node,
+    mode: &Mode,
+    k1: usize,
+) -> Try {
+    let spec = SegmentSpec {
+        k0: node.k,
+        k1,
+        mode: mode.clone(),
+    };
+    let first = match run_one(model, scenario, nominal, &spec, &node.state) {
+        Ok(out) => return Try::Reached(spec, Box::new(out), None),
+        Err(f) => f,
+    };
+    let Failure::NewContact { link } = first.failure else {
+        return Try::Failed(vec![first]);
+    };
+    let mut failures = vec![first.clone()];
+    // Largest end step before the touch at which the segment is feasible.
+    let dt = scenario.planner.dt_s;
+    let (mut lo, mut hi) = (node.k, ((first.t / dt).round() as usize).min(k1));
+    let mut best: Option<(SegmentSpec, SegmentOutcome)> = None;
+    while hi > lo + 1 {
+        let mid = (lo + hi) / 2;
+        let spec = SegmentSpec {
+            k0: node.k,
+            k1: mid,
+            mode: mode.clone(),
+        };
+        match run_one(model, scenario, nominal, &spec, &node.state) {
+            Ok(out) => {
+                lo = mid;
+                best = Some((spec, out));
+            }
+            Err(f) => {
+                let touch = matches!(f.failure, Failure::NewContact { link: l } if l == link);
+                hi = mid;
+                if !touch {
+                    failures.push(f);
+                }
+            }
+        }
+    }
+    if let Some((spec, out)) = best {
+        let gap = link_object_distance(model, link, out.end.q, &out.end.theta);
+        if gap <= scenario.planner.touch_tolerance_m && spec.k1 - spec.k0 >= 1 {
+            return Try::Reached(spec, Box::new(out), Some(link));
+        }
+    }
+    Try::Failed(failures)
+}
+
+/// Plan: search the subgoal graph from each initial grasp in `grasps` (best
+/// first) until `itmax` complete sequences are found; returns the report
+/// and the minimum-cost sequence, if any.
+pub fn plan(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    mut progress: impl FnMut(&SearchReport),
+) -> (SearchReport, Option<Chosen>) {
+    let settings = &scenario.planner;
+    let nominal = NominalTrajectory::new(&scenario.task, settings.nominal);
+    let dt = settings.dt_s;
+    let k_goal = scenario.n_steps();
+    let min_steps = ((settings.segment_min_s / dt).round() as usize).max(1);
+    let max_steps = ((settings.segment_max_s / dt).round() as usize).max(min_steps);
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let mut report = SearchReport {
+        seed: settings.seed,
+        cost_kind: settings.cost.name().to_string(),
+        ..SearchReport::default()
+    };
+    let mut complete: Vec<(usize, Vec<SegmentSpec>)> = Vec::new();
+    for (g, grasp) in grasps.iter().enumerate().take(settings.grasp_candidates) {
+        if complete.len() >= settings.itmax {
+            break;
+        }
+        report.grasps_tried += 1;
+        let mut nodes: Vec<Node> = vec![Node {
+            k: 0,
+            state: grasp.state(scenario.task.start.to_q()),
+            contacts: grasp.links.clone(),
+            cost: 0.0,
+            depth: 0,
+            segment: None,
+            parent: None,
+        }];
+        let id0 = report.graph.nodes.len();
+        let ids = |i: usize| id0 + i;
+        push_graph_node(&mut report.graph, model, g, &nodes[0], ids(0), None, "start", dt);
+        let mut open: Vec<usize> = vec![0];
+        let mut expansions = 0;
+        while complete.len() < settings.itmax && expansions < settings.max_expansions && !open.is_empty() {
+            // Latest time first; ties: lower cost, then older.
+            let pick = (0..open.len())
+                .max_by(|&a, &b| {
+                    let (na, nb) = (&nodes[open[a]], &nodes[open[b]]);
+                    na.k.cmp(&nb.k)
+                        .then(nb.cost.total_cmp(&na.cost))
+                        .then(open[b].cmp(&open[a]))
+                })
+                .expect("open is not empty");
+            let n = open.swap_remove(pick);
+            expansions += 1;
+            report.expansions += 1;
+            let modes = allowed_modes(model, &nodes[n].contacts);
+            for _ in 0..settings.max_draws {
+                let k = nodes[n].k;
+                let remaining = k_goal - k;
+                let k1 = if remaining <= min_steps || rng.random_bool(settings.goal_bias) {
+                    k_goal
+                } else {
+                    k + rng.random_range(min_steps..=max_steps.min(remaining))
+                };
+                let node = &nodes[n];
+                let tries: Vec<Try> = modes
+                    .par_iter()
+                    .map(|m| try_mode(model, scenario, &nominal, node, m, k1))
+                    .collect();
+                report.segment_tries += tries.len();
+                let mut any = false;
+                for t in tries {
+                    match t {
+                        Try::Failed(fs) => {
+                            for f in fs {
+                                *report.failures.entry(f.failure.cause()).or_insert(0) += 1;
+                                report.furthest_time_s = report.furthest_time_s.max(f.t);
+                            }
+                        }
+                        Try::Reached(spec, out, new_link) => {
+                            any = true;
+                            let parent = &nodes[n];
+                            let mut contacts = spec.mode.links();
+                            if let Some(l) = new_link {
+                                contacts.push(l);
+                                contacts.sort();
+                            }
+                            let seg_cost = segment_cost(settings.cost, &out);
+                            let child = Node {
+                                k: spec.k1,
+                                state: out.end.clone(),
+                                contacts,
+                                cost: parent.cost + seg_cost,
+                                depth: parent.depth + 1,
+                                segment: Some(spec.clone()),
+                                parent: Some(n),
+                            };
+                            let c = nodes.len();
+                            report.furthest_time_s = report.furthest_time_s.max(child.k as f64 * dt);
+                            push_graph_node(
+                                &mut report.graph,
+                                model,
+                                g,
+                                &child,
+                                ids(c),
+                                Some(ids(n)),
+                                &spec.mode.label(model),
+                                dt,
+                            );
+                            report.graph.edges.push(GraphEdge {
+                                from: ids(n),
+                                to: ids(c),
+                                mode: spec.mode.label(model),
+                                order: child.depth,
+                                cost: seg_cost,
+                                new_contact: new_link.is_some(),
+                            });
+                            let at_goal = child.k == k_goal;
+                            nodes.push(child);
+                            if at_goal {
+                                if complete.len() < settings.itmax {
+                                    let path = path_to(&nodes, c);
+                                    report.sequences.push(found_sequence(&nodes, &path, g, model, dt, &ids));
+                                    complete.push((g, path.iter().filter_map(|&i| nodes[i].segment.clone()).collect()));
+                                }
+                            } else {
+                                open.push(c);
+                            }
+                        }
+                    }
+                }
+                progress(&report);
+                if any {
+                    break;
+                }
+            }
+        }
+    }
+    let chosen = report
+        .sequences
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)))
+        .map(|(i, _)| i);
+    report.chosen = chosen;
+    let chosen = chosen.map(|i| Chosen {
+        grasp: complete[i].0,
+        segments: complete[i].1.clone(),
+    });
+    (report, chosen)
+}
+
+fn path_to(nodes: &[Node], mut i: usize) -> Vec<usize> {
+    let mut path = vec![i];
+    while let Some(p) = nodes[i].parent {
+        path.push(p);
+        i = p;
+    }
+    path.reverse();
+    path
+}
+
+fn found_sequence(
+    nodes: &[Node],
+    path: &[usize],
+    grasp: usize,
+    model: &Model,
+    dt: f64,
+    ids: &dyn Fn(usize) -> usize,
+) -> FoundSequence {
+    let segs: Vec<&SegmentSpec> = path.iter().filter_map(|&i| nodes[i].segment.as_ref()).collect();
+    FoundSequence {
+        grasp,
+        nodes: path.iter().map(|&i| ids(i)).collect(),
+        modes: segs.iter().map(|s| s.mode.label(model)).collect(),
+        switching_times_s: segs.iter().skip(1).map(|s| s.k0 as f64 * dt).collect(),
+        cost: nodes[*path.last().expect("a path has a node")].cost,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn push_graph_node(
+    graph: &mut SearchGraph,
+    _model: &Model,
+    grasp: usize,
+    node: &Node,
+    id: usize,
+    parent: Option<usize>,
+    mode: &str,
+    dt: f64,
+) {
+    graph.nodes.push(GraphNode {
+        id,
+        grasp,
+        t_s: node.k as f64 * dt,
+        step: node.k,
+        mode: mode.to_string(),
+        contacts: node.contacts.iter().map(|&l| link_name(l)).collect(),
+        parent,
+        cost: node.cost,
+    });
+}

@@ -1,0 +1,165 @@
+//! Forward/inverse consistency between the planner and the independent
+//! verifier, and sabotaged plans that the verifier must reject.
+
+use wholearm::initial_grasp::initial_grasps;
+use wholearm::model::Model;
+use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
+use wholearm_verify::plan::Plan;
+use wholearm_verify::scenario::Scenario;
+use wholearm_verify::{ForwardOptions, VerifySettings, forward_instant, verify_plan};
+
+/// A plan of the `lift_only` scenario for `sequence`, with the `rank`-th grasp.
+fn plan(sequence: &str, rank: usize) -> Plan {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/lift_only.json")).unwrap();
+    let scenario = Scenario::from_json(&text).unwrap();
+    let model = Model::new(&scenario);
+    let segments = parse_sequence(sequence, &scenario, &model).unwrap();
+    let grasps = initial_grasps(&model, &scenario, 64).unwrap();
+    let run = run_sequence(&model, &scenario, &grasps[rank], &segments).expect("the test sequence is feasible");
+    build_plan(
+        &model,
+        &scenario,
+        &grasps[rank],
+        grasps.len(),
+        &run,
+        "test".into(),
+        serde_json::Value::Null,
+    )
+}
+
+fn rel(a: f64, b: f64, scale: f64) -> f64 {
+    (a - b).abs() / scale
+}
+
+/// At every sampled instant, the verifier's contact LCP at the planned state,
+/// fed the planned torque, returns the planned accelerations and forces.
+/// The planned accelerations include the planner's stabilisation
+/// (`a* = −2ω v − ω² d` with ω = planner.stabilisation_omega), so the forward
+/// problem is asked for the same law: gap ω equal, tangential gain 2ω.
+fn assert_forward_matches_inverse(plan: &Plan) {
+    let omega = plan.scenario.planner.stabilisation_omega;
+    let opts = ForwardOptions {
+        gap_omega_rad_s: omega,
+        slip_gain_per_s: 2.0 * omega,
+        ..ForwardOptions::default()
+    };
+    let every = plan.scenario.planner.sample_every;
+    let mut checked = 0;
+    let mut worst: f64 = 0.0;
+    for sample in plan.states.iter().filter(|s| !s.contacts.is_empty()) {
+        let k = (sample.t_s / plan.dt_s).round() as usize;
+        assert_eq!(k % every, 0);
+        let r = forward_instant(&plan.scenario, &sample.state, &plan.tau[k], &opts);
+        let acc_scale = 1.0 + sample.object_acceleration.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        for i in 0..3 {
+            let e = rel(r.object_acceleration[i], sample.object_acceleration[i], acc_scale);
+            worst = worst.max(e);
+            assert!(
+                e < 1e-8,
+                "t = {}: object acceleration {:?} vs planned {:?}",
+                sample.t_s,
+                r.object_acceleration,
+                sample.object_acceleration
+            );
+        }
+        let jscale = 1.0
+            + sample
+                .joint_accelerations_rad_s2
+                .iter()
+                .fold(0.0f64, |m, x| m.max(x.abs()));
+        for (a, b) in r.joint_accelerations.iter().zip(&sample.joint_accelerations_rad_s2) {
+            assert!(
+                rel(*a, *b, jscale) < 1e-8,
+                "t = {}: joint accelerations {:?} vs {:?}",
+                sample.t_s,
+                r.joint_accelerations,
+                sample.joint_accelerations_rad_s2
+            );
+        }
+        let fscale = 1.0 + sample.contacts.iter().fold(0.0f64, |m, c| m.max(c.f_n.abs()));
+        for c in &sample.contacts {
+            let f = r
+                .contacts
+                .iter()
+                .find(|x| x.finger == Some(c.finger) && x.link == Some(c.link))
+                .unwrap_or_else(|| {
+                    panic!(
+                        "t = {}: the forward problem lost contact {}.{}",
+                        sample.t_s, c.finger, c.link
+                    )
+                });
+            let e = rel(f.f_n, c.f_n, fscale).max(rel(f.f_t, c.f_t, fscale));
+            worst = worst.max(e);
+            assert!(
+                e < 1e-8,
+                "t = {}: contact {}.{} force ({}, {}) vs planned ({}, {})",
+                sample.t_s,
+                c.finger,
+                c.link,
+                f.f_n,
+                f.f_t,
+                c.f_n,
+                c.f_t
+            );
+        }
+        checked += 1;
+    }
+    eprintln!("forward/inverse consistency: {checked} instants, worst relative error {worst:.2e}");
+    assert!(checked >= 100);
+}
+
+#[test]
+fn forward_matches_inverse_rolling() {
+    assert_forward_matches_inverse(&plan("0:2:R1R2", 0));
+}
+
+#[test]
+fn forward_matches_inverse_with_sliding() {
+    assert_forward_matches_inverse(&plan("0:1:R1R2,1:2:R1S2", 1));
+}
+
+#[test]
+fn planned_rolling_plan_verifies() {
+    let p = plan("0:2:R1R2", 0);
+    let r = verify_plan(&p, &VerifySettings::default());
+    assert!(
+        r.passed && r.reached && r.pmatrix_held && r.lcp_failures == 0,
+        "{:?}",
+        r.failures
+    );
+    assert!(r.final_position_error_m < 1e-4, "{}", r.final_position_error_m);
+    assert_eq!(r.realised_modes.len(), 1);
+    assert_eq!(r.realised_modes[0].mode, "R1R2");
+}
+
+#[test]
+fn sabotaged_torques_fail_verification() {
+    let p = plan("0:2:R1R2", 0);
+    // Finger 1's torques scaled by 1.1.
+    let mut scaled = p.clone();
+    for row in &mut scaled.tau {
+        row[0] *= 1.1;
+        row[1] *= 1.1;
+    }
+    let r = verify_plan(&scaled, &VerifySettings::default());
+    assert!(
+        !r.passed && !r.failures.is_empty(),
+        "a scaled plan passed: {}",
+        r.final_position_error_m
+    );
+    // A sign flipped on one joint.
+    let mut flipped = p.clone();
+    for row in &mut flipped.tau {
+        row[3] = -row[3];
+    }
+    let r = verify_plan(&flipped, &VerifySettings::default());
+    assert!(!r.passed && !r.failures.is_empty());
+}
+
+#[test]
+fn truncated_plan_is_rejected_naming_tau() {
+    let mut p = plan("0:2:R1R2", 0);
+    p.tau.truncate(1900);
+    let err = Plan::from_json(&serde_json::to_string(&p).unwrap()).unwrap_err();
+    assert_eq!(err.field, "tau");
+}
