@@ -30,6 +30,31 @@ pub const GRIP_BUDGET: f64 = 3.0;
 /// Samples per sampled earlier joint (contacts on link 3 or later).
 const JOINT_SAMPLES: usize = 12;
 
+/// Why no initial grasp was found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GraspError {
+    /// The scenario's geometry admits no grasp: bad input.
+    #[error(transparent)]
+    Input(#[from] FieldError),
+    /// Grasps touch without penetration, but none holds the object at rest
+    /// with the required friction margin: the task is infeasible as posed.
+    #[error(
+        "no initial grasp holds the object at rest: {placements} placements touch without penetration, none balances gravity with a friction margin of at least {required:.2} within the grip budget"
+    )]
+    NoEquilibrium {
+        /// Placements that touched without penetration.
+        placements: usize,
+        /// Friction margin required (`1 − rolling_friction_margin`).
+        required: f64,
+    },
+}
+
+/// Why one candidate failed.
+enum EvalError {
+    Geometry(String),
+    Equilibrium,
+}
+
 /// One candidate initial grasp.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraspCandidate {
@@ -226,7 +251,7 @@ pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f6
 /// Search the initial-grasp family of `scenario` at its start pose; the
 /// candidates that pass every check, best friction margin first (at most
 /// `limit` of them, spread over the family).
-pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Result<Vec<GraspCandidate>, FieldError> {
+pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Result<Vec<GraspCandidate>, GraspError> {
     let settings = &scenario.planner;
     let q = scenario.task.start.to_q();
     let mut links = scenario.task.initial_contacts.clone();
@@ -240,7 +265,8 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
             return Err(FieldError::new(
                 "task.initial_contacts",
                 "the grasp search handles one initial contact per finger; give task.initial_joint_angles_deg",
-            ));
+            )
+            .into());
         }
     }
     if let Some(l) = links.iter().find(|l| l.link == 0) {
@@ -250,7 +276,7 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
                 "the grasp search needs contacts on a finger's second link or later (finger {} link {} is a first link); give task.initial_joint_angles_deg",
                 l.finger, l.link
             ),
-        ));
+        ).into());
     }
     let mut base = vec![0.0; model.n_joints];
     for f in 0..model.fingers.len() {
@@ -285,11 +311,13 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
                     "finger {} link {} cannot touch the object at the start pose without another link entering it",
                     l.finger, l.link
                 ),
-            ));
+            )
+            .into());
         }
         per_finger.push(cands);
     }
     let mut found = Vec::new();
+    let mut touching = 0;
     let mut idx = vec![0usize; links.len()];
     'outer: loop {
         let mut theta = base.clone();
@@ -299,10 +327,15 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
             let n = model.fingers[l.finger].links.len();
             theta[off..off + n].copy_from_slice(&th[off..off + n]);
         }
-        if let Ok(c) = evaluate(model, scenario, &links, theta, 1e-9)
-            && c.friction_margin >= 1.0 - settings.rolling_friction_margin
-        {
-            found.push(c);
+        match evaluate(model, scenario, &links, theta, 1e-9) {
+            Ok(c) => {
+                touching += 1;
+                if c.friction_margin >= 1.0 - settings.rolling_friction_margin {
+                    found.push(c);
+                }
+            }
+            Err(EvalError::Equilibrium) => touching += 1,
+            Err(EvalError::Geometry(_)) => {}
         }
         // Next combination.
         for i in 0..links.len() {
@@ -315,14 +348,19 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
         break;
     }
     if found.is_empty() {
-        return Err(FieldError::new(
-            "task.initial_contacts",
-            format!(
-                "no initial grasp holds the object at the start pose within {:.0}% of the friction cone (searched {} contact placements)",
-                100.0 * settings.rolling_friction_margin,
-                per_finger.iter().map(|c| c.len()).product::<usize>()
-            ),
-        ));
+        if touching == 0 {
+            return Err(GraspError::Input(FieldError::new(
+                "task.initial_contacts",
+                format!(
+                    "no placement of the contact links touches the object without penetration (searched {} placements)",
+                    per_finger.iter().map(|c| c.len()).product::<usize>()
+                ),
+            )));
+        }
+        return Err(GraspError::NoEquilibrium {
+            placements: touching,
+            required: 1.0 - settings.rolling_friction_margin,
+        });
     }
     found.sort_by(|a, b| b.friction_margin.total_cmp(&a.friction_margin));
     if found.len() > limit && limit > 0 {
@@ -343,7 +381,7 @@ fn evaluate(
     links: &[LinkRef],
     theta: Vec<f64>,
     gap_tol: f64,
-) -> Result<GraspCandidate, String> {
+) -> Result<GraspCandidate, EvalError> {
     let q = scenario.task.start.to_q();
     let zero_t = vec![0.0; model.n_joints];
     let sides: Vec<f64> = links.iter().map(|&l| contact_side(model, l, q, &theta)).collect();
@@ -353,13 +391,13 @@ fn evaluate(
         .map(|(&l, &side)| contact_kinematics(model, l, side, q, [0.0; 3], &theta, &zero_t))
         .collect();
     if let Some(k) = kin.iter().find(|k| k.gap.abs() > gap_tol) {
-        return Err(format!(
+        return Err(EvalError::Geometry(format!(
             "finger {} link {} does not touch the object: gap {:.6} m",
             k.link.finger, k.link.link, k.gap
-        ));
+        )));
     }
     check_geometry(model, &scenario.planner, links, &kin, q, &theta)
-        .map_err(|e| format!("the grasp is invalid: {e}"))?;
+        .map_err(|e| EvalError::Geometry(format!("the grasp is invalid: {e}")))?;
     let mut G = DMatrix::zeros(3, 2 * links.len());
     for (i, k) in kin.iter().enumerate() {
         G.set_column(2 * i, &k.g_n);
@@ -367,9 +405,7 @@ fn evaluate(
     }
     let go = model.object_gravity();
     let wrench = DVector::from_vec(vec![-go[0], -go[1], -go[2]]);
-    let (f, rho) = static_forces(&G, &wrench, model.mu, grip_limit(model)).ok_or_else(|| {
-        "no contact forces inside the friction cones and the grip budget hold the object at rest".to_string()
-    })?;
+    let (f, rho) = static_forces(&G, &wrench, model.mu, grip_limit(model)).ok_or_else(|| EvalError::Equilibrium)?;
     Ok(GraspCandidate {
         theta,
         contact_s: kin.iter().map(|k| k.s).collect(),
@@ -386,14 +422,21 @@ fn given_grasp(
     scenario: &Scenario,
     links: &[LinkRef],
     theta: Vec<f64>,
-) -> Result<GraspCandidate, FieldError> {
+) -> Result<GraspCandidate, GraspError> {
     let field = "task.initial_joint_angles_deg";
-    let c = evaluate(model, scenario, links, theta, 1e-6).map_err(|r| FieldError::new(field, r))?;
-    if c.friction_margin < 0.0 {
-        return Err(FieldError::new(
-            field,
-            format!("the grasp needs more friction than μ (margin {:.3})", c.friction_margin),
-        ));
+    let required = 1.0 - scenario.planner.rolling_friction_margin;
+    let c = evaluate(model, scenario, links, theta, 1e-6).map_err(|e| match e {
+        EvalError::Geometry(r) => GraspError::Input(FieldError::new(field, r)),
+        EvalError::Equilibrium => GraspError::NoEquilibrium {
+            placements: 1,
+            required,
+        },
+    })?;
+    if c.friction_margin < required {
+        return Err(GraspError::NoEquilibrium {
+            placements: 1,
+            required,
+        });
     }
     Ok(c)
 }

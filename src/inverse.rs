@@ -430,7 +430,10 @@ pub fn contact_forces(
         })?;
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(DVector::from_vec(solver.solution.x.clone())),
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            let x = DVector::from_vec(solver.solution.x.clone());
+            Ok(polish(G_Amu, wrench, &rows, x))
+        }
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
             let worst = violation
                 .iter()
@@ -445,6 +448,44 @@ pub fn contact_forces(
         s => Err(Failure::QpFailed {
             status: format!("{s:?}"),
         }),
+    }
+}
+
+/// Polish an interior-point solution of (32): take the inequality rows
+/// `rows` (`r·f ≤ 0`) that are active at `x`, and solve the equality
+/// problem `min ½|f|²` s.t. `G f = w`, `r·f = 0` (active) exactly by the
+/// least-norm solution. The polished point is kept only if it satisfies
+/// every constraint to round-off; otherwise `x` is returned as it is.
+fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], x: DVector<f64>) -> DVector<f64> {
+    let k = x.len();
+    let scale = 1.0 + x.amax();
+    let active: Vec<&Vec<f64>> = rows
+        .iter()
+        .filter(|r| r.iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() > -1e-6 * scale)
+        .collect();
+    let m = 3 + active.len();
+    let mut a = DMatrix::zeros(m, k);
+    let mut b = DVector::zeros(m);
+    for i in 0..3 {
+        a.set_row(i, &G.row(i));
+        b[i] = w[i];
+    }
+    for (j, r) in active.iter().enumerate() {
+        for c in 0..k {
+            a[(3 + j, c)] = r[c];
+        }
+    }
+    let Ok(f) = a.clone().svd(true, true).solve(&b, 1e-12) else {
+        return x;
+    };
+    let eq_ok = (G * &f - w).norm() <= 1e-10 * (1.0 + w.norm());
+    let ineq_ok = rows
+        .iter()
+        .all(|r| r.iter().zip(f.iter()).map(|(a, b)| a * b).sum::<f64>() <= 1e-12 * scale);
+    if eq_ok && ineq_ok && (&f - &x).amax() <= 1e-4 * scale {
+        f
+    } else {
+        x
     }
 }
 

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
-use wholearm::initial_grasp::{GraspCandidate, initial_grasps};
+use wholearm::initial_grasp::{GraspCandidate, GraspError, initial_grasps};
 use wholearm::model::Model;
 use wholearm::planner::{self, SearchReport};
 use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
@@ -344,8 +344,18 @@ fn cmd_plan(
         Some(spec) => Some(parse_sequence(spec, &scenario, &model).map_err(|e| BadInput(format!("--sequence: {e}")))?),
         None => None,
     };
-    let grasps =
-        initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).map_err(|e| BadInput(e.to_string()))?;
+    let grasps = match initial_grasps(&model, &scenario, scenario.planner.grasp_candidates) {
+        Ok(g) => g,
+        Err(GraspError::Input(e)) => return Err(BadInput(e.to_string())),
+        Err(e @ GraspError::NoEquilibrium { placements, .. }) => {
+            if !quiet {
+                out!("failure table (initial grasp search):");
+                out!("  {placements:>6}  initial grasp: no static equilibrium inside the friction cones");
+            }
+            eprintln!("infeasible: {e}; the furthest time reached is 0.000 s");
+            return Ok(ExitCode::from(1));
+        }
+    };
     let Some(segments) = segments else {
         return run_planner(&model, &scenario, &grasps, out, quiet, started);
     };
