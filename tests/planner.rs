@@ -1,7 +1,7 @@
 //! The randomized planner on the paper scenario: determinism, every planned
-#![allow(non_snake_case)]
 //! instant re-checked against (12) and (22)–(28) by this test's own code,
 //! honest infeasibility, and the graph's serde round trip.
+#![allow(non_snake_case)]
 
 use std::path::Path;
 use std::process::Command;
