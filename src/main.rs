@@ -2,6 +2,7 @@
 //! and chooses exit codes: 0 success, 1 the plan or verification failed,
 //! 2 bad input.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -276,7 +277,30 @@ fn run_planner(
     quiet: bool,
     started: Instant,
 ) -> Result<ExitCode, BadInput> {
-    let (report, chosen) = planner::plan(model, scenario, grasps, |_| {});
+    // A spinner on stderr when it is a terminal (and not --quiet).
+    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new_spinner();
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {elapsed} {msg}").expect("a valid progress template"),
+        );
+        bar
+    });
+    let (report, chosen) = planner::plan(model, scenario, grasps, |r| {
+        if let Some(bar) = &bar {
+            bar.set_message(format!(
+                "grasp {}, {} expansions, {} segment tries, {} sequences, furthest t = {:.3} s",
+                r.grasps_tried,
+                r.expansions,
+                r.segment_tries,
+                r.sequences.len(),
+                r.furthest_time_s
+            ));
+            bar.tick();
+        }
+    });
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
     let Some(chosen) = chosen else {
         if !quiet {
             print_failures(&report);

@@ -293,3 +293,125 @@ fn help_is_complete() {
         assert!(text.contains(flag), "plan --help lacks {flag}");
     }
 }
+
+/// A fresh plan of `lift_only` (one rolling segment) in `dir`.
+fn lift_plan(dir: &Path) -> serde_json::Value {
+    let o = run(
+        &[
+            "plan",
+            data("lift_only.json").to_str().unwrap(),
+            "--sequence",
+            "0:2:R1R2",
+            "--out",
+            "lift.json",
+            "--quiet",
+        ],
+        dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    serde_json::from_str(&std::fs::read_to_string(dir.join("lift.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn verify_passes_a_good_plan_and_writes_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    lift_plan(dir.path());
+    let o = run(&["verify", "lift.json", "--report", "report.json"], dir.path());
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        stderr(&o)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["reached"], true);
+    assert_eq!(report["pmatrix_held"], true);
+    assert_eq!(report["lcp_failures"], 0);
+    let o = run(&["verify", "lift.json", "--json"], dir.path());
+    let printed: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json prints JSON");
+    assert_eq!(printed["final_position_error_m"], report["final_position_error_m"]);
+}
+
+#[test]
+fn verify_fails_a_sabotaged_plan_with_exit_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut plan = lift_plan(dir.path());
+    for row in plan["tau"].as_array_mut().unwrap() {
+        let t = row[2].as_f64().unwrap();
+        row[2] = serde_json::json!(t * 1.1);
+    }
+    std::fs::write(dir.path().join("bad.json"), plan.to_string()).unwrap();
+    let o = run(&["verify", "bad.json"], dir.path());
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("failure:"));
+}
+
+#[test]
+fn bad_plan_files_exit_2_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = lift_plan(dir.path());
+    #[allow(clippy::type_complexity)]
+    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+        (
+            "torque row too short",
+            Box::new(|p| {
+                p["tau"][7].as_array_mut().unwrap().pop();
+            }),
+            "tau[7]",
+        ),
+        (
+            "rows missing",
+            Box::new(|p| {
+                p["tau"].as_array_mut().unwrap().truncate(1500);
+            }),
+            "tau",
+        ),
+        (
+            "NaN-like torque",
+            Box::new(|p| p["tau"][3][1] = serde_json::json!("NaN")),
+            "tau[3][1]",
+        ),
+        (
+            "unknown field",
+            Box::new(|p| p["extra"] = serde_json::json!(1)),
+            "extra",
+        ),
+        (
+            "wrong joint count",
+            Box::new(|p| {
+                p["initial_state"]["joint_angles_rad"].as_array_mut().unwrap().pop();
+            }),
+            "initial_state.joint_angles_rad",
+        ),
+        (
+            "bad embedded scenario",
+            Box::new(|p| p["scenario"]["object"]["mass_kg"] = serde_json::json!(-3.0)),
+            "scenario.object.mass_kg",
+        ),
+        (
+            "future format",
+            Box::new(|p| p["format"] = serde_json::json!(7)),
+            "format",
+        ),
+        ("zero step", Box::new(|p| p["dt_s"] = serde_json::json!(0.0)), "dt_s"),
+    ];
+    for (what, breaker, field) in cases {
+        let mut p = good.clone();
+        breaker(&mut p);
+        std::fs::write(dir.path().join("bad.json"), p.to_string()).unwrap();
+        let o = run(&["verify", "bad.json", "--report", "r.json"], dir.path());
+        assert_eq!(o.status.code(), Some(2), "{what}: {}", stderr(&o));
+        assert!(stderr(&o).contains(field), "{what}: {}", stderr(&o));
+        assert!(!dir.path().join("r.json").exists(), "{what}: a report was written");
+    }
+    for args in [
+        &["verify", "missing.json"][..],
+        &["verify", "lift.json", "--substeps", "0"],
+        &["verify", "lift.json", "--position-tolerance-m", "-1"],
+    ] {
+        let o = run(args, dir.path());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    }
+}
