@@ -405,7 +405,7 @@ fn evaluate(
     }
     let go = model.object_gravity();
     let wrench = DVector::from_vec(vec![-go[0], -go[1], -go[2]]);
-    let (f, rho) = static_forces(&G, &wrench, model.mu, grip_limit(model)).ok_or_else(|| EvalError::Equilibrium)?;
+    let (f, rho) = static_forces(&G, &wrench, model.mu, grip_limit(model)).ok_or(EvalError::Equilibrium)?;
     Ok(GraspCandidate {
         theta,
         contact_s: kin.iter().map(|k| k.s).collect(),
