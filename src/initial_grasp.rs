@@ -29,6 +29,8 @@ const BOUNDARY_SAMPLES: usize = 240;
 pub const GRIP_BUDGET: f64 = 3.0;
 /// Samples per sampled earlier joint (contacts on link 3 or later).
 const JOINT_SAMPLES: usize = 12;
+/// Most combinations of per-finger placements the search evaluates.
+const COMBINATION_BUDGET: usize = 40_000;
 
 /// Why no initial grasp was found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -201,9 +203,12 @@ pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f6
     if f0.norm() > f_max {
         return None;
     }
-    if nullity != 1 {
+    if nullity == 0 {
         let r = rho(&f0);
         return r.is_finite().then_some((f0, r));
+    }
+    if nullity > 1 {
+        return static_forces_bisection(G, wrench, mu, f_max);
     }
     // The null direction: eigenvector of GᵀG with the smallest eigenvalue
     // (the thin SVD of a wide G does not carry it).
@@ -246,6 +251,84 @@ pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f6
     let f = f_at(0.5 * (a + b));
     let r = rho(&f);
     r.is_finite().then_some((f, r))
+}
+
+/// `ρ`-feasibility of a static force: is there `f` with `G f = w`,
+/// `f_N ≥ 0`, `|f_T| ≤ ρ μ f_N` and `‖f‖ ≤ f_max`? An SOCP feasibility
+/// problem solved with clarabel; returns the force when feasible.
+fn feasible_static_force(G: &DMatrix<f64>, w: &DVector<f64>, mu: f64, rho: f64, f_max: f64) -> Option<DVector<f64>> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus, ZeroConeT,
+    };
+    let n = G.ncols();
+    let nc = n / 2;
+    let mut rows: Vec<Vec<f64>> = (0..3).map(|i| G.row(i).iter().copied().collect()).collect();
+    let mut b: Vec<f64> = w.iter().copied().collect();
+    for i in 0..nc {
+        let mut r = vec![0.0; n];
+        r[2 * i] = -1.0;
+        rows.push(r);
+        for sign in [1.0, -1.0] {
+            let mut r = vec![0.0; n];
+            r[2 * i + 1] = sign;
+            r[2 * i] = -rho * mu;
+            rows.push(r);
+        }
+        b.extend([0.0; 3]);
+    }
+    // [f_max; f] in the second-order cone: s = b − A f with A = [0; −I].
+    rows.push(vec![0.0; n]);
+    b.push(f_max);
+    for i in 0..n {
+        let mut r = vec![0.0; n];
+        r[i] = -1.0;
+        rows.push(r);
+        b.push(0.0);
+    }
+    let a = CscMatrix::from(rows.iter().map(|r| r.iter()));
+    let p = CscMatrix::zeros((n, n));
+    let cones = [ZeroConeT(3), NonnegativeConeT(3 * nc), SecondOrderConeT(n + 1)];
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .expect("valid clarabel settings");
+    let mut solver = DefaultSolver::new(&p, &vec![0.0; n], &a, &b, &cones, settings).ok()?;
+    solver.solve();
+    matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    )
+    .then(|| DVector::from_vec(solver.solution.x.clone()))
+}
+
+/// [`static_forces`] for null spaces of dimension ≥ 2: bisection on `ρ`
+/// (to 1e-4) over SOCP feasibility problems.
+fn static_forces_bisection(G: &DMatrix<f64>, w: &DVector<f64>, mu: f64, f_max: f64) -> Option<(DVector<f64>, f64)> {
+    let mut best = feasible_static_force(G, w, mu, 1.0, f_max)?;
+    let (mut lo, mut hi) = (0.0, 1.0);
+    while hi - lo > 1e-4 {
+        let mid = 0.5 * (lo + hi);
+        match feasible_static_force(G, w, mu, mid, f_max) {
+            Some(f) => {
+                hi = mid;
+                best = f;
+            }
+            None => lo = mid,
+        }
+    }
+    // Report the ratio the returned force actually achieves.
+    let nc = G.ncols() / 2;
+    let rho = (0..nc)
+        .map(|i| {
+            if best[2 * i] <= 0.0 {
+                f64::INFINITY
+            } else {
+                best[2 * i + 1].abs() / (mu * best[2 * i])
+            }
+        })
+        .fold(0.0, f64::max);
+    rho.is_finite().then_some((best, rho))
 }
 
 /// Search the initial-grasp family of `scenario` at its start pose; the
@@ -315,6 +398,18 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
             .into());
         }
         per_finger.push(cands);
+    }
+    // Keep the product of the per-finger lists within the pair budget by
+    // taking evenly spaced members of each list (deterministic).
+    let cap = (COMBINATION_BUDGET as f64)
+        .powf(1.0 / per_finger.len() as f64)
+        .floor()
+        .max(1.0) as usize;
+    for cands in &mut per_finger {
+        if cands.len() > cap {
+            let stride = cands.len() as f64 / cap as f64;
+            *cands = (0..cap).map(|i| cands[(i as f64 * stride) as usize].clone()).collect();
+        }
     }
     let mut found = Vec::new();
     let mut touching = 0;
