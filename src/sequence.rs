@@ -7,7 +7,7 @@
 //! rest-to-rest between the nominal trajectory's poses at `T0` and `T1`.
 
 use wholearm_verify::plan::{
-    Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedContact, PlannedSample, Segment, State,
+    Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedContact, PlannedSample, Segment, State, scenario_digest,
 };
 use wholearm_verify::scenario::{CostKind, LinkRef, Scenario};
 
@@ -254,6 +254,7 @@ pub fn build_plan(
     Plan {
         format: PLAN_FORMAT,
         scenario: scenario.clone(),
+        scenario_digest: scenario_digest(scenario),
         dt_s: dt,
         initial_state: to_state(&grasp.state(scenario.task.start.to_q())),
         tau: run.steps.iter().map(|s| s.tau.clone()).collect(),

@@ -108,8 +108,9 @@ fn plan_text() -> String {
     let row = json!([0.0, 0.0, 0.0, 0.0]);
     let state = json!({"object": [0.0, 0.3, 0.35], "object_velocity": [0.0, 0.0, 0.0],
         "joint_angles_rad": [1.0, 1.0, 1.0, 1.0], "joint_velocities_rad_s": [0.0, 0.0, 0.0, 0.0]});
+    let digest = wholearm_verify::plan::scenario_digest(&Scenario::paper());
     json!({
-        "format": 1, "scenario": scenario, "dt_s": 0.001, "initial_state": state,
+        "format": 1, "scenario": scenario, "scenario_digest": digest, "dt_s": 0.001, "initial_state": state,
         "tau": vec![row; 2000], "segments": [{"t0_s": 0.0, "t1_s": 2.0, "mode": "R1R2"}],
         "states": [], "cost": {"kind": "tau_squared", "value": 0.0}, "seed": 1, "generator": "test"
     })

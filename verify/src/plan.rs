@@ -19,6 +19,9 @@ pub struct Plan {
     pub format: u32,
     /// The scenario the plan was made for, embedded whole.
     pub scenario: Scenario,
+    /// [`scenario_digest`] of `scenario` when the plan was made: a plan whose
+    /// embedded scenario was edited afterwards is rejected.
+    pub scenario_digest: String,
     /// Torque step, s: `tau[k]` is held over `[k·dt, (k+1)·dt)`.
     pub dt_s: f64,
     /// State at t = 0 (object and hand at rest in the initial grasp).
@@ -130,6 +133,18 @@ pub struct InitialGraspReport {
     pub contact_positions_m: Vec<f64>,
     /// Friction margin of the static grasp: `1 − max_i |f_T|/(μ f_N)`.
     pub friction_margin: f64,
+}
+
+/// A digest of a scenario: FNV-1a (64 bit) of its JSON serialisation, as 16
+/// hex digits. Not cryptographic: it detects edits and mix-ups, not forgery.
+pub fn scenario_digest(scenario: &Scenario) -> String {
+    let text = serde_json::to_string(scenario).expect("scenarios serialise");
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 impl Plan {

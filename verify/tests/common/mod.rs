@@ -53,10 +53,7 @@ pub fn scenario(shape: Shape, mass: f64, inertia: f64, gravity: [f64; 2], mu: f6
                 angle_deg: 0.0,
             },
             duration_s: 0.5,
-            initial_contacts: vec![
-                LinkRef { finger: 0, link: 1 },
-                LinkRef { finger: 1, link: 1 },
-            ],
+            initial_contacts: vec![LinkRef { finger: 0, link: 1 }, LinkRef { finger: 1, link: 1 }],
             initial_joint_angles_deg: None,
         },
         planner: PlannerSettings::default(),
@@ -129,6 +126,7 @@ pub fn constant_plan(sc: &Scenario, state: &State, tau: &[f64]) -> Plan {
     Plan {
         format: wholearm_verify::plan::PLAN_FORMAT,
         scenario: sc.clone(),
+        scenario_digest: wholearm_verify::plan::scenario_digest(sc),
         dt_s: dt,
         initial_state: state.clone(),
         tau: vec![tau.to_vec(); steps],
