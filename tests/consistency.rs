@@ -163,3 +163,28 @@ fn truncated_plan_is_rejected_naming_tau() {
     let err = Plan::from_json(&serde_json::to_string(&p).unwrap()).unwrap_err();
     assert_eq!(err.field, "tau");
 }
+
+/// The verifier's open-loop rollout converges as its step shrinks: with
+/// `n` substeps per plan step, the final object pose moves by `d(n) =
+/// |x_n − x_2n|`, and `d(n)/d(2n)` ≈ 2 for a first-order integrator.
+#[test]
+fn rollout_converges_as_the_step_shrinks() {
+    let p = plan("0:2:R1R2", 0);
+    let final_pose = |substeps: usize| -> [f64; 3] {
+        let settings = VerifySettings { substeps, ..VerifySettings::default() };
+        let traj = wholearm_verify::rollout(&p.scenario, &p.initial_state, &p.tau, p.dt_s, &settings);
+        assert_eq!(traj.lcp_failures, 0);
+        traj.states.last().unwrap().object
+    };
+    let poses: Vec<[f64; 3]> = [1, 2, 4, 8, 16].iter().map(|&n| final_pose(n)).collect();
+    let d: Vec<f64> = poses
+        .windows(2)
+        .map(|w| ((w[0][0] - w[1][0]).powi(2) + (w[0][1] - w[1][1]).powi(2)).sqrt())
+        .collect();
+    let orders: Vec<f64> = d.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    eprintln!("final-pose differences between substeps 1,2,4,8,16: {d:?}; observed orders {orders:?}");
+    // Shrinks at every halving, at about first order.
+    for o in &orders {
+        assert!((0.7..1.3).contains(o), "observed order {o}");
+    }
+}
