@@ -13,6 +13,7 @@ pub mod jet;
 pub mod lemke;
 pub mod plan;
 pub mod pmatrix;
+pub mod reference;
 pub mod scenario;
 pub mod verifier;
 pub mod world;

@@ -1,0 +1,741 @@
+//! The rapier rollout beside the Lemke rollout and the plan: deviations
+//! against time, final errors, contacts lost or gained, slip where the plan
+//! rolls, agreement on which contacts stay closed; and the sensitivity sweep.
+//!
+//! Contact states per plan step `k` (the step `[k·dt, (k+1)·dt)`): the plan's
+//! from its segment labels, the Lemke rollout's from its realised mode spans
+//! (the verifier's merged labels), rapier's from the bodies that carried a
+//! normal impulse during the step.
+
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::plan::{Plan, State};
+use crate::verifier::{ModeSpan, Trajectory, VerifySettings, rollout};
+
+use super::lemke::lemke_rollout;
+use super::{ReferenceSettings, ReferenceTrajectory, Tracking, rapier_rollout};
+
+/// A body the object can touch: `Some((finger, link))` or `None` for the palm.
+type BodyId = Option<(usize, usize)>;
+
+/// The closed contacts of a mode label (`R1R2`, `S1.1S1R2`, `RP`): body and
+/// letter (`'R'`/`'S'`). `links_per_finger` resolves a token without
+/// `.<link>` to the finger's last link. Unknown tokens are skipped.
+fn parse_label(label: &str, links_per_finger: &[usize]) -> Vec<(BodyId, char)> {
+    let b = label.as_bytes();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < b.len() {
+        let letter = b[i] as char;
+        i += 1;
+        if letter != 'R' && letter != 'S' {
+            continue;
+        }
+        if i < b.len() && b[i] == b'P' {
+            out.push((None, letter));
+            i += 1;
+            continue;
+        }
+        let num = |i: &mut usize| {
+            let s = *i;
+            while *i < b.len() && b[*i].is_ascii_digit() {
+                *i += 1;
+            }
+            label[s..*i].parse::<usize>().ok()
+        };
+        let Some(f1) = num(&mut i) else { continue };
+        let mut link = None;
+        if i < b.len() && b[i] == b'.' {
+            i += 1;
+            link = num(&mut i).map(|l| l.saturating_sub(1));
+        }
+        let f = f1.saturating_sub(1);
+        let Some(&n) = links_per_finger.get(f) else { continue };
+        out.push((Some((f, link.unwrap_or(n.saturating_sub(1)))), letter));
+    }
+    out
+}
+
+fn body_name(b: BodyId) -> String {
+    match b {
+        Some((f, l)) => format!("finger {} link {}", f + 1, l + 1),
+        None => "palm".into(),
+    }
+}
+
+/// Per-step closed contacts (body, letter) from time-ordered spans, at the step midpoints.
+fn steps_from_spans(spans: &[(f64, f64, &str)], n_steps: usize, dt: f64, lpf: &[usize]) -> Vec<Vec<(BodyId, char)>> {
+    let mut out = Vec::with_capacity(n_steps);
+    let mut s = 0;
+    for k in 0..n_steps {
+        let t = (k as f64 + 0.5) * dt;
+        while s + 1 < spans.len() && spans[s].1 <= t {
+            s += 1;
+        }
+        out.push(match spans.get(s) {
+            Some(sp) if sp.0 <= t && t < sp.1 + 0.5 * dt => parse_label(sp.2, lpf),
+            _ => Vec::new(),
+        });
+    }
+    out
+}
+
+fn mode_spans(spans: &[ModeSpan]) -> Vec<(f64, f64, &str)> {
+    spans.iter().map(|s| (s.t0_s, s.t1_s, s.mode.as_str())).collect()
+}
+
+/// Final and worst errors of one simulator's execution.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimulatorSummary {
+    /// The rollout reached the end of the plan with a finite state.
+    pub completed: bool,
+    /// Distance of the final object position from the goal, m.
+    pub final_position_error_m: f64,
+    /// Final object angle minus the goal's, degrees (wrapped to ±180).
+    pub final_angle_error_deg: f64,
+    /// Largest distance from the planned object position over the plan's samples, m.
+    pub max_position_deviation_from_plan_m: f64,
+    /// Largest difference from the planned object angle over the plan's samples, degrees.
+    pub max_angle_deviation_from_plan_deg: f64,
+    /// Largest difference from the planned joint angles over the plan's samples, rad.
+    pub max_joint_deviation_from_plan_rad: f64,
+    /// Largest penetration seen, m.
+    pub max_penetration_m: f64,
+    /// Bodies the plan keeps closed that this simulator opened for more than
+    /// `1 − stays_closed_fraction` of the steps.
+    pub contacts_lost: Vec<String>,
+    /// Bodies this simulator closed, where the plan has none, for more than
+    /// `1 − stays_closed_fraction` of the steps.
+    pub contacts_gained: Vec<String>,
+    /// Steps (summed over bodies) at which the plan rolls a contact.
+    pub planned_rolling_steps: usize,
+    /// Of those, steps at which this simulator's contact slips (rapier:
+    /// `|v_T|` above the slip threshold; Lemke: a sliding mode).
+    pub slip_steps_where_plan_rolls: usize,
+    /// rapier: largest `|v_T|` where the plan rolls, m/s (0 for Lemke, whose
+    /// rolling contacts have `v_T` at round-off).
+    pub max_slip_speed_where_plan_rolls_m_s: f64,
+}
+
+/// Contact agreement for one body.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BodyAgreement {
+    /// `finger F link L` (1-based) or `palm`.
+    pub body: String,
+    /// Fraction of the steps at which the plan has the contact closed.
+    pub planned_closed_fraction: f64,
+    /// Fraction closed in the Lemke rollout.
+    pub lemke_closed_fraction: f64,
+    /// Fraction closed (force-carrying) in rapier.
+    pub rapier_closed_fraction: f64,
+    /// Fraction of the steps at which Lemke and rapier agree (both closed or both open).
+    pub lemke_rapier_agreement_fraction: f64,
+    /// Closed at least `stays_closed_fraction` of the steps in the plan.
+    pub planned_stays_closed: bool,
+    /// … in the Lemke rollout.
+    pub lemke_stays_closed: bool,
+    /// … in rapier.
+    pub rapier_stays_closed: bool,
+    /// Largest `|f_T|/(μ f_N)` rapier saw on this body.
+    pub rapier_max_friction_ratio: f64,
+}
+
+/// One sample of the deviation series (at the plan's sample times).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DeviationSample {
+    /// Time, s.
+    pub t_s: f64,
+    /// |rapier − Lemke| object position, m.
+    pub rapier_vs_lemke_position_m: f64,
+    /// rapier − Lemke object angle, degrees.
+    pub rapier_vs_lemke_angle_deg: f64,
+    /// |rapier − plan| object position, m.
+    pub rapier_vs_plan_position_m: f64,
+    /// rapier − plan object angle, degrees.
+    pub rapier_vs_plan_angle_deg: f64,
+    /// |Lemke − plan| object position, m.
+    pub lemke_vs_plan_position_m: f64,
+    /// Lemke − plan object angle, degrees.
+    pub lemke_vs_plan_angle_deg: f64,
+}
+
+/// One execution (open loop or tracked) in both simulators.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExecutionComparison {
+    /// PD gains, `None` for the open-loop replay.
+    pub tracking: Option<Tracking>,
+    /// rapier's errors.
+    pub rapier: SimulatorSummary,
+    /// The Lemke rollout's errors.
+    pub lemke: SimulatorSummary,
+    /// |rapier − Lemke| final object position, m.
+    pub final_rapier_vs_lemke_position_m: f64,
+    /// rapier − Lemke final object angle, degrees.
+    pub final_rapier_vs_lemke_angle_deg: f64,
+    /// Largest |rapier − Lemke| object position over all steps, m.
+    pub max_rapier_vs_lemke_position_m: f64,
+    /// Largest |rapier − Lemke| object angle over all steps, degrees.
+    pub max_rapier_vs_lemke_angle_deg: f64,
+    /// Per body that is closed at some step in the plan or either simulator.
+    pub contacts: Vec<BodyAgreement>,
+    /// Lemke and rapier agree, for every body, on whether it stays closed.
+    pub stays_closed_agree: bool,
+    /// Deviations at the plan's sample times.
+    pub series: Vec<DeviationSample>,
+}
+
+/// The comparison of a plan's execution in rapier, in the verifier's Lemke
+/// rollout and in the plan itself (serialised by the CLI as JSON).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ComparisonReport {
+    /// The rapier settings used.
+    pub settings: ReferenceSettings,
+    /// The verifier's substeps per plan step.
+    pub verify_substeps: usize,
+    /// Goal pose `(x m, z m, φ rad)`.
+    pub goal: [f64; 3],
+    /// The plan's torques replayed open loop.
+    pub open_loop: ExecutionComparison,
+    /// The plan executed with PD tracking ([`ReferenceSettings::tracking`]).
+    pub tracked: ExecutionComparison,
+}
+
+/// Compare a plan's execution in rapier with the Lemke rollout and the plan,
+/// open loop and tracked. Precondition: `plan` validated.
+pub fn compare(plan: &Plan, verify: &VerifySettings, reference: &ReferenceSettings) -> ComparisonReport {
+    let open_lemke = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, verify);
+    let open_rapier = rapier_rollout(plan, reference, None);
+    let gains = reference.tracking;
+    let tracked_lemke = lemke_rollout(plan, verify, Some(&gains));
+    let tracked_rapier = rapier_rollout(plan, reference, Some(&gains));
+    let g = plan.scenario.task.goal;
+    ComparisonReport {
+        settings: reference.clone(),
+        verify_substeps: verify.substeps.max(1),
+        goal: [g.x_m, g.z_m, g.angle_deg.to_radians()],
+        open_loop: execution(plan, reference, None, &open_lemke, &open_rapier),
+        tracked: execution(plan, reference, Some(gains), &tracked_lemke, &tracked_rapier),
+    }
+}
+
+fn pos_dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+fn ang_deg(a: f64, b: f64) -> f64 {
+    let w = (a - b).to_degrees().rem_euclid(360.0);
+    if w > 180.0 { w - 360.0 } else { w }
+}
+
+/// Object pose, joint angles of a state sequence at step `k` (clamped to the last).
+trait States {
+    fn len(&self) -> usize;
+    fn object(&self, k: usize) -> [f64; 3];
+    fn joints(&self, k: usize) -> &[f64];
+}
+
+impl States for [State] {
+    fn len(&self) -> usize {
+        <[State]>::len(self)
+    }
+    fn object(&self, k: usize) -> [f64; 3] {
+        self[k.min(self.len() - 1)].object
+    }
+    fn joints(&self, k: usize) -> &[f64] {
+        &self[k.min(self.len() - 1)].joint_angles_rad
+    }
+}
+
+impl States for ReferenceTrajectory {
+    fn len(&self) -> usize {
+        self.steps.len()
+    }
+    fn object(&self, k: usize) -> [f64; 3] {
+        self.steps[k.min(self.steps.len() - 1)].object
+    }
+    fn joints(&self, k: usize) -> &[f64] {
+        &self.steps[k.min(self.steps.len() - 1)].joint_angles_rad
+    }
+}
+
+/// Final errors and deviations from the plan of one state sequence.
+fn summary_errors<S: States + ?Sized>(plan: &Plan, s: &S, completed: bool) -> SimulatorSummary {
+    let g = plan.scenario.task.goal;
+    let last = s.object(s.len() - 1);
+    let goal = [g.x_m, g.z_m, g.angle_deg.to_radians()];
+    let (mut dp, mut da, mut dj) = (0.0f64, 0.0f64, 0.0f64);
+    for p in &plan.states {
+        let k = (p.t_s / plan.dt_s).round() as usize;
+        if k >= s.len() {
+            continue;
+        }
+        let o = s.object(k);
+        dp = dp.max(pos_dist(&o, &p.state.object));
+        da = da.max(ang_deg(o[2], p.state.object[2]).abs());
+        for (a, b) in s.joints(k).iter().zip(&p.state.joint_angles_rad) {
+            dj = dj.max((a - b).abs());
+        }
+    }
+    SimulatorSummary {
+        completed,
+        final_position_error_m: pos_dist(&last, &goal),
+        final_angle_error_deg: ang_deg(last[2], goal[2]),
+        max_position_deviation_from_plan_m: dp,
+        max_angle_deviation_from_plan_deg: da,
+        max_joint_deviation_from_plan_rad: dj,
+        max_penetration_m: 0.0,
+        contacts_lost: Vec::new(),
+        contacts_gained: Vec::new(),
+        planned_rolling_steps: 0,
+        slip_steps_where_plan_rolls: 0,
+        max_slip_speed_where_plan_rolls_m_s: 0.0,
+    }
+}
+
+fn execution(
+    plan: &Plan,
+    settings: &ReferenceSettings,
+    tracking: Option<Tracking>,
+    lemke: &Trajectory,
+    rapier: &ReferenceTrajectory,
+) -> ExecutionComparison {
+    let n = plan.tau.len();
+    let dt = plan.dt_s;
+    let lpf: Vec<usize> = plan.scenario.fingers.iter().map(|f| f.links.len()).collect();
+    let lemke_done = lemke.non_finite_at_s.is_none() && lemke.states.len() == n + 1;
+    let rapier_done = rapier.non_finite_at_s.is_none() && rapier.steps.len() == n + 1;
+    let mut ls = summary_errors(plan, lemke.states.as_slice(), lemke_done);
+    let mut rs = summary_errors(plan, rapier, rapier_done);
+    ls.max_penetration_m = lemke.max_penetration_m;
+    rs.max_penetration_m = rapier.max_penetration_m;
+
+    // Contact states per step.
+    let seg: Vec<(f64, f64, &str)> = plan
+        .segments
+        .iter()
+        .map(|s| (s.t0_s, s.t1_s, s.mode.as_str()))
+        .collect();
+    let planned = steps_from_spans(&seg, n, dt, &lpf);
+    let lemke_c = steps_from_spans(&mode_spans(&lemke.modes), n, dt, &lpf);
+    let mut bodies: Vec<BodyId> = Vec::new();
+    let mut add = |b: BodyId| {
+        if !bodies.contains(&b) {
+            bodies.push(b);
+        }
+    };
+    for step in planned.iter().chain(&lemke_c) {
+        for (b, _) in step {
+            add(*b);
+        }
+    }
+    for st in &rapier.steps {
+        for c in &st.contacts {
+            add(c.finger.zip(c.link));
+        }
+    }
+    bodies.sort_by_key(|b| b.map_or((usize::MAX, 0), |x| x));
+    let frac = settings.stays_closed_fraction;
+    let mut contacts = Vec::new();
+    for &b in &bodies {
+        let (mut np, mut nl, mut nr, mut agree) = (0usize, 0usize, 0usize, 0usize);
+        let (mut l_lost, mut l_gain, mut r_lost, mut r_gain) = (0usize, 0usize, 0usize, 0usize);
+        let mut max_ratio = 0.0f64;
+        for (k, planned_k) in planned.iter().enumerate() {
+            let p = planned_k.iter().find(|(x, _)| *x == b).map(|x| x.1);
+            let l = lemke_c
+                .get(k)
+                .and_then(|s| s.iter().find(|(x, _)| *x == b).map(|x| x.1));
+            let r = rapier
+                .steps
+                .get(k + 1)
+                .and_then(|s| s.contacts.iter().find(|c| c.finger.zip(c.link) == b));
+            np += p.is_some() as usize;
+            nl += l.is_some() as usize;
+            nr += r.is_some() as usize;
+            agree += (l.is_some() == r.is_some()) as usize;
+            l_lost += (p.is_some() && l.is_none()) as usize;
+            l_gain += (p.is_none() && l.is_some()) as usize;
+            r_lost += (p.is_some() && r.is_none()) as usize;
+            r_gain += (p.is_none() && r.is_some()) as usize;
+            if let Some(c) = r {
+                max_ratio = max_ratio.max(c.friction_ratio);
+            }
+            if p == Some('R') {
+                ls.planned_rolling_steps += 1;
+                rs.planned_rolling_steps += 1;
+                ls.slip_steps_where_plan_rolls += (l == Some('S')) as usize;
+                if let Some(c) = r {
+                    rs.slip_steps_where_plan_rolls += c.slipping as usize;
+                    rs.max_slip_speed_where_plan_rolls_m_s = rs.max_slip_speed_where_plan_rolls_m_s.max(c.v_t.abs());
+                }
+            }
+        }
+        let nf = n.max(1) as f64;
+        let limit = (1.0 - frac) * nf;
+        if l_lost as f64 > limit {
+            ls.contacts_lost.push(body_name(b));
+        }
+        if l_gain as f64 > limit {
+            ls.contacts_gained.push(body_name(b));
+        }
+        if r_lost as f64 > limit {
+            rs.contacts_lost.push(body_name(b));
+        }
+        if r_gain as f64 > limit {
+            rs.contacts_gained.push(body_name(b));
+        }
+        contacts.push(BodyAgreement {
+            body: body_name(b),
+            planned_closed_fraction: np as f64 / nf,
+            lemke_closed_fraction: nl as f64 / nf,
+            rapier_closed_fraction: nr as f64 / nf,
+            lemke_rapier_agreement_fraction: agree as f64 / nf,
+            planned_stays_closed: np as f64 >= frac * nf,
+            lemke_stays_closed: nl as f64 >= frac * nf,
+            rapier_stays_closed: nr as f64 >= frac * nf,
+            rapier_max_friction_ratio: max_ratio,
+        });
+    }
+    let stays_closed_agree = contacts.iter().all(|c| c.lemke_stays_closed == c.rapier_stays_closed);
+
+    // Rapier vs Lemke over every step; the series at the plan's samples.
+    let steps = lemke.states.len().min(rapier.steps.len());
+    let (mut max_p, mut max_a) = (0.0f64, 0.0f64);
+    for k in 0..steps {
+        let (a, b) = (rapier.steps[k].object, lemke.states[k].object);
+        max_p = max_p.max(pos_dist(&a, &b));
+        max_a = max_a.max(ang_deg(a[2], b[2]).abs());
+    }
+    let last_r = rapier.object(rapier.steps.len() - 1);
+    let last_l = lemke.states.as_slice().object(lemke.states.len() - 1);
+    let series = plan
+        .states
+        .iter()
+        .filter_map(|p| {
+            let k = (p.t_s / dt).round() as usize;
+            if k >= steps {
+                return None;
+            }
+            let (r, l, o) = (rapier.steps[k].object, lemke.states[k].object, p.state.object);
+            Some(DeviationSample {
+                t_s: p.t_s,
+                rapier_vs_lemke_position_m: pos_dist(&r, &l),
+                rapier_vs_lemke_angle_deg: ang_deg(r[2], l[2]),
+                rapier_vs_plan_position_m: pos_dist(&r, &o),
+                rapier_vs_plan_angle_deg: ang_deg(r[2], o[2]),
+                lemke_vs_plan_position_m: pos_dist(&l, &o),
+                lemke_vs_plan_angle_deg: ang_deg(l[2], o[2]),
+            })
+        })
+        .collect();
+    ExecutionComparison {
+        tracking,
+        rapier: rs,
+        lemke: ls,
+        final_rapier_vs_lemke_position_m: pos_dist(&last_r, &last_l),
+        final_rapier_vs_lemke_angle_deg: ang_deg(last_r[2], last_l[2]),
+        max_rapier_vs_lemke_position_m: max_p,
+        max_rapier_vs_lemke_angle_deg: max_a,
+        contacts,
+        stays_closed_agree,
+        series,
+    }
+}
+
+impl fmt::Display for ExecutionComparison {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.tracking {
+            None => writeln!(f, "open loop:")?,
+            Some(g) => writeln!(f, "tracked (kp {} N·m/rad, kd {} N·m·s/rad):", g.kp, g.kd)?,
+        }
+        for (name, s) in [("rapier", &self.rapier), ("lemke ", &self.lemke)] {
+            writeln!(
+                f,
+                "  {name}: final error {:.5} m, {:+.3}°; max deviation from plan {:.5} m, {:.3}°{}{}{}",
+                s.final_position_error_m,
+                s.final_angle_error_deg,
+                s.max_position_deviation_from_plan_m,
+                s.max_angle_deviation_from_plan_deg,
+                if s.completed { "" } else { " (did not complete)" },
+                if s.contacts_lost.is_empty() {
+                    String::new()
+                } else {
+                    format!("; lost {}", s.contacts_lost.join(", "))
+                },
+                if s.contacts_gained.is_empty() {
+                    String::new()
+                } else {
+                    format!("; gained {}", s.contacts_gained.join(", "))
+                },
+            )?;
+        }
+        writeln!(
+            f,
+            "  rapier vs lemke: final {:.5} m, {:+.3}°; max {:.5} m, {:.3}°",
+            self.final_rapier_vs_lemke_position_m,
+            self.final_rapier_vs_lemke_angle_deg,
+            self.max_rapier_vs_lemke_position_m,
+            self.max_rapier_vs_lemke_angle_deg
+        )?;
+        writeln!(
+            f,
+            "  slip where the plan rolls: rapier {}/{} steps (max {:.2e} m/s), lemke {}/{}",
+            self.rapier.slip_steps_where_plan_rolls,
+            self.rapier.planned_rolling_steps,
+            self.rapier.max_slip_speed_where_plan_rolls_m_s,
+            self.lemke.slip_steps_where_plan_rolls,
+            self.lemke.planned_rolling_steps
+        )?;
+        write!(
+            f,
+            "  contacts staying closed: {}",
+            if self.stays_closed_agree { "agree" } else { "DISAGREE" }
+        )?;
+        for c in &self.contacts {
+            write!(
+                f,
+                "\n    {:<16} closed: plan {:5.1}%  lemke {:5.1}%  rapier {:5.1}%  (agree {:5.1}%, max |fT|/μfN {:.2})",
+                c.body,
+                100.0 * c.planned_closed_fraction,
+                100.0 * c.lemke_closed_fraction,
+                100.0 * c.rapier_closed_fraction,
+                100.0 * c.lemke_rapier_agreement_fraction,
+                c.rapier_max_friction_ratio
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Display for ComparisonReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = &self.settings;
+        writeln!(
+            f,
+            "rapier reference: {}-gon, {} substeps, contacts {} Hz / ζ {}; verifier {} substeps",
+            s.polygon_vertices,
+            s.substeps,
+            s.contact_natural_frequency_hz,
+            s.contact_damping_ratio,
+            self.verify_substeps
+        )?;
+        writeln!(f, "{}", self.open_loop)?;
+        write!(f, "{}", self.tracked)
+    }
+}
+
+/// The settings a sensitivity sweep varies, one at a time from the base settings.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepAxes {
+    /// Polygon resolutions to try.
+    pub polygon_vertices: Vec<usize>,
+    /// Solver substeps to try.
+    pub substeps: Vec<usize>,
+    /// Contact softness `(natural frequency Hz, damping ratio)` pairs to try.
+    pub contact_softness: Vec<(f64, f64)>,
+}
+
+impl Default for SweepAxes {
+    fn default() -> Self {
+        SweepAxes {
+            polygon_vertices: vec![32, 64, 128, 256],
+            substeps: vec![1, 2, 4, 8],
+            contact_softness: vec![(15.0, 10.0), (30.0, 10.0), (60.0, 10.0), (120.0, 5.0), (240.0, 1.0)],
+        }
+    }
+}
+
+/// One rapier run of a sweep, against the (fixed) Lemke rollout.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepPoint {
+    /// Which axis was varied (`base`, `polygon`, `substeps`, `softness`).
+    pub varied: String,
+    /// Polygon vertices.
+    pub polygon_vertices: usize,
+    /// Solver substeps.
+    pub substeps: usize,
+    /// Contact natural frequency, Hz.
+    pub contact_natural_frequency_hz: f64,
+    /// Contact damping ratio.
+    pub contact_damping_ratio: f64,
+    /// |rapier − Lemke| final object position, m.
+    pub final_position_deviation_m: f64,
+    /// Largest |rapier − Lemke| object position, m.
+    pub max_position_deviation_m: f64,
+    /// rapier − Lemke final angle, degrees.
+    pub final_angle_deviation_deg: f64,
+    /// Largest |rapier − Lemke| angle, degrees.
+    pub max_angle_deviation_deg: f64,
+    /// rapier's final distance from the goal, m.
+    pub final_position_error_m: f64,
+    /// rapier's largest penetration, m.
+    pub max_penetration_m: f64,
+    /// rapier completed the rollout with a finite state.
+    pub completed: bool,
+}
+
+/// How the rapier–Lemke deviation changes with rapier's settings.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepReport {
+    /// PD gains of the executions, `None`: open loop.
+    pub tracking: Option<Tracking>,
+    /// The Lemke rollout's final distance from the goal, m.
+    pub lemke_final_position_error_m: f64,
+    /// One point per setting tried (the base first).
+    pub points: Vec<SweepPoint>,
+}
+
+/// Run rapier at `base` and at each value of each axis (one axis varied at a
+/// time), open loop or tracked, against one Lemke rollout of the same
+/// execution. Cost: `1 + Σ |axis|` rapier rollouts and one Lemke rollout.
+pub fn sensitivity_sweep(
+    plan: &Plan,
+    verify: &VerifySettings,
+    base: &ReferenceSettings,
+    axes: &SweepAxes,
+    tracking: Option<&Tracking>,
+) -> SweepReport {
+    let lemke = lemke_rollout(plan, verify, tracking);
+    let mut runs: Vec<(String, ReferenceSettings)> = vec![("base".into(), base.clone())];
+    for &n in &axes.polygon_vertices {
+        runs.push((
+            "polygon".into(),
+            ReferenceSettings {
+                polygon_vertices: n,
+                ..base.clone()
+            },
+        ));
+    }
+    for &s in &axes.substeps {
+        runs.push((
+            "substeps".into(),
+            ReferenceSettings {
+                substeps: s,
+                ..base.clone()
+            },
+        ));
+    }
+    for &(hz, zeta) in &axes.contact_softness {
+        runs.push((
+            "softness".into(),
+            ReferenceSettings {
+                contact_natural_frequency_hz: hz,
+                contact_damping_ratio: zeta,
+                ..base.clone()
+            },
+        ));
+    }
+    let g = plan.scenario.task.goal;
+    let goal = [g.x_m, g.z_m, g.angle_deg.to_radians()];
+    let last_l = lemke.states.last().expect("the initial state is recorded").object;
+    let points = runs
+        .into_iter()
+        .map(|(varied, s)| {
+            let r = rapier_rollout(plan, &s, tracking);
+            let steps = r.steps.len().min(lemke.states.len());
+            let (mut mp, mut ma) = (0.0f64, 0.0f64);
+            for k in 0..steps {
+                let (a, b) = (r.steps[k].object, lemke.states[k].object);
+                mp = mp.max(pos_dist(&a, &b));
+                ma = ma.max(ang_deg(a[2], b[2]).abs());
+            }
+            let last = r.steps.last().expect("the initial state is recorded").object;
+            SweepPoint {
+                varied,
+                polygon_vertices: s.polygon_vertices,
+                substeps: s.substeps,
+                contact_natural_frequency_hz: s.contact_natural_frequency_hz,
+                contact_damping_ratio: s.contact_damping_ratio,
+                final_position_deviation_m: pos_dist(&last, &last_l),
+                max_position_deviation_m: mp,
+                final_angle_deviation_deg: ang_deg(last[2], last_l[2]),
+                max_angle_deviation_deg: ma,
+                final_position_error_m: pos_dist(&last, &goal),
+                max_penetration_m: r.max_penetration_m,
+                completed: r.non_finite_at_s.is_none() && r.steps.len() == plan.tau.len() + 1,
+            }
+        })
+        .collect();
+    SweepReport {
+        tracking: tracking.copied(),
+        lemke_final_position_error_m: pos_dist(&last_l, &goal),
+        points,
+    }
+}
+
+impl fmt::Display for SweepReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.tracking {
+            None => writeln!(
+                f,
+                "sensitivity sweep, open loop (lemke final error {:.5} m)",
+                self.lemke_final_position_error_m
+            )?,
+            Some(g) => writeln!(
+                f,
+                "sensitivity sweep, tracked kp {} kd {} (lemke final error {:.5} m)",
+                g.kp, g.kd, self.lemke_final_position_error_m
+            )?,
+        }
+        write!(
+            f,
+            "{:<9} {:>5} {:>4} {:>6} {:>5} | {:>10} {:>10} {:>9} {:>9} | {:>10} {:>10}",
+            "varied",
+            "verts",
+            "sub",
+            "Hz",
+            "ζ",
+            "final Δp m",
+            "max Δp m",
+            "final Δφ°",
+            "max Δφ°",
+            "goal err m",
+            "max pen m"
+        )?;
+        for p in &self.points {
+            write!(
+                f,
+                "\n{:<9} {:>5} {:>4} {:>6} {:>5} | {:>10.2e} {:>10.2e} {:>9.4} {:>9.4} | {:>10.2e} {:>10.2e}{}",
+                p.varied,
+                p.polygon_vertices,
+                p.substeps,
+                p.contact_natural_frequency_hz,
+                p.contact_damping_ratio,
+                p.final_position_deviation_m,
+                p.max_position_deviation_m,
+                p.final_angle_deviation_deg,
+                p.max_angle_deviation_deg,
+                p.final_position_error_m,
+                p.max_penetration_m,
+                if p.completed { "" } else { " (incomplete)" }
+            )?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_label;
+
+    #[test]
+    fn mode_labels_parse_to_bodies() {
+        let lpf = [2, 2];
+        assert_eq!(
+            parse_label("R1R2", &lpf),
+            vec![(Some((0, 1)), 'R'), (Some((1, 1)), 'R')]
+        );
+        assert_eq!(
+            parse_label("S1.1S1R2RP", &lpf),
+            vec![
+                (Some((0, 0)), 'S'),
+                (Some((0, 1)), 'S'),
+                (Some((1, 1)), 'R'),
+                (None, 'R')
+            ]
+        );
+        assert!(parse_label("-", &lpf).is_empty());
+    }
+}
