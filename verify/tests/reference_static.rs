@@ -2,11 +2,14 @@
 //! second links of both fingers with the static torques of
 //! `common::disk_hold` (derived by hand there), for 1 s.
 //!
-//! Tolerances (measured here, see the eprintln figures): the verifier's
-//! rollout holds the disk to round-off (it integrates the exact static
-//! equilibrium); rapier's soft contacts settle by a fraction of a
-//! millimetre under the 9.81 N load and its sticking contacts creep, so its
-//! bound is a stated envelope, not equality.
+//! Tolerances, from measurements at the default settings (256-gon, 4
+//! substeps, 120 Hz / ζ 5; the tests print the figures): the verifier's
+//! rollout holds the disk to round-off (1e-17 m: it integrates the exact
+//! static equilibrium), bound 1e-6 m. rapier's soft contacts settle 2.4e-5 m
+//! into the links and the open-loop hand, force-controlled, drifts to a new
+//! equilibrium: 2.3e-4 m and 0.11° after 1 s (with rapier's own 30 Hz / ζ 10
+//! contacts and a 128-gon: 1.5e-3 m), bound 1e-3 m and 0.5°. With PD tracking
+//! rapier drifts 1.4e-5 m, bound 1e-4 m.
 
 mod common;
 
@@ -58,7 +61,7 @@ fn static_hold_keeps_the_disk_in_both_simulators() {
     );
     assert!(lp < 1e-6, "lemke drift {lp} m");
     assert!(la.abs() < 1e-4, "lemke angle drift {la}°");
-    assert!(rmax < 2e-3, "rapier drift {rmax} m");
+    assert!(rmax < 1e-3, "rapier drift {rmax} m");
     assert!(ra.abs() < 0.5, "rapier angle drift {ra}°");
     // Both fingers carry the disk at the end, with forces near the hand-derived f_N.
     let (_, _, _, f_n) = disk_hold();
@@ -78,7 +81,7 @@ fn tracked_static_hold_keeps_the_disk() {
     let (rp, ra) = drift(&plan, rapier.steps.last().unwrap().object);
     eprintln!("tracked static hold 1 s: lemke drift {lp:.3e} m; rapier drift {rp:.3e} m {ra:+.2e}°");
     assert!(lp < 1e-6, "lemke drift {lp} m");
-    assert!(rp < 2e-3, "rapier drift {rp} m");
+    assert!(rp < 1e-4, "rapier drift {rp} m");
 }
 
 #[test]

@@ -55,15 +55,18 @@ use crate::plan::Plan;
 /// Settings of the rapier reference. Every field has a default (in brackets).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReferenceSettings {
-    /// Vertices of the convex polygon that stands for the ellipse [128]
-    /// (the facet error is about `±a·(π/n)²/4`: 2.8e-5 m for `a` = 0.185 m).
+    /// Vertices of the convex polygon that stands for the ellipse [256]
+    /// (facet error about `±a·(π/n)²/4`: 7e-6 m for `a` = 0.185 m; facet
+    /// length 4.2 mm on the paper's ellipse).
     pub polygon_vertices: usize,
     /// rapier solver substeps per plan step (`IntegrationParameters::num_solver_iterations`) [4].
     pub substeps: usize,
-    /// Natural frequency of rapier's soft contact constraint, Hz [30, rapier's default].
-    /// Applied to every contact, also those with the fixed palm.
+    /// Natural frequency of rapier's soft contact constraint, Hz [120]
+    /// (rapier's default is 30, which lets the 3 kg object sink 1.5 mm into
+    /// the links; 120 Hz gives 0.15 mm). Applied to every contact, also those
+    /// with the fixed palm.
     pub contact_natural_frequency_hz: f64,
-    /// Damping ratio of rapier's soft contact constraint [10, rapier's default].
+    /// Damping ratio of rapier's soft contact constraint [5] (rapier's default: 10).
     pub contact_damping_ratio: f64,
     /// A contact slips when its relative tangential velocity exceeds this, m/s [1e-3].
     /// rapier's sticking contacts creep, so this is larger than the verifier's 1e-5.
@@ -78,10 +81,10 @@ pub struct ReferenceSettings {
 impl Default for ReferenceSettings {
     fn default() -> Self {
         ReferenceSettings {
-            polygon_vertices: 128,
+            polygon_vertices: 256,
             substeps: 4,
-            contact_natural_frequency_hz: 30.0,
-            contact_damping_ratio: 10.0,
+            contact_natural_frequency_hz: 120.0,
+            contact_damping_ratio: 5.0,
             slip_velocity_m_s: 1e-3,
             tracking: Tracking::default(),
             stays_closed_fraction: 0.98,

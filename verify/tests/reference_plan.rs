@@ -1,0 +1,103 @@
+//! A real plan replayed in rapier beside the verifier's Lemke rollout.
+//!
+//! Fixture `data/lift_only_plan.json`: written in this worktree by
+//! `cargo run --release -- plan data/lift_only.json --sequence 0:2:R1R2 --out verify/tests/data/lift_only_plan.json`
+//! (the paper's hand and ellipse lifted 0.10 m toward the palm in 2 s, one
+//! rolling segment R1R2; cost 96.57 N²m²s, friction margin 0.100: finger 1's
+//! contact rides at |f_T| = 0.9 μ f_N the whole time).
+//!
+//! Bounds, from measurements at the default settings (256-gon, 4 substeps,
+//! 120 Hz / ζ 5; figures printed by the tests):
+//! - tracked execution (kp 20, kd 1): rapier's final object error 2.3e-4 m,
+//!   0.10°; bound 1e-3 m, 0.25°.
+//! - open loop: rapier's final error 2.2e-3 m, 0.34°. Not reproducible in
+//!   the small: across neighbouring settings it spreads from 0.4 to 2.9 mm
+//!   (200–512 vertices at 120 Hz), and with rapier's own defaults (30 Hz /
+//!   ζ 10) and a 128-gon finger 1 reaches the friction cone at t ≈ 0.2 s, slips
+//!   and the object is dropped. Asserted only: the rollout completes, both
+//!   contacts stay closed, the final error is below 1 cm.
+
+use wholearm_verify::plan::Plan;
+use wholearm_verify::reference::{ReferenceSettings, SweepAxes, compare, sensitivity_sweep};
+use wholearm_verify::verifier::VerifySettings;
+
+fn plan() -> Plan {
+    Plan::from_json(include_str!("data/lift_only_plan.json")).expect("the fixture plan is valid")
+}
+
+#[test]
+fn tracked_execution_reaches_the_goal_in_rapier_and_contacts_agree() {
+    let plan = plan();
+    let report = compare(&plan, &VerifySettings::default(), &ReferenceSettings::default());
+    eprintln!("{report}");
+    let t = &report.tracked;
+    assert!(t.rapier.completed && t.lemke.completed);
+    assert!(
+        t.rapier.final_position_error_m < 1e-3,
+        "tracked rapier final error {} m",
+        t.rapier.final_position_error_m
+    );
+    assert!(
+        t.rapier.final_angle_error_deg.abs() < 0.25,
+        "tracked rapier final angle error {}°",
+        t.rapier.final_angle_error_deg
+    );
+    // The verifier's own tracked execution follows the plan to well under the verifier's tolerance.
+    assert!(
+        t.lemke.final_position_error_m < 1e-4,
+        "{}",
+        t.lemke.final_position_error_m
+    );
+    // Both fingers' second links stay closed in the plan, in Lemke and in rapier.
+    for exec in [&report.open_loop, &report.tracked] {
+        assert!(exec.stays_closed_agree, "contacts staying closed disagree:\n{exec}");
+        let closed: Vec<&str> = exec
+            .contacts
+            .iter()
+            .filter(|c| c.lemke_stays_closed)
+            .map(|c| c.body.as_str())
+            .collect();
+        assert_eq!(closed, ["finger 1 link 2", "finger 2 link 2"], "{exec}");
+        assert!(exec.rapier.contacts_lost.is_empty() && exec.rapier.contacts_gained.is_empty());
+    }
+    // The open-loop figure: reported; asserted only as far as it is reproducible.
+    let o = &report.open_loop;
+    assert!(o.rapier.completed);
+    assert!(
+        o.rapier.final_position_error_m < 1e-2,
+        "open-loop rapier final error {} m",
+        o.rapier.final_position_error_m
+    );
+    // The series is subsampled at the plan's samples, starting at t = 0.
+    assert_eq!(t.series.len(), plan.states.len());
+    assert_eq!(t.series[0].rapier_vs_lemke_position_m, 0.0);
+}
+
+#[test]
+fn small_sensitivity_sweep_stiffer_contacts_penetrate_less() {
+    let plan = plan();
+    let axes = SweepAxes {
+        polygon_vertices: vec![128, 512],
+        substeps: vec![2, 8],
+        contact_softness: vec![(30.0, 10.0), (60.0, 5.0), (240.0, 5.0)],
+    };
+    let base = ReferenceSettings::default();
+    let report = sensitivity_sweep(&plan, &VerifySettings::default(), &base, &axes, Some(&base.tracking));
+    eprintln!("{report}");
+    assert_eq!(report.points.len(), 1 + 2 + 2 + 3);
+    for p in &report.points {
+        assert!(p.completed, "{p:?}");
+        // Tracked execution stays within 1 cm of the Lemke rollout at every setting tried.
+        assert!(p.max_position_deviation_m < 1e-2, "{p:?}");
+    }
+    let soft: Vec<f64> = report
+        .points
+        .iter()
+        .filter(|p| p.varied == "softness")
+        .map(|p| p.max_penetration_m)
+        .collect();
+    assert!(
+        soft.windows(2).all(|w| w[1] < w[0]),
+        "penetration {soft:?} must shrink with stiffer contacts"
+    );
+}
