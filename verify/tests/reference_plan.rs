@@ -68,6 +68,9 @@ fn tracked_execution_reaches_the_goal_in_rapier_and_contacts_agree() {
         "open-loop rapier final error {} m",
         o.rapier.final_position_error_m
     );
+    // The report serialises (the CLI writes it as JSON).
+    let json = serde_json::to_value(&report).expect("serialisable");
+    assert!(json["tracked"]["rapier"]["final_position_error_m"].is_f64());
     // The series is subsampled at the plan's samples, starting at t = 0.
     assert_eq!(t.series.len(), plan.states.len());
     assert_eq!(t.series[0].rapier_vs_lemke_position_m, 0.0);
