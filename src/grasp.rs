@@ -110,12 +110,71 @@ pub enum ConditionFailure {
 /// Relative smallest singular value `σ_min/σ_max` of the `r`-th rank test:
 /// the `want`-th largest singular value over the largest.
 fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
+    if want == m.nrows()
+        && m.nrows() <= m.ncols()
+        && m.nrows() <= JACOBI_ROWS
+        && m.ncols() <= JACOBI_COLS
+        && m.iter().all(|x| x.is_finite())
+    {
+        return relative_sigma_jacobi(m);
+    }
     let mut s: Vec<f64> = m.singular_values().iter().copied().collect();
     s.sort_by(|a, b| b.total_cmp(a));
     if s.len() < want || s[0] <= 0.0 {
         return 0.0;
     }
     s[want - 1] / s[0]
+}
+
+const JACOBI_ROWS: usize = 16;
+const JACOBI_COLS: usize = 32;
+
+/// `σ_min/σ_max` of an `r × c` matrix with `r ≤ c` (its `r` singular
+/// values), by one-sided (Hestenes) Jacobi on its rows: rotate pairs of rows
+/// until they are mutually orthogonal; the row norms are then the singular
+/// values, to high relative accuracy. On the stack, no allocation.
+fn relative_sigma_jacobi(m: &DMatrix<f64>) -> f64 {
+    let (r, c) = m.shape();
+    let mut u = [[0.0; JACOBI_COLS]; JACOBI_ROWS];
+    for (i, row) in u[..r].iter_mut().enumerate() {
+        for (j, x) in row[..c].iter_mut().enumerate() {
+            *x = m[(i, j)];
+        }
+    }
+    for _sweep in 0..60 {
+        let mut rotated = false;
+        for p in 0..r {
+            for q in p + 1..r {
+                let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
+                for j in 0..c {
+                    alpha += u[p][j] * u[p][j];
+                    beta += u[q][j] * u[q][j];
+                    gamma += u[p][j] * u[q][j];
+                }
+                if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (beta - alpha) / (2.0 * gamma);
+                let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+                let cs = 1.0 / (1.0 + t * t).sqrt();
+                let sn = cs * t;
+                for j in 0..c {
+                    let (a, b) = (u[p][j], u[q][j]);
+                    u[p][j] = cs * a - sn * b;
+                    u[q][j] = sn * a + cs * b;
+                }
+            }
+        }
+        if !rotated {
+            break;
+        }
+    }
+    let norms = u[..r]
+        .iter()
+        .map(|row| row[..c].iter().map(|x| x * x).sum::<f64>().sqrt());
+    let (lo, hi) = norms.fold((f64::INFINITY, 0.0_f64), |(lo, hi), s| (lo.min(s), hi.max(s)));
+    if r == 0 || hi <= 0.0 { 0.0 } else { lo / hi }
 }
 
 /// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of (21), k × k, with

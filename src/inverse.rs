@@ -19,6 +19,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use wholearm_verify::scenario::{LinkRef, PlannerSettings};
 
 use crate::contact_mode::{ContactKind, Mode, contact_token};
+use crate::dense_qp::{KMAX, QpOutcome, SmallQp};
 use crate::geometry::{
     ContactKinematics, contact_kinematics, link_object_distance, link_segment, palm_object_distance, segment_distance,
 };
@@ -363,6 +364,13 @@ fn joint_accelerations(
     let w = settings.stabilisation_omega;
     let target = velocity * (-2.0 * w) - gap * (w * w);
     let rhs = G_A.transpose() * q_ddot + bias - target;
+    // θ̈ = v + J_A⁺ (rhs − J_A v) with v = −c θ̇, the same as (33); by
+    // Gram–Schmidt on the rows of J_A when they are clearly independent.
+    let v = theta_dot * -settings.nullspace_damping;
+    let r = &rhs - J_A * &v;
+    if let Some(x) = min_norm_solve(J_A, r.as_slice()) {
+        return Ok(v + x);
+    }
     let svd = J_A.clone().svd(true, true);
     let pinv = svd.pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite {
         stage: "pseudo-inverse",
@@ -372,11 +380,147 @@ fn joint_accelerations(
     Ok(&pinv * rhs + null * (theta_dot * -settings.nullspace_damping))
 }
 
+/// Largest sizes [`min_norm_solve`] handles on the stack.
+const MN_ROWS: usize = 16;
+const MN_COLS: usize = 32;
+
+/// The least-norm solution `x = J⁺ b` of `J x = b` for a `k × n` matrix `J`
+/// (`b` length k) of full row rank, by classical Gram–Schmidt applied twice
+/// to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`). `None` when a row is
+/// within a relative 1e-8 of the span of the earlier ones (then the caller
+/// uses the SVD), or the sizes exceed the stack buffers.
+fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<DVector<f64>> {
+    let (k, n) = J.shape();
+    if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {
+        return None;
+    }
+    let mut q = [[0.0; MN_COLS]; MN_ROWS];
+    let mut l = [[0.0; MN_ROWS]; MN_ROWS];
+    for i in 0..k {
+        let mut u = [0.0; MN_COLS];
+        for (c, x) in u[..n].iter_mut().enumerate() {
+            *x = J[(i, c)];
+        }
+        let norm0 = u[..n].iter().map(|x| x * x).sum::<f64>().sqrt();
+        for _ in 0..2 {
+            for p in 0..i {
+                let d: f64 = q[p][..n].iter().zip(&u[..n]).map(|(a, b)| a * b).sum();
+                l[i][p] += d;
+                for (x, &qp) in u[..n].iter_mut().zip(&q[p][..n]) {
+                    *x -= d * qp;
+                }
+            }
+        }
+        let norm = u[..n].iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !(norm > 1e-8 * norm0) {
+            return None;
+        }
+        l[i][i] = norm;
+        for (qc, x) in q[i][..n].iter_mut().zip(&u[..n]) {
+            *qc = x / norm;
+        }
+    }
+    let mut y = [0.0; MN_ROWS];
+    for i in 0..k {
+        let mut s = b[i];
+        for p in 0..i {
+            s -= l[i][p] * y[p];
+        }
+        y[i] = s / l[i][i];
+    }
+    let x: DVector<f64> = DVector::from_fn(n, |c, _| (0..k).map(|i| q[i][c] * y[i]).sum());
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
 /// Contact forces by QP (32): `min ½ f_Aᵀ f_A` s.t. `G_Aμ f_A = Mo q̈ − go`
 /// (12) and the friction constraints (14): `f_N ≥ 0`, and for rolling
-/// contacts `|f_T| ≤ μ_r f_N`. The least-norm solution of the equality is
-/// taken when it already satisfies the cones (then it is the QP's optimum).
+/// contacts `|f_T| ≤ μ_r f_N`. `G_Aμ` is 3 × k, `wrench` the right-hand side
+/// `Mo q̈ − go`; returns `f_A` (length k).
+///
+/// Solved by the small dense active-set method of [`crate::dense_qp`]; when
+/// that cannot certify its answer (sizes beyond [`crate::dense_qp::KMAX`], a
+/// singular equality block, the iteration limit), by clarabel, the solver of
+/// record ([`contact_forces_clarabel`]). The two agree to 1e-8 on random
+/// instances, infeasible ones included (`tests/dense_qp.rs`).
 pub fn contact_forces(
+    mode: &Mode,
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+    mu_r: f64,
+) -> Result<DVector<f64>, Failure> {
+    let k = mode.k();
+    let qp = force_qp(mode, G_Amu, wrench, mu_r);
+    if let Some(qp) = qp {
+        match qp.solve() {
+            QpOutcome::Solved(f) => return Ok(DVector::from_column_slice(&f[..k])),
+            QpOutcome::Infeasible => {
+                if let Some(f0) = qp.equality_least_norm() {
+                    let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r);
+                    return Err(Failure::FrictionCone {
+                        link: mode.contacts[worst_index(&violation)].link,
+                    });
+                }
+            }
+            QpOutcome::Undecided => {}
+        }
+    }
+    contact_forces_clarabel(mode, G_Amu, wrench, mu_r)
+}
+
+/// The QP (32) as a [`SmallQp`]: the three rows of (12) as equalities, then
+/// per contact `−f_N ≤ 0` and, rolling, `±f_T − μ_r f_N ≤ 0`. `None` if it
+/// does not fit.
+pub fn force_qp(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Option<SmallQp> {
+    let k = mode.k();
+    if k > KMAX || G_Amu.ncols() != k {
+        return None;
+    }
+    let mut qp = SmallQp::new(k);
+    let mut row = [0.0; KMAX];
+    for i in 0..3 {
+        for (c, r) in row[..k].iter_mut().enumerate() {
+            *r = G_Amu[(i, c)];
+        }
+        if !qp.equality(&row[..k], wrench[i]) {
+            return None;
+        }
+    }
+    let mut at = 0;
+    for c in &mode.contacts {
+        row.fill(0.0);
+        row[at] = -1.0;
+        let mut ok = qp.inequality(&row[..k]);
+        if c.kind == ContactKind::Rolling {
+            row[at] = -mu_r;
+            row[at + 1] = 1.0;
+            ok &= qp.inequality(&row[..k]);
+            row[at + 1] = -1.0;
+            ok &= qp.inequality(&row[..k]);
+            at += 2;
+        } else {
+            at += 1;
+        }
+        if !ok {
+            return None;
+        }
+    }
+    Some(qp)
+}
+
+fn worst_index(violation: &[f64]) -> usize {
+    violation
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(i, _)| i)
+        .unwrap_or(0)
+}
+
+/// [`contact_forces`] by clarabel alone, the solver of record of (32): the
+/// least-norm solution of the equality is taken when it already satisfies
+/// the cones (then it is the QP's optimum); otherwise clarabel's interior
+/// point, polished onto its active set.
+pub fn contact_forces_clarabel(
     mode: &Mode,
     G_Amu: &DMatrix<f64>,
     wrench: &Vector3<f64>,
@@ -434,17 +578,9 @@ pub fn contact_forces(
             let x = DVector::from_vec(solver.solution.x.clone());
             Ok(polish(G_Amu, wrench, &rows, x))
         }
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-            let worst = violation
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .map(|(i, _)| i)
-                .unwrap_or(0);
-            Err(Failure::FrictionCone {
-                link: mode.contacts[worst].link,
-            })
-        }
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(Failure::FrictionCone {
+            link: mode.contacts[worst_index(&violation)].link,
+        }),
         s => Err(Failure::QpFailed {
             status: format!("{s:?}"),
         }),
@@ -452,40 +588,58 @@ pub fn contact_forces(
 }
 
 /// Polish an interior-point solution of (32): take the inequality rows
-/// `rows` (`r·f ≤ 0`) that are active at `x`, and solve the equality
+/// `rows` (`r·f ≤ 0`) that are active at `x` (within `1e-4·(1 + |x|∞)`:
+/// clarabel's default tolerances leave active rows only that close), and solve the equality
 /// problem `min ½|f|²` s.t. `G f = w`, `r·f = 0` (active) exactly by the
-/// least-norm solution. The polished point is kept only if it satisfies
-/// every constraint to round-off; otherwise `x` is returned as it is.
+/// least-norm solution. A row taken as active whose KKT multiplier comes out
+/// negative (`f = −Gᵀλ − Σ μᵢ rᵢ` with `μᵢ < 0`: only nearly active at `x`, and
+/// holding it at equality costs optimality) is released and the polish
+/// repeated. The polished point is kept only if it satisfies every
+/// constraint to round-off; otherwise `x` is returned as it is.
 fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], x: DVector<f64>) -> DVector<f64> {
     let k = x.len();
     let scale = 1.0 + x.amax();
-    let active: Vec<&Vec<f64>> = rows
+    let mut active: Vec<&Vec<f64>> = rows
         .iter()
-        .filter(|r| r.iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() > -1e-6 * scale)
+        .filter(|r| r.iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() > -1e-4 * scale)
         .collect();
-    let m = 3 + active.len();
-    let mut a = DMatrix::zeros(m, k);
-    let mut b = DVector::zeros(m);
-    for i in 0..3 {
-        a.set_row(i, &G.row(i));
-        b[i] = w[i];
-    }
-    for (j, r) in active.iter().enumerate() {
-        for c in 0..k {
-            a[(3 + j, c)] = r[c];
+    loop {
+        let m = 3 + active.len();
+        let mut a = DMatrix::zeros(m, k);
+        let mut b = DVector::zeros(m);
+        for i in 0..3 {
+            a.set_row(i, &G.row(i));
+            b[i] = w[i];
         }
-    }
-    let Ok(f) = a.clone().svd(true, true).solve(&b, 1e-12) else {
-        return x;
-    };
-    let eq_ok = (G * &f - w).norm() <= 1e-10 * (1.0 + w.norm());
-    let ineq_ok = rows
-        .iter()
-        .all(|r| r.iter().zip(f.iter()).map(|(a, b)| a * b).sum::<f64>() <= 1e-12 * scale);
-    if eq_ok && ineq_ok && (&f - &x).amax() <= 1e-4 * scale {
-        f
-    } else {
-        x
+        for (j, r) in active.iter().enumerate() {
+            for c in 0..k {
+                a[(3 + j, c)] = r[c];
+            }
+        }
+        let Ok(f) = a.clone().svd(true, true).solve(&b, 1e-12) else {
+            return x;
+        };
+        // Multipliers: aᵀ [λ; μ] = −f in the least-squares sense.
+        let Ok(mult) = a.transpose().svd(true, true).solve(&(-&f), 1e-12) else {
+            return x;
+        };
+        let tol = 1e-9 * (1.0 + mult.amax());
+        let negative = (0..active.len())
+            .filter(|&j| mult[3 + j] < -tol)
+            .min_by(|&i, &j| mult[3 + i].total_cmp(&mult[3 + j]));
+        if let Some(j) = negative {
+            active.remove(j);
+            continue;
+        }
+        let eq_ok = (G * &f - w).norm() <= 1e-10 * (1.0 + w.norm());
+        let ineq_ok = rows
+            .iter()
+            .all(|r| r.iter().zip(f.iter()).map(|(a, b)| a * b).sum::<f64>() <= 1e-12 * scale);
+        return if eq_ok && ineq_ok && (&f - &x).amax() <= 1e-4 * scale {
+            f
+        } else {
+            x
+        };
     }
 }
 

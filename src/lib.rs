@@ -9,7 +9,9 @@
 //! [`sequence`] running a given segment sequence into a plan file;
 //! [`planner`] the randomized subgoal search (section 4.2).
 
+pub mod bench;
 pub mod contact_mode;
+pub mod dense_qp;
 pub mod dual;
 pub mod geometry;
 pub mod grasp;

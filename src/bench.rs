@@ -1,0 +1,276 @@
+//! Figures for `wholearm bench`: Lemke's method on the shared LCP sets, and
+//! the paper workload (plan, inverse instants, verify, memory).
+//!
+//! No file I/O and no printing: [`bench_lemke_text`] takes the text of an
+//! LCP set, [`bench_paper`] runs the built-in paper scenario; both return
+//! figures, which the CLI prints. The one thing read from the system is the
+//! peak resident set size (`VmHWM` of `/proc/self/status`, Linux only).
+//!
+//! LCP set format (`../shared/bench/lcp_*.txt`): first line `n count`, then
+//! per problem one line with `M` row by row (n² numbers) and one line with
+//! `q` (n numbers).
+
+use std::fmt;
+use std::time::{Duration, Instant};
+
+use nalgebra::{DMatrix, DVector};
+use wholearm_verify::lemke::{LcpStatus, Lemke};
+use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_verify::{VerifySettings, verify_plan};
+
+use crate::initial_grasp::initial_grasps;
+use crate::model::Model;
+use crate::planner;
+use crate::sequence::{build_plan, run_sequence};
+
+/// Timing target per problem: repeat a solve until this much time has passed
+/// (so that sub-microsecond solves are resolved by `Instant`).
+const MIN_SAMPLE: Duration = Duration::from_micros(50);
+
+/// Figures of one LCP set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LemkeFigures {
+    /// Problem size n.
+    pub n: usize,
+    /// Number of problems.
+    pub count: usize,
+    /// Median µs per solve over the problems.
+    pub median_us: f64,
+    /// 10th percentile µs per solve.
+    pub p10_us: f64,
+    /// 90th percentile µs per solve.
+    pub p90_us: f64,
+    /// Largest `Σ |zᵢ wᵢ|` of a returned solution.
+    pub worst_complementarity: f64,
+    /// Problems not `Solved` (every `Solved` one passed the solution check).
+    pub unsolved: usize,
+}
+
+impl fmt::Display for LemkeFigures {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "n = {:>2}: {} problems, median {:.3} us, p10 {:.3} us, p90 {:.3} us per solve; worst complementarity {:.2e}; unsolved {}",
+            self.n, self.count, self.median_us, self.p10_us, self.p90_us, self.worst_complementarity, self.unsolved
+        )
+    }
+}
+
+/// Parse an LCP set (see the module doc): `(n, problems)`.
+pub fn parse_lcp_set(text: &str) -> Result<(usize, Vec<(DMatrix<f64>, DVector<f64>)>), String> {
+    let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+    let header = lines.next().ok_or("empty LCP set")?;
+    let head: Vec<usize> = header
+        .split_whitespace()
+        .map(|t| {
+            t.parse()
+                .map_err(|_| format!("header '{header}': '{t}' is not a count"))
+        })
+        .collect::<Result<_, _>>()?;
+    let [n, count] = head[..] else {
+        return Err(format!("header '{header}': expected 'n count'"));
+    };
+    let numbers = |line: Option<&str>, want: usize, what: &str, i: usize| -> Result<Vec<f64>, String> {
+        let line = line.ok_or_else(|| format!("problem {}: missing {what} line", i + 1))?;
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|t| {
+                t.parse()
+                    .map_err(|_| format!("problem {}: {what}: '{t}' is not a number", i + 1))
+            })
+            .collect::<Result<_, _>>()?;
+        if v.len() != want {
+            return Err(format!(
+                "problem {}: {what} has {} numbers, expected {want}",
+                i + 1,
+                v.len()
+            ));
+        }
+        Ok(v)
+    };
+    let mut problems = Vec::with_capacity(count);
+    for i in 0..count {
+        let m = numbers(lines.next(), n * n, "M", i)?;
+        let q = numbers(lines.next(), n, "q", i)?;
+        problems.push((DMatrix::from_row_slice(n, n, &m), DVector::from_vec(q)));
+    }
+    Ok((n, problems))
+}
+
+/// The `p`-th percentile (0–100) of sorted `v` by linear interpolation.
+fn percentile(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let x = p / 100.0 * (v.len() - 1) as f64;
+    let (i, frac) = (x.floor() as usize, x - x.floor());
+    if i + 1 < v.len() {
+        v[i] * (1.0 - frac) + v[i + 1] * frac
+    } else {
+        v[i]
+    }
+}
+
+/// Solve every problem of an LCP set with one reused [`Lemke`] solver
+/// ([`Lemke::solve`], every solution checked), timing each solve (repeated
+/// until [`MIN_SAMPLE`] has passed). Errors name the malformed line.
+pub fn bench_lemke_text(text: &str) -> Result<LemkeFigures, String> {
+    let (n, problems) = parse_lcp_set(text)?;
+    let mut lemke = Lemke::new(n);
+    let mut times = Vec::with_capacity(problems.len());
+    let (mut worst, mut unsolved) = (0.0_f64, 0);
+    for (M, q) in &problems {
+        let sol = lemke.solve(M, q);
+        if sol.status == LcpStatus::Solved {
+            worst = worst.max(sol.residual.complementarity);
+        } else {
+            unsolved += 1;
+        }
+        let started = Instant::now();
+        let mut reps = 0u32;
+        while started.elapsed() < MIN_SAMPLE || reps == 0 {
+            std::hint::black_box(lemke.solve(std::hint::black_box(M), std::hint::black_box(q)));
+            reps += 1;
+        }
+        times.push(started.elapsed().as_secs_f64() * 1e6 / f64::from(reps));
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(LemkeFigures {
+        n,
+        count: problems.len(),
+        median_us: percentile(&times, 50.0),
+        p10_us: percentile(&times, 10.0),
+        p90_us: percentile(&times, 90.0),
+        worst_complementarity: worst,
+        unsolved,
+    })
+}
+
+/// Figures of the paper workload.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PaperFigures {
+    /// Initial-grasp search plus planner search plus the rerun of the chosen
+    /// sequence into a plan (what `wholearm plan` does, without file I/O), s.
+    pub plan_s: f64,
+    /// Segment tries of the search per second of search.
+    pub segments_per_s: f64,
+    /// Segment tries of the search.
+    pub segment_tries: usize,
+    /// Inverse-problem instants per second, measured on the chosen sequence.
+    pub inverse_instants_per_s: f64,
+    /// Wall time of `verify_plan` on the plan, s.
+    pub verify_s: f64,
+    /// Verifier µs per step.
+    pub verify_us_per_step: f64,
+    /// Steps of the plan.
+    pub steps: usize,
+    /// Whether the plan verified.
+    pub verified: bool,
+    /// Peak resident set size, KiB (`None` where `/proc` is unavailable).
+    pub peak_kib: Option<u64>,
+    /// Set when no plan was found (then the later figures are zero).
+    pub error: Option<String>,
+}
+
+impl fmt::Display for PaperFigures {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(e) = &self.error {
+            writeln!(f, "error: {e}")?;
+        }
+        writeln!(f, "plan wall time:          {:.3} s", self.plan_s)?;
+        writeln!(
+            f,
+            "segment evaluations:     {:.0} /s ({} tries)",
+            self.segments_per_s, self.segment_tries
+        )?;
+        writeln!(f, "inverse instants:        {:.0} /s", self.inverse_instants_per_s)?;
+        writeln!(
+            f,
+            "verify wall time:        {:.3} ms ({} steps, {})",
+            self.verify_s * 1e3,
+            self.steps,
+            if self.verified { "passed" } else { "FAILED" }
+        )?;
+        writeln!(f, "verify per step:         {:.3} us", self.verify_us_per_step)?;
+        match self.peak_kib {
+            Some(k) => write!(f, "peak memory (VmHWM):     {:.1} MiB", k as f64 / 1024.0),
+            None => write!(f, "peak memory (VmHWM):     unavailable"),
+        }
+    }
+}
+
+/// Peak resident set size of this process, KiB, from `/proc/self/status`.
+fn peak_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Run the paper workload on the built-in scenario and time its stages.
+pub fn bench_paper() -> PaperFigures {
+    let mut fig = PaperFigures {
+        plan_s: 0.0,
+        segments_per_s: 0.0,
+        segment_tries: 0,
+        inverse_instants_per_s: 0.0,
+        verify_s: 0.0,
+        verify_us_per_step: 0.0,
+        steps: 0,
+        verified: false,
+        peak_kib: None,
+        error: None,
+    };
+    let scenario = Scenario::from_json(PAPER_SCENARIO_JSON).expect("the built-in scenario is valid");
+    let model = Model::new(&scenario);
+    let started = Instant::now();
+    let grasps = match initial_grasps(&model, &scenario, scenario.planner.grasp_candidates) {
+        Ok(g) => g,
+        Err(e) => {
+            fig.error = Some(format!("initial grasp: {e}"));
+            fig.peak_kib = peak_kib();
+            return fig;
+        }
+    };
+    let search_started = Instant::now();
+    let (report, chosen) = planner::plan(&model, &scenario, &grasps, |_| {});
+    let search_s = search_started.elapsed().as_secs_f64();
+    fig.segment_tries = report.segment_tries;
+    fig.segments_per_s = report.segment_tries as f64 / search_s;
+    let Some(chosen) = chosen else {
+        fig.plan_s = started.elapsed().as_secs_f64();
+        fig.error = Some("no complete sequence found".into());
+        fig.peak_kib = peak_kib();
+        return fig;
+    };
+    let grasp = &grasps[chosen.grasp];
+    let rerun = Instant::now();
+    let run = match run_sequence(&model, &scenario, grasp, &chosen.segments) {
+        Ok(run) => run,
+        Err(f) => {
+            fig.error = Some(format!("the chosen sequence does not rerun: {}", f.failure));
+            fig.peak_kib = peak_kib();
+            return fig;
+        }
+    };
+    let rerun_s = rerun.elapsed().as_secs_f64();
+    let search = serde_json::to_value(&report).expect("reports serialise");
+    let plan = build_plan(
+        &model,
+        &scenario,
+        grasp,
+        grasps.len(),
+        &run,
+        "wholearm bench".into(),
+        search,
+    );
+    fig.plan_s = started.elapsed().as_secs_f64();
+    fig.inverse_instants_per_s = run.steps.len() as f64 / rerun_s;
+    let v = Instant::now();
+    let verdict = verify_plan(&plan, &VerifySettings::default());
+    fig.verify_s = v.elapsed().as_secs_f64();
+    fig.steps = verdict.steps;
+    fig.verified = verdict.passed;
+    fig.verify_us_per_step = fig.verify_s * 1e6 / verdict.steps.max(1) as f64;
+    fig.peak_kib = peak_kib();
+    fig
+}

@@ -1,0 +1,333 @@
+//! A small dense solver for the contact-force QP (32) of the inverse problem,
+//! for the hot loop of the planner; clarabel ([`crate::inverse::contact_forces_clarabel`])
+//! stays the solver of record and is called whenever this one cannot give a
+//! certified answer.
+//!
+//! Problem: `min ½ fᵀf` s.t. `E f = w` (`me` rows) and `C f ≤ 0` (`mi` rows),
+//! `f ∈ R^k`, `k ≤` [`KMAX`], `me + mi ≤` [`RMAX`]. The Hessian is the
+//! identity, so the optimum is the projection of the origin onto the
+//! feasible polyhedron; it is unique when the polyhedron is nonempty.
+//!
+//! Method: the dual active-set method of Goldfarb and Idnani ("A numerically
+//! stable dual method for solving strictly convex quadratic programs", Math.
+//! Programming 27, 1983) with `H = I`: start from the least-norm solution of
+//! the equalities, add the most violated inequality, take full or partial
+//! steps (dropping a constraint whose multiplier would turn negative), and
+//! stop when every inequality holds; a violated constraint that is linearly
+//! dependent on the active set with no droppable multiplier proves the QP
+//! infeasible. The answer is then recomputed exactly as the least-norm
+//! solution on the final active set (the same polish the clarabel path uses)
+//! and checked: equalities to `1e-10·(1 + |w|)`, inequalities to
+//! `1e-12·(1 + |f|∞)`, multipliers nonnegative. Anything else is
+//! [`QpOutcome::Undecided`]. Everything lives on the stack: no allocation.
+//!
+//! Agreement with clarabel to 1e-8 on thousands of random instances (feasible
+//! and infeasible) is a property test (`tests/dense_qp.rs`).
+
+/// Largest number of unknowns `k`.
+pub const KMAX: usize = 16;
+/// Largest number of constraint rows `me + mi`.
+pub const RMAX: usize = 40;
+
+/// What [`SmallQp::solve`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum QpOutcome {
+    /// The optimum (first `k` entries), certified as in the module doc.
+    Solved([f64; KMAX]),
+    /// The constraints admit no solution (a dependent violated constraint
+    /// with no droppable multiplier).
+    Infeasible,
+    /// Sizes out of range, a singular equality block, the iteration limit or
+    /// a failed certificate: ask another solver.
+    Undecided,
+}
+
+/// The data of one QP: rows `0..me` are equalities `a·f = b`, rows
+/// `me..me+mi` inequalities `a·f ≤ 0`.
+#[derive(Debug, Clone)]
+pub struct SmallQp {
+    k: usize,
+    me: usize,
+    m: usize,
+    a: [[f64; KMAX]; RMAX],
+    b: [f64; RMAX],
+}
+
+impl SmallQp {
+    /// An empty problem with `k` unknowns (`k ≤ KMAX`, else every solve is
+    /// `Undecided`).
+    pub fn new(k: usize) -> Self {
+        SmallQp {
+            k,
+            me: 0,
+            m: 0,
+            a: [[0.0; KMAX]; RMAX],
+            b: [0.0; RMAX],
+        }
+    }
+
+    /// Number of unknowns.
+    pub fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Add the equality `row·f = rhs` (all equalities before any inequality).
+    /// Returns false (and adds nothing) if it does not fit.
+    pub fn equality(&mut self, row: &[f64], rhs: f64) -> bool {
+        if self.m != self.me || !self.fits(row) {
+            return false;
+        }
+        self.a[self.m][..self.k].copy_from_slice(&row[..self.k]);
+        self.b[self.m] = rhs;
+        self.m += 1;
+        self.me += 1;
+        true
+    }
+
+    /// Add the inequality `row·f ≤ 0`. Returns false if it does not fit.
+    pub fn inequality(&mut self, row: &[f64]) -> bool {
+        if !self.fits(row) {
+            return false;
+        }
+        // Stored as n·f ≥ 0 with n = −row (Goldfarb–Idnani's convention).
+        for (x, &r) in self.a[self.m][..self.k].iter_mut().zip(row) {
+            *x = -r;
+        }
+        self.b[self.m] = 0.0;
+        self.m += 1;
+        true
+    }
+
+    fn fits(&self, row: &[f64]) -> bool {
+        self.k <= KMAX && row.len() >= self.k && self.m < RMAX
+    }
+
+    fn dot(&self, i: usize, f: &[f64; KMAX]) -> f64 {
+        self.a[i][..self.k].iter().zip(&f[..self.k]).map(|(a, b)| a * b).sum()
+    }
+
+    /// For the active rows `act`: `y = (N Nᵀ)⁻¹ N v` (by Cholesky) and
+    /// `z = v − Nᵀ y`. False if `N Nᵀ` is not numerically positive definite.
+    fn project(&self, act: &[usize], v: &[f64; KMAX], y: &mut [f64; KMAX], z: &mut [f64; KMAX]) -> bool {
+        let na = act.len();
+        let mut rhs = [0.0; KMAX];
+        for (r, &i) in rhs.iter_mut().zip(act) {
+            *r = self.dot(i, v);
+        }
+        if !self.gram_solve(act, &mut rhs) {
+            return false;
+        }
+        y[..na].copy_from_slice(&rhs[..na]);
+        z[..self.k].copy_from_slice(&v[..self.k]);
+        for (a, &i) in act.iter().enumerate() {
+            for (zc, &n) in z[..self.k].iter_mut().zip(&self.a[i][..self.k]) {
+                *zc -= y[a] * n;
+            }
+        }
+        true
+    }
+
+    /// Solve `(N Nᵀ) x = rhs` in place, `N` the rows `act`.
+    fn gram_solve(&self, act: &[usize], rhs: &mut [f64; KMAX]) -> bool {
+        let na = act.len();
+        let mut l = [[0.0; KMAX]; KMAX];
+        for r in 0..na {
+            for c in 0..=r {
+                let mut s: f64 = self.a[act[r]][..self.k]
+                    .iter()
+                    .zip(&self.a[act[c]][..self.k])
+                    .map(|(x, y)| x * y)
+                    .sum();
+                for p in 0..c {
+                    s -= l[r][p] * l[c][p];
+                }
+                if r == c {
+                    let norm2: f64 = self.a[act[r]][..self.k].iter().map(|x| x * x).sum();
+                    if !(s > 1e-24 * norm2) {
+                        return false;
+                    }
+                    l[r][r] = s.sqrt();
+                } else {
+                    l[r][c] = s / l[c][c];
+                }
+            }
+        }
+        for r in 0..na {
+            let mut s = rhs[r];
+            for p in 0..r {
+                s -= l[r][p] * rhs[p];
+            }
+            rhs[r] = s / l[r][r];
+        }
+        for r in (0..na).rev() {
+            let mut s = rhs[r];
+            for p in r + 1..na {
+                s -= l[p][r] * rhs[p];
+            }
+            rhs[r] = s / l[r][r];
+        }
+        rhs[..na].iter().all(|x| x.is_finite())
+    }
+
+    /// The least-norm point on the active rows: `f = Nᵀ (N Nᵀ)⁻¹ b_N`.
+    fn least_norm(&self, act: &[usize], f: &mut [f64; KMAX]) -> bool {
+        let mut y = [0.0; KMAX];
+        for (yy, &i) in y.iter_mut().zip(act) {
+            *yy = self.b[i];
+        }
+        if !self.gram_solve(act, &mut y) {
+            return false;
+        }
+        f.fill(0.0);
+        for (a, &i) in act.iter().enumerate() {
+            for (fc, &n) in f[..self.k].iter_mut().zip(&self.a[i][..self.k]) {
+                *fc += y[a] * n;
+            }
+        }
+        true
+    }
+
+    /// The least-norm solution of the equalities alone, `E⁺ w` (`None` if
+    /// `E Eᵀ` is singular).
+    pub fn equality_least_norm(&self) -> Option<[f64; KMAX]> {
+        let act: Vec<usize> = (0..self.me).collect();
+        let mut f = [0.0; KMAX];
+        self.least_norm(&act, &mut f).then_some(f)
+    }
+
+    /// Solve the QP (see the module doc).
+    pub fn solve(&self) -> QpOutcome {
+        let k = self.k;
+        if k > KMAX || self.me > k {
+            return QpOutcome::Undecided;
+        }
+        let mut act = [0usize; KMAX];
+        let mut na = self.me;
+        for (i, a) in act[..na].iter_mut().enumerate() {
+            *a = i;
+        }
+        let mut u = [0.0; RMAX];
+        let mut f = [0.0; KMAX];
+        if !self.least_norm(&act[..na], &mut f) {
+            return QpOutcome::Undecided;
+        }
+        let norms: [f64; RMAX] = std::array::from_fn(|i| {
+            if i < self.m {
+                self.a[i][..k].iter().map(|x| x * x).sum::<f64>().sqrt()
+            } else {
+                0.0
+            }
+        });
+        let mut is_active = [false; RMAX];
+        is_active[..na].fill(true);
+        let limit = 8 * (self.m + 2);
+        let mut iters = 0;
+        loop {
+            // Most violated inequality (relative to its row's norm).
+            let scale = 1.0 + f[..k].iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+            let mut p = usize::MAX;
+            let mut worst = -1e-12 * scale;
+            for i in self.me..self.m {
+                if is_active[i] || norms[i] == 0.0 {
+                    continue;
+                }
+                let s = self.dot(i, &f) / norms[i];
+                if s < worst {
+                    worst = s;
+                    p = i;
+                }
+            }
+            if p == usize::MAX {
+                break;
+            }
+            let mut u_p = 0.0;
+            loop {
+                iters += 1;
+                if iters > limit {
+                    return QpOutcome::Undecided;
+                }
+                let (mut r, mut z) = ([0.0; KMAX], [0.0; KMAX]);
+                let ap: [f64; KMAX] = self.a[p];
+                if !self.project(&act[..na], &ap, &mut r, &mut z) {
+                    return QpOutcome::Undecided;
+                }
+                // Partial step: the first active inequality whose multiplier reaches 0.
+                let mut t1 = f64::INFINITY;
+                let mut l = usize::MAX;
+                for a in 0..na {
+                    let i = act[a];
+                    if i >= self.me && r[a] > 1e-14 {
+                        let t = u[i] / r[a];
+                        if t < t1 {
+                            t1 = t;
+                            l = a;
+                        }
+                    }
+                }
+                let zz: f64 = z[..k].iter().map(|x| x * x).sum();
+                let s_p = self.dot(p, &f);
+                let t2 = if zz > 1e-20 * norms[p] * norms[p] {
+                    -s_p / zz
+                } else {
+                    f64::INFINITY
+                };
+                let t = t1.min(t2);
+                if t == f64::INFINITY {
+                    return QpOutcome::Infeasible;
+                }
+                if t2.is_finite() {
+                    for (fc, zc) in f[..k].iter_mut().zip(&z[..k]) {
+                        *fc += t * zc;
+                    }
+                }
+                for a in 0..na {
+                    let i = act[a];
+                    if i >= self.me {
+                        u[i] -= t * r[a];
+                    }
+                }
+                u_p += t;
+                if t2 <= t1 {
+                    if na == KMAX {
+                        return QpOutcome::Undecided;
+                    }
+                    act[na] = p;
+                    na += 1;
+                    is_active[p] = true;
+                    u[p] = u_p;
+                    break;
+                }
+                // Drop constraint l.
+                let dropped = act[l];
+                is_active[dropped] = false;
+                u[dropped] = 0.0;
+                for a in l..na - 1 {
+                    act[a] = act[a + 1];
+                }
+                na -= 1;
+            }
+        }
+        // Polish on the active set and certify.
+        let mut g = [0.0; KMAX];
+        if !self.least_norm(&act[..na], &mut g) {
+            return QpOutcome::Undecided;
+        }
+        let u_scale = u.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        if act[self.me..na].iter().any(|&i| u[i] < -1e-9 * (1.0 + u_scale)) {
+            return QpOutcome::Undecided;
+        }
+        let scale = 1.0 + g[..k].iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let wn: f64 = self.b[..self.me].iter().map(|x| x * x).sum::<f64>().sqrt();
+        let eq: f64 = (0..self.me)
+            .map(|i| (self.dot(i, &g) - self.b[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let ineq_ok = (self.me..self.m).all(|i| self.dot(i, &g) >= -1e-12 * scale * norms[i].max(1.0));
+        let close = f[..k].iter().zip(&g[..k]).all(|(a, b)| (a - b).abs() <= 1e-6 * scale);
+        if eq <= 1e-10 * (1.0 + wn) && ineq_ok && close && g[..k].iter().all(|x| x.is_finite()) {
+            QpOutcome::Solved(g)
+        } else {
+            QpOutcome::Undecided
+        }
+    }
+}
