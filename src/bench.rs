@@ -56,8 +56,11 @@ impl fmt::Display for LemkeFigures {
     }
 }
 
+/// One problem of an LCP set: `(M, q)`.
+pub type LcpProblem = (DMatrix<f64>, DVector<f64>);
+
 /// Parse an LCP set (see the module doc): `(n, problems)`.
-pub fn parse_lcp_set(text: &str) -> Result<(usize, Vec<(DMatrix<f64>, DVector<f64>)>), String> {
+pub fn parse_lcp_set(text: &str) -> Result<(usize, Vec<LcpProblem>), String> {
     let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
     let header = lines.next().ok_or("empty LCP set")?;
     let head: Vec<usize> = header

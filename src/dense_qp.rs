@@ -24,6 +24,10 @@
 //! Agreement with clarabel to 1e-8 on thousands of random instances (feasible
 //! and infeasible) is a property test (`tests/dense_qp.rs`).
 
+// Index loops over several small arrays at once read better here; `!(x > y)`
+// is meant: NaN fails.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
 /// Largest number of unknowns `k`.
 pub const KMAX: usize = 16;
 /// Largest number of constraint rows `me + mi`.

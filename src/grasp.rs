@@ -133,6 +133,7 @@ const JACOBI_COLS: usize = 32;
 /// values), by one-sided (Hestenes) Jacobi on its rows: rotate pairs of rows
 /// until they are mutually orthogonal; the row norms are then the singular
 /// values, to high relative accuracy. On the stack, no allocation.
+#[allow(clippy::needless_range_loop)]
 fn relative_sigma_jacobi(m: &DMatrix<f64>) -> f64 {
     let (r, c) = m.shape();
     let mut u = [[0.0; JACOBI_COLS]; JACOBI_ROWS];

@@ -280,7 +280,9 @@ pub fn check_geometry(
         });
     }
     let links: Vec<LinkRef> = model.links().collect();
-    for &l in &links {
+    // Every link's segment once (each is a chain of sin/cos).
+    let segments: Vec<([f64; 2], [f64; 2])> = links.iter().map(|&l| link_segment(model, l, theta)).collect();
+    for (li, &l) in links.iter().enumerate() {
         if let Some((lo, hi)) = model.link(l).limits {
             let j = model.joint_index(l);
             if theta[j] < lo || theta[j] > hi {
@@ -300,7 +302,7 @@ pub fn check_geometry(
                 return Err(Failure::NewContact { link: l });
             }
         }
-        let (mut a0, a1) = link_segment(model, l, theta);
+        let (mut a0, a1) = segments[li];
         if l.link == 0 {
             // The first link is jointed to the palm at its base: test from just past it.
             let trim = 1e-6;
@@ -316,7 +318,7 @@ pub fn check_geometry(
         }
     }
     for (i, &la) in links.iter().enumerate() {
-        for &lb in &links[i + 1..] {
+        for (j, &lb) in links.iter().enumerate().skip(i + 1) {
             if la.finger == lb.finger && lb.link == la.link + 1 {
                 // Jointed neighbours may not fold onto each other.
                 let bend = theta[model.joint_index(lb)]
@@ -331,8 +333,8 @@ pub fn check_geometry(
                 }
                 continue;
             }
-            let (a0, a1) = link_segment(model, la, theta);
-            let (b0, b1) = link_segment(model, lb, theta);
+            let (a0, a1) = segments[i];
+            let (b0, b1) = segments[j];
             let d = segment_distance(a0, a1, b0, b1) - model.link(la).radius - model.link(lb).radius;
             if d <= 0.0 {
                 return Err(Failure::Penetration {
@@ -389,6 +391,7 @@ const MN_COLS: usize = 32;
 /// to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`). `None` when a row is
 /// within a relative 1e-8 of the span of the earlier ones (then the caller
 /// uses the SVD), or the sizes exceed the stack buffers.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
 fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<DVector<f64>> {
     let (k, n) = J.shape();
     if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {

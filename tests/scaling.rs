@@ -1,0 +1,114 @@
+//! Scaling driver (ignored by default; speed is measured, not asserted):
+//! plan and verify time of the paper task against the horizon, the step, the
+//! number of fingers and of links per finger.
+//! `cargo test --release --test scaling -- --ignored --nocapture`
+
+use std::time::Instant;
+
+use wholearm::initial_grasp::initial_grasps;
+use wholearm::model::Model;
+use wholearm::planner;
+use wholearm::sequence::{build_plan, run_sequence};
+use wholearm_verify::scenario::{LinkRef, PAPER_SCENARIO_JSON, Scenario};
+use wholearm_verify::{VerifySettings, verify_plan};
+
+/// `(plan s, steps, verify ms, verified)` or why there is no plan.
+fn run(scenario: &Scenario) -> Result<(f64, usize, f64, bool, usize), String> {
+    scenario.validate().map_err(|e| format!("invalid: {e}"))?;
+    let model = Model::new(scenario);
+    let t = Instant::now();
+    let grasps = initial_grasps(&model, scenario, scenario.planner.grasp_candidates)
+        .map_err(|e| format!("no initial grasp: {e}"))?;
+    let (report, chosen) = planner::plan(&model, scenario, &grasps, |_| {});
+    let chosen = chosen.ok_or_else(|| {
+        format!(
+            "no plan ({} tries, furthest {:.3} s)",
+            report.segment_tries, report.furthest_time_s
+        )
+    })?;
+    let g = &grasps[chosen.grasp];
+    let run = run_sequence(&model, scenario, g, &chosen.segments).map_err(|f| f.failure.to_string())?;
+    let plan = build_plan(
+        &model,
+        scenario,
+        g,
+        grasps.len(),
+        &run,
+        "scaling".into(),
+        serde_json::Value::Null,
+    );
+    let plan_s = t.elapsed().as_secs_f64();
+    let v = Instant::now();
+    let verdict = verify_plan(&plan, &VerifySettings::default());
+    Ok((
+        plan_s,
+        verdict.steps,
+        v.elapsed().as_secs_f64() * 1e3,
+        verdict.passed,
+        report.segment_tries,
+    ))
+}
+
+fn row(label: &str, scenario: &Scenario) {
+    match run(scenario) {
+        Ok((p, n, v, ok, tries)) => println!(
+            "| {label} | {n} | {p:.2} | {tries} | {v:.1} | {:.2} | {} |",
+            v * 1e3 / n as f64,
+            if ok { "passed" } else { "FAILED" }
+        ),
+        Err(e) => println!("| {label} | - | - | - | - | - | {e} |"),
+    }
+}
+
+#[test]
+#[ignore]
+fn scaling_table() {
+    let paper = Scenario::from_json(PAPER_SCENARIO_JSON).expect("valid");
+    println!("| case | steps | plan s | segment tries | verify ms | verify us/step | verdict |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    for duration in [1.0, 2.0, 4.0] {
+        let mut s = paper.clone();
+        s.task.duration_s = duration;
+        row(&format!("horizon {duration} s, dt 1 ms"), &s);
+    }
+    for dt in [2e-3, 5e-4] {
+        let mut s = paper.clone();
+        s.planner.dt_s = dt;
+        row(&format!("horizon 2 s, dt {} ms", dt * 1e3), &s);
+    }
+    for extra in [&[-0.05][..], &[-0.05, 0.05][..]] {
+        let mut s = paper.clone();
+        for &x in extra {
+            let mut f = paper.fingers[0].clone();
+            f.base_m = [x, 0.0];
+            s.fingers.push(f);
+        }
+        s.fingers.sort_by(|a, b| a.base_m[0].total_cmp(&b.base_m[0]));
+        // The initial contacts stay the outer fingers' last links.
+        let last = s.fingers.len() - 1;
+        s.task.initial_contacts = vec![LinkRef { finger: 0, link: 1 }, LinkRef { finger: last, link: 1 }];
+        row(&format!("{} fingers x 2 links", s.fingers.len()), &s);
+    }
+    let mut s = paper.clone();
+    for f in &mut s.fingers {
+        let mut l = f.links[0].clone();
+        l.length_m = 0.2;
+        l.mass_kg = 0.333;
+        l.inertia_kg_m2 = 1.11e-3;
+        f.links = vec![l.clone(), l.clone(), l];
+    }
+    s.task.initial_contacts = vec![LinkRef { finger: 0, link: 2 }, LinkRef { finger: 1, link: 2 }];
+    row("2 fingers x 3 links (0.2 m each)", &s);
+}
+
+#[test]
+#[ignore]
+fn bench_figures() {
+    for n in [4, 8, 16, 32] {
+        let path = format!("{}/../shared/bench/lcp_neg_n{n}.txt", env!("CARGO_MANIFEST_DIR"));
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            println!("{}", wholearm::bench::bench_lemke_text(&text).expect("well-formed"));
+        }
+    }
+    println!("{}", wholearm::bench::bench_paper());
+}
