@@ -17,5 +17,6 @@ pub mod initial_grasp;
 pub mod inverse;
 pub mod model;
 pub mod planner;
+pub mod render;
 pub mod sequence;
 pub mod trajectory;

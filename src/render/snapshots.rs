@@ -1,0 +1,387 @@
+//! `snapshots.svg`: hand, palm and object at evenly spaced times and at every
+//! switching time (the paper's Fig. 11).
+
+use std::fmt::Write;
+
+use wholearm_verify::plan::Plan;
+
+use super::RenderOptions;
+use super::scene::{Frame, LinkKind, Scene, norm};
+use super::svg::{arrow, esc, n, open, time};
+use crate::model::Model;
+
+/// Colours and widths, shared with the HTML page.
+pub const ROLLING: (&str, f64) = ("#1f4e9a", 7.0);
+/// Sliding link: thin.
+pub const SLIDING: (&str, f64) = ("#d9480f", 2.0);
+/// Link not in contact.
+pub const FREE: (&str, f64) = ("#888888", 4.0);
+/// Force arrows.
+pub const FORCE: &str = "#c2185b";
+
+/// Width of a snapshot panel's drawing, px.
+const PANEL_W: f64 = 280.0;
+/// Label band under each panel, px.
+const LABEL_H: f64 = 44.0;
+/// Columns of panels.
+const COLUMNS: usize = 4;
+
+/// World → screen mapping of one panel.
+#[derive(Clone, Copy)]
+pub struct View {
+    /// Panel origin, px.
+    pub origin: [f64; 2],
+    /// Pixels per metre.
+    pub ppm: f64,
+    /// World box `[x0, z0, x1, z1]`.
+    pub bbox: [f64; 4],
+    /// `z` grows down the page.
+    pub z_down: bool,
+}
+
+impl View {
+    /// Screen point of world point `p`.
+    pub fn pt(&self, p: [f64; 2]) -> [f64; 2] {
+        let x = self.origin[0] + (p[0] - self.bbox[0]) * self.ppm;
+        let y = if self.z_down {
+            self.origin[1] + (p[1] - self.bbox[1]) * self.ppm
+        } else {
+            self.origin[1] + (self.bbox[3] - p[1]) * self.ppm
+        };
+        [x, y]
+    }
+    /// Screen rotation (degrees, SVG convention) of a world angle.
+    pub fn angle_deg(&self, phi: f64) -> f64 {
+        if self.z_down {
+            phi.to_degrees()
+        } else {
+            -phi.to_degrees()
+        }
+    }
+}
+
+/// Which frames to draw: `count` evenly spaced times and every switching
+/// time, nearest samples, without repeats; a switching time is kept with the
+/// sample that shows it (samples need not fall on switching times).
+pub fn snapshot_frames(scene: &Scene, plan: &Plan, count: usize) -> Vec<(usize, Option<f64>)> {
+    let duration = plan.scenario.task.duration_s;
+    let mut picks: Vec<(usize, Option<f64>)> = (0..count)
+        .map(|i| (scene.nearest(duration * i as f64 / (count - 1) as f64), None))
+        .collect();
+    for s in plan.segments.iter().skip(1) {
+        picks.push((scene.nearest(s.t0_s), Some(s.t0_s)));
+    }
+    // Switching entries sort after plain ones of the same frame; keep them.
+    picks.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.is_some().cmp(&b.1.is_some())));
+    let mut out: Vec<(usize, Option<f64>)> = Vec::new();
+    for p in picks {
+        match out.last_mut() {
+            Some(last) if last.0 == p.0 => {
+                if p.1.is_some() {
+                    last.1 = p.1;
+                }
+            }
+            _ => out.push(p),
+        }
+    }
+    out
+}
+
+/// The whole `snapshots.svg`.
+pub fn snapshots_svg(scene: &Scene, model: &Model, plan: &Plan, options: &RenderOptions, title: &str) -> String {
+    let picks = snapshot_frames(scene, plan, options.snapshot_count);
+    let bw = scene.bbox[2] - scene.bbox[0];
+    let bh = scene.bbox[3] - scene.bbox[1];
+    let ppm = PANEL_W / bw;
+    let panel_h = bh * ppm;
+    let cols = COLUMNS.min(picks.len()).max(1);
+    let rows = picks.len().div_ceil(cols);
+    let legend_h = 96.0;
+    let gap = 12.0;
+    let width = gap + cols as f64 * (PANEL_W + gap);
+    let height = legend_h + rows as f64 * (panel_h + LABEL_H + gap) + gap;
+    let extra = format!(
+        " data-px-per-m=\"{ppm}\" data-force-scale-m-per-n=\"{}\" data-z-down=\"{}\"",
+        scene.force_scale_m_per_n, scene.z_down
+    );
+    let mut s = open(width, height, "snapshots", &extra);
+    let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
+    legend(&mut s, scene, model, plan, title, width);
+    for (slot, &(i, switch)) in picks.iter().enumerate() {
+        let is_switch = switch.is_some();
+        let (r, c) = (slot / cols, slot % cols);
+        let origin = [
+            gap + c as f64 * (PANEL_W + gap),
+            legend_h + r as f64 * (panel_h + LABEL_H + gap),
+        ];
+        let view = View {
+            origin,
+            ppm,
+            bbox: scene.bbox,
+            z_down: scene.z_down,
+        };
+        let frame = &scene.frames[i];
+        let label = match switch {
+            Some(ts) => {
+                let before = super::scene::plan_mode_at(plan, ts - plan.dt_s);
+                format!("{before} → {} (switch at {})", frame.mode, time(ts))
+            }
+            None => frame.mode.clone(),
+        };
+        let _ = writeln!(
+            s,
+            "<g class=\"snapshot{}\" id=\"snapshot-{slot}\" data-t-s=\"{}\" data-mode=\"{}\">",
+            if is_switch { " switching" } else { "" },
+            frame.t_s,
+            esc(&frame.mode)
+        );
+        let _ = writeln!(
+            s,
+            "<rect class=\"panel\" x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"{}\" \
+             stroke-width=\"{}\"/>",
+            n(origin[0]),
+            n(origin[1]),
+            n(PANEL_W),
+            n(panel_h + LABEL_H),
+            if is_switch { "#d9480f" } else { "#cccccc" },
+            if is_switch { 2 } else { 1 }
+        );
+        draw_frame(&mut s, &view, model, plan, frame, scene);
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"{}\" font-size=\"14\" text-anchor=\"middle\">t = {}</text>",
+            n(origin[0] + 0.5 * PANEL_W),
+            n(origin[1] + panel_h + 18.0),
+            time(frame.t_s)
+        );
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"{}\" font-size=\"13\" text-anchor=\"middle\" fill=\"#333\">{}</text>",
+            n(origin[0] + 0.5 * PANEL_W),
+            n(origin[1] + panel_h + 36.0),
+            esc(&label)
+        );
+        s.push_str("</g>\n");
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Draw palm, goal outline, object, links, contact forces and friction cones.
+pub fn draw_frame(s: &mut String, view: &View, model: &Model, plan: &Plan, frame: &Frame, scene: &Scene) {
+    let (force_scale, cone_len) = (scene.force_scale_m_per_n, scene.cone_len_m);
+    let [p0, p1] = model.palm.map(|p| view.pt(p));
+    let _ = writeln!(
+        s,
+        "<line class=\"palm\" x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#222\" stroke-width=\"6\"/>",
+        n(p0[0]),
+        n(p0[1]),
+        n(p1[0]),
+        n(p1[1])
+    );
+    let goal = plan.scenario.task.goal;
+    ellipse(
+        s,
+        view,
+        model,
+        [goal.x_m, goal.z_m, goal.angle_deg.to_radians()],
+        "goal",
+        "none",
+        "#999",
+        true,
+    );
+    ellipse(s, view, model, frame.object, "object", "#f3e2b3", "#8a6d1d", false);
+    let c = view.pt([frame.object[0], frame.object[1]]);
+    let tip = view.pt([
+        frame.object[0] + model.object.a * frame.object[2].cos(),
+        frame.object[1] + model.object.a * frame.object[2].sin(),
+    ]);
+    let _ = writeln!(
+        s,
+        "<line class=\"object-axis\" x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#8a6d1d\" stroke-width=\"1\"/>",
+        n(c[0]),
+        n(c[1]),
+        n(tip[0]),
+        n(tip[1])
+    );
+    for l in &frame.links {
+        let (color, width) = match l.kind {
+            LinkKind::Rolling => ROLLING,
+            LinkKind::Sliding => SLIDING,
+            LinkKind::Free => FREE,
+        };
+        let (a, b) = (view.pt(l.from), view.pt(l.to));
+        let _ = writeln!(
+            s,
+            "<line class=\"link link-{}\" data-finger=\"{}\" data-link=\"{}\" x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" \
+             stroke=\"{color}\" stroke-width=\"{}\" stroke-linecap=\"round\"/>",
+            l.kind.name(),
+            l.finger + 1,
+            l.link + 1,
+            n(a[0]),
+            n(a[1]),
+            n(b[0]),
+            n(b[1]),
+            n(width)
+        );
+        let _ = writeln!(
+            s,
+            "<circle class=\"joint\" cx=\"{}\" cy=\"{}\" r=\"3\" fill=\"white\" stroke=\"#222\"/>",
+            n(a[0]),
+            n(a[1])
+        );
+    }
+    let half = model.mu.atan();
+    for c in &frame.contacts {
+        let p = c.point;
+        let side = |sign: f64| {
+            let (sn, cs) = (sign * half).sin_cos();
+            let d = [c.normal[0] * cs - c.normal[1] * sn, c.normal[0] * sn + c.normal[1] * cs];
+            view.pt([p[0] + cone_len * d[0] / cs, p[1] + cone_len * d[1] / cs])
+        };
+        let (o, l, r) = (view.pt(p), side(1.0), side(-1.0));
+        let _ = writeln!(
+            s,
+            "<path class=\"cone\" d=\"M{} {} L{} {} L{} {} Z\" fill=\"#4caf50\" fill-opacity=\"0.18\" \
+             stroke=\"#2e7d32\" stroke-width=\"0.8\"/>",
+            n(o[0]),
+            n(o[1]),
+            n(l[0]),
+            n(l[1]),
+            n(r[0]),
+            n(r[1])
+        );
+        let end = [p[0] + force_scale * c.force[0], p[1] + force_scale * c.force[1]];
+        let b = view.pt(end);
+        let mut a = arrow(o, b, 8.0, "force", FORCE, 2.0);
+        if !a.is_empty() {
+            let title = format!(
+                "<title>finger {} link {}: f_N = {:.2} N, f_T = {:.2} N (|f| = {:.2} N)</title></g>",
+                c.finger + 1,
+                c.link + 1,
+                c.f_n,
+                c.f_t,
+                norm(c.force)
+            );
+            a = a.replacen("</g>", &title, 1);
+        }
+        s.push_str(&a);
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn ellipse(s: &mut String, view: &View, model: &Model, q: [f64; 3], class: &str, fill: &str, stroke: &str, dash: bool) {
+    let c = view.pt([q[0], q[1]]);
+    let _ = writeln!(
+        s,
+        "<ellipse class=\"{class}\" cx=\"{}\" cy=\"{}\" rx=\"{}\" ry=\"{}\" transform=\"rotate({} {} {})\" \
+         fill=\"{fill}\" stroke=\"{stroke}\" stroke-width=\"1.5\"{}/>",
+        n(c[0]),
+        n(c[1]),
+        n(model.object.a * view.ppm),
+        n(model.object.b * view.ppm),
+        n(view.angle_deg(q[2])),
+        n(c[0]),
+        n(c[1]),
+        if dash { " stroke-dasharray=\"4 3\"" } else { "" }
+    );
+}
+
+fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str, width: f64) {
+    let _ = writeln!(
+        s,
+        "<text x=\"12\" y=\"22\" font-size=\"16\" font-weight=\"bold\">{} — snapshots of the plan ({} segments: {})</text>",
+        esc(title),
+        plan.segments.len(),
+        esc(&plan
+            .segments
+            .iter()
+            .map(|g| g.mode.as_str())
+            .collect::<Vec<_>>()
+            .join(" → "))
+    );
+    let _ = writeln!(s, "<g class=\"legend\" font-size=\"12\">");
+    let mut x = 12.0;
+    let y = 46.0;
+    for (label, (color, w)) in [
+        ("rolling contact", ROLLING),
+        ("sliding contact", SLIDING),
+        ("no contact", FREE),
+    ] {
+        let _ = writeln!(
+            s,
+            "<line x1=\"{}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"{color}\" stroke-width=\"{w}\" \
+             stroke-linecap=\"round\"/><text x=\"{}\" y=\"{}\">{label}</text>",
+            n(x),
+            n(x + 28.0),
+            n(x + 36.0),
+            n(y + 4.0)
+        );
+        x += 150.0;
+    }
+    // Force scale bar: a round force whose arrow is about 40 px long.
+    let ppm = PANEL_W / (scene.bbox[2] - scene.bbox[0]);
+    let px_per_n = scene.force_scale_m_per_n * ppm;
+    let bar_n = round_down_125(40.0 / px_per_n);
+    let s_len = bar_n * px_per_n;
+    s.push_str(&arrow([x, y], [x + s_len, y], 8.0, "force-scale", FORCE, 2.0));
+    let _ = writeln!(
+        s,
+        "<text x=\"{}\" y=\"{}\">{} N of force on the object ({} m/N)</text>",
+        n(x + s_len + 8.0),
+        n(y + 4.0),
+        bar_n,
+        scene.force_scale_m_per_n
+    );
+    let y2 = 72.0;
+    let _ = writeln!(
+        s,
+        "<path d=\"M12 {y2} L40 {} L40 {} Z\" fill=\"#4caf50\" fill-opacity=\"0.18\" stroke=\"#2e7d32\"/>\
+         <text x=\"48\" y=\"{}\">friction cone, μ = {}</text>",
+        n(y2 - 6.0),
+        n(y2 + 6.0),
+        n(y2 + 4.0),
+        model.mu
+    );
+    let _ = writeln!(
+        s,
+        "<ellipse cx=\"222\" cy=\"{y2}\" rx=\"14\" ry=\"8\" fill=\"none\" stroke=\"#999\" stroke-dasharray=\"4 3\"/>\
+         <text x=\"242\" y=\"{}\">goal pose</text>",
+        n(y2 + 4.0)
+    );
+    let g = model.gravity;
+    let gn = g[0].hypot(g[1]);
+    if gn > 0.0 {
+        let dir = if scene.z_down { [g[0], g[1]] } else { [g[0], -g[1]] };
+        let a = [340.0, y2 - 8.0];
+        let b = [a[0] + 16.0 * dir[0] / gn, a[1] + 16.0 * dir[1] / gn];
+        s.push_str(&arrow(a, b, 6.0, "gravity", "#222", 1.5));
+        let _ = writeln!(
+            s,
+            "<text x=\"356\" y=\"{}\">gravity {} m/s²; x →, z {}; scale {} px = 0.1 m</text>",
+            n(y2 + 4.0),
+            gn,
+            if scene.z_down { "↓" } else { "↑" },
+            n(0.1 * ppm)
+        );
+    }
+    let _ = width;
+    s.push_str("</g>\n");
+}
+
+/// The largest 1, 2 or 5 × 10^k not above `x` (x > 0).
+fn round_down_125(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
+    let base = 10f64.powf(x.log10().floor());
+    let m = x / base;
+    let k = if m >= 5.0 {
+        5.0
+    } else if m >= 2.0 {
+        2.0
+    } else {
+        1.0
+    };
+    k * base
+}
