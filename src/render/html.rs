@@ -195,7 +195,7 @@ const ERRORS_JS: &str = r#"
   function record(msg) {
     errors.push(String(msg));
     document.body.setAttribute('data-errors', String(errors.length));
-    document.body.setAttribute('data-error-messages', errors.join(' | '));
+    document.body.setAttribute('data-error-messages', errors.slice(0, 5).join(' | '));
   }
   window.__recordError = record;
   window.onerror = function (msg, src, line, col) { record(msg + ' (line ' + line + ':' + col + ')'); return false; };

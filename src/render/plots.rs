@@ -132,15 +132,19 @@ fn panels(model: &Model, plan: &Plan, rollouts: &[(&str, &Trajectory)]) -> Vec<P
     for (r, (name, traj)) in rollouts.iter().enumerate() {
         let c = PALETTE[(2 + r) % PALETTE.len()];
         let pts: Vec<(f64, &wholearm_verify::plan::State)> = rollout_samples(traj, sample_dt).collect();
+        let (cx, cz) = (
+            PALETTE[(2 + 2 * r) % PALETTE.len()],
+            PALETTE[(3 + 2 * r) % PALETTE.len()],
+        );
         pos.push(series(
             format!("x, {name}"),
-            c,
+            cx,
             true,
             pts.iter().map(|(t, s)| (*t, s.object[0])).collect(),
         ));
         pos.push(series(
             format!("z, {name}"),
-            c,
+            cz,
             true,
             pts.iter().map(|(t, s)| (*t, s.object[1])).collect(),
         ));
