@@ -13,8 +13,9 @@ use wholearm::model::Model;
 use wholearm::planner::{self, SearchReport};
 use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
 use wholearm_verify::plan::Plan;
+use wholearm_verify::reference::{ReferenceSettings, compare};
 use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
-use wholearm_verify::{VerifySettings, verify_plan};
+use wholearm_verify::{VerifySettings, rollout, verify_plan};
 
 /// Plan and verify whole-arm manipulation with switching contact modes.
 #[derive(Parser)]
@@ -49,6 +50,10 @@ enum Command {
         /// friction margin); ignored when the scenario fixes the joint angles.
         #[arg(long, default_value_t = 0)]
         grasp: usize,
+        /// Also verify the plan and render it (snapshots, graph, plots,
+        /// animated viewer) into this folder, as `wholearm render` does.
+        #[arg(long)]
+        report: Option<PathBuf>,
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
@@ -77,6 +82,28 @@ enum Command {
         /// Integration substeps per plan step.
         #[arg(long, default_value_t = 1)]
         substeps: usize,
+        /// Also replay the torques in a second, independent simulator and
+        /// compare (open loop and with joint PD tracking). Only `rapier`.
+        #[arg(long, value_name = "SIMULATOR")]
+        reference: Option<String>,
+    },
+    /// Render a plan: snapshots.svg, graph.svg/.dot, plots.svg and a
+    /// self-contained animated index.html, with the verifier's rollout
+    /// beside the plan.
+    Render {
+        /// The plan file.
+        plan: PathBuf,
+        /// Output folder (created if missing).
+        #[arg(long, default_value = "render")]
+        out: PathBuf,
+    },
+    /// Print speed figures: with no argument those of the paper workload;
+    /// `bench lemke FILE...` solves LCP sets (first line `n count`, then per
+    /// problem a line with M row by row and a line with q) and prints the
+    /// median, 10th and 90th percentile µs per solve and the worst residual.
+    Bench {
+        /// `lemke` followed by LCP set files, or nothing.
+        args: Vec<String>,
     },
 }
 
@@ -101,11 +128,16 @@ fn main() -> ExitCode {
             seed,
             sequence,
             grasp,
+            report,
             quiet,
-        } => match cmd_plan(scenario.as_deref(), &out, seed, sequence.as_deref(), grasp, quiet) {
-            Ok(code) => code,
-            Err(BadInput(msg)) => bad_input(&msg),
-        },
+        } => {
+            let planned = cmd_plan(scenario.as_deref(), &out, seed, sequence.as_deref(), grasp, quiet);
+            let result = match (planned, &report) {
+                (Ok(code), Some(dir)) if code == ExitCode::SUCCESS => cmd_render(&out, dir, quiet),
+                (other, _) => other,
+            };
+            result.unwrap_or_else(|BadInput(msg)| bad_input(&msg))
+        }
         Command::Verify {
             plan,
             json,
@@ -113,6 +145,7 @@ fn main() -> ExitCode {
             position_tolerance_m,
             angle_tolerance_deg,
             substeps,
+            reference,
         } => {
             let settings = VerifySettings {
                 position_tolerance_m,
@@ -120,11 +153,11 @@ fn main() -> ExitCode {
                 substeps,
                 ..VerifySettings::default()
             };
-            match cmd_verify(&plan, json, report.as_deref(), settings) {
-                Ok(code) => code,
-                Err(BadInput(msg)) => bad_input(&msg),
-            }
+            cmd_verify(&plan, json, report.as_deref(), settings, reference.as_deref())
+                .unwrap_or_else(|BadInput(msg)| bad_input(&msg))
         }
+        Command::Render { plan, out } => cmd_render(&plan, &out, false).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
+        Command::Bench { args } => cmd_bench(&args).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
     }
 }
 
@@ -138,7 +171,13 @@ fn cmd_verify(
     json: bool,
     report_path: Option<&Path>,
     settings: VerifySettings,
+    reference: Option<&str>,
 ) -> Result<ExitCode, BadInput> {
+    if let Some(r) = reference
+        && r != "rapier"
+    {
+        return Err(BadInput(format!("--reference {r}: unknown simulator (only `rapier`)")));
+    }
     if !(settings.position_tolerance_m > 0.0 && settings.position_tolerance_m.is_finite()) {
         return Err(BadInput("--position-tolerance-m: must be a finite number > 0".into()));
     }
@@ -148,12 +187,16 @@ fn cmd_verify(
     if settings.substeps == 0 {
         return Err(BadInput("--substeps: must be at least 1".into()));
     }
-    let text = std::fs::read_to_string(path).map_err(|e| BadInput(format!("{}: cannot read: {e}", path.display())))?;
-    let plan = Plan::from_json(&text).map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
+    let plan = read_plan(path)?;
     let started = Instant::now();
     let report = verify_plan(&plan, &settings);
     let elapsed = started.elapsed();
-    let text = serde_json::to_string_pretty(&report).expect("reports serialise");
+    let comparison = reference.map(|_| compare(&plan, &settings, &ReferenceSettings::default()));
+    let mut value = serde_json::to_value(&report).expect("reports serialise");
+    if let Some(c) = &comparison {
+        value["reference"] = serde_json::to_value(c).expect("comparisons serialise");
+    }
+    let text = serde_json::to_string_pretty(&value).expect("reports serialise");
     if let Some(p) = report_path {
         write_atomic(p, &(text.clone() + "\n"))?;
     }
@@ -199,6 +242,9 @@ fn cmd_verify(
             report.substeps,
             elapsed.as_secs_f64() * 1e3
         );
+        if let Some(c) = &comparison {
+            out!("reference simulator (rapier2d):\n{c}");
+        }
     }
     Ok(if report.passed {
         ExitCode::SUCCESS
@@ -233,6 +279,59 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), BadInput> {
         let _ = std::fs::remove_file(&tmp);
         BadInput(format!("{}: cannot write: {e}", path.display()))
     })
+}
+
+fn read_plan(path: &Path) -> Result<Plan, BadInput> {
+    let text = std::fs::read_to_string(path).map_err(|e| BadInput(format!("{}: cannot read: {e}", path.display())))?;
+    Plan::from_json(&text).map_err(|e| BadInput(format!("{}: {e}", path.display())))
+}
+
+/// Verify, roll out and render `plan_path` into `dir`.
+fn cmd_render(plan_path: &Path, dir: &Path, quiet: bool) -> Result<ExitCode, BadInput> {
+    let plan = read_plan(plan_path)?;
+    let settings = VerifySettings::default();
+    let report = verify_plan(&plan, &settings);
+    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
+    let files = wholearm::render::render(&plan, Some(&report), &[("lemke", &traj)], &Default::default())
+        .map_err(|e| BadInput(format!("{}: cannot render: {e}", plan_path.display())))?;
+    std::fs::create_dir_all(dir).map_err(|e| BadInput(format!("{}: cannot create: {e}", dir.display())))?;
+    for f in &files {
+        write_atomic(&dir.join(&f.name), &f.contents)?;
+    }
+    if !quiet {
+        out!(
+            "rendered {} into {}: {}",
+            plan_path.display(),
+            dir.display(),
+            files.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn cmd_bench(args: &[String]) -> Result<ExitCode, BadInput> {
+    match args.split_first() {
+        None => {
+            out!("{}", wholearm::bench::bench_paper());
+            Ok(ExitCode::SUCCESS)
+        }
+        Some((what, files)) if what == "lemke" => {
+            if files.is_empty() {
+                return Err(BadInput("bench lemke: give one or more LCP set files".into()));
+            }
+            let mut all_ok = true;
+            for f in files {
+                let text = std::fs::read_to_string(f).map_err(|e| BadInput(format!("{f}: cannot read: {e}")))?;
+                let figures = wholearm::bench::bench_lemke_text(&text).map_err(|e| BadInput(format!("{f}: {e}")))?;
+                all_ok &= figures.unsolved == 0;
+                out!("{f}: {figures}");
+            }
+            Ok(if all_ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        Some((what, _)) => Err(BadInput(format!(
+            "bench {what}: unknown benchmark (use `bench` or `bench lemke FILE...`)"
+        ))),
+    }
 }
 
 fn print_grasp(grasp: &GraspCandidate, candidates: usize) {
