@@ -244,8 +244,14 @@ pub struct SegmentOutcome {
     pub stats: SegmentStats,
 }
 
-/// Velocity below which a sliding contact counts as not (yet) sliding, m/s.
+/// Velocity below which a sliding contact counts as not (yet) sliding, m/s:
+/// `SLIP_REL` times the segment's peak slip speed, within
+/// `[SLIP_EPS, SLIP_EPS_MAX]`.
 const SLIP_EPS: f64 = 1e-9;
+/// See [`SLIP_EPS`].
+const SLIP_REL: f64 = 1e-2;
+/// See [`SLIP_EPS`]; ten times below the verifier's default stick speed.
+const SLIP_EPS_MAX: f64 = 1e-6;
 /// Largest relative angle between jointed links (170°): beyond it the two
 /// links fold onto each other.
 pub const MAX_FOLD_RAD: f64 = 170.0 * std::f64::consts::PI / 180.0;
@@ -708,7 +714,7 @@ pub fn run_segment(
         let fail = |failure| TimedFailure { t, failure };
         let kin = kin_of(&state);
         check_geometry(model, settings, &links, &kin, state.q, &state.theta).map_err(fail)?;
-        let next = traj.at((k + 1) as f64 * dt);
+        let next = traj.at_step(k + 1 - k0, k1 - k0);
         let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt);
         let g = grasp_matrices(mode, &kin, &vec![0.0; links.len()], model.mu);
         let theta_ddot = joint_accelerations(
@@ -750,14 +756,19 @@ pub fn run_segment(
     check_geometry(model, settings, &links, &end_kin, state.q, &state.theta)
         .map_err(|failure| TimedFailure { t: t_end, failure })?;
 
-    // Sliding directions: the sign of v_T once it is clear of round-off; the
-    // first steps, at rest, take the sign the motion then takes.
+    // Sliding directions: the sign of v_T once it is clear of round-off and
+    // of the stabilisation's residual drift (a threshold relative to the
+    // segment's largest slip speed, capped well below the speed at which a
+    // forward simulation stops treating the contact as possibly sticking);
+    // the first steps, at rest, take the sign the motion then takes.
     let mut sigma = vec![vec![0.0; links.len()]; pass1.len()];
     for (i, c) in mode.contacts.iter().enumerate() {
         if c.kind != ContactKind::Sliding {
             continue;
         }
-        let Some(first) = pass1.iter().position(|s| s.kin[i].v_t.abs() > SLIP_EPS) else {
+        let peak = pass1.iter().fold(0.0f64, |m, s| m.max(s.kin[i].v_t.abs()));
+        let eps = (SLIP_REL * peak).clamp(SLIP_EPS, SLIP_EPS_MAX);
+        let Some(first) = pass1.iter().position(|s| s.kin[i].v_t.abs() > eps) else {
             return Err(TimedFailure {
                 t: k0 as f64 * dt,
                 failure: Failure::NoSlip { link: c.link },
@@ -765,7 +776,7 @@ pub fn run_segment(
         };
         let sign = pass1[first].kin[i].v_t.signum();
         for (k, step) in pass1.iter().enumerate() {
-            if step.kin[i].v_t * sign < -SLIP_EPS {
+            if step.kin[i].v_t * sign < -eps {
                 return Err(TimedFailure {
                     t: step.t,
                     failure: Failure::SlidingReversal { link: c.link },

@@ -71,7 +71,21 @@ impl RestToRest {
 
     /// Pose at `t` (clamped to the segment).
     pub fn at(&self, t: f64) -> [f64; 3] {
-        let s = min_jerk((t - self.t0) / (self.t1 - self.t0));
+        self.blend(min_jerk((t - self.t0) / (self.t1 - self.t0)))
+    }
+
+    /// Pose at step `j` of a segment of `n` steps, timed so that the
+    /// semi-implicit Euler velocities `(q_j − q_{j−1})/dt` vanish at both
+    /// ends: the blend reaches the end pose at step `n − 1` and holds it, so
+    /// the object is exactly at rest at the switching times (30).
+    pub fn at_step(&self, j: usize, n: usize) -> [f64; 3] {
+        if n <= 1 {
+            return self.blend(if j == 0 { 0.0 } else { 1.0 });
+        }
+        self.blend(min_jerk(j.min(n - 1) as f64 / (n - 1) as f64))
+    }
+
+    fn blend(&self, s: f64) -> [f64; 3] {
         std::array::from_fn(|i| self.q0[i] + (self.q1[i] - self.q0[i]) * s)
     }
 }
@@ -79,6 +93,19 @@ impl RestToRest {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn discrete_segments_end_exactly_at_rest() {
+        let seg = RestToRest { t0: 0.0, t1: 0.3, q0: [0.0, 0.3, 0.2], q1: [0.1, 0.2, 0.0] };
+        let n = 300;
+        assert_eq!(seg.at_step(0, n), seg.q0);
+        assert_eq!(seg.at_step(n, n), seg.q1);
+        // Zero discrete velocity on the last step: the pose holds.
+        assert_eq!(seg.at_step(n - 1, n), seg.at_step(n, n));
+        // Zero velocity after the first step up to the blend's flatness.
+        let first = seg.at_step(1, n);
+        assert!((first[0] - seg.q0[0]).abs() < 1e-7);
+    }
 
     #[test]
     fn min_jerk_is_rest_to_rest() {

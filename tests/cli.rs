@@ -396,6 +396,16 @@ fn bad_plan_files_exit_2_naming_the_field() {
             "format",
         ),
         ("zero step", Box::new(|p| p["dt_s"] = serde_json::json!(0.0)), "dt_s"),
+        (
+            "tampered scenario",
+            Box::new(|p| p["scenario"]["object"]["mass_kg"] = serde_json::json!(3.5)),
+            "scenario_digest",
+        ),
+        (
+            "plan for another scenario",
+            Box::new(|p| p["scenario"]["task"]["goal"]["z_m"] = serde_json::json!(0.25)),
+            "scenario_digest",
+        ),
     ];
     for (what, breaker, field) in cases {
         let mut p = good.clone();

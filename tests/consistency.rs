@@ -171,7 +171,10 @@ fn truncated_plan_is_rejected_naming_tau() {
 fn rollout_converges_as_the_step_shrinks() {
     let p = plan("0:2:R1R2", 0);
     let final_pose = |substeps: usize| -> [f64; 3] {
-        let settings = VerifySettings { substeps, ..VerifySettings::default() };
+        let settings = VerifySettings {
+            substeps,
+            ..VerifySettings::default()
+        };
         let traj = wholearm_verify::rollout(&p.scenario, &p.initial_state, &p.tau, p.dt_s, &settings);
         assert_eq!(traj.lcp_failures, 0);
         traj.states.last().unwrap().object
@@ -187,4 +190,117 @@ fn rollout_converges_as_the_step_shrinks() {
     for o in &orders {
         assert!((0.7..1.3).contains(o), "observed order {o}");
     }
+}
+
+/// The paper plan from the planner (seed 1), and sabotaged copies of it:
+/// each must fail verification, and the report must say why.
+#[test]
+fn sabotaged_paper_plans_fail_verification_with_reasons() {
+    let scenario = Scenario::paper();
+    let model = Model::new(&scenario);
+    let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
+    let (report, chosen) = wholearm::planner::plan(&model, &scenario, &grasps, |_| {});
+    let chosen = chosen.expect("the paper task is planned");
+    let run = run_sequence(&model, &scenario, &grasps[chosen.grasp], &chosen.segments).unwrap();
+    let search = serde_json::to_value(&report).unwrap();
+    let good = build_plan(
+        &model,
+        &scenario,
+        &grasps[chosen.grasp],
+        grasps.len(),
+        &run,
+        "test".into(),
+        search,
+    );
+    let settings = VerifySettings::default();
+    let r = verify_plan(&good, &settings);
+    assert!(r.passed, "the unsabotaged plan fails: {:?}", r.failures);
+    let n = good.tau.len();
+    let mut rng_state = 0x2545_f491_4f6c_dd1du64;
+    let mut noise = move || {
+        // xorshift64*, then Box–Muller for a standard normal draw.
+        let mut next = || {
+            rng_state ^= rng_state >> 12;
+            rng_state ^= rng_state << 25;
+            rng_state ^= rng_state >> 27;
+            (rng_state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (u1, u2) = (next().max(1e-300), next());
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    };
+    #[allow(clippy::type_complexity)]
+    let cases: Vec<(&str, Box<dyn FnMut(&mut Plan)>, &str)> = vec![
+        (
+            "finger 1 torques x1.1",
+            Box::new(|p: &mut Plan| {
+                p.tau.iter_mut().for_each(|r| {
+                    r[0] *= 1.1;
+                    r[1] *= 1.1;
+                })
+            }),
+            "goal not reached",
+        ),
+        (
+            "shifted by 50 steps",
+            Box::new(move |p: &mut Plan| {
+                let first = p.tau[0].clone();
+                p.tau.truncate(n - 50);
+                p.tau.splice(0..0, std::iter::repeat_n(first, 50));
+            }),
+            "planned trajectory",
+        ),
+        (
+            "sign flipped on joint 4",
+            Box::new(|p: &mut Plan| p.tau.iter_mut().for_each(|r| r[3] = -r[3])),
+            "goal not reached",
+        ),
+        (
+            "noise of 0.5 N·m",
+            Box::new(move |p: &mut Plan| {
+                p.tau
+                    .iter_mut()
+                    .for_each(|r| r.iter_mut().for_each(|x| *x += 0.5 * noise()))
+            }),
+            "goal not reached",
+        ),
+        (
+            "last 100 steps zeroed",
+            Box::new(move |p: &mut Plan| {
+                p.tau[n - 100..]
+                    .iter_mut()
+                    .for_each(|r| r.iter_mut().for_each(|x| *x = 0.0))
+            }),
+            "goal not reached",
+        ),
+    ];
+    for (what, mut sabotage, reason) in cases {
+        let mut p = good.clone();
+        sabotage(&mut p);
+        assert_eq!(p.tau.len(), n, "{what}: the sabotage keeps the shape");
+        let r = verify_plan(&p, &settings);
+        assert!(!r.passed, "{what}: passed verification");
+        assert!(
+            r.failures.iter().any(|f| f.contains(reason)),
+            "{what}: reasons {:?}",
+            r.failures
+        );
+        eprintln!("{what}: {:?}", r.failures);
+    }
+    // Truncated, or made for another scenario: rejected when loaded.
+    let mut short = good.clone();
+    short.tau.truncate(n - 1);
+    assert_eq!(
+        Plan::from_json(&serde_json::to_string(&short).unwrap())
+            .unwrap_err()
+            .field,
+        "tau"
+    );
+    let mut other = good.clone();
+    other.scenario.object.mass_kg = 3.5;
+    assert_eq!(
+        Plan::from_json(&serde_json::to_string(&other).unwrap())
+            .unwrap_err()
+            .field,
+        "scenario_digest"
+    );
 }

@@ -170,6 +170,12 @@ impl Plan {
         self.scenario
             .validate()
             .map_err(|e| FieldError::new(format!("scenario.{}", e.field), e.reason))?;
+        if self.scenario_digest != scenario_digest(&self.scenario) {
+            return Err(FieldError::new(
+                "scenario_digest",
+                "does not match the embedded scenario: it was edited after planning, or the plan belongs to another scenario",
+            ));
+        }
         positive("dt_s", self.dt_s)?;
         let n = self.scenario.n_joints();
         let s = &self.initial_state;

@@ -43,6 +43,13 @@ pub struct VerifySettings {
     pub mode_tolerance: f64,
     /// Penetration beyond this fails the plan, m [0.001].
     pub max_penetration_m: f64,
+    /// The object must follow the planned trajectory: a deviation from the
+    /// planned samples beyond this fails the plan, m [0.005]. (A plan that
+    /// reaches the goal along another path — torques shifted in time, say —
+    /// is not the plan that was verified.)
+    pub trajectory_tolerance_m: f64,
+    /// The same for the object's angle, degrees [2].
+    pub trajectory_tolerance_deg: f64,
     /// Realised mode spans shorter than this many plan steps are merged into
     /// the span before them (chatter at a switching time) [3].
     pub min_span_steps: usize,
@@ -61,6 +68,8 @@ impl Default for VerifySettings {
             stick_velocity_m_s: 1e-5,
             mode_tolerance: 1e-9,
             max_penetration_m: 1e-3,
+            trajectory_tolerance_m: 0.005,
+            trajectory_tolerance_deg: 2.0,
             min_span_steps: 3,
             check_pmatrix: true,
         }
@@ -221,10 +230,7 @@ pub fn rollout(
             let mut resolve = false;
             for c in &res.contacts {
                 let sg = c.mode.sign();
-                if sg != 0.0
-                    && c.v_t.abs() > opts.stick_velocity_m_s
-                    && sg * (c.v_t + h * c.a_t) < 0.0
-                {
+                if sg != 0.0 && c.v_t.abs() > opts.stick_velocity_m_s && sg * (c.v_t + h * c.a_t) < 0.0 {
                     let body = fw.bodies().iter().position(|b| match *b {
                         crate::contact::ContactBody::Link { finger, link } => {
                             c.finger == Some(finger) && c.link == Some(link)
@@ -258,12 +264,10 @@ pub fn rollout(
             }
             if let Some(p) = &res.pmatrix {
                 traj.min_principal_minor = traj.min_principal_minor.min(p.min_minor);
-                traj.min_scaled_principal_minor =
-                    traj.min_scaled_principal_minor.min(p.min_scaled_minor);
+                traj.min_scaled_principal_minor = traj.min_scaled_principal_minor.min(p.min_scaled_minor);
                 if !p.is_p {
                     traj.pmatrix_failures += 1;
-                    traj.first_pmatrix_failure
-                        .get_or_insert_with(|| (t, res.mode.clone()));
+                    traj.first_pmatrix_failure.get_or_insert_with(|| (t, res.mode.clone()));
                 }
             }
             for c in &res.contacts {
@@ -301,12 +305,7 @@ pub fn rollout(
             joint_velocities_rad_s: thd.clone(),
         });
     }
-    traj.modes = merge_spans(
-        &raw_modes,
-        traj.substeps,
-        h,
-        settings.min_span_steps * substeps,
-    );
+    traj.modes = merge_spans(&raw_modes, traj.substeps, h, settings.min_span_steps * substeps);
     traj
 }
 
@@ -350,25 +349,13 @@ fn merge_spans(raw: &[(usize, String)], total: usize, h: f64, min_len: usize) ->
 /// [`VerifySettings::max_penetration_m`], a finite state throughout.
 pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
     let scenario = &plan.scenario;
-    let traj = rollout(
-        scenario,
-        &plan.initial_state,
-        &plan.tau,
-        plan.dt_s,
-        settings,
-    );
-    let last = traj
-        .states
-        .last()
-        .expect("the initial state is always recorded");
+    let traj = rollout(scenario, &plan.initial_state, &plan.tau, plan.dt_s, settings);
+    let last = traj.states.last().expect("the initial state is always recorded");
     let goal = scenario.task.goal;
-    let pos_err =
-        ((last.object[0] - goal.x_m).powi(2) + (last.object[1] - goal.z_m).powi(2)).sqrt();
+    let pos_err = ((last.object[0] - goal.x_m).powi(2) + (last.object[1] - goal.z_m).powi(2)).sqrt();
     let ang_err = wrap_deg((last.object[2] - goal.angle_deg.to_radians()).to_degrees());
     let complete = traj.non_finite_at_s.is_none() && traj.states.len() == plan.tau.len() + 1;
-    let reached = complete
-        && pos_err <= settings.position_tolerance_m
-        && ang_err.abs() <= settings.angle_tolerance_deg;
+    let reached = complete && pos_err <= settings.position_tolerance_m && ang_err.abs() <= settings.angle_tolerance_deg;
     // Deviation from the planned samples.
     let (mut dev_p, mut dev_a, mut dev_j) = (0.0f64, 0.0f64, 0.0f64);
     for s in &plan.states {
@@ -376,10 +363,8 @@ pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
         let Some(r) = traj.states.get(k) else {
             continue;
         };
-        dev_p = dev_p.max(
-            ((r.object[0] - s.state.object[0]).powi(2) + (r.object[1] - s.state.object[1]).powi(2))
-                .sqrt(),
-        );
+        dev_p =
+            dev_p.max(((r.object[0] - s.state.object[0]).powi(2) + (r.object[1] - s.state.object[1]).powi(2)).sqrt());
         dev_a = dev_a.max(wrap_deg((r.object[2] - s.state.object[2]).to_degrees()).abs());
         for (a, b) in r.joint_angles_rad.iter().zip(&s.state.joint_angles_rad) {
             dev_j = dev_j.max((a - b).abs());
@@ -393,6 +378,12 @@ pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
         failures.push(format!(
             "goal not reached: final position error {pos_err:.5} m (tolerance {} m), angle error {ang_err:.3}° (tolerance {}°)",
             settings.position_tolerance_m, settings.angle_tolerance_deg
+        ));
+    }
+    if dev_p > settings.trajectory_tolerance_m || dev_a > settings.trajectory_tolerance_deg {
+        failures.push(format!(
+            "the object leaves the planned trajectory: largest deviation {dev_p:.5} m, {dev_a:.3}° (tolerance {} m, {}°)",
+            settings.trajectory_tolerance_m, settings.trajectory_tolerance_deg
         ));
     }
     if traj.pmatrix_failures > 0 {
