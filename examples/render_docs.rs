@@ -14,7 +14,6 @@ use wholearm::initial_grasp::initial_grasps;
 use wholearm::model::Model;
 use wholearm::planner;
 use wholearm::render::{RenderOptions, render};
-use wholearm::sequence::{build_plan, run_sequence};
 use wholearm_verify::plan::Plan;
 use wholearm_verify::scenario::Scenario;
 use wholearm_verify::verifier::rollout;
@@ -29,24 +28,8 @@ fn paper_plan() -> Result<Plan> {
     let Some(chosen) = chosen else {
         bail!("the planner found no sequence");
     };
-    let grasp = &grasps[chosen.grasp];
-    let run = run_sequence(&model, &scenario, grasp, &chosen.segments)
-        .map_err(|f| anyhow::anyhow!("the chosen sequence does not rerun: {}", f.failure))?;
-    let generator = format!(
-        "wholearm {} plan (seed {}), via examples/render_docs.rs",
-        env!("CARGO_PKG_VERSION"),
-        scenario.planner.seed
-    );
-    let search = serde_json::to_value(&report)?;
-    Ok(build_plan(
-        &model,
-        &scenario,
-        grasp,
-        grasps.len(),
-        &run,
-        generator,
-        search,
-    ))
+    planner::chosen_plan(&model, &scenario, &grasps, &report, &chosen)
+        .map_err(|f| anyhow::anyhow!("the chosen sequence does not rerun: {}", f.failure))
 }
 
 fn main() -> Result<()> {

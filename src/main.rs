@@ -411,20 +411,13 @@ fn run_planner(
         return Ok(ExitCode::from(1));
     };
     let grasp = &grasps[chosen.grasp];
-    let run = run_sequence(model, scenario, grasp, &chosen.segments).map_err(|f| {
+    let plan = planner::chosen_plan(model, scenario, grasps, &report, &chosen).map_err(|f| {
         BadInput(format!(
             "internal error: the chosen sequence does not rerun: segment {} fails: {}",
             f.segment + 1,
             f.failure
         ))
     })?;
-    let generator = format!(
-        "wholearm {} plan (seed {})",
-        env!("CARGO_PKG_VERSION"),
-        scenario.planner.seed
-    );
-    let search = serde_json::to_value(&report).expect("reports serialise");
-    let plan = build_plan(model, scenario, grasp, grasps.len(), &run, generator, search);
     let text = serde_json::to_string_pretty(&plan).expect("plans serialise");
     write_atomic(out, &(text + "\n"))?;
     if !quiet {

@@ -24,6 +24,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use wholearm_verify::plan::Plan;
 use wholearm_verify::scenario::{CostKind, LinkRef, Scenario};
 
 use crate::contact_mode::{Mode, allowed_modes};
@@ -31,7 +32,7 @@ use crate::geometry::link_object_distance;
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
 use crate::model::Model;
-use crate::sequence::{SegmentSpec, run_one};
+use crate::sequence::{SegmentSpec, SequenceFailure, build_plan, run_one, run_sequence};
 use crate::trajectory::NominalTrajectory;
 
 /// A subgoal of the graph (a node of Fig. 10).
@@ -365,6 +366,35 @@ pub fn plan(
         segments: complete[i].1.clone(),
     });
     (report, chosen)
+}
+
+/// The plan file of a chosen sequence: the sequence is run again from its
+/// grasp (deterministically, so exactly as the search ran it) and written
+/// with the search report embedded.
+pub fn chosen_plan(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    report: &SearchReport,
+    chosen: &Chosen,
+) -> Result<Plan, SequenceFailure> {
+    let grasp = &grasps[chosen.grasp];
+    let run = run_sequence(model, scenario, grasp, &chosen.segments)?;
+    let generator = format!(
+        "wholearm {} plan (seed {})",
+        env!("CARGO_PKG_VERSION"),
+        scenario.planner.seed
+    );
+    let search = serde_json::to_value(report).expect("reports serialise");
+    Ok(build_plan(
+        model,
+        scenario,
+        grasp,
+        grasps.len(),
+        &run,
+        generator,
+        search,
+    ))
 }
 
 fn path_to(nodes: &[Node], mut i: usize) -> Vec<usize> {

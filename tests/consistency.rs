@@ -3,6 +3,7 @@
 
 use wholearm::initial_grasp::initial_grasps;
 use wholearm::model::Model;
+use wholearm::planner::chosen_plan;
 use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
 use wholearm_verify::plan::Plan;
 use wholearm_verify::scenario::Scenario;
@@ -201,17 +202,7 @@ fn sabotaged_paper_plans_fail_verification_with_reasons() {
     let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
     let (report, chosen) = wholearm::planner::plan(&model, &scenario, &grasps, |_| {});
     let chosen = chosen.expect("the paper task is planned");
-    let run = run_sequence(&model, &scenario, &grasps[chosen.grasp], &chosen.segments).unwrap();
-    let search = serde_json::to_value(&report).unwrap();
-    let good = build_plan(
-        &model,
-        &scenario,
-        &grasps[chosen.grasp],
-        grasps.len(),
-        &run,
-        "test".into(),
-        search,
-    );
+    let good = chosen_plan(&model, &scenario, &grasps, &report, &chosen).expect("the chosen sequence reruns");
     let settings = VerifySettings::default();
     let r = verify_plan(&good, &settings);
     assert!(r.passed, "the unsabotaged plan fails: {:?}", r.failures);

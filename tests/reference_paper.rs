@@ -5,8 +5,7 @@
 
 use wholearm::initial_grasp::initial_grasps;
 use wholearm::model::Model;
-use wholearm::planner::plan;
-use wholearm::sequence::{build_plan, run_sequence};
+use wholearm::planner::{chosen_plan, plan};
 use wholearm_verify::VerifySettings;
 use wholearm_verify::reference::{ReferenceSettings, compare};
 use wholearm_verify::scenario::Scenario;
@@ -16,18 +15,9 @@ fn paper_plan_tracked_in_rapier_reaches_the_goal_and_contacts_agree() {
     let scenario = Scenario::paper();
     let model = Model::new(&scenario);
     let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
-    let (_, chosen) = plan(&model, &scenario, &grasps, |_| {});
+    let (report, chosen) = plan(&model, &scenario, &grasps, |_| {});
     let chosen = chosen.expect("the paper task is planned");
-    let run = run_sequence(&model, &scenario, &grasps[chosen.grasp], &chosen.segments).unwrap();
-    let p = build_plan(
-        &model,
-        &scenario,
-        &grasps[chosen.grasp],
-        grasps.len(),
-        &run,
-        "test".into(),
-        serde_json::Value::Null,
-    );
+    let p = chosen_plan(&model, &scenario, &grasps, &report, &chosen).expect("the chosen sequence reruns");
     let c = compare(&p, &VerifySettings::default(), &ReferenceSettings::default());
     eprintln!("{c}");
     // Tracked: within the verifier's own goal tolerance in rapier (measured 0.44 mm, 0.13°).

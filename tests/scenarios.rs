@@ -5,8 +5,7 @@ use std::path::Path;
 
 use wholearm::initial_grasp::initial_grasps;
 use wholearm::model::Model;
-use wholearm::planner::plan;
-use wholearm::sequence::{build_plan, run_sequence};
+use wholearm::planner::{chosen_plan, plan};
 use wholearm_verify::scenario::Scenario;
 use wholearm_verify::{VerifySettings, verify_plan};
 
@@ -65,16 +64,7 @@ fn library_scenarios_plan_and_verify() {
         let started = std::time::Instant::now();
         let (report, chosen) = plan(&model, &scenario, &grasps, |_| {});
         let chosen = chosen.unwrap_or_else(|| panic!("{file}: no plan; failures {:?}", report.failures));
-        let run = run_sequence(&model, &scenario, &grasps[chosen.grasp], &chosen.segments).unwrap();
-        let p = build_plan(
-            &model,
-            &scenario,
-            &grasps[chosen.grasp],
-            grasps.len(),
-            &run,
-            "test".into(),
-            serde_json::Value::Null,
-        );
+        let p = chosen_plan(&model, &scenario, &grasps, &report, &chosen).expect("the chosen sequence reruns");
         let r = verify_plan(&p, &VerifySettings::default());
         eprintln!(
             "{file}: {} in {:.2} s, cost {:.2}; verify {}: final error {:.2e} m, {:.2e} deg",
