@@ -32,7 +32,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::contact::{
-    ContactBody, ContactFrame, ContactScratch, all_bodies, body_gap, contact_frame,
+    ContactBody, ContactFrame, ContactScratch, all_bodies, contact_frame, segment_gap,
 };
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
@@ -224,6 +224,27 @@ pub struct Forward {
     M: DMatrix<f64>,
     bias: DVector<f64>,
     lemke: Lemke,
+    /// Cholesky factor `L` of `M` (`n × n`, row-major, lower triangle).
+    chol: Vec<f64>,
+    /// `ẍ₀ = M⁻¹ F₀`.
+    x0: Vec<f64>,
+    /// Columns of `W` (`n` each, `2nc` of them).
+    w_cols: Vec<f64>,
+    /// Columns of `Y = M⁻¹ W`.
+    y_cols: Vec<f64>,
+    /// `Wᵀ ẍ₀`.
+    a_free: Vec<f64>,
+    /// First LCP variable of each contact.
+    var0: Vec<usize>,
+    /// The LCP matrix and vector (reused while the size stays).
+    lcp_m: DMatrix<f64>,
+    lcp_q: DVector<f64>,
+    /// Forces `(f_N, f_T)` per contact.
+    f: Vec<f64>,
+    /// Relative accelerations `Wᵀ ẍ` per contact.
+    a_rel: Vec<f64>,
+    /// Radius of the object's bounding circle, `max(a, b)`, m.
+    bounding_radius: f64,
 }
 
 /// A state by reference: `q, q̇` (3 each), `θ, θ̇` (`nθ` each).
@@ -269,6 +290,17 @@ impl Forward {
             M: DMatrix::zeros(n, n),
             bias: DVector::zeros(n),
             lemke: Lemke::new(4 * (model.n_joints + 1)),
+            chol: vec![0.0; n * n],
+            x0: vec![0.0; n],
+            w_cols: Vec::new(),
+            y_cols: Vec::new(),
+            a_free: Vec::new(),
+            var0: Vec::new(),
+            lcp_m: DMatrix::zeros(0, 0),
+            lcp_q: DVector::zeros(0),
+            f: Vec::new(),
+            a_rel: Vec::new(),
+            bounding_radius: model.object.a.max(model.object.b),
             model,
         }
     }
@@ -296,16 +328,15 @@ impl Forward {
         let nj = self.model.n_joints;
         // 1. Dynamics: M ẍ = F₀ + Σ W f.
         self.assemble_dynamics(s, tau);
-        let chol = self.M.clone().cholesky();
-        let Some(chol) = chol else {
+        if !cholesky(&self.M, &mut self.chol) {
             return self.failed(LcpStatus::NonFinite, nj);
-        };
-        let x0 = chol.solve(&self.bias);
+        }
+        self.x0.copy_from_slice(self.bias.as_slice());
+        chol_solve(&self.chol, n, &mut self.x0);
         // 2. Contacts.
         self.detect_contacts(s, opts, predict_s);
         // 3. Classification.
-        for (slot, (i, kind)) in self.active.iter_mut().enumerate() {
-            let _ = slot;
+        for (i, kind) in self.active.iter_mut() {
             let fr = &self.frames[*i];
             let hint = hints.get(*i).copied().unwrap_or(TangentialHint::Auto);
             *kind = if hint == TangentialHint::Stick || fr.v_T.abs() <= opts.stick_velocity_m_s {
@@ -316,40 +347,66 @@ impl Forward {
         }
         // 4. LCP. Columns W_N, W_T and Y = M⁻¹ W for each contact.
         let nc = self.active.len();
-        let mut W = DMatrix::zeros(n, 2 * nc);
+        let nw = 2 * nc;
+        self.w_cols.clear();
+        self.w_cols.resize(n * nw, 0.0);
+        self.y_cols.clear();
+        self.y_cols.resize(n * nw, 0.0);
         for (ci, (i, _)) in self.active.iter().enumerate() {
             let fr = &self.frames[*i];
-            for r in 0..3 {
-                W[(r, 2 * ci)] = fr.G_N[r];
-                W[(r, 2 * ci + 1)] = fr.G_T[r];
-            }
+            let (wn, wt) = self.w_cols[2 * ci * n..(2 * ci + 2) * n].split_at_mut(n);
+            wn[..3].copy_from_slice(&fr.G_N);
+            wt[..3].copy_from_slice(&fr.G_T);
             for j in 0..nj {
-                W[(3 + j, 2 * ci)] = -fr.J_N[j];
-                W[(3 + j, 2 * ci + 1)] = -fr.J_T[j];
+                wn[3 + j] = -fr.J_N[j];
+                wt[3 + j] = -fr.J_T[j];
             }
         }
-        let Y = chol.solve(&W);
-        let D = W.transpose() * &Y; // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact
-        let a_free: DVector<f64> = W.transpose() * &x0;
+        self.y_cols.copy_from_slice(&self.w_cols);
+        for y in self.y_cols.chunks_exact_mut(n) {
+            chol_solve(&self.chol, n, y);
+        }
+        let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
+        let mut D = DMatrix::zeros(nw, nw);
+        for c in 0..nw {
+            let y = &self.y_cols[c * n..(c + 1) * n];
+            for r in 0..nw {
+                D[(r, c)] = dotn(&self.w_cols[r * n..(r + 1) * n], y);
+            }
+        }
+        self.a_free.clear();
+        for r in 0..nw {
+            self.a_free.push(dotn(&self.w_cols[r * n..(r + 1) * n], &self.x0));
+        }
+        let a_free = &self.a_free;
         let mu = self.model.mu;
         // Variable layout.
-        let mut var0 = Vec::with_capacity(nc);
+        self.var0.clear();
         let mut m = 0;
         for (_, kind) in &self.active {
-            var0.push(m);
+            self.var0.push(m);
             m += if *kind == Kind::Stick { 4 } else { 1 };
         }
-        let mut L = DMatrix::zeros(m, m);
-        let mut lq = DVector::zeros(m);
+        let var0 = &self.var0;
+        if self.lcp_m.nrows() != m {
+            self.lcp_m = DMatrix::zeros(m, m);
+            self.lcp_q = DVector::zeros(m);
+        } else {
+            self.lcp_m.fill(0.0);
+            self.lcp_q.fill(0.0);
+        }
+        let L = &mut self.lcp_m;
+        let lq = &mut self.lcp_q;
         // Generalised-force effect of each variable on (a_N, a_T) of contact ci:
         // coefficient of variable into D-columns: f_N → col N (+ −μσ col T if sliding), f_T± → ±col T.
-        let col = |cj: usize, kind: Kind, which: usize| -> Vec<(usize, f64)> {
+        let col = |cj: usize, kind: Kind, which: usize| -> ([(usize, f64); 2], usize) {
             match (kind, which) {
-                (Kind::Stick, 0) => vec![(2 * cj, 1.0)],
-                (Kind::Stick, 1) => vec![(2 * cj + 1, 1.0)],
-                (Kind::Stick, 2) => vec![(2 * cj + 1, -1.0)],
-                (Kind::Stick, _) => vec![],
-                (Kind::Slide(sg), _) => vec![(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)],
+                (Kind::Stick, 0) => ([(2 * cj, 1.0), (0, 0.0)], 1),
+                (Kind::Stick, 1) => ([(2 * cj + 1, 1.0), (0, 0.0)], 1),
+                (Kind::Stick, 2) => ([(2 * cj + 1, -1.0), (0, 0.0)], 1),
+                (Kind::Stick, _) => ([(0, 0.0), (0, 0.0)], 0),
+                (Kind::Slide(sg), _) => ([(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)], 2),
             }
         };
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
@@ -373,7 +430,8 @@ impl Forward {
                 let nv = if kj == Kind::Stick { 3 } else { 1 };
                 for v in 0..nv {
                     let c = var0[cj] + v;
-                    for (dc, k) in col(cj, kj, v) {
+                    let (terms, nt) = col(cj, kj, v);
+                    for &(dc, k) in &terms[..nt] {
                         L[(r0, c)] += k * D[(rowN, dc)];
                         if kind == Kind::Stick {
                             L[(r0 + 1, c)] += k * D[(rowT, dc)];
@@ -387,26 +445,48 @@ impl Forward {
         let (z, status, path) = if m == 0 {
             (DVector::zeros(0), LcpStatus::Solved, SolvePath::Trivial)
         } else {
-            let sol = self.lemke.solve(&L, &lq);
-            let z = if sol.status == LcpStatus::Solved || sol.z.iter().all(|v| v.is_finite()) {
-                sol.z.map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 })
+            let mut sol = self.lemke.solve(&self.lcp_m, &self.lcp_q);
+            if sol.status == LcpStatus::Solved || sol.z.iter().all(|v| v.is_finite()) {
+                sol.z.apply(|v| *v = if v.is_finite() { v.max(0.0) } else { 0.0 });
             } else {
-                DVector::zeros(m)
-            };
-            (z, sol.status, sol.path)
+                sol.z.fill(0.0);
+            }
+            (sol.z, sol.status, sol.path)
         };
         // 6. Extract forces (f_N, f_T per contact) and accelerations.
-        let mut f = DVector::zeros(2 * nc);
+        let f = &mut self.f;
+        f.clear();
         for (ci, &(_, kind)) in self.active.iter().enumerate() {
             let r0 = var0[ci];
-            f[2 * ci] = z[r0];
-            f[2 * ci + 1] = match kind {
+            f.push(z[r0]);
+            f.push(match kind {
                 Kind::Stick => z[r0 + 1] - z[r0 + 2],
                 Kind::Slide(sg) => -mu * sg as f64 * z[r0],
-            };
+            });
         }
-        let xdd = &x0 + &Y * &f;
-        let a_rel: DVector<f64> = &a_free + &D * &f;
+        let mut xdd = [0.0; 3];
+        let mut joint_accelerations = vec![0.0; nj];
+        for r in 0..n {
+            let mut v = 0.0;
+            for (c, fc) in f.iter().enumerate() {
+                v += self.y_cols[c * n + r] * fc;
+            }
+            let v = self.x0[r] + v;
+            if r < 3 {
+                xdd[r] = v;
+            } else {
+                joint_accelerations[r - 3] = v;
+            }
+        }
+        let a_rel = &mut self.a_rel;
+        a_rel.clear();
+        for r in 0..nw {
+            let mut v = 0.0;
+            for (c, fc) in f.iter().enumerate() {
+                v += D[(r, c)] * fc;
+            }
+            a_rel.push(a_free[r] + v);
+        }
         let f_max = (0..nc).map(|ci| f[2 * ci]).fold(0.0f64, f64::max);
         let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let f_tol = opts.mode_tolerance * (1.0 + f_max);
@@ -459,8 +539,8 @@ impl Forward {
         };
         let mode = mode_label(&self.model, &contacts);
         InstantResult {
-            object_acceleration: [xdd[0], xdd[1], xdd[2]],
-            joint_accelerations: xdd.iter().skip(3).copied().collect(),
+            object_acceleration: xdd,
+            joint_accelerations,
             contacts,
             status,
             path,
@@ -494,15 +574,18 @@ impl Forward {
             self.M[(r, r)] = mo[r];
             self.bias[r] = go[r];
         }
+        let nf = self.model.fingers.len();
+        if self.poses.len() != nf {
+            self.poses = (0..nf).map(|f| self.model.chain_pose(f, s.theta, s.theta_dot)).collect();
+        } else {
+            for (f, p) in self.poses.iter_mut().enumerate() {
+                self.model.chain_pose_into(f, s.theta, s.theta_dot, p);
+            }
+        }
         self.model
-            .hand_dynamics(s.theta, s.theta_dot, &mut self.M, &mut self.bias, 3);
+            .hand_dynamics_posed(&self.poses, &mut self.M, &mut self.bias, 3);
         for (j, t) in tau.iter().enumerate().take(self.model.n_joints) {
             self.bias[3 + j] = t - self.bias[3 + j];
-        }
-        self.poses.clear();
-        for f in 0..self.model.fingers.len() {
-            let p = self.model.chain_pose(f, s.theta, s.theta_dot);
-            self.poses.push(p);
         }
     }
 
@@ -510,9 +593,31 @@ impl Forward {
     fn detect_contacts(&mut self, s: StateRef<'_>, opts: &ForwardOptions, predict_s: Option<f64>) {
         self.active.clear();
         for (i, &body) in self.bodies.iter().enumerate() {
-            let d = body_gap(&self.model, body, *s.q, s.theta).d;
             // Cheap pre-filter: anything farther than a generous bound is out.
-            if !d.is_finite() || d > opts.activation_gap_m + 0.05 {
+            let bound = opts.activation_gap_m + 0.05;
+            let (start, u, length, radius) = match body {
+                ContactBody::Link { finger, link } => {
+                    let pose = &self.poses[finger];
+                    let l = self.model.fingers[finger].links[link];
+                    (pose.joints[link], pose.dirs[link], l.length, l.radius)
+                }
+                ContactBody::Palm => {
+                    let pm = &self.model.palm;
+                    (pm.from, pm.dir, pm.length, 0.0)
+                }
+            };
+            // The object lies in its bounding circle, so the gap is at least
+            // the centre's distance from the segment less that radius and
+            // the capsule's.
+            let c = [s.q[0] - start[0], s.q[1] - start[1]];
+            let along = (c[0] * u[0] + c[1] * u[1]).clamp(0.0, length);
+            let e = [c[0] - along * u[0], c[1] - along * u[1]];
+            let lower = (e[0] * e[0] + e[1] * e[1]).sqrt() - self.bounding_radius - radius;
+            if lower > bound {
+                continue;
+            }
+            let d = segment_gap(&self.model.object, *s.q, start, u, length, radius).d;
+            if !d.is_finite() || d > bound {
                 continue;
             }
             contact_frame(
@@ -532,6 +637,50 @@ impl Forward {
                 self.active.push((i, Kind::Stick));
             }
         }
+    }
+}
+
+/// Cholesky factor `L` (`M = L Lᵀ`, row-major lower triangle into `l`,
+/// `n × n`) of the SPD matrix `M`. False if a pivot is not positive (or NaN).
+fn cholesky(M: &DMatrix<f64>, l: &mut [f64]) -> bool {
+    let n = M.nrows();
+    for j in 0..n {
+        let mut d = M[(j, j)];
+        for k in 0..j {
+            d -= l[j * n + k] * l[j * n + k];
+        }
+        if !(d > 0.0) {
+            return false;
+        }
+        let d = d.sqrt();
+        l[j * n + j] = d;
+        let inv = 1.0 / d;
+        for i in j + 1..n {
+            let mut v = M[(i, j)];
+            for k in 0..j {
+                v -= l[i * n + k] * l[j * n + k];
+            }
+            l[i * n + j] = v * inv;
+        }
+    }
+    true
+}
+
+/// Solve `L Lᵀ x = b` in place (`l` from [`cholesky`]).
+fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut v = b[i];
+        for k in 0..i {
+            v -= l[i * n + k] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in i + 1..n {
+            v -= l[k * n + i] * b[k];
+        }
+        b[i] = v / l[i * n + i];
     }
 }
 

@@ -114,6 +114,7 @@ fn report_edge(A: &DMatrix<f64>, method: PMatrixMethod) -> Option<PMatrixReport>
 
 /// Determinant of a k×k row-major matrix by Gaussian elimination with
 /// partial pivoting (overwrites `a`).
+#[inline(always)]
 fn det_in_place(a: &mut [f64], k: usize) -> f64 {
     let mut det = 1.0;
     for col in 0..k {
@@ -154,22 +155,46 @@ fn det_in_place(a: &mut [f64], k: usize) -> f64 {
 /// of α (entry 0, the empty set, is 1), each by its own LU.
 fn scaled_minors_exhaustive(a: &[f64], n: usize) -> Vec<f64> {
     let mut out = vec![1.0; 1 << n];
+    scaled_minors_into(a, n, &mut out);
+    out
+}
+
+/// [`det_in_place`] with the size known at compile time for the small
+/// sizes (same operations, unrolled).
+#[inline(always)]
+fn det_sized(a: &mut [f64], k: usize) -> f64 {
+    match k {
+        1 => det_in_place(&mut a[..1], 1),
+        2 => det_in_place(&mut a[..4], 2),
+        3 => det_in_place(&mut a[..9], 3),
+        4 => det_in_place(&mut a[..16], 4),
+        5 => det_in_place(&mut a[..25], 5),
+        6 => det_in_place(&mut a[..36], 6),
+        _ => det_in_place(&mut a[..k * k], k),
+    }
+}
+
+/// [`scaled_minors_exhaustive`] into `out` (length `2ⁿ`; entry 0 set to 1).
+fn scaled_minors_into(a: &[f64], n: usize, out: &mut [f64]) {
     let mut sub = [0.0; EXHAUSTIVE_MAX_N * EXHAUSTIVE_MAX_N];
     let mut idx = [0usize; EXHAUSTIVE_MAX_N];
-    for (mask, minor) in out.iter_mut().enumerate().skip(1) {
+    out[0] = 1.0;
+    for (mask, minor) in out.iter_mut().enumerate().take(1 << n).skip(1) {
         let mut k = 0;
-        for (j, slot) in (0..n).filter(|j| mask & (1 << j) != 0).zip(0..) {
-            idx[slot] = j;
+        let mut bits = mask;
+        while bits != 0 {
+            idx[k] = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
             k += 1;
         }
         for r in 0..k {
+            let row = idx[r] * n;
             for c in 0..k {
-                sub[r * k + c] = a[idx[r] * n + idx[c]];
+                sub[r * k + c] = a[row + idx[c]];
             }
         }
-        *minor = det_in_place(&mut sub[..k * k], k);
+        *minor = det_sized(&mut sub, k);
     }
-    out
 }
 
 /// Every principal minor of the n×n matrix `A` (n ≤ [`EXHAUSTIVE_MAX_N`]),
@@ -209,8 +234,29 @@ pub fn pmatrix_exhaustive(A: &DMatrix<f64>) -> PMatrixReport {
     if n > EXHAUSTIVE_MAX_N {
         return pmatrix_recursive(A);
     }
+    if n <= AUTO_EXHAUSTIVE_MAX_N {
+        // Small sizes (the verifier's hot path): the same computation on
+        // stack storage.
+        const N: usize = AUTO_EXHAUSTIVE_MAX_N;
+        let s = A.amax();
+        let inv = if s > 0.0 { 1.0 / s } else { 1.0 };
+        let mut a = [0.0; N * N];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = A[(i, j)] * inv;
+            }
+        }
+        let mut scaled = [1.0; 1 << N];
+        scaled_minors_into(&a[..n * n], n, &mut scaled);
+        return exhaustive_report(&scaled[..1 << n], s);
+    }
     let (a, s) = normalised(A).expect("finite: checked above");
     let scaled = scaled_minors_exhaustive(&a, n);
+    exhaustive_report(&scaled, s)
+}
+
+/// The report of the exhaustive test from every scaled minor and the scale.
+fn exhaustive_report(scaled: &[f64], s: f64) -> PMatrixReport {
     let mut min_minor = f64::INFINITY;
     let mut min_scaled_minor = f64::INFINITY;
     for (mask, &m) in scaled.iter().enumerate().skip(1) {

@@ -182,26 +182,35 @@ impl Model {
     /// Joint positions, link directions and link angular velocities of
     /// finger `f`. `theta`, `theta_dot`: all `nθ` joints.
     pub fn chain_pose(&self, f: usize, theta: &[f64], theta_dot: &[f64]) -> ChainPose {
-        let chain = &self.fingers[f];
-        let n = chain.links.len();
+        let n = self.fingers[f].links.len();
         let mut pose = ChainPose {
             joints: Vec::with_capacity(n + 1),
             dirs: Vec::with_capacity(n),
             omega: Vec::with_capacity(n),
         };
+        self.chain_pose_into(f, theta, theta_dot, &mut pose);
+        pose
+    }
+
+    /// [`Model::chain_pose`] into existing storage (no allocation once sized).
+    pub fn chain_pose_into(&self, f: usize, theta: &[f64], theta_dot: &[f64], pose: &mut ChainPose) {
+        let chain = &self.fingers[f];
+        pose.joints.clear();
+        pose.dirs.clear();
+        pose.omega.clear();
         let mut p = chain.base;
         let (mut alpha, mut w) = (0.0, 0.0);
         pose.joints.push(p);
         for (k, link) in chain.links.iter().enumerate() {
             alpha += theta[chain.offset + k];
             w += theta_dot[chain.offset + k];
-            let u = [alpha.cos(), alpha.sin()];
+            let (sn, cs) = f64::sin_cos(alpha);
+            let u = [cs, sn];
             p = [p[0] + link.length * u[0], p[1] + link.length * u[1]];
             pose.joints.push(p);
             pose.dirs.push(u);
             pose.omega.push(w);
         }
-        pose
     }
 
     /// Joint `k` position and link `k` direction of finger `f`, generic over
@@ -283,6 +292,15 @@ impl Model {
         g: &mut DVector<f64>,
         at: usize,
     ) {
+        let poses: Vec<ChainPose> = (0..self.fingers.len())
+            .map(|f| self.chain_pose(f, theta, theta_dot))
+            .collect();
+        self.hand_dynamics_posed(&poses, M, g, at);
+    }
+
+    /// [`Model::hand_dynamics`] from the chain poses of every finger
+    /// ([`Model::chain_pose`]) at the state.
+    pub fn hand_dynamics_posed(&self, poses: &[ChainPose], M: &mut DMatrix<f64>, g: &mut DVector<f64>, at: usize) {
         let n = self.n_joints;
         for i in 0..n {
             g[at + i] = 0.0;
@@ -290,15 +308,24 @@ impl Model {
                 M[(at + i, at + j)] = 0.0;
             }
         }
-        let mut jc: Vec<[f64; 2]> = Vec::new();
+        let max_links = self.fingers.iter().map(|c| c.links.len()).max().unwrap_or(0);
+        let mut stack = [[0.0; 2]; 16];
+        let mut heap = Vec::new();
+        let jc: &mut [[f64; 2]] = if max_links <= stack.len() {
+            &mut stack
+        } else {
+            heap.resize(max_links, [0.0; 2]);
+            &mut heap
+        };
         for (f, chain) in self.fingers.iter().enumerate() {
-            let pose = self.chain_pose(f, theta, theta_dot);
+            let pose = &poses[f];
             let off = chain.offset;
             for (k, link) in chain.links.iter().enumerate() {
                 let c = mid(pose.joints[k], pose.joints[k + 1]);
-                jc.clear();
-                jc.extend(pose.joints[..=k].iter().map(|pj| perp(sub(c, *pj))));
-                let ab = self.point_bias_acceleration(f, k, &pose, c);
+                for (slot, pj) in jc.iter_mut().zip(&pose.joints[..=k]) {
+                    *slot = perp(sub(c, *pj));
+                }
+                let ab = self.point_bias_acceleration(f, k, pose, c);
                 let rhs = [ab[0] - self.gravity[0], ab[1] - self.gravity[1]];
                 for i in 0..=k {
                     g[at + off + i] += link.mass * dot(jc[i], rhs);
