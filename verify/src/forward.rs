@@ -29,16 +29,18 @@
 //!    sliding: the `N` row and the column `W_N − μ sgn(v_T) W_T`), tested by
 //!    [`pmatrix_test`].
 
+use std::fmt::Write;
+
 use nalgebra::{DMatrix, DVector};
 
 use crate::contact::{
-    ContactBody, ContactFrame, ContactScratch, all_bodies, contact_frame, segment_gap,
+    ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap,
 };
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
 use crate::pmatrix::{PMatrixReport, pmatrix_test};
 use crate::scenario::Scenario;
-use crate::world::{ChainPose, Model};
+use crate::world::{ChainPose, Model, perp, sub};
 
 /// The mode a contact is in, as the LCP solution says.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -190,10 +192,9 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
         s.push(letter);
         match (c.finger, c.link) {
             (Some(f), Some(k)) => {
-                s.push_str(&(f + 1).to_string());
+                let _ = write!(s, "{}", f + 1);
                 if k + 1 != model.fingers[f].links.len() {
-                    s.push('.');
-                    s.push_str(&(k + 1).to_string());
+                    let _ = write!(s, ".{}", k + 1);
                 }
             }
             _ => s.push('P'),
@@ -245,6 +246,10 @@ pub struct Forward {
     a_rel: Vec<f64>,
     /// Radius of the object's bounding circle, `max(a, b)`, m.
     bounding_radius: f64,
+    /// Block structure of `M = diag(Mo, Ma)` (`Mo` diagonal, `Ma` block
+    /// diagonal by finger): first and one-past-last index of each row's block.
+    block_lo: Vec<usize>,
+    block_hi: Vec<usize>,
 }
 
 /// A state by reference: `q, q̇` (3 each), `θ, θ̇` (`nθ` each).
@@ -277,6 +282,12 @@ impl Forward {
     pub fn new(model: Model) -> Self {
         let bodies = all_bodies(&model);
         let n = model.n_dof();
+        let (mut block_lo, mut block_hi): (Vec<usize>, Vec<usize>) = (0..3).map(|i| (i, i + 1)).unzip();
+        for chain in &model.fingers {
+            let (a, b) = (3 + chain.offset, 3 + chain.offset + chain.links.len());
+            block_lo.extend(std::iter::repeat_n(a, b - a));
+            block_hi.extend(std::iter::repeat_n(b, b - a));
+        }
         let frames = bodies
             .iter()
             .map(|_| ContactFrame::empty(model.n_joints))
@@ -301,6 +312,8 @@ impl Forward {
             f: Vec::new(),
             a_rel: Vec::new(),
             bounding_radius: model.object.a.max(model.object.b),
+            block_lo,
+            block_hi,
             model,
         }
     }
@@ -328,11 +341,11 @@ impl Forward {
         let nj = self.model.n_joints;
         // 1. Dynamics: M ẍ = F₀ + Σ W f.
         self.assemble_dynamics(s, tau);
-        if !cholesky(&self.M, &mut self.chol) {
+        if !cholesky(&self.M, &self.block_lo, &mut self.chol) {
             return self.failed(LcpStatus::NonFinite, nj);
         }
         self.x0.copy_from_slice(self.bias.as_slice());
-        chol_solve(&self.chol, n, &mut self.x0);
+        chol_solve(&self.chol, &self.block_lo, &self.block_hi, &mut self.x0);
         // 2. Contacts.
         self.detect_contacts(s, opts, predict_s);
         // 3. Classification.
@@ -364,7 +377,7 @@ impl Forward {
         }
         self.y_cols.copy_from_slice(&self.w_cols);
         for y in self.y_cols.chunks_exact_mut(n) {
-            chol_solve(&self.chol, n, y);
+            chol_solve(&self.chol, &self.block_lo, &self.block_hi, y);
         }
         let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
@@ -616,9 +629,20 @@ impl Forward {
             if lower > bound {
                 continue;
             }
-            let d = segment_gap(&self.model.object, *s.q, start, u, length, radius).d;
+            let g = segment_gap(&self.model.object, *s.q, start, u, length, radius);
+            let d = g.d;
             if !d.is_finite() || d > bound {
                 continue;
+            }
+            if d > opts.activation_gap_m {
+                // Open: it becomes a contact only if predicted to close within
+                // the step. The normal velocity of the plain geometry decides
+                // (with a margin far above round-off); borderline cases get the
+                // exact frame below.
+                let ahead = predict_s.map_or(0.0, |h| (self.normal_velocity(body, s, &g) * h).min(0.0));
+                if d + ahead > opts.activation_gap_m + 1e-9 {
+                    continue;
+                }
             }
             contact_frame(
                 &self.model,
@@ -640,13 +664,38 @@ impl Forward {
     }
 }
 
+impl Forward {
+    /// Relative normal velocity `G_Nᵀ q̇ − J_N θ̇` (15) of `body` from its
+    /// plain gap geometry `g` at the state `s` (the same formula as
+    /// [`contact_frame`], without the jets).
+    fn normal_velocity(&self, body: ContactBody, s: StateRef<'_>, g: &GapGeometry<f64>) -> f64 {
+        let n = g.normal;
+        let p_o = g.p_object;
+        let r = [p_o[0] - s.q[0], p_o[1] - s.q[1]];
+        let mut v = n[0] * s.qd[0] + n[1] * s.qd[1] + (r[0] * n[1] - r[1] * n[0]) * s.qd[2];
+        if let ContactBody::Link { finger, link } = body {
+            let p_l = [p_o[0] - g.d * n[0], p_o[1] - g.d * n[1]];
+            let pose = &self.poses[finger];
+            let off = self.model.fingers[finger].offset;
+            for j in 0..=link {
+                let rj = perp(sub(p_l, pose.joints[j]));
+                v -= (n[0] * rj[0] + n[1] * rj[1]) * s.theta_dot[off + j];
+            }
+        }
+        v
+    }
+}
+
 /// Cholesky factor `L` (`M = L Lᵀ`, row-major lower triangle into `l`,
-/// `n × n`) of the SPD matrix `M`. False if a pivot is not positive (or NaN).
-fn cholesky(M: &DMatrix<f64>, l: &mut [f64]) -> bool {
+/// `n × n`) of the SPD matrix `M`, whose row `i` is structurally zero left
+/// of column `lo[i]` (`M` block diagonal: `lo[i]` is the first index of
+/// row `i`'s block; so is `L`, and the exact zeros are skipped). False if a
+/// pivot is not positive (or NaN).
+fn cholesky(M: &DMatrix<f64>, lo: &[usize], l: &mut [f64]) -> bool {
     let n = M.nrows();
     for j in 0..n {
         let mut d = M[(j, j)];
-        for k in 0..j {
+        for k in lo[j]..j {
             d -= l[j * n + k] * l[j * n + k];
         }
         if !(d > 0.0) {
@@ -656,8 +705,12 @@ fn cholesky(M: &DMatrix<f64>, l: &mut [f64]) -> bool {
         l[j * n + j] = d;
         let inv = 1.0 / d;
         for i in j + 1..n {
+            if lo[i] > j {
+                l[i * n + j] = 0.0;
+                continue;
+            }
             let mut v = M[(i, j)];
-            for k in 0..j {
+            for k in lo[i].max(lo[j])..j {
                 v -= l[i * n + k] * l[j * n + k];
             }
             l[i * n + j] = v * inv;
@@ -666,18 +719,20 @@ fn cholesky(M: &DMatrix<f64>, l: &mut [f64]) -> bool {
     true
 }
 
-/// Solve `L Lᵀ x = b` in place (`l` from [`cholesky`]).
-fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
+/// Solve `L Lᵀ x = b` in place (`l`, `lo` as in [`cholesky`]; `hi[i]` one
+/// past the last row whose block contains column `i`).
+fn chol_solve(l: &[f64], lo: &[usize], hi: &[usize], b: &mut [f64]) {
+    let n = lo.len();
     for i in 0..n {
         let mut v = b[i];
-        for k in 0..i {
+        for k in lo[i]..i {
             v -= l[i * n + k] * b[k];
         }
         b[i] = v / l[i * n + i];
     }
     for i in (0..n).rev() {
         let mut v = b[i];
-        for k in i + 1..n {
+        for k in i + 1..hi[i] {
             v -= l[k * n + i] * b[k];
         }
         b[i] = v / l[i * n + i];

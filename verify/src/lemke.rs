@@ -333,6 +333,10 @@ pub struct Lemke {
     support_len: usize,
     /// Variable that found no blocking row in the last ray termination.
     ray_entering: usize,
+    /// `self.z` is unchanged since [`Lemke::check_z`] accepted it; then
+    /// `self.rhs` holds its `w` and this its residual (a repeated check of
+    /// the cleaned `z` gives exactly these).
+    checked: Option<LcpResidual>,
 }
 
 impl Lemke {
@@ -357,6 +361,7 @@ impl Lemke {
             lexref: Vec::new(),
             support_len: 0,
             ray_entering: NONE,
+            checked: None,
         };
         s.reserve(capacity);
         s
@@ -411,6 +416,7 @@ impl Lemke {
         if q.iter().all(|&x| x >= 0.0) {
             self.reserve(n);
             self.z[..n].fill(0.0);
+            self.checked = None;
             return self.finish(M, q, LcpStatus::Solved, SolvePath::Trivial, 0);
         }
         self.reserve(n);
@@ -565,6 +571,16 @@ impl Lemke {
             };
         }
         let z = DVector::from_column_slice(&self.z[..n]);
+        if let Some(residual) = self.checked.take().filter(|_| status == LcpStatus::Solved) {
+            return LcpSolution {
+                z,
+                w: DVector::from_column_slice(&self.rhs[..n]),
+                status,
+                path,
+                pivots,
+                residual,
+            };
+        }
         let mut w = DVector::zeros(n);
         let (residual, _) = check_into(
             M,
@@ -622,17 +638,20 @@ impl Lemke {
     /// `self.z` becomes the cleaned `z̄`.
     fn check_z(&mut self, M: &DMatrix<f64>, q: &DVector<f64>) -> bool {
         let n = q.len();
-        let ok = check_into(
+        let (mut res, ok) = check_into(
             M,
             q,
             &self.z[..n],
             &mut self.zbar[..n],
             &mut self.rhs[..n],
             &mut self.rowscale[..n],
-        )
-        .1;
+        );
+        self.checked = None;
         if ok {
             self.z[..n].copy_from_slice(&self.zbar[..n]);
+            // Checking the cleaned z again changes only min_z.
+            res.min_z = self.z[..n].iter().fold(f64::INFINITY, |m, &v| m.min(v));
+            self.checked = Some(res);
         }
         ok
     }
@@ -642,6 +661,7 @@ impl Lemke {
     /// `M_αα` is (numerically) singular.
     fn solve_on_support(&mut self, M: &DMatrix<f64>, q: &DVector<f64>, k: usize) -> bool {
         let n = q.len();
+        self.checked = None;
         for a in 0..k {
             let i = self.idx[a];
             self.rhs[a] = -q[i];
@@ -698,6 +718,7 @@ impl Lemke {
         warm: Option<usize>,
     ) -> (RunEnd, usize) {
         let n = q.len();
+        self.checked = None;
         let stride = n + 2;
         let rhs = n + 1;
         let z0 = 2 * n;
