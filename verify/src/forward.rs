@@ -38,7 +38,7 @@ use crate::contact::{
 };
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
-use crate::pmatrix::{PMatrixReport, pmatrix_test};
+use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_small, pmatrix_test};
 use crate::scenario::Scenario;
 use crate::world::{ChainPose, Model, perp, sub};
 
@@ -184,7 +184,7 @@ pub enum TangentialHint {
 /// gives `RP` or `SP` (last). Separated contacts give nothing; no contact at
 /// all is `-`. Examples: `R1R2`, `S1R2`, `S1.1S1R2`.
 pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
-    let mut s = String::new();
+    let mut s = String::with_capacity(4 * contacts.len() + 1);
     for c in contacts {
         let Some(letter) = c.mode.letter() else {
             continue;
@@ -192,9 +192,10 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
         s.push(letter);
         match (c.finger, c.link) {
             (Some(f), Some(k)) => {
-                let _ = write!(s, "{}", f + 1);
+                push_number(&mut s, f + 1);
                 if k + 1 != model.fingers[f].links.len() {
-                    let _ = write!(s, ".{}", k + 1);
+                    s.push('.');
+                    push_number(&mut s, k + 1);
                 }
             }
             _ => s.push('P'),
@@ -204,6 +205,16 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
         s.push('-');
     }
     s
+}
+
+/// Append the decimal digits of `v`.
+fn push_number(s: &mut String, v: usize) {
+    match char::from_digit(v as u32, 10) {
+        Some(c) if v < 10 => s.push(c),
+        _ => {
+            let _ = write!(s, "{v}");
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -406,8 +417,8 @@ impl Forward {
             self.lcp_m = DMatrix::zeros(m, m);
             self.lcp_q = DVector::zeros(m);
         } else {
-            self.lcp_m.fill(0.0);
-            self.lcp_q.fill(0.0);
+            self.lcp_m.as_mut_slice().fill(0.0);
+            self.lcp_q.as_mut_slice().fill(0.0);
         }
         let L = &mut self.lcp_m;
         let lq = &mut self.lcp_q;
@@ -459,10 +470,13 @@ impl Forward {
             (DVector::zeros(0), LcpStatus::Solved, SolvePath::Trivial)
         } else {
             let mut sol = self.lemke.solve(&self.lcp_m, &self.lcp_q);
-            if sol.status == LcpStatus::Solved || sol.z.iter().all(|v| v.is_finite()) {
-                sol.z.apply(|v| *v = if v.is_finite() { v.max(0.0) } else { 0.0 });
+            let zs = sol.z.as_mut_slice();
+            if sol.status == LcpStatus::Solved || zs.iter().all(|v| v.is_finite()) {
+                for v in zs.iter_mut() {
+                    *v = if v.is_finite() { v.max(0.0) } else { 0.0 };
+                }
             } else {
-                sol.z.fill(0.0);
+                zs.fill(0.0);
             }
             (sol.z, sol.status, sol.path)
         };
@@ -545,10 +559,12 @@ impl Forward {
             });
         }
         // 7. A (21) of the realised mode.
-        let pmatrix = if opts.check_pmatrix {
-            a_matrix(&contacts, &D, mu).map(|A| pmatrix_test(&A))
-        } else {
+        let pmatrix = if !opts.check_pmatrix {
             None
+        } else if 2 * contacts.len() <= AUTO_EXHAUSTIVE_MAX_N {
+            a_matrix_small(&contacts, &D, mu)
+        } else {
+            a_matrix(&contacts, &D, mu).map(|A| pmatrix_test(&A))
         };
         let mode = mode_label(&self.model, &contacts);
         InstantResult {
@@ -770,6 +786,42 @@ pub fn a_matrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option
     Some(DMatrix::from_fn(k, k, |r, c| {
         cols[c].iter().map(|&(j, w)| w * D[(rows[r], j)]).sum()
     }))
+}
+
+/// [`pmatrix_test`] of [`a_matrix`] on stack storage, for at most
+/// `AUTO_EXHAUSTIVE_MAX_N / 2` contacts (the same entries and report).
+fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<PMatrixReport> {
+    const N: usize = AUTO_EXHAUSTIVE_MAX_N;
+    let mut rows = [0usize; N];
+    let mut cols = [[(0usize, 0.0f64); 2]; N];
+    let mut k = 0;
+    for (ci, c) in contacts.iter().enumerate() {
+        match c.mode {
+            ContactMode::Separated => {}
+            ContactMode::Rolling => {
+                rows[k] = 2 * ci;
+                rows[k + 1] = 2 * ci + 1;
+                cols[k] = [(2 * ci, 1.0), (2 * ci + 1, 0.0)];
+                cols[k + 1] = [(2 * ci + 1, 1.0), (2 * ci, 0.0)];
+                k += 2;
+            }
+            m => {
+                rows[k] = 2 * ci;
+                cols[k] = [(2 * ci, 1.0), (2 * ci + 1, -mu * m.sign())];
+                k += 1;
+            }
+        }
+    }
+    if k == 0 {
+        return None;
+    }
+    let mut a = [0.0; N * N];
+    for r in 0..k {
+        for c in 0..k {
+            a[r * k + c] = cols[c].iter().map(|&(j, w)| w * D[(rows[r], j)]).sum();
+        }
+    }
+    Some(pmatrix_small(&a[..k * k], k))
 }
 
 /// One forward instant without integration (the forward/inverse consistency

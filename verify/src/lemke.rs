@@ -239,7 +239,7 @@ fn check_into(
     let mut min_w = f64::INFINITY;
     let mut complementarity = 0.0;
     // Certifiable only while the tolerance τ rᵢ stays below the data ‖q‖∞.
-    let mut ok = finite && tol * w_scale <= q.amax();
+    let mut ok = finite && tol * w_scale <= amax(q.as_slice());
     for i in 0..n {
         min_w = min_w.min(w[i]);
         complementarity += (zbar[i] * w[i]).abs();
@@ -269,8 +269,13 @@ fn assert_dims(M: &DMatrix<f64>, q: &DVector<f64>) {
     );
 }
 
+/// `max |xᵢ|` (0 when empty; NaN entries ignored), as `nalgebra`'s `amax`.
+fn amax(x: &[f64]) -> f64 {
+    x.iter().fold(0.0_f64, |a, &b| a.max(b.abs()))
+}
+
 fn all_finite(M: &DMatrix<f64>, q: &DVector<f64>) -> bool {
-    M.iter().all(|x| x.is_finite()) && q.iter().all(|x| x.is_finite())
+    M.as_slice().iter().all(|x| x.is_finite()) && q.as_slice().iter().all(|x| x.is_finite())
 }
 
 /// How one pivoting run ended (before the check).
@@ -413,7 +418,7 @@ impl Lemke {
         if !all_finite(M, q) {
             return self.finish(M, q, LcpStatus::NonFinite, SolvePath::None, 0);
         }
-        if q.iter().all(|&x| x >= 0.0) {
+        if q.as_slice().iter().all(|&x| x >= 0.0) {
             self.reserve(n);
             self.z[..n].fill(0.0);
             self.checked = None;
@@ -731,7 +736,7 @@ impl Lemke {
         if s_M == 0.0 {
             s_M = 1.0;
         }
-        let s_q = q.amax();
+        let s_q = amax(q.as_slice());
         let (inv_M, inv_q) = (1.0 / s_M, 1.0 / s_q);
         let mut pivots = 0;
         let mut warm = warm;

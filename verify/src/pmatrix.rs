@@ -235,24 +235,51 @@ pub fn pmatrix_exhaustive(A: &DMatrix<f64>) -> PMatrixReport {
         return pmatrix_recursive(A);
     }
     if n <= AUTO_EXHAUSTIVE_MAX_N {
-        // Small sizes (the verifier's hot path): the same computation on
-        // stack storage.
-        const N: usize = AUTO_EXHAUSTIVE_MAX_N;
-        let s = A.amax();
-        let inv = if s > 0.0 { 1.0 / s } else { 1.0 };
-        let mut a = [0.0; N * N];
+        // Small sizes (the verifier's hot path): on stack storage.
+        let mut a = [0.0; AUTO_EXHAUSTIVE_MAX_N * AUTO_EXHAUSTIVE_MAX_N];
         for i in 0..n {
             for j in 0..n {
-                a[i * n + j] = A[(i, j)] * inv;
+                a[i * n + j] = A[(i, j)];
             }
         }
-        let mut scaled = [1.0; 1 << N];
-        scaled_minors_into(&a[..n * n], n, &mut scaled);
-        return exhaustive_report(&scaled[..1 << n], s);
+        return pmatrix_small(&a[..n * n], n);
     }
     let (a, s) = normalised(A).expect("finite: checked above");
     let scaled = scaled_minors_exhaustive(&a, n);
     exhaustive_report(&scaled, s)
+}
+
+/// [`pmatrix_test`] of the n×n matrix `a` (row-major, n ≤
+/// [`AUTO_EXHAUSTIVE_MAX_N`]) on stack storage: the exhaustive test, with
+/// the same edge cases and results as [`pmatrix_exhaustive`].
+pub(crate) fn pmatrix_small(a: &[f64], n: usize) -> PMatrixReport {
+    const N: usize = AUTO_EXHAUSTIVE_MAX_N;
+    assert!(n <= N && a.len() == n * n, "pmatrix_small: size");
+    if a.iter().any(|x| !x.is_finite()) {
+        return PMatrixReport {
+            is_p: false,
+            min_minor: f64::NAN,
+            method: PMatrixMethod::Exhaustive,
+            min_scaled_minor: f64::NAN,
+        };
+    }
+    if n == 0 {
+        return PMatrixReport {
+            is_p: true,
+            min_minor: f64::INFINITY,
+            method: PMatrixMethod::Exhaustive,
+            min_scaled_minor: f64::INFINITY,
+        };
+    }
+    let s = a.iter().fold(0.0_f64, |m, &x| m.max(x.abs()));
+    let inv = if s > 0.0 { 1.0 / s } else { 1.0 };
+    let mut scaled_a = [0.0; N * N];
+    for (x, &y) in scaled_a.iter_mut().zip(a) {
+        *x = y * inv;
+    }
+    let mut scaled = [1.0; 1 << N];
+    scaled_minors_into(&scaled_a[..n * n], n, &mut scaled);
+    exhaustive_report(&scaled[..1 << n], s)
 }
 
 /// The report of the exhaustive test from every scaled minor and the scale.
