@@ -33,9 +33,7 @@ use std::fmt::Write;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::contact::{
-    ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap,
-};
+use crate::contact::{ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap};
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
 use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_small, pmatrix_test};
@@ -299,10 +297,7 @@ impl Forward {
             block_lo.extend(std::iter::repeat_n(a, b - a));
             block_hi.extend(std::iter::repeat_n(b, b - a));
         }
-        let frames = bodies
-            .iter()
-            .map(|_| ContactFrame::empty(model.n_joints))
-            .collect();
+        let frames = bodies.iter().map(|_| ContactFrame::empty(model.n_joints)).collect();
         Forward {
             bodies,
             frames,
@@ -605,7 +600,9 @@ impl Forward {
         }
         let nf = self.model.fingers.len();
         if self.poses.len() != nf {
-            self.poses = (0..nf).map(|f| self.model.chain_pose(f, s.theta, s.theta_dot)).collect();
+            self.poses = (0..nf)
+                .map(|f| self.model.chain_pose(f, s.theta, s.theta_dot))
+                .collect();
         } else {
             for (f, p) in self.poses.iter_mut().enumerate() {
                 self.model.chain_pose_into(f, s.theta, s.theta_dot, p);
@@ -714,7 +711,7 @@ fn cholesky(M: &DMatrix<f64>, lo: &[usize], l: &mut [f64]) -> bool {
         for k in lo[j]..j {
             d -= l[j * n + k] * l[j * n + k];
         }
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();
@@ -829,12 +826,7 @@ fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Opti
 /// LCP's accelerations, forces and modes. Pass `ForwardOptions::default()`
 /// for the exact problem (no stabilisation, no smoothing). Precondition:
 /// `scenario` is validated, `state` has `nθ` joints.
-pub fn forward_instant(
-    scenario: &Scenario,
-    state: &State,
-    tau: &[f64],
-    opts: &ForwardOptions,
-) -> InstantResult {
+pub fn forward_instant(scenario: &Scenario, state: &State, tau: &[f64], opts: &ForwardOptions) -> InstantResult {
     let mut fw = Forward::new(Model::new(scenario));
     fw.instant(StateRef::of(state), tau, opts, &[], None)
 }

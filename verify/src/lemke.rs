@@ -173,19 +173,10 @@ pub struct LcpSolution {
 ///
 /// # Panics
 /// If the sizes disagree (a programming error, not a numerical outcome).
-pub fn check_solution(
-    M: &DMatrix<f64>,
-    q: &DVector<f64>,
-    z: &DVector<f64>,
-) -> (DVector<f64>, LcpResidual, bool) {
+pub fn check_solution(M: &DMatrix<f64>, q: &DVector<f64>, z: &DVector<f64>) -> (DVector<f64>, LcpResidual, bool) {
     let n = q.len();
     assert_dims(M, q);
-    assert_eq!(
-        z.len(),
-        n,
-        "check_solution: z has length {}, expected {n}",
-        z.len()
-    );
+    assert_eq!(z.len(), n, "check_solution: z has length {}, expected {n}", z.len());
     let mut w = DVector::zeros(n);
     let (mut zbar, mut r) = (vec![0.0; n], vec![0.0; n]);
     let (res, ok) = check_into(M, q, z.as_slice(), &mut zbar, w.as_mut_slice(), &mut r);
@@ -715,13 +706,7 @@ impl Lemke {
     /// covering vector of ones; if that basis is already feasible the run
     /// ends at once. A (numerically) singular `M_αα` falls back to a cold
     /// start.
-    fn run(
-        &mut self,
-        M: &DMatrix<f64>,
-        q: &DVector<f64>,
-        shift: f64,
-        warm: Option<usize>,
-    ) -> (RunEnd, usize) {
+    fn run(&mut self, M: &DMatrix<f64>, q: &DVector<f64>, shift: f64, warm: Option<usize>) -> (RunEnd, usize) {
         let n = q.len();
         self.checked = None;
         let stride = n + 2;
@@ -823,11 +808,7 @@ impl Lemke {
         let mut leaving = self.pivot(n, r, n);
         pivots += 1;
         let end = loop {
-            let entering = if leaving < n {
-                leaving + n
-            } else {
-                leaving - n
-            };
+            let entering = if leaving < n { leaving + n } else { leaving - n };
             if pivots >= limit {
                 break RunEnd::PivotLimit;
             }
@@ -856,11 +837,7 @@ impl Lemke {
         let mut finite = true;
         for j in 0..n {
             let r = self.row_of[n + j];
-            let v = if r == NONE {
-                0.0
-            } else {
-                self.tab[r * stride + n + 1]
-            };
+            let v = if r == NONE { 0.0 } else { self.tab[r * stride + n + 1] };
             finite &= v.is_finite();
             self.z[j] = v.max(0.0) * back;
         }

@@ -313,15 +313,7 @@ impl<F: FnMut(u64, usize, f64) -> bool> Recursion<'_, F> {
     /// `m = n − d`, stored in buffer `buf` at offset `off`), with `mask` the
     /// indices < d already in α and `factor` the product of their pivots.
     /// Returns false once stopped.
-    fn node(
-        &mut self,
-        buf: usize,
-        off: usize,
-        d: usize,
-        mask: u64,
-        order: usize,
-        factor: f64,
-    ) -> bool {
+    fn node(&mut self, buf: usize, off: usize, d: usize, mask: u64, order: usize, factor: f64) -> bool {
         let m = self.n - d;
         if m == 0 {
             return true;
@@ -374,12 +366,7 @@ fn recurse<F: FnMut(u64, usize, f64) -> bool>(a: &[f64], n: usize, visit: &mut F
     }
     let mut data = vec![0.0; total];
     data[base[n]..base[n] + n * n].copy_from_slice(a);
-    let mut rec = Recursion {
-        data,
-        base,
-        n,
-        visit,
-    };
+    let mut rec = Recursion { data, base, n, visit };
     rec.node(n, 0, 0, 0, 0, 1.0);
 }
 
@@ -391,11 +378,7 @@ fn recurse<F: FnMut(u64, usize, f64) -> bool>(a: &[f64], n: usize, visit: &mut F
 /// # Panics
 /// If `A` is not square.
 pub fn principal_minors_recursive(A: &DMatrix<f64>) -> Option<Vec<f64>> {
-    assert_eq!(
-        A.nrows(),
-        A.ncols(),
-        "principal_minors_recursive: A is not square"
-    );
+    assert_eq!(A.nrows(), A.ncols(), "principal_minors_recursive: A is not square");
     let n = A.nrows();
     if n > EXHAUSTIVE_MAX_N {
         return None;

@@ -235,15 +235,7 @@ impl Model {
     /// at world point `p` (`2 × nθ`, written into `J` as two rows
     /// `J[0], J[1]` of length `nθ`): column `j` of the finger's joints up to
     /// `k` is `perp(p − p_j)`, every other column is zero.
-    pub fn point_jacobian(
-        &self,
-        f: usize,
-        k: usize,
-        pose: &ChainPose,
-        p: [f64; 2],
-        jx: &mut [f64],
-        jz: &mut [f64],
-    ) {
+    pub fn point_jacobian(&self, f: usize, k: usize, pose: &ChainPose, p: [f64; 2], jx: &mut [f64], jz: &mut [f64]) {
         jx.fill(0.0);
         jz.fill(0.0);
         let off = self.fingers[f].offset;
@@ -256,13 +248,7 @@ impl Model {
 
     /// Velocity-product acceleration `J̇_p θ̇` of the material point of link
     /// `k` at world point `p`: `−Σ_{j<k} L_j ω_j² u_j − ω_k² (p − p_k)`.
-    pub fn point_bias_acceleration(
-        &self,
-        f: usize,
-        k: usize,
-        pose: &ChainPose,
-        p: [f64; 2],
-    ) -> [f64; 2] {
+    pub fn point_bias_acceleration(&self, f: usize, k: usize, pose: &ChainPose, p: [f64; 2]) -> [f64; 2] {
         let chain = &self.fingers[f];
         let mut a = [0.0, 0.0];
         for j in 0..k {
@@ -330,8 +316,7 @@ impl Model {
                 for i in 0..=k {
                     g[at + off + i] += link.mass * dot(jc[i], rhs);
                     for j in 0..=k {
-                        M[(at + off + i, at + off + j)] +=
-                            link.mass * dot(jc[i], jc[j]) + link.inertia;
+                        M[(at + off + i, at + off + j)] += link.mass * dot(jc[i], jc[j]) + link.inertia;
                     }
                 }
             }
@@ -350,8 +335,7 @@ impl Model {
                 let w = pose.omega[k];
                 let r = perp(sub(c, pose.joints[k]));
                 let vc = [vj[0] + w * r[0], vj[1] + w * r[1]];
-                e += 0.5 * link.mass * dot(vc, vc) + 0.5 * link.inertia * w * w
-                    - link.mass * dot(self.gravity, c);
+                e += 0.5 * link.mass * dot(vc, vc) + 0.5 * link.inertia * w * w - link.mass * dot(self.gravity, c);
                 let rt = perp(sub(pose.joints[k + 1], pose.joints[k]));
                 vj = [vj[0] + w * rt[0], vj[1] + w * rt[1]];
             }
