@@ -29,16 +29,16 @@
 //!    sliding: the `N` row and the column `W_N − μ sgn(v_T) W_T`), tested by
 //!    [`pmatrix_test`].
 
+use std::fmt::Write;
+
 use nalgebra::{DMatrix, DVector};
 
-use crate::contact::{
-    ContactBody, ContactFrame, ContactScratch, all_bodies, body_gap, contact_frame,
-};
+use crate::contact::{ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap};
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
-use crate::pmatrix::{PMatrixReport, pmatrix_test};
+use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_small, pmatrix_test};
 use crate::scenario::Scenario;
-use crate::world::{ChainPose, Model};
+use crate::world::{ChainPose, Model, perp, sub};
 
 /// The mode a contact is in, as the LCP solution says.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -182,7 +182,7 @@ pub enum TangentialHint {
 /// gives `RP` or `SP` (last). Separated contacts give nothing; no contact at
 /// all is `-`. Examples: `R1R2`, `S1R2`, `S1.1S1R2`.
 pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
-    let mut s = String::new();
+    let mut s = String::with_capacity(4 * contacts.len() + 1);
     for c in contacts {
         let Some(letter) = c.mode.letter() else {
             continue;
@@ -190,10 +190,10 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
         s.push(letter);
         match (c.finger, c.link) {
             (Some(f), Some(k)) => {
-                s.push_str(&(f + 1).to_string());
+                push_number(&mut s, f + 1);
                 if k + 1 != model.fingers[f].links.len() {
                     s.push('.');
-                    s.push_str(&(k + 1).to_string());
+                    push_number(&mut s, k + 1);
                 }
             }
             _ => s.push('P'),
@@ -203,6 +203,16 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
         s.push('-');
     }
     s
+}
+
+/// Append the decimal digits of `v`.
+fn push_number(s: &mut String, v: usize) {
+    match char::from_digit(v as u32, 10) {
+        Some(c) if v < 10 => s.push(c),
+        _ => {
+            let _ = write!(s, "{v}");
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -224,6 +234,31 @@ pub struct Forward {
     M: DMatrix<f64>,
     bias: DVector<f64>,
     lemke: Lemke,
+    /// Cholesky factor `L` of `M` (`n × n`, row-major, lower triangle).
+    chol: Vec<f64>,
+    /// `ẍ₀ = M⁻¹ F₀`.
+    x0: Vec<f64>,
+    /// Columns of `W` (`n` each, `2nc` of them).
+    w_cols: Vec<f64>,
+    /// Columns of `Y = M⁻¹ W`.
+    y_cols: Vec<f64>,
+    /// `Wᵀ ẍ₀`.
+    a_free: Vec<f64>,
+    /// First LCP variable of each contact.
+    var0: Vec<usize>,
+    /// The LCP matrix and vector (reused while the size stays).
+    lcp_m: DMatrix<f64>,
+    lcp_q: DVector<f64>,
+    /// Forces `(f_N, f_T)` per contact.
+    f: Vec<f64>,
+    /// Relative accelerations `Wᵀ ẍ` per contact.
+    a_rel: Vec<f64>,
+    /// Radius of the object's bounding circle, `max(a, b)`, m.
+    bounding_radius: f64,
+    /// Block structure of `M = diag(Mo, Ma)` (`Mo` diagonal, `Ma` block
+    /// diagonal by finger): first and one-past-last index of each row's block.
+    block_lo: Vec<usize>,
+    block_hi: Vec<usize>,
 }
 
 /// A state by reference: `q, q̇` (3 each), `θ, θ̇` (`nθ` each).
@@ -256,10 +291,13 @@ impl Forward {
     pub fn new(model: Model) -> Self {
         let bodies = all_bodies(&model);
         let n = model.n_dof();
-        let frames = bodies
-            .iter()
-            .map(|_| ContactFrame::empty(model.n_joints))
-            .collect();
+        let (mut block_lo, mut block_hi): (Vec<usize>, Vec<usize>) = (0..3).map(|i| (i, i + 1)).unzip();
+        for chain in &model.fingers {
+            let (a, b) = (3 + chain.offset, 3 + chain.offset + chain.links.len());
+            block_lo.extend(std::iter::repeat_n(a, b - a));
+            block_hi.extend(std::iter::repeat_n(b, b - a));
+        }
+        let frames = bodies.iter().map(|_| ContactFrame::empty(model.n_joints)).collect();
         Forward {
             bodies,
             frames,
@@ -269,6 +307,19 @@ impl Forward {
             M: DMatrix::zeros(n, n),
             bias: DVector::zeros(n),
             lemke: Lemke::new(4 * (model.n_joints + 1)),
+            chol: vec![0.0; n * n],
+            x0: vec![0.0; n],
+            w_cols: Vec::new(),
+            y_cols: Vec::new(),
+            a_free: Vec::new(),
+            var0: Vec::new(),
+            lcp_m: DMatrix::zeros(0, 0),
+            lcp_q: DVector::zeros(0),
+            f: Vec::new(),
+            a_rel: Vec::new(),
+            bounding_radius: model.object.a.max(model.object.b),
+            block_lo,
+            block_hi,
             model,
         }
     }
@@ -296,16 +347,15 @@ impl Forward {
         let nj = self.model.n_joints;
         // 1. Dynamics: M ẍ = F₀ + Σ W f.
         self.assemble_dynamics(s, tau);
-        let chol = self.M.clone().cholesky();
-        let Some(chol) = chol else {
+        if !cholesky(&self.M, &self.block_lo, &mut self.chol) {
             return self.failed(LcpStatus::NonFinite, nj);
-        };
-        let x0 = chol.solve(&self.bias);
+        }
+        self.x0.copy_from_slice(self.bias.as_slice());
+        chol_solve(&self.chol, &self.block_lo, &self.block_hi, &mut self.x0);
         // 2. Contacts.
         self.detect_contacts(s, opts, predict_s);
         // 3. Classification.
-        for (slot, (i, kind)) in self.active.iter_mut().enumerate() {
-            let _ = slot;
+        for (i, kind) in self.active.iter_mut() {
             let fr = &self.frames[*i];
             let hint = hints.get(*i).copied().unwrap_or(TangentialHint::Auto);
             *kind = if hint == TangentialHint::Stick || fr.v_T.abs() <= opts.stick_velocity_m_s {
@@ -316,40 +366,66 @@ impl Forward {
         }
         // 4. LCP. Columns W_N, W_T and Y = M⁻¹ W for each contact.
         let nc = self.active.len();
-        let mut W = DMatrix::zeros(n, 2 * nc);
+        let nw = 2 * nc;
+        self.w_cols.clear();
+        self.w_cols.resize(n * nw, 0.0);
+        self.y_cols.clear();
+        self.y_cols.resize(n * nw, 0.0);
         for (ci, (i, _)) in self.active.iter().enumerate() {
             let fr = &self.frames[*i];
-            for r in 0..3 {
-                W[(r, 2 * ci)] = fr.G_N[r];
-                W[(r, 2 * ci + 1)] = fr.G_T[r];
-            }
+            let (wn, wt) = self.w_cols[2 * ci * n..(2 * ci + 2) * n].split_at_mut(n);
+            wn[..3].copy_from_slice(&fr.G_N);
+            wt[..3].copy_from_slice(&fr.G_T);
             for j in 0..nj {
-                W[(3 + j, 2 * ci)] = -fr.J_N[j];
-                W[(3 + j, 2 * ci + 1)] = -fr.J_T[j];
+                wn[3 + j] = -fr.J_N[j];
+                wt[3 + j] = -fr.J_T[j];
             }
         }
-        let Y = chol.solve(&W);
-        let D = W.transpose() * &Y; // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact
-        let a_free: DVector<f64> = W.transpose() * &x0;
+        self.y_cols.copy_from_slice(&self.w_cols);
+        for y in self.y_cols.chunks_exact_mut(n) {
+            chol_solve(&self.chol, &self.block_lo, &self.block_hi, y);
+        }
+        let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
+        let mut D = DMatrix::zeros(nw, nw);
+        for c in 0..nw {
+            let y = &self.y_cols[c * n..(c + 1) * n];
+            for r in 0..nw {
+                D[(r, c)] = dotn(&self.w_cols[r * n..(r + 1) * n], y);
+            }
+        }
+        self.a_free.clear();
+        for r in 0..nw {
+            self.a_free.push(dotn(&self.w_cols[r * n..(r + 1) * n], &self.x0));
+        }
+        let a_free = &self.a_free;
         let mu = self.model.mu;
         // Variable layout.
-        let mut var0 = Vec::with_capacity(nc);
+        self.var0.clear();
         let mut m = 0;
         for (_, kind) in &self.active {
-            var0.push(m);
+            self.var0.push(m);
             m += if *kind == Kind::Stick { 4 } else { 1 };
         }
-        let mut L = DMatrix::zeros(m, m);
-        let mut lq = DVector::zeros(m);
+        let var0 = &self.var0;
+        if self.lcp_m.nrows() != m {
+            self.lcp_m = DMatrix::zeros(m, m);
+            self.lcp_q = DVector::zeros(m);
+        } else {
+            self.lcp_m.as_mut_slice().fill(0.0);
+            self.lcp_q.as_mut_slice().fill(0.0);
+        }
+        let L = &mut self.lcp_m;
+        let lq = &mut self.lcp_q;
         // Generalised-force effect of each variable on (a_N, a_T) of contact ci:
         // coefficient of variable into D-columns: f_N → col N (+ −μσ col T if sliding), f_T± → ±col T.
-        let col = |cj: usize, kind: Kind, which: usize| -> Vec<(usize, f64)> {
+        let col = |cj: usize, kind: Kind, which: usize| -> ([(usize, f64); 2], usize) {
             match (kind, which) {
-                (Kind::Stick, 0) => vec![(2 * cj, 1.0)],
-                (Kind::Stick, 1) => vec![(2 * cj + 1, 1.0)],
-                (Kind::Stick, 2) => vec![(2 * cj + 1, -1.0)],
-                (Kind::Stick, _) => vec![],
-                (Kind::Slide(sg), _) => vec![(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)],
+                (Kind::Stick, 0) => ([(2 * cj, 1.0), (0, 0.0)], 1),
+                (Kind::Stick, 1) => ([(2 * cj + 1, 1.0), (0, 0.0)], 1),
+                (Kind::Stick, 2) => ([(2 * cj + 1, -1.0), (0, 0.0)], 1),
+                (Kind::Stick, _) => ([(0, 0.0), (0, 0.0)], 0),
+                (Kind::Slide(sg), _) => ([(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)], 2),
             }
         };
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
@@ -373,7 +449,8 @@ impl Forward {
                 let nv = if kj == Kind::Stick { 3 } else { 1 };
                 for v in 0..nv {
                     let c = var0[cj] + v;
-                    for (dc, k) in col(cj, kj, v) {
+                    let (terms, nt) = col(cj, kj, v);
+                    for &(dc, k) in &terms[..nt] {
                         L[(r0, c)] += k * D[(rowN, dc)];
                         if kind == Kind::Stick {
                             L[(r0 + 1, c)] += k * D[(rowT, dc)];
@@ -387,26 +464,51 @@ impl Forward {
         let (z, status, path) = if m == 0 {
             (DVector::zeros(0), LcpStatus::Solved, SolvePath::Trivial)
         } else {
-            let sol = self.lemke.solve(&L, &lq);
-            let z = if sol.status == LcpStatus::Solved || sol.z.iter().all(|v| v.is_finite()) {
-                sol.z.map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 })
+            let mut sol = self.lemke.solve(&self.lcp_m, &self.lcp_q);
+            let zs = sol.z.as_mut_slice();
+            if sol.status == LcpStatus::Solved || zs.iter().all(|v| v.is_finite()) {
+                for v in zs.iter_mut() {
+                    *v = if v.is_finite() { v.max(0.0) } else { 0.0 };
+                }
             } else {
-                DVector::zeros(m)
-            };
-            (z, sol.status, sol.path)
+                zs.fill(0.0);
+            }
+            (sol.z, sol.status, sol.path)
         };
         // 6. Extract forces (f_N, f_T per contact) and accelerations.
-        let mut f = DVector::zeros(2 * nc);
+        let f = &mut self.f;
+        f.clear();
         for (ci, &(_, kind)) in self.active.iter().enumerate() {
             let r0 = var0[ci];
-            f[2 * ci] = z[r0];
-            f[2 * ci + 1] = match kind {
+            f.push(z[r0]);
+            f.push(match kind {
                 Kind::Stick => z[r0 + 1] - z[r0 + 2],
                 Kind::Slide(sg) => -mu * sg as f64 * z[r0],
-            };
+            });
         }
-        let xdd = &x0 + &Y * &f;
-        let a_rel: DVector<f64> = &a_free + &D * &f;
+        let mut xdd = [0.0; 3];
+        let mut joint_accelerations = vec![0.0; nj];
+        for r in 0..n {
+            let mut v = 0.0;
+            for (c, fc) in f.iter().enumerate() {
+                v += self.y_cols[c * n + r] * fc;
+            }
+            let v = self.x0[r] + v;
+            if r < 3 {
+                xdd[r] = v;
+            } else {
+                joint_accelerations[r - 3] = v;
+            }
+        }
+        let a_rel = &mut self.a_rel;
+        a_rel.clear();
+        for r in 0..nw {
+            let mut v = 0.0;
+            for (c, fc) in f.iter().enumerate() {
+                v += D[(r, c)] * fc;
+            }
+            a_rel.push(a_free[r] + v);
+        }
         let f_max = (0..nc).map(|ci| f[2 * ci]).fold(0.0f64, f64::max);
         let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let f_tol = opts.mode_tolerance * (1.0 + f_max);
@@ -452,15 +554,17 @@ impl Forward {
             });
         }
         // 7. A (21) of the realised mode.
-        let pmatrix = if opts.check_pmatrix {
-            a_matrix(&contacts, &D, mu).map(|A| pmatrix_test(&A))
-        } else {
+        let pmatrix = if !opts.check_pmatrix {
             None
+        } else if 2 * contacts.len() <= AUTO_EXHAUSTIVE_MAX_N {
+            a_matrix_small(&contacts, &D, mu)
+        } else {
+            a_matrix(&contacts, &D, mu).map(|A| pmatrix_test(&A))
         };
         let mode = mode_label(&self.model, &contacts);
         InstantResult {
-            object_acceleration: [xdd[0], xdd[1], xdd[2]],
-            joint_accelerations: xdd.iter().skip(3).copied().collect(),
+            object_acceleration: xdd,
+            joint_accelerations,
             contacts,
             status,
             path,
@@ -494,15 +598,20 @@ impl Forward {
             self.M[(r, r)] = mo[r];
             self.bias[r] = go[r];
         }
+        let nf = self.model.fingers.len();
+        if self.poses.len() != nf {
+            self.poses = (0..nf)
+                .map(|f| self.model.chain_pose(f, s.theta, s.theta_dot))
+                .collect();
+        } else {
+            for (f, p) in self.poses.iter_mut().enumerate() {
+                self.model.chain_pose_into(f, s.theta, s.theta_dot, p);
+            }
+        }
         self.model
-            .hand_dynamics(s.theta, s.theta_dot, &mut self.M, &mut self.bias, 3);
+            .hand_dynamics_posed(&self.poses, &mut self.M, &mut self.bias, 3);
         for (j, t) in tau.iter().enumerate().take(self.model.n_joints) {
             self.bias[3 + j] = t - self.bias[3 + j];
-        }
-        self.poses.clear();
-        for f in 0..self.model.fingers.len() {
-            let p = self.model.chain_pose(f, s.theta, s.theta_dot);
-            self.poses.push(p);
         }
     }
 
@@ -510,10 +619,43 @@ impl Forward {
     fn detect_contacts(&mut self, s: StateRef<'_>, opts: &ForwardOptions, predict_s: Option<f64>) {
         self.active.clear();
         for (i, &body) in self.bodies.iter().enumerate() {
-            let d = body_gap(&self.model, body, *s.q, s.theta).d;
             // Cheap pre-filter: anything farther than a generous bound is out.
-            if !d.is_finite() || d > opts.activation_gap_m + 0.05 {
+            let bound = opts.activation_gap_m + 0.05;
+            let (start, u, length, radius) = match body {
+                ContactBody::Link { finger, link } => {
+                    let pose = &self.poses[finger];
+                    let l = self.model.fingers[finger].links[link];
+                    (pose.joints[link], pose.dirs[link], l.length, l.radius)
+                }
+                ContactBody::Palm => {
+                    let pm = &self.model.palm;
+                    (pm.from, pm.dir, pm.length, 0.0)
+                }
+            };
+            // The object lies in its bounding circle, so the gap is at least
+            // the centre's distance from the segment less that radius and
+            // the capsule's.
+            let c = [s.q[0] - start[0], s.q[1] - start[1]];
+            let along = (c[0] * u[0] + c[1] * u[1]).clamp(0.0, length);
+            let e = [c[0] - along * u[0], c[1] - along * u[1]];
+            let lower = (e[0] * e[0] + e[1] * e[1]).sqrt() - self.bounding_radius - radius;
+            if lower > bound {
                 continue;
+            }
+            let g = segment_gap(&self.model.object, *s.q, start, u, length, radius);
+            let d = g.d;
+            if !d.is_finite() || d > bound {
+                continue;
+            }
+            if d > opts.activation_gap_m {
+                // Open: it becomes a contact only if predicted to close within
+                // the step. The normal velocity of the plain geometry decides
+                // (with a margin far above round-off); borderline cases get the
+                // exact frame below.
+                let ahead = predict_s.map_or(0.0, |h| (self.normal_velocity(body, s, &g) * h).min(0.0));
+                if d + ahead > opts.activation_gap_m + 1e-9 {
+                    continue;
+                }
             }
             contact_frame(
                 &self.model,
@@ -532,6 +674,81 @@ impl Forward {
                 self.active.push((i, Kind::Stick));
             }
         }
+    }
+}
+
+impl Forward {
+    /// Relative normal velocity `G_Nᵀ q̇ − J_N θ̇` (15) of `body` from its
+    /// plain gap geometry `g` at the state `s` (the same formula as
+    /// [`contact_frame`], without the jets).
+    fn normal_velocity(&self, body: ContactBody, s: StateRef<'_>, g: &GapGeometry<f64>) -> f64 {
+        let n = g.normal;
+        let p_o = g.p_object;
+        let r = [p_o[0] - s.q[0], p_o[1] - s.q[1]];
+        let mut v = n[0] * s.qd[0] + n[1] * s.qd[1] + (r[0] * n[1] - r[1] * n[0]) * s.qd[2];
+        if let ContactBody::Link { finger, link } = body {
+            let p_l = [p_o[0] - g.d * n[0], p_o[1] - g.d * n[1]];
+            let pose = &self.poses[finger];
+            let off = self.model.fingers[finger].offset;
+            for j in 0..=link {
+                let rj = perp(sub(p_l, pose.joints[j]));
+                v -= (n[0] * rj[0] + n[1] * rj[1]) * s.theta_dot[off + j];
+            }
+        }
+        v
+    }
+}
+
+/// Cholesky factor `L` (`M = L Lᵀ`, row-major lower triangle into `l`,
+/// `n × n`) of the SPD matrix `M`, whose row `i` is structurally zero left
+/// of column `lo[i]` (`M` block diagonal: `lo[i]` is the first index of
+/// row `i`'s block; so is `L`, and the exact zeros are skipped). False if a
+/// pivot is not positive (or NaN).
+fn cholesky(M: &DMatrix<f64>, lo: &[usize], l: &mut [f64]) -> bool {
+    let n = M.nrows();
+    for j in 0..n {
+        let mut d = M[(j, j)];
+        for k in lo[j]..j {
+            d -= l[j * n + k] * l[j * n + k];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        l[j * n + j] = d;
+        let inv = 1.0 / d;
+        for i in j + 1..n {
+            if lo[i] > j {
+                l[i * n + j] = 0.0;
+                continue;
+            }
+            let mut v = M[(i, j)];
+            for k in lo[i].max(lo[j])..j {
+                v -= l[i * n + k] * l[j * n + k];
+            }
+            l[i * n + j] = v * inv;
+        }
+    }
+    true
+}
+
+/// Solve `L Lᵀ x = b` in place (`l`, `lo` as in [`cholesky`]; `hi[i]` one
+/// past the last row whose block contains column `i`).
+fn chol_solve(l: &[f64], lo: &[usize], hi: &[usize], b: &mut [f64]) {
+    let n = lo.len();
+    for i in 0..n {
+        let mut v = b[i];
+        for k in lo[i]..i {
+            v -= l[i * n + k] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in i + 1..hi[i] {
+            v -= l[k * n + i] * b[k];
+        }
+        b[i] = v / l[i * n + i];
     }
 }
 
@@ -568,17 +785,48 @@ pub fn a_matrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option
     }))
 }
 
+/// [`pmatrix_test`] of [`a_matrix`] on stack storage, for at most
+/// `AUTO_EXHAUSTIVE_MAX_N / 2` contacts (the same entries and report).
+fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<PMatrixReport> {
+    const N: usize = AUTO_EXHAUSTIVE_MAX_N;
+    let mut rows = [0usize; N];
+    let mut cols = [[(0usize, 0.0f64); 2]; N];
+    let mut k = 0;
+    for (ci, c) in contacts.iter().enumerate() {
+        match c.mode {
+            ContactMode::Separated => {}
+            ContactMode::Rolling => {
+                rows[k] = 2 * ci;
+                rows[k + 1] = 2 * ci + 1;
+                cols[k] = [(2 * ci, 1.0), (2 * ci + 1, 0.0)];
+                cols[k + 1] = [(2 * ci + 1, 1.0), (2 * ci, 0.0)];
+                k += 2;
+            }
+            m => {
+                rows[k] = 2 * ci;
+                cols[k] = [(2 * ci, 1.0), (2 * ci + 1, -mu * m.sign())];
+                k += 1;
+            }
+        }
+    }
+    if k == 0 {
+        return None;
+    }
+    let mut a = [0.0; N * N];
+    for r in 0..k {
+        for c in 0..k {
+            a[r * k + c] = cols[c].iter().map(|&(j, w)| w * D[(rows[r], j)]).sum();
+        }
+    }
+    Some(pmatrix_small(&a[..k * k], k))
+}
+
 /// One forward instant without integration (the forward/inverse consistency
 /// check): at `state` under joint torques `tau` (`nθ`, N·m), the contact
 /// LCP's accelerations, forces and modes. Pass `ForwardOptions::default()`
 /// for the exact problem (no stabilisation, no smoothing). Precondition:
 /// `scenario` is validated, `state` has `nθ` joints.
-pub fn forward_instant(
-    scenario: &Scenario,
-    state: &State,
-    tau: &[f64],
-    opts: &ForwardOptions,
-) -> InstantResult {
+pub fn forward_instant(scenario: &Scenario, state: &State, tau: &[f64], opts: &ForwardOptions) -> InstantResult {
     let mut fw = Forward::new(Model::new(scenario));
     fw.instant(StateRef::of(state), tau, opts, &[], None)
 }

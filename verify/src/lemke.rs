@@ -173,19 +173,10 @@ pub struct LcpSolution {
 ///
 /// # Panics
 /// If the sizes disagree (a programming error, not a numerical outcome).
-pub fn check_solution(
-    M: &DMatrix<f64>,
-    q: &DVector<f64>,
-    z: &DVector<f64>,
-) -> (DVector<f64>, LcpResidual, bool) {
+pub fn check_solution(M: &DMatrix<f64>, q: &DVector<f64>, z: &DVector<f64>) -> (DVector<f64>, LcpResidual, bool) {
     let n = q.len();
     assert_dims(M, q);
-    assert_eq!(
-        z.len(),
-        n,
-        "check_solution: z has length {}, expected {n}",
-        z.len()
-    );
+    assert_eq!(z.len(), n, "check_solution: z has length {}, expected {n}", z.len());
     let mut w = DVector::zeros(n);
     let (mut zbar, mut r) = (vec![0.0; n], vec![0.0; n]);
     let (res, ok) = check_into(M, q, z.as_slice(), &mut zbar, w.as_mut_slice(), &mut r);
@@ -239,7 +230,7 @@ fn check_into(
     let mut min_w = f64::INFINITY;
     let mut complementarity = 0.0;
     // Certifiable only while the tolerance τ rᵢ stays below the data ‖q‖∞.
-    let mut ok = finite && tol * w_scale <= q.amax();
+    let mut ok = finite && tol * w_scale <= amax(q.as_slice());
     for i in 0..n {
         min_w = min_w.min(w[i]);
         complementarity += (zbar[i] * w[i]).abs();
@@ -269,8 +260,13 @@ fn assert_dims(M: &DMatrix<f64>, q: &DVector<f64>) {
     );
 }
 
+/// `max |xᵢ|` (0 when empty; NaN entries ignored), as `nalgebra`'s `amax`.
+fn amax(x: &[f64]) -> f64 {
+    x.iter().fold(0.0_f64, |a, &b| a.max(b.abs()))
+}
+
 fn all_finite(M: &DMatrix<f64>, q: &DVector<f64>) -> bool {
-    M.iter().all(|x| x.is_finite()) && q.iter().all(|x| x.is_finite())
+    M.as_slice().iter().all(|x| x.is_finite()) && q.as_slice().iter().all(|x| x.is_finite())
 }
 
 /// How one pivoting run ended (before the check).
@@ -333,6 +329,10 @@ pub struct Lemke {
     support_len: usize,
     /// Variable that found no blocking row in the last ray termination.
     ray_entering: usize,
+    /// `self.z` is unchanged since [`Lemke::check_z`] accepted it; then
+    /// `self.rhs` holds its `w` and this its residual (a repeated check of
+    /// the cleaned `z` gives exactly these).
+    checked: Option<LcpResidual>,
 }
 
 impl Lemke {
@@ -357,6 +357,7 @@ impl Lemke {
             lexref: Vec::new(),
             support_len: 0,
             ray_entering: NONE,
+            checked: None,
         };
         s.reserve(capacity);
         s
@@ -408,9 +409,10 @@ impl Lemke {
         if !all_finite(M, q) {
             return self.finish(M, q, LcpStatus::NonFinite, SolvePath::None, 0);
         }
-        if q.iter().all(|&x| x >= 0.0) {
+        if q.as_slice().iter().all(|&x| x >= 0.0) {
             self.reserve(n);
             self.z[..n].fill(0.0);
+            self.checked = None;
             return self.finish(M, q, LcpStatus::Solved, SolvePath::Trivial, 0);
         }
         self.reserve(n);
@@ -565,6 +567,16 @@ impl Lemke {
             };
         }
         let z = DVector::from_column_slice(&self.z[..n]);
+        if let Some(residual) = self.checked.take().filter(|_| status == LcpStatus::Solved) {
+            return LcpSolution {
+                z,
+                w: DVector::from_column_slice(&self.rhs[..n]),
+                status,
+                path,
+                pivots,
+                residual,
+            };
+        }
         let mut w = DVector::zeros(n);
         let (residual, _) = check_into(
             M,
@@ -622,17 +634,20 @@ impl Lemke {
     /// `self.z` becomes the cleaned `z̄`.
     fn check_z(&mut self, M: &DMatrix<f64>, q: &DVector<f64>) -> bool {
         let n = q.len();
-        let ok = check_into(
+        let (mut res, ok) = check_into(
             M,
             q,
             &self.z[..n],
             &mut self.zbar[..n],
             &mut self.rhs[..n],
             &mut self.rowscale[..n],
-        )
-        .1;
+        );
+        self.checked = None;
         if ok {
             self.z[..n].copy_from_slice(&self.zbar[..n]);
+            // Checking the cleaned z again changes only min_z.
+            res.min_z = self.z[..n].iter().fold(f64::INFINITY, |m, &v| m.min(v));
+            self.checked = Some(res);
         }
         ok
     }
@@ -642,6 +657,7 @@ impl Lemke {
     /// `M_αα` is (numerically) singular.
     fn solve_on_support(&mut self, M: &DMatrix<f64>, q: &DVector<f64>, k: usize) -> bool {
         let n = q.len();
+        self.checked = None;
         for a in 0..k {
             let i = self.idx[a];
             self.rhs[a] = -q[i];
@@ -690,14 +706,9 @@ impl Lemke {
     /// covering vector of ones; if that basis is already feasible the run
     /// ends at once. A (numerically) singular `M_αα` falls back to a cold
     /// start.
-    fn run(
-        &mut self,
-        M: &DMatrix<f64>,
-        q: &DVector<f64>,
-        shift: f64,
-        warm: Option<usize>,
-    ) -> (RunEnd, usize) {
+    fn run(&mut self, M: &DMatrix<f64>, q: &DVector<f64>, shift: f64, warm: Option<usize>) -> (RunEnd, usize) {
         let n = q.len();
+        self.checked = None;
         let stride = n + 2;
         let rhs = n + 1;
         let z0 = 2 * n;
@@ -710,7 +721,7 @@ impl Lemke {
         if s_M == 0.0 {
             s_M = 1.0;
         }
-        let s_q = q.amax();
+        let s_q = amax(q.as_slice());
         let (inv_M, inv_q) = (1.0 / s_M, 1.0 / s_q);
         let mut pivots = 0;
         let mut warm = warm;
@@ -797,11 +808,7 @@ impl Lemke {
         let mut leaving = self.pivot(n, r, n);
         pivots += 1;
         let end = loop {
-            let entering = if leaving < n {
-                leaving + n
-            } else {
-                leaving - n
-            };
+            let entering = if leaving < n { leaving + n } else { leaving - n };
             if pivots >= limit {
                 break RunEnd::PivotLimit;
             }
@@ -830,11 +837,7 @@ impl Lemke {
         let mut finite = true;
         for j in 0..n {
             let r = self.row_of[n + j];
-            let v = if r == NONE {
-                0.0
-            } else {
-                self.tab[r * stride + n + 1]
-            };
+            let v = if r == NONE { 0.0 } else { self.tab[r * stride + n + 1] };
             finite &= v.is_finite();
             self.z[j] = v.max(0.0) * back;
         }

@@ -182,26 +182,35 @@ impl Model {
     /// Joint positions, link directions and link angular velocities of
     /// finger `f`. `theta`, `theta_dot`: all `nθ` joints.
     pub fn chain_pose(&self, f: usize, theta: &[f64], theta_dot: &[f64]) -> ChainPose {
-        let chain = &self.fingers[f];
-        let n = chain.links.len();
+        let n = self.fingers[f].links.len();
         let mut pose = ChainPose {
             joints: Vec::with_capacity(n + 1),
             dirs: Vec::with_capacity(n),
             omega: Vec::with_capacity(n),
         };
+        self.chain_pose_into(f, theta, theta_dot, &mut pose);
+        pose
+    }
+
+    /// [`Model::chain_pose`] into existing storage (no allocation once sized).
+    pub fn chain_pose_into(&self, f: usize, theta: &[f64], theta_dot: &[f64], pose: &mut ChainPose) {
+        let chain = &self.fingers[f];
+        pose.joints.clear();
+        pose.dirs.clear();
+        pose.omega.clear();
         let mut p = chain.base;
         let (mut alpha, mut w) = (0.0, 0.0);
         pose.joints.push(p);
         for (k, link) in chain.links.iter().enumerate() {
             alpha += theta[chain.offset + k];
             w += theta_dot[chain.offset + k];
-            let u = [alpha.cos(), alpha.sin()];
+            let (sn, cs) = f64::sin_cos(alpha);
+            let u = [cs, sn];
             p = [p[0] + link.length * u[0], p[1] + link.length * u[1]];
             pose.joints.push(p);
             pose.dirs.push(u);
             pose.omega.push(w);
         }
-        pose
     }
 
     /// Joint `k` position and link `k` direction of finger `f`, generic over
@@ -226,15 +235,7 @@ impl Model {
     /// at world point `p` (`2 × nθ`, written into `J` as two rows
     /// `J[0], J[1]` of length `nθ`): column `j` of the finger's joints up to
     /// `k` is `perp(p − p_j)`, every other column is zero.
-    pub fn point_jacobian(
-        &self,
-        f: usize,
-        k: usize,
-        pose: &ChainPose,
-        p: [f64; 2],
-        jx: &mut [f64],
-        jz: &mut [f64],
-    ) {
+    pub fn point_jacobian(&self, f: usize, k: usize, pose: &ChainPose, p: [f64; 2], jx: &mut [f64], jz: &mut [f64]) {
         jx.fill(0.0);
         jz.fill(0.0);
         let off = self.fingers[f].offset;
@@ -247,13 +248,7 @@ impl Model {
 
     /// Velocity-product acceleration `J̇_p θ̇` of the material point of link
     /// `k` at world point `p`: `−Σ_{j<k} L_j ω_j² u_j − ω_k² (p − p_k)`.
-    pub fn point_bias_acceleration(
-        &self,
-        f: usize,
-        k: usize,
-        pose: &ChainPose,
-        p: [f64; 2],
-    ) -> [f64; 2] {
+    pub fn point_bias_acceleration(&self, f: usize, k: usize, pose: &ChainPose, p: [f64; 2]) -> [f64; 2] {
         let chain = &self.fingers[f];
         let mut a = [0.0, 0.0];
         for j in 0..k {
@@ -283,6 +278,15 @@ impl Model {
         g: &mut DVector<f64>,
         at: usize,
     ) {
+        let poses: Vec<ChainPose> = (0..self.fingers.len())
+            .map(|f| self.chain_pose(f, theta, theta_dot))
+            .collect();
+        self.hand_dynamics_posed(&poses, M, g, at);
+    }
+
+    /// [`Model::hand_dynamics`] from the chain poses of every finger
+    /// ([`Model::chain_pose`]) at the state.
+    pub fn hand_dynamics_posed(&self, poses: &[ChainPose], M: &mut DMatrix<f64>, g: &mut DVector<f64>, at: usize) {
         let n = self.n_joints;
         for i in 0..n {
             g[at + i] = 0.0;
@@ -290,21 +294,29 @@ impl Model {
                 M[(at + i, at + j)] = 0.0;
             }
         }
-        let mut jc: Vec<[f64; 2]> = Vec::new();
+        let max_links = self.fingers.iter().map(|c| c.links.len()).max().unwrap_or(0);
+        let mut stack = [[0.0; 2]; 16];
+        let mut heap = Vec::new();
+        let jc: &mut [[f64; 2]] = if max_links <= stack.len() {
+            &mut stack
+        } else {
+            heap.resize(max_links, [0.0; 2]);
+            &mut heap
+        };
         for (f, chain) in self.fingers.iter().enumerate() {
-            let pose = self.chain_pose(f, theta, theta_dot);
+            let pose = &poses[f];
             let off = chain.offset;
             for (k, link) in chain.links.iter().enumerate() {
                 let c = mid(pose.joints[k], pose.joints[k + 1]);
-                jc.clear();
-                jc.extend(pose.joints[..=k].iter().map(|pj| perp(sub(c, *pj))));
-                let ab = self.point_bias_acceleration(f, k, &pose, c);
+                for (slot, pj) in jc.iter_mut().zip(&pose.joints[..=k]) {
+                    *slot = perp(sub(c, *pj));
+                }
+                let ab = self.point_bias_acceleration(f, k, pose, c);
                 let rhs = [ab[0] - self.gravity[0], ab[1] - self.gravity[1]];
                 for i in 0..=k {
                     g[at + off + i] += link.mass * dot(jc[i], rhs);
                     for j in 0..=k {
-                        M[(at + off + i, at + off + j)] +=
-                            link.mass * dot(jc[i], jc[j]) + link.inertia;
+                        M[(at + off + i, at + off + j)] += link.mass * dot(jc[i], jc[j]) + link.inertia;
                     }
                 }
             }
@@ -323,8 +335,7 @@ impl Model {
                 let w = pose.omega[k];
                 let r = perp(sub(c, pose.joints[k]));
                 let vc = [vj[0] + w * r[0], vj[1] + w * r[1]];
-                e += 0.5 * link.mass * dot(vc, vc) + 0.5 * link.inertia * w * w
-                    - link.mass * dot(self.gravity, c);
+                e += 0.5 * link.mass * dot(vc, vc) + 0.5 * link.inertia * w * w - link.mass * dot(self.gravity, c);
                 let rt = perp(sub(pose.joints[k + 1], pose.joints[k]));
                 vj = [vj[0] + w * rt[0], vj[1] + w * rt[1]];
             }
