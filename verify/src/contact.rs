@@ -94,10 +94,7 @@ pub fn segment_gap<S: Real>(
     let h = h.sqrt();
     let k1 = ne1.scale(a2) / h;
     let k2 = ne2.scale(b2) / h;
-    let p_o = [
-        c[0] - k1 * e1[0] - k2 * e2[0],
-        c[1] - k1 * e1[1] - k2 * e2[1],
-    ];
+    let p_o = [c[0] - k1 * e1[0] - k2 * e2[0], c[1] - k1 * e1[1] - k2 * e2[1]];
     let s = (u[0] * (p_o[0] - start[0]) + u[1] * (p_o[1] - start[1])).val();
     if (0.0..=length).contains(&s) {
         let d = n[0] * cs[0] + n[1] * cs[1] - h - S::cst(radius);
@@ -165,10 +162,7 @@ pub fn point_gap<S: Real>(obj: &ObjectModel, q: [S; 3], p: [S; 2], radius: f64) 
     let (nx, ny) = (nx / nn, ny / nn);
     let d = nx * (ux - ex) + ny * (uy - ey) - S::cst(radius);
     let normal = [-(nx * e1[0] + ny * e2[0]), -(nx * e1[1] + ny * e2[1])];
-    let p_object = [
-        q[0] + ex * e1[0] + ey * e2[0],
-        q[1] + ex * e1[1] + ey * e2[1],
-    ];
+    let p_object = [q[0] + ex * e1[0] + ey * e2[0], q[1] + ex * e1[1] + ey * e2[1]];
     GapGeometry {
         d,
         normal,
@@ -178,12 +172,7 @@ pub fn point_gap<S: Real>(obj: &ObjectModel, q: [S; 3], p: [S; 2], radius: f64) 
 }
 
 /// The gap between the object and `body` at configuration `(q, θ)`, generic.
-pub fn body_gap<S: Real>(
-    model: &Model,
-    body: ContactBody,
-    q: [S; 3],
-    theta: &[S],
-) -> GapGeometry<S> {
+pub fn body_gap<S: Real>(model: &Model, body: ContactBody, q: [S; 3], theta: &[S]) -> GapGeometry<S> {
     match body {
         ContactBody::Link { finger, link } => {
             let (p, u) = model.link_frame(finger, link, theta);
@@ -262,20 +251,9 @@ impl ContactFrame {
 
 /// Seed jets `x + ẋ t` for the configuration, so that evaluating the gap on
 /// them gives `d, ḋ, d̈|_{ẍ=0}`.
-fn seed(
-    q: &[f64; 3],
-    qd: &[f64; 3],
-    theta: &[f64],
-    theta_dot: &[f64],
-    tj: &mut Vec<Jet>,
-) -> [Jet; 3] {
+fn seed(q: &[f64; 3], qd: &[f64; 3], theta: &[f64], theta_dot: &[f64], tj: &mut Vec<Jet>) -> [Jet; 3] {
     tj.clear();
-    tj.extend(
-        theta
-            .iter()
-            .zip(theta_dot)
-            .map(|(&t, &td)| Jet::new(t, td, 0.0)),
-    );
+    tj.extend(theta.iter().zip(theta_dot).map(|(&t, &td)| Jet::new(t, td, 0.0)));
     [
         Jet::new(q[0], qd[0], 0.0),
         Jet::new(q[1], qd[1], 0.0),
@@ -369,9 +347,7 @@ pub fn all_bodies(model: &Model) -> Vec<ContactBody> {
         .fingers
         .iter()
         .enumerate()
-        .flat_map(|(f, c)| {
-            (0..c.links.len()).map(move |k| ContactBody::Link { finger: f, link: k })
-        })
+        .flat_map(|(f, c)| (0..c.links.len()).map(move |k| ContactBody::Link { finger: f, link: k }))
         .collect();
     v.push(ContactBody::Palm);
     v

@@ -15,12 +15,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// A scalar usable by the generic geometry: `f64` or [`Jet`].
 pub trait Real:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self>
 {
     /// A constant (zero derivatives).
     fn cst(v: f64) -> Self;
@@ -186,9 +181,7 @@ mod tests {
     fn jet_matches_closed_form_derivatives() {
         // f(t) = sqrt(1 + t²)·sin(3t) / (2 + cos t) at t = 0.4
         let t = Jet::new(0.4, 1.0, 0.0);
-        let f = |t: Jet| {
-            (Jet::cst(1.0) + t * t).sqrt() * (t.scale(3.0)).sin() / (Jet::cst(2.0) + t.cos())
-        };
+        let f = |t: Jet| (Jet::cst(1.0) + t * t).sqrt() * (t.scale(3.0)).sin() / (Jet::cst(2.0) + t.cos());
         let g = |t: f64| (1.0 + t * t).sqrt() * (3.0 * t).sin() / (2.0 + t.cos());
         let j = f(t);
         let h = 1e-4;

@@ -19,4 +19,4 @@ pub mod verifier;
 pub mod world;
 
 pub use forward::{ForwardOptions, InstantResult, forward_instant};
-pub use verifier::{ModeSpan, Trajectory, VerifyReport, VerifySettings, rollout, verify_plan};
+pub use verifier::{ModeSpan, Trajectory, VerifyReport, VerifySettings, rollout, rollout_with_feedback, verify_plan};

@@ -176,6 +176,25 @@ pub fn rollout(
     dt_s: f64,
     settings: &VerifySettings,
 ) -> Trajectory {
+    rollout_with_feedback(scenario, initial, tau, dt_s, settings, &mut |_, _, _, _| {})
+}
+
+/// A torque feedback for [`rollout_with_feedback`]: `(t, θ, θ̇, τ)`, adding
+/// to `τ` in place.
+pub type TorqueFeedback<'a> = dyn FnMut(f64, &[f64], &[f64], &mut [f64]) + 'a;
+
+/// [`rollout`] with a torque feedback: at the start of every substep
+/// `feedback(t, θ, θ̇, τ)` may add to `τ`, which holds the plan's row for the
+/// step (joint PD tracking uses this). With a feedback that changes nothing
+/// it is [`rollout`].
+pub fn rollout_with_feedback(
+    scenario: &Scenario,
+    initial: &State,
+    tau: &[Vec<f64>],
+    dt_s: f64,
+    settings: &VerifySettings,
+    feedback: &mut TorqueFeedback<'_>,
+) -> Trajectory {
     let model = Model::new(scenario);
     let nj = model.n_joints;
     let mut fw = Forward::new(model);
@@ -210,9 +229,12 @@ pub fn rollout(
     let mut hints = vec![TangentialHint::Auto; fw.bodies().len()];
     let mut raw_modes: Vec<(usize, String)> = Vec::new(); // (substep index of start, label)
     traj.states.push(initial.clone());
+    let mut torque = vec![0.0; nj];
     'steps: for (k, row) in tau.iter().enumerate() {
         for sub in 0..substeps {
             let t = (k * substeps + sub) as f64 * h;
+            torque.copy_from_slice(row);
+            feedback(t, &th, &thd, &mut torque);
             hints.fill(TangentialHint::Auto);
             let mut res = fw.instant(
                 StateRef {
@@ -221,7 +243,7 @@ pub fn rollout(
                     theta: &th,
                     theta_dot: &thd,
                 },
-                row,
+                &torque,
                 &opts,
                 &hints,
                 Some(h),
@@ -251,7 +273,7 @@ pub fn rollout(
                         theta: &th,
                         theta_dot: &thd,
                     },
-                    row,
+                    &torque,
                     &opts,
                     &hints,
                     Some(h),
