@@ -236,18 +236,13 @@ pub fn rollout_with_feedback(
             torque.copy_from_slice(row);
             feedback(t, &th, &thd, &mut torque);
             hints.fill(TangentialHint::Auto);
-            let mut res = fw.instant(
-                StateRef {
-                    q: &q,
-                    qd: &qd,
-                    theta: &th,
-                    theta_dot: &thd,
-                },
-                &torque,
-                &opts,
-                &hints,
-                Some(h),
-            );
+            let state = StateRef {
+                q: &q,
+                qd: &qd,
+                theta: &th,
+                theta_dot: &thd,
+            };
+            let mut res = fw.instant(state, &torque, &opts, &hints, Some(h));
             // A sliding contact whose slip would reverse within h: re-solve as a stick candidate.
             let mut resolve = false;
             for c in &res.contacts {
@@ -266,18 +261,7 @@ pub fn rollout_with_feedback(
                 }
             }
             if resolve {
-                res = fw.instant(
-                    StateRef {
-                        q: &q,
-                        qd: &qd,
-                        theta: &th,
-                        theta_dot: &thd,
-                    },
-                    &torque,
-                    &opts,
-                    &hints,
-                    Some(h),
-                );
+                res = fw.instant(state, &torque, &opts, &hints, Some(h));
             }
             // Checks.
             if res.status != LcpStatus::Solved {

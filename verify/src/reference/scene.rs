@@ -72,6 +72,19 @@ pub(crate) struct Scene {
     pub mu: f64,
 }
 
+/// Every collider's material: massless (bodies carry the scenario's mass
+/// properties), friction `mu` with the `Min` combine rule (so the pair's
+/// coefficient is `mu`), no restitution, in `groups`.
+fn material(builder: ColliderBuilder, mu: f64, groups: InteractionGroups) -> ColliderBuilder {
+    builder
+        .density(0.0)
+        .friction(mu)
+        .friction_combine_rule(CoefficientCombineRule::Min)
+        .restitution(0.0)
+        .restitution_combine_rule(CoefficientCombineRule::Min)
+        .collision_groups(groups)
+}
+
 fn v(p: [f64; 2]) -> Vector {
     Vector::new(p[0], p[1])
 }
@@ -90,13 +103,11 @@ impl Scene {
         // The palm: fixed, the multibody's root.
         let palm = world.insert_body(RigidBodyBuilder::fixed());
         let palm_collider = world.insert_collider(
-            ColliderBuilder::segment(v(scenario.palm.from_m), v(scenario.palm.to_m))
-                .density(0.0)
-                .friction(mu)
-                .friction_combine_rule(CoefficientCombineRule::Min)
-                .restitution(0.0)
-                .restitution_combine_rule(CoefficientCombineRule::Min)
-                .collision_groups(hand_groups),
+            material(
+                ColliderBuilder::segment(v(scenario.palm.from_m), v(scenario.palm.to_m)),
+                mu,
+                hand_groups,
+            ),
             Some(palm),
         );
 
@@ -130,16 +141,7 @@ impl Scene {
                 } else {
                     ColliderBuilder::segment(Vector::new(-half, 0.0), Vector::new(half, 0.0))
                 };
-                let collider = world.insert_collider(
-                    shape
-                        .density(0.0)
-                        .friction(mu)
-                        .friction_combine_rule(CoefficientCombineRule::Min)
-                        .restitution(0.0)
-                        .restitution_combine_rule(CoefficientCombineRule::Min)
-                        .collision_groups(hand_groups),
-                    Some(body),
-                );
+                let collider = world.insert_collider(material(shape, mu, hand_groups), Some(body));
                 // Joint: parent frame at the joint, turned by the initial joint angle.
                 let (parent_body, anchor) = if k == 0 {
                     (palm, finger.base_m)
@@ -216,14 +218,11 @@ impl Scene {
             .map(v)
             .collect();
         let object_collider = world.insert_collider(
-            ColliderBuilder::convex_polyline(pts)
-                .expect("a regular sampling of an ellipse is convex")
-                .density(0.0)
-                .friction(mu)
-                .friction_combine_rule(CoefficientCombineRule::Min)
-                .restitution(0.0)
-                .restitution_combine_rule(CoefficientCombineRule::Min)
-                .collision_groups(object_groups),
+            material(
+                ColliderBuilder::convex_polyline(pts).expect("a regular sampling of an ellipse is convex"),
+                mu,
+                object_groups,
+            ),
             Some(object),
         );
         Scene {
