@@ -25,7 +25,7 @@ use crate::geometry::{
 };
 use crate::grasp::{ConditionFailure, check_conditions, grasp_matrices};
 use crate::model::Model;
-use crate::trajectory::RestToRest;
+use crate::trajectory::{RestToRest, min_jerk_derivatives};
 
 /// Object and hand state.
 #[derive(Debug, Clone, PartialEq)]
@@ -252,6 +252,14 @@ const SLIP_EPS: f64 = 1e-9;
 const SLIP_REL: f64 = 1e-2;
 /// See [`SLIP_EPS`]; ten times below the verifier's default stick speed.
 const SLIP_EPS_MAX: f64 = 1e-6;
+/// A contact whose gap exceeds this at a segment's start is closed along the
+/// segment's blend, m (see [`run_segment`]).
+const OPEN_GAP: f64 = 1e-9;
+/// Largest slip speed a sliding contact may inherit at a segment's start and
+/// still take its direction from the motion that follows, m/s: the
+/// verifier's default stick speed, below which a contact may stick or slide
+/// either way.
+const INHERITED_SLIP_MAX: f64 = 1e-5;
 /// Largest relative angle between jointed links (170°): beyond it the two
 /// links fold onto each other.
 pub const MAX_FOLD_RAD: f64 = 170.0 * std::f64::consts::PI / 180.0;
@@ -355,9 +363,10 @@ pub fn check_geometry(
 }
 
 /// Joint accelerations (33): `θ̈ = J_A⁺ (G_Aᵀ q̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ − a*) + (I − J_A⁺J_A)(−c θ̇)`,
-/// where `a* = −2ω v − ω² d` stabilises gaps and velocities and the last
+/// where `a* = −2ω v − ω² d + r` stabilises gaps and velocities and the last
 /// term damps null-space joint motion in redundant modes (c =
-/// `nullspace_damping`). `rows` are the constrained directions (k of them).
+/// `nullspace_damping`). `r` (`gap_reference`, per row) steers the gap to
+/// its reference instead of zero: `r = d̈_ref + 2ω ḋ_ref + ω² d_ref`.
 #[allow(clippy::too_many_arguments)]
 fn joint_accelerations(
     settings: &PlannerSettings,
@@ -366,11 +375,12 @@ fn joint_accelerations(
     bias: &DVector<f64>,
     velocity: &DVector<f64>,
     gap: &DVector<f64>,
+    gap_reference: &DVector<f64>,
     q_ddot: &Vector3<f64>,
     theta_dot: &DVector<f64>,
 ) -> Result<DVector<f64>, Failure> {
     let w = settings.stabilisation_omega;
-    let target = velocity * (-2.0 * w) - gap * (w * w);
+    let target = velocity * (-2.0 * w) - gap * (w * w) + gap_reference;
     let rhs = G_A.transpose() * q_ddot + bias - target;
     // θ̈ = v + J_A⁺ (rhs − J_A v) with v = −c θ̇, the same as (33); by
     // Gram–Schmidt on the rows of J_A when they are clearly independent.
@@ -708,6 +718,28 @@ pub fn run_segment(
             .map(|(&l, &side)| contact_kinematics(model, l, side, s.q, s.q_dot, &s.theta, &s.theta_dot))
             .collect()
     };
+    // A contact that starts the segment open by more than round-off (one
+    // just made by a whole-arm touch, within `touch_tolerance_m`) has its gap
+    // steered to zero along the segment's blend, rather than pulled shut at
+    // the stabilisation's rate, which would jolt the hand; the others are
+    // held closed by the stabilisation alone.
+    let start_gaps: Vec<f64> = kin_of(&state)
+        .iter()
+        .map(|c| if c.gap > OPEN_GAP { c.gap } else { 0.0 })
+        .collect();
+    let duration = (k1 - k0) as f64 * dt;
+    let omega = settings.stabilisation_omega;
+    let gap_reference = |t: f64| -> DVector<f64> {
+        let (s, s1, s2) = min_jerk_derivatives((t - k0 as f64 * dt) / duration);
+        let (d, dd, ddd) = (1.0 - s, -s1 / duration, -s2 / (duration * duration));
+        let mut r = DVector::zeros(mode.k());
+        let mut row = 0;
+        for (c, &d0) in mode.contacts.iter().zip(&start_gaps) {
+            r[row] = d0 * (ddd + 2.0 * omega * dd + omega * omega * d);
+            row += if c.kind == ContactKind::Rolling { 2 } else { 1 };
+        }
+        r
+    };
     // Pass 1: kinematics, (33), integration, geometry.
     for k in k0..k1 {
         let t = k as f64 * dt;
@@ -724,6 +756,7 @@ pub fn run_segment(
             &g.bias,
             &g.velocity,
             &g.gap,
+            &gap_reference(t),
             &Vector3::from(q_ddot),
             &DVector::from_column_slice(&state.theta_dot),
         )
@@ -768,7 +801,16 @@ pub fn run_segment(
         }
         let peak = pass1.iter().fold(0.0f64, |m, s| m.max(s.kin[i].v_t.abs()));
         let eps = (SLIP_REL * peak).clamp(SLIP_EPS, SLIP_EPS_MAX);
-        let Some(first) = pass1.iter().position(|s| s.kin[i].v_t.abs() > eps) else {
+        // A slip speed inherited at the start (the previous segment's
+        // stabilisation lag, up to a stick speed) decays before the motion
+        // takes over: the direction is the one the motion then takes.
+        let inherited = pass1.first().map_or(0.0, |s| s.kin[i].v_t.abs());
+        let eps_start = if inherited <= INHERITED_SLIP_MAX {
+            eps.max(inherited)
+        } else {
+            eps
+        };
+        let Some(first) = pass1.iter().position(|s| s.kin[i].v_t.abs() > eps_start) else {
             return Err(TimedFailure {
                 t: k0 as f64 * dt,
                 failure: Failure::NoSlip { link: c.link },
@@ -776,7 +818,7 @@ pub fn run_segment(
         };
         let sign = pass1[first].kin[i].v_t.signum();
         for (k, step) in pass1.iter().enumerate() {
-            if step.kin[i].v_t * sign < -eps {
+            if step.kin[i].v_t * sign < -(if k < first { eps_start } else { eps }) {
                 return Err(TimedFailure {
                     t: step.t,
                     failure: Failure::SlidingReversal { link: c.link },

@@ -14,9 +14,11 @@
 //! end where the link is within `touch_tolerance_m` of the object, at rest,
 //! and the subgoal there carries the larger contact set. Subgoals are
 //! expanded latest-time first (ties: lower cost, then creation order) until
-//! `itmax` complete sequences are found or `max_expansions` is spent; the
-//! initial-grasp family is tried best first. Everything is seeded: the same
-//! scenario and seed give the same graph and plan, whatever the thread count.
+//! the graph holds `itmax` complete sequences or `max_expansions` is spent.
+//! One graph is grown per initial grasp, best first, until `graphs` of them
+//! reach the goal (Fig. 10 shows three); the cheapest sequence of all is
+//! chosen. Everything is seeded: the same scenario and seed give the same
+//! graphs and plan, whatever the thread count.
 
 use std::collections::BTreeMap;
 
@@ -217,9 +219,27 @@ fn try_mode(
     Try::Failed(failures)
 }
 
-/// Plan: search the subgoal graph from each initial grasp in `grasps` (best
-/// first) until `itmax` complete sequences are found; returns the report
-/// and the minimum-cost sequence, if any.
+/// One initial grasp's transition graph, with local node ids (0 = root).
+struct Tree {
+    nodes: Vec<GraphNode>,
+    edges: Vec<GraphEdge>,
+    sequences: Vec<FoundSequence>,
+    complete: Vec<Vec<SegmentSpec>>,
+    failures: BTreeMap<String, usize>,
+    segment_tries: usize,
+    expansions: usize,
+    furthest_time_s: f64,
+}
+
+/// Plan: build the transition graph of each of the best initial grasps in
+/// `grasps` (best first), each collecting up to `itmax` complete sequences,
+/// until `graphs` of them hold one (the paper builds three graphs for
+/// itmax = 2); returns the report and the minimum-cost sequence (31), if any.
+///
+/// The trees are grown in parallel, as many at a time as graphs are still
+/// wanted, each with its own random stream (the seed's stream number is the
+/// grasp's rank), and merged in rank order: the result does not depend on
+/// the thread count. `progress` sees the report after each batch.
 pub fn plan(
     model: &Model,
     scenario: &Scenario,
@@ -228,131 +248,27 @@ pub fn plan(
 ) -> (SearchReport, Option<Chosen>) {
     let settings = &scenario.planner;
     let nominal = NominalTrajectory::new(&scenario.task, settings.nominal);
-    let dt = settings.dt_s;
-    let k_goal = scenario.n_steps();
-    let min_steps = ((settings.segment_min_s / dt).round() as usize).max(1);
-    let max_steps = ((settings.segment_max_s / dt).round() as usize).max(min_steps);
-    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
     let mut report = SearchReport {
         seed: settings.seed,
         cost_kind: settings.cost.name().to_string(),
         ..SearchReport::default()
     };
     let mut complete: Vec<(usize, Vec<SegmentSpec>)> = Vec::new();
-    for (g, grasp) in grasps.iter().enumerate().take(settings.grasp_candidates) {
-        if complete.len() >= settings.itmax {
-            break;
+    let candidates = grasps.len().min(settings.grasp_candidates);
+    let (mut next, mut built) = (0, 0);
+    while built < settings.graphs && next < candidates {
+        let end = (next + settings.graphs - built).min(candidates);
+        let trees: Vec<Tree> = (next..end)
+            .into_par_iter()
+            .map(|g| grow_tree(model, scenario, &nominal, g, &grasps[g]))
+            .collect();
+        for (g, tree) in (next..end).zip(trees) {
+            built += usize::from(!tree.sequences.is_empty());
+            merge_tree(&mut report, &mut complete, g, tree);
         }
-        report.grasps_tried += 1;
-        let mut nodes: Vec<Node> = vec![Node {
-            k: 0,
-            state: grasp.state(scenario.task.start.to_q()),
-            contacts: grasp.links.clone(),
-            cost: 0.0,
-            depth: 0,
-            segment: None,
-            parent: None,
-        }];
-        let id0 = report.graph.nodes.len();
-        let ids = |i: usize| id0 + i;
-        push_graph_node(&mut report.graph, model, g, &nodes[0], ids(0), None, "start", dt);
-        let mut open: Vec<usize> = vec![0];
-        let mut expansions = 0;
-        while complete.len() < settings.itmax && expansions < settings.max_expansions && !open.is_empty() {
-            // Latest time first; ties: lower cost, then older.
-            let pick = (0..open.len())
-                .max_by(|&a, &b| {
-                    let (na, nb) = (&nodes[open[a]], &nodes[open[b]]);
-                    na.k.cmp(&nb.k)
-                        .then(nb.cost.total_cmp(&na.cost))
-                        .then(open[b].cmp(&open[a]))
-                })
-                .expect("open is not empty");
-            let n = open.swap_remove(pick);
-            expansions += 1;
-            report.expansions += 1;
-            let modes = allowed_modes(model, &nodes[n].contacts);
-            for _ in 0..settings.max_draws {
-                let k = nodes[n].k;
-                let remaining = k_goal - k;
-                let k1 = if remaining <= min_steps || rng.random_bool(settings.goal_bias) {
-                    k_goal
-                } else {
-                    k + rng.random_range(min_steps..=max_steps.min(remaining))
-                };
-                let node = &nodes[n];
-                let tries: Vec<Try> = modes
-                    .par_iter()
-                    .map(|m| try_mode(model, scenario, &nominal, node, m, k1))
-                    .collect();
-                report.segment_tries += tries.len();
-                let mut any = false;
-                for t in tries {
-                    match t {
-                        Try::Failed(fs) => {
-                            for f in fs {
-                                *report.failures.entry(f.failure.cause()).or_insert(0) += 1;
-                                report.furthest_time_s = report.furthest_time_s.max(f.t);
-                            }
-                        }
-                        Try::Reached(spec, out, new_link) => {
-                            any = true;
-                            let parent = &nodes[n];
-                            let mut contacts = spec.mode.links();
-                            if let Some(l) = new_link {
-                                contacts.push(l);
-                                contacts.sort();
-                            }
-                            let seg_cost = segment_cost(settings.cost, &out);
-                            let child = Node {
-                                k: spec.k1,
-                                state: out.end.clone(),
-                                contacts,
-                                cost: parent.cost + seg_cost,
-                                depth: parent.depth + 1,
-                                segment: Some(spec.clone()),
-                                parent: Some(n),
-                            };
-                            let c = nodes.len();
-                            report.furthest_time_s = report.furthest_time_s.max(child.k as f64 * dt);
-                            push_graph_node(
-                                &mut report.graph,
-                                model,
-                                g,
-                                &child,
-                                ids(c),
-                                Some(ids(n)),
-                                &spec.mode.label(model),
-                                dt,
-                            );
-                            report.graph.edges.push(GraphEdge {
-                                from: ids(n),
-                                to: ids(c),
-                                mode: spec.mode.label(model),
-                                order: child.depth,
-                                cost: seg_cost,
-                                new_contact: new_link.is_some(),
-                            });
-                            let at_goal = child.k == k_goal;
-                            nodes.push(child);
-                            if at_goal {
-                                if complete.len() < settings.itmax {
-                                    let path = path_to(&nodes, c);
-                                    report.sequences.push(found_sequence(&nodes, &path, g, model, dt, &ids));
-                                    complete.push((g, path.iter().filter_map(|&i| nodes[i].segment.clone()).collect()));
-                                }
-                            } else {
-                                open.push(c);
-                            }
-                        }
-                    }
-                }
-                progress(&report);
-                if any {
-                    break;
-                }
-            }
-        }
+        report.grasps_tried += end - next;
+        next = end;
+        progress(&report);
     }
     let chosen = report
         .sequences
@@ -366,6 +282,158 @@ pub fn plan(
         segments: complete[i].1.clone(),
     });
     (report, chosen)
+}
+
+/// Append a tree to the report, its node ids shifted past those already there.
+fn merge_tree(report: &mut SearchReport, complete: &mut Vec<(usize, Vec<SegmentSpec>)>, g: usize, tree: Tree) {
+    let id0 = report.graph.nodes.len();
+    report.graph.nodes.extend(tree.nodes.into_iter().map(|mut n| {
+        n.id += id0;
+        n.parent = n.parent.map(|p| p + id0);
+        n
+    }));
+    report.graph.edges.extend(tree.edges.into_iter().map(|mut e| {
+        e.from += id0;
+        e.to += id0;
+        e
+    }));
+    report.sequences.extend(tree.sequences.into_iter().map(|mut s| {
+        s.nodes.iter_mut().for_each(|n| *n += id0);
+        s
+    }));
+    complete.extend(tree.complete.into_iter().map(|c| (g, c)));
+    for (cause, count) in tree.failures {
+        *report.failures.entry(cause).or_insert(0) += count;
+    }
+    report.segment_tries += tree.segment_tries;
+    report.expansions += tree.expansions;
+    report.furthest_time_s = report.furthest_time_s.max(tree.furthest_time_s);
+}
+
+/// Grow the transition graph of initial grasp `g` (rank in the family)
+/// until it holds `itmax` complete sequences or `max_expansions` is spent.
+fn grow_tree(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    g: usize,
+    grasp: &GraspCandidate,
+) -> Tree {
+    let settings = &scenario.planner;
+    let dt = settings.dt_s;
+    let k_goal = scenario.n_steps();
+    let min_steps = ((settings.segment_min_s / dt).round() as usize).max(1);
+    let max_steps = ((settings.segment_max_s / dt).round() as usize).max(min_steps);
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    rng.set_stream(g as u64);
+    let mut tree = Tree {
+        nodes: Vec::new(),
+        edges: Vec::new(),
+        sequences: Vec::new(),
+        complete: Vec::new(),
+        failures: BTreeMap::new(),
+        segment_tries: 0,
+        expansions: 0,
+        furthest_time_s: 0.0,
+    };
+    let mut nodes: Vec<Node> = vec![Node {
+        k: 0,
+        state: grasp.state(scenario.task.start.to_q()),
+        contacts: grasp.links.clone(),
+        cost: 0.0,
+        depth: 0,
+        segment: None,
+        parent: None,
+    }];
+    tree.nodes.push(graph_node(g, &nodes[0], 0, None, "start", dt));
+    let mut open: Vec<usize> = vec![0];
+    while tree.complete.len() < settings.itmax && tree.expansions < settings.max_expansions && !open.is_empty() {
+        // Latest time first; ties: lower cost, then older.
+        let pick = (0..open.len())
+            .max_by(|&a, &b| {
+                let (na, nb) = (&nodes[open[a]], &nodes[open[b]]);
+                na.k.cmp(&nb.k)
+                    .then(nb.cost.total_cmp(&na.cost))
+                    .then(open[b].cmp(&open[a]))
+            })
+            .expect("open is not empty");
+        let n = open.swap_remove(pick);
+        tree.expansions += 1;
+        let modes = allowed_modes(model, &nodes[n].contacts);
+        for _ in 0..settings.max_draws {
+            let k = nodes[n].k;
+            let remaining = k_goal - k;
+            let k1 = if remaining <= min_steps || rng.random_bool(settings.goal_bias) {
+                k_goal
+            } else {
+                k + rng.random_range(min_steps..=max_steps.min(remaining))
+            };
+            let node = &nodes[n];
+            let tries: Vec<Try> = modes
+                .par_iter()
+                .map(|m| try_mode(model, scenario, nominal, node, m, k1))
+                .collect();
+            tree.segment_tries += tries.len();
+            let mut any = false;
+            for t in tries {
+                match t {
+                    Try::Failed(fs) => {
+                        for f in fs {
+                            *tree.failures.entry(f.failure.cause()).or_insert(0) += 1;
+                            tree.furthest_time_s = tree.furthest_time_s.max(f.t);
+                        }
+                    }
+                    Try::Reached(spec, out, new_link) => {
+                        any = true;
+                        let parent = &nodes[n];
+                        let mut contacts = spec.mode.links();
+                        if let Some(l) = new_link {
+                            contacts.push(l);
+                            contacts.sort();
+                        }
+                        let seg_cost = segment_cost(settings.cost, &out);
+                        let child = Node {
+                            k: spec.k1,
+                            state: out.end.clone(),
+                            contacts,
+                            cost: parent.cost + seg_cost,
+                            depth: parent.depth + 1,
+                            segment: Some(spec.clone()),
+                            parent: Some(n),
+                        };
+                        let c = nodes.len();
+                        tree.furthest_time_s = tree.furthest_time_s.max(child.k as f64 * dt);
+                        let label = spec.mode.label(model);
+                        tree.nodes.push(graph_node(g, &child, c, Some(n), &label, dt));
+                        tree.edges.push(GraphEdge {
+                            from: n,
+                            to: c,
+                            mode: label,
+                            order: child.depth,
+                            cost: seg_cost,
+                            new_contact: new_link.is_some(),
+                        });
+                        let at_goal = child.k == k_goal;
+                        nodes.push(child);
+                        if at_goal {
+                            if tree.complete.len() < settings.itmax {
+                                let path = path_to(&nodes, c);
+                                tree.sequences.push(found_sequence(&nodes, &path, g, model, dt));
+                                tree.complete
+                                    .push(path.iter().filter_map(|&i| nodes[i].segment.clone()).collect());
+                            }
+                        } else {
+                            open.push(c);
+                        }
+                    }
+                }
+            }
+            if any {
+                break;
+            }
+        }
+    }
+    tree
 }
 
 /// The plan file of a chosen sequence: the sequence is run again from its
@@ -407,36 +475,19 @@ fn path_to(nodes: &[Node], mut i: usize) -> Vec<usize> {
     path
 }
 
-fn found_sequence(
-    nodes: &[Node],
-    path: &[usize],
-    grasp: usize,
-    model: &Model,
-    dt: f64,
-    ids: &dyn Fn(usize) -> usize,
-) -> FoundSequence {
+fn found_sequence(nodes: &[Node], path: &[usize], grasp: usize, model: &Model, dt: f64) -> FoundSequence {
     let segs: Vec<&SegmentSpec> = path.iter().filter_map(|&i| nodes[i].segment.as_ref()).collect();
     FoundSequence {
         grasp,
-        nodes: path.iter().map(|&i| ids(i)).collect(),
+        nodes: path.to_vec(),
         modes: segs.iter().map(|s| s.mode.label(model)).collect(),
         switching_times_s: segs.iter().skip(1).map(|s| s.k0 as f64 * dt).collect(),
         cost: nodes[*path.last().expect("a path has a node")].cost,
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn push_graph_node(
-    graph: &mut SearchGraph,
-    _model: &Model,
-    grasp: usize,
-    node: &Node,
-    id: usize,
-    parent: Option<usize>,
-    mode: &str,
-    dt: f64,
-) {
-    graph.nodes.push(GraphNode {
+fn graph_node(grasp: usize, node: &Node, id: usize, parent: Option<usize>, mode: &str, dt: f64) -> GraphNode {
+    GraphNode {
         id,
         grasp,
         t_s: node.k as f64 * dt,
@@ -445,5 +496,5 @@ fn push_graph_node(
         contacts: node.contacts.iter().map(|&l| link_name(l)).collect(),
         parent,
         cost: node.cost,
-    });
+    }
 }

@@ -9,6 +9,23 @@ pub fn min_jerk(tau: f64) -> f64 {
     t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
 }
 
+/// The blend and its first two derivatives in `τ`: `(s, s′, s″)` of
+/// [`min_jerk`], zero derivatives outside `[0, 1]`.
+pub fn min_jerk_derivatives(tau: f64) -> (f64, f64, f64) {
+    if tau <= 0.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    if tau >= 1.0 {
+        return (1.0, 0.0, 0.0);
+    }
+    let t = tau;
+    (
+        min_jerk(t),
+        30.0 * t * t * (1.0 + t * (-2.0 + t)),
+        60.0 * t * (1.0 + t * (-3.0 + 2.0 * t)),
+    )
+}
+
 /// The nominal trajectory from the task's start to its goal.
 #[derive(Debug, Clone, Copy)]
 pub struct NominalTrajectory {
@@ -96,7 +113,12 @@ mod tests {
 
     #[test]
     fn discrete_segments_end_exactly_at_rest() {
-        let seg = RestToRest { t0: 0.0, t1: 0.3, q0: [0.0, 0.3, 0.2], q1: [0.1, 0.2, 0.0] };
+        let seg = RestToRest {
+            t0: 0.0,
+            t1: 0.3,
+            q0: [0.0, 0.3, 0.2],
+            q1: [0.1, 0.2, 0.0],
+        };
         let n = 300;
         assert_eq!(seg.at_step(0, n), seg.q0);
         assert_eq!(seg.at_step(n, n), seg.q1);
@@ -105,6 +127,22 @@ mod tests {
         // Zero velocity after the first step up to the blend's flatness.
         let first = seg.at_step(1, n);
         assert!((first[0] - seg.q0[0]).abs() < 1e-7);
+    }
+
+    #[test]
+    fn min_jerk_derivatives_match_finite_differences() {
+        let h = 1e-6;
+        for i in 1..20 {
+            let tau = i as f64 / 20.0;
+            let (s, d1, d2) = min_jerk_derivatives(tau);
+            assert_eq!(s, min_jerk(tau));
+            let fd1 = (min_jerk(tau + h) - min_jerk(tau - h)) / (2.0 * h);
+            let fd2 = (min_jerk_derivatives(tau + h).1 - min_jerk_derivatives(tau - h).1) / (2.0 * h);
+            assert!((d1 - fd1).abs() < 1e-8, "s' at {tau}: {d1} vs {fd1}");
+            assert!((d2 - fd2).abs() < 1e-7, "s'' at {tau}: {d2} vs {fd2}");
+        }
+        assert_eq!(min_jerk_derivatives(0.0), (0.0, 0.0, 0.0));
+        assert_eq!(min_jerk_derivatives(1.0), (1.0, 0.0, 0.0));
     }
 
     #[test]

@@ -108,6 +108,14 @@ fn bad_cases() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'stat
             "planner.dt_s",
         ),
         (
+            "stabilisation too stiff for the step",
+            Box::new(|s| {
+                s["planner"]["dt_s"] = json!(0.01);
+                s["planner"]["stabilisation_omega"] = json!(120.0);
+            }),
+            "planner.stabilisation_omega",
+        ),
+        (
             "duration not a whole number of steps",
             Box::new(|s| s["planner"]["dt_s"] = json!(0.0007)),
             "planner.dt_s",

@@ -3,9 +3,13 @@
 
 use std::path::Path;
 
+use wholearm::contact_mode::{Mode, allowed_modes};
 use wholearm::initial_grasp::initial_grasps;
+use wholearm::inverse::Failure;
 use wholearm::model::Model;
 use wholearm::planner::{chosen_plan, plan};
+use wholearm::sequence::{SegmentSpec, run_one};
+use wholearm::trajectory::NominalTrajectory;
 use wholearm_verify::scenario::Scenario;
 use wholearm_verify::{VerifySettings, verify_plan};
 
@@ -14,27 +18,36 @@ use wholearm_verify::{VerifySettings, verify_plan};
 enum Expect {
     /// Planned, and the plan passes verification.
     Verified,
-    /// Planned, but the open-loop replay fails verification with this reason
-    /// (a known weakness, kept visible rather than hidden by another seed).
-    FailsVerification(&'static str),
 }
 
-/// (file, expected outcome)
-const LIBRARY: &[(&str, Expect)] = &[
-    ("paper_2002.json", Expect::Verified),
-    ("lift_only.json", Expect::Verified),
-    ("heavy_low_friction.json", Expect::Verified),
-    ("disk.json", Expect::Verified),
-    // Seed 1 picks a sequence with a sliding segment; in open loop the
-    // redundant 6-joint hand drifts after it (its null-space motion is
-    // undamped in the forward dynamics), and the verifier says so.
-    (
-        "three_links.json",
-        Expect::FailsVerification("leaves the planned trajectory"),
-    ),
-    ("three_fingers.json", Expect::Verified),
-    ("turn_back.json", Expect::Verified),
+/// What the chosen plan must contain.
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum Feature {
+    /// Nothing in particular.
+    Any,
+    /// A segment with a whole-arm contact: more contacts than the task
+    /// starts with.
+    WholeArm,
+    /// A segment with a sliding contact.
+    Sliding,
+}
+
+/// (file, expected outcome, feature of the chosen plan)
+const LIBRARY: &[(&str, Expect, Feature)] = &[
+    ("paper_2002.json", Expect::Verified, Feature::WholeArm),
+    ("lift_only.json", Expect::Verified, Feature::Any),
+    ("heavy_low_friction.json", Expect::Verified, Feature::WholeArm),
+    ("disk.json", Expect::Verified, Feature::Any),
+    ("spin_disk.json", Expect::Verified, Feature::Sliding),
+    ("three_links.json", Expect::Verified, Feature::Any),
+    ("three_fingers.json", Expect::Verified, Feature::Any),
+    ("turn_back.json", Expect::Verified, Feature::Any),
 ];
+
+fn load(file: &str) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(file);
+    Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap_or_else(|e| panic!("{file}: {e}"))
+}
 
 #[test]
 fn every_data_file_is_listed() {
@@ -45,18 +58,16 @@ fn every_data_file_is_listed() {
         .filter(|n| n.ends_with(".json"))
         .collect();
     names.sort();
-    let mut listed: Vec<String> = LIBRARY.iter().map(|(n, _)| n.to_string()).collect();
-    assert!(LIBRARY.iter().filter(|(_, e)| *e == Expect::Verified).count() >= 6);
+    let mut listed: Vec<String> = LIBRARY.iter().map(|(n, _, _)| n.to_string()).collect();
+    assert!(LIBRARY.iter().filter(|(_, e, _)| *e == Expect::Verified).count() >= 6);
     listed.sort();
     assert_eq!(names, listed, "data/ and the scenario table differ");
 }
 
 #[test]
 fn library_scenarios_plan_and_verify() {
-    for &(file, expect) in LIBRARY {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(file);
-        let scenario =
-            Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap_or_else(|e| panic!("{file}: {e}"));
+    for &(file, expect, feature) in LIBRARY {
+        let scenario = load(file);
         assert!(!scenario.description.is_empty(), "{file}: no description");
         let model = Model::new(&scenario);
         let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates)
@@ -81,10 +92,70 @@ fn library_scenarios_plan_and_verify() {
         );
         match expect {
             Expect::Verified => assert!(r.passed, "{file}: verification {:?}", r.failures),
-            Expect::FailsVerification(why) => {
-                assert!(!r.passed, "{file}: expected to fail verification, passed");
-                assert!(r.failures.iter().any(|f| f.contains(why)), "{file}: {:?}", r.failures);
-            }
+        }
+        let modes: Vec<Mode> = p
+            .segments
+            .iter()
+            .map(|s| Mode::parse(&s.mode, &model).unwrap())
+            .collect();
+        match feature {
+            Feature::Any => {}
+            Feature::WholeArm => assert!(
+                modes
+                    .iter()
+                    .any(|m| m.contacts.len() > scenario.task.initial_contacts.len()),
+                "{file}: no whole-arm contact in the chosen plan"
+            ),
+            Feature::Sliding => assert!(
+                modes.iter().any(|m| m.n_sliding() > 0),
+                "{file}: no sliding in the chosen plan"
+            ),
+        }
+    }
+}
+
+/// The spin needs sliding: rolling from any member of the initial-grasp
+/// family fails on the geometry of the path alone. (In the plane, rolling is
+/// holonomic: with the contact set fixed the hand's configuration follows
+/// from the object's pose, so every all-rolling sequence along the nominal
+/// path meets the same failure, and a new contact leaves three contacts,
+/// whose modes all slide.)
+#[test]
+fn spin_disk_cannot_be_done_by_rolling() {
+    let scenario = load("spin_disk.json");
+    let model = Model::new(&scenario);
+    let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
+    assert!(grasps.len() >= 10, "{} grasps", grasps.len());
+    let nominal = NominalTrajectory::new(&scenario.task, scenario.planner.nominal);
+    let spec = SegmentSpec {
+        k0: 0,
+        k1: scenario.n_steps(),
+        mode: Mode::parse("R1R2", &model).unwrap(),
+    };
+    for (g, grasp) in grasps.iter().enumerate() {
+        let start = grasp.state(scenario.task.start.to_q());
+        let f = run_one(&model, &scenario, &nominal, &spec, &start)
+            .err()
+            .unwrap_or_else(|| panic!("grasp {g}: rolling reaches the goal"));
+        assert!(
+            matches!(
+                f.failure,
+                Failure::ContactOffLink { .. }
+                    | Failure::Penetration { .. }
+                    | Failure::NewContact { .. }
+                    | Failure::JointLimit { .. }
+            ),
+            "grasp {g}: rolling fails on {f}, not on the geometry"
+        );
+        if let Failure::NewContact { link } = f.failure {
+            let mut links = grasp.links.clone();
+            links.push(link);
+            links.sort();
+            let three = allowed_modes(&model, &links);
+            assert!(
+                three.iter().all(|m| m.n_sliding() > 0),
+                "grasp {g}: a 3-contact mode rolls"
+            );
         }
     }
 }

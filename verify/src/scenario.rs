@@ -222,8 +222,12 @@ pub struct PlannerSettings {
     pub dt_s: f64,
     /// Seed of the planner's random switching times [1].
     pub seed: u64,
-    /// Number of complete sequences to collect before selecting (31) [2].
+    /// Complete sequences each transition graph collects (31) [2].
     pub itmax: usize,
+    /// Transition graphs (initial grasps whose search reaches the goal) to
+    /// build before selecting the minimum-cost sequence (31) over all of
+    /// them [3]; the paper builds three for itmax = 2.
+    pub graphs: usize,
     /// Rolling contacts are planned against `rolling_friction_margin · μ`, so
     /// that a forward simulation does not sit on the cone's edge [0.9].
     pub rolling_friction_margin: f64,
@@ -239,7 +243,10 @@ pub struct PlannerSettings {
     pub max_draws: usize,
     /// Relative tolerance on singular values in the rank tests (24)–(27) [1e-6].
     pub rank_tolerance: f64,
-    /// Natural frequency of the gap/velocity stabilisation, rad/s [30].
+    /// Natural frequency of the gap/velocity stabilisation, rad/s [120]. Its
+    /// lag leaves residual contact velocities of order `1/ω²` at the
+    /// switching times; at 30 rad/s they exceed a stick speed after a
+    /// whole-arm touch. `ω·dt_s` may not exceed 0.5.
     pub stabilisation_omega: f64,
     /// Damping of null-space joint motion in redundant modes, 1/s [20].
     pub nullspace_damping: f64,
@@ -285,6 +292,7 @@ impl Default for PlannerSettings {
             dt_s: 0.001,
             seed: 1,
             itmax: 2,
+            graphs: 3,
             rolling_friction_margin: 0.9,
             nominal: Nominal::MinJerk,
             segment_min_s: 0.2,
@@ -292,7 +300,7 @@ impl Default for PlannerSettings {
             goal_bias: 0.2,
             max_draws: 20,
             rank_tolerance: 1e-6,
-            stabilisation_omega: 30.0,
+            stabilisation_omega: 120.0,
             nullspace_damping: 20.0,
             link_end_margin_m: 0.005,
             sample_every: 10,
@@ -306,6 +314,11 @@ impl Default for PlannerSettings {
 
 /// How far the object may reach past the palm's line and still count as touching, m.
 pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
+
+/// Largest `planner.stabilisation_omega · planner.dt_s`: the critically
+/// damped stabilisation integrated with semi-implicit Euler stays accurate
+/// (and far from its stability limit near 1) below it.
+pub const MAX_OMEGA_DT: f64 = 0.5;
 
 /// The built-in paper scenario (Yashima & Yamaguchi, section 5).
 pub const PAPER_SCENARIO_JSON: &str = include_str!("../../data/paper_2002.json");
@@ -526,6 +539,9 @@ impl PlannerSettings {
         if self.itmax == 0 {
             return Err(FieldError::new("planner.itmax", "must be at least 1"));
         }
+        if self.graphs == 0 {
+            return Err(FieldError::new("planner.graphs", "must be at least 1"));
+        }
         positive("planner.rolling_friction_margin", self.rolling_friction_margin)?;
         if self.rolling_friction_margin > 1.0 {
             return Err(FieldError::new("planner.rolling_friction_margin", "must be at most 1"));
@@ -553,6 +569,18 @@ impl PlannerSettings {
         }
         positive("planner.rank_tolerance", self.rank_tolerance)?;
         nonneg("planner.stabilisation_omega", self.stabilisation_omega)?;
+        if self.stabilisation_omega * self.dt_s > MAX_OMEGA_DT {
+            return Err(FieldError::new(
+                "planner.stabilisation_omega",
+                format!(
+                    "{} rad/s times the step planner.dt_s = {} s is {:.3}, more than {MAX_OMEGA_DT}: the \
+                     stabilisation would be inaccurate or unstable (lower it, or the step)",
+                    self.stabilisation_omega,
+                    self.dt_s,
+                    self.stabilisation_omega * self.dt_s
+                ),
+            ));
+        }
         nonneg("planner.nullspace_damping", self.nullspace_damping)?;
         nonneg("planner.link_end_margin_m", self.link_end_margin_m)?;
         if self.max_expansions == 0 {
