@@ -108,6 +108,11 @@ fn bad_cases() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'stat
             "planner.dt_s",
         ),
         (
+            "no transition graph wanted",
+            Box::new(|s| s["planner"]["graphs"] = json!(0)),
+            "planner.graphs",
+        ),
+        (
             "stabilisation too stiff for the step",
             Box::new(|s| {
                 s["planner"]["dt_s"] = json!(0.01);
