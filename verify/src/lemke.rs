@@ -35,6 +35,15 @@
 //! `x_B + T x_N = b`, an `n × (n + 2)` row-major block of one preallocated
 //! `Vec<f64>` (n + 1 non-basic columns and the right-hand side); a pivot is
 //! one rank-one update of it and allocates nothing.
+//!
+//! # Speed
+//! [`Lemke::solve_in_place`] leaves `z` and `w` in the workspace and
+//! allocates nothing (the verifier's entry point); [`Lemke::solve`] copies
+//! them into a [`LcpSolution`]. The pivoting and the solution check are
+//! compiled once per size for `n ≤` [`SIZED_MAX_N`] (the loops then have
+//! constant trip counts and unroll) and once for any size; both versions do
+//! the same floating-point operations in the same order, so they return
+//! bit-identical results (property test `sized_kernels_match_generic`).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -63,6 +72,10 @@ pub const REGULARISATION_SHIFTS: [f64; 8] = [10.0, 1.0, 1e-1, 1e-2, 1e-4, 1e-6, 
 /// Number of extra covering vectors (deterministic, entries in `[0.5, 1.5]`)
 /// tried by [`Lemke::solve`] after the regularised retries.
 pub const EXTRA_COVERING_VECTORS: usize = 4;
+
+/// Largest `n` for which the pivoting and the check run in a version
+/// compiled for that size (see the module doc, "Speed").
+pub const SIZED_MAX_N: usize = 12;
 
 /// How one solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -165,6 +178,20 @@ pub struct LcpSolution {
     pub residual: LcpResidual,
 }
 
+/// Result of [`Lemke::solve_in_place`]: an [`LcpSolution`] whose `z` and `w`
+/// stay in the solver ([`Lemke::z`], [`Lemke::w`]) until its next solve.
+#[derive(Debug, Clone, Copy)]
+pub struct LcpOutcome {
+    /// How the solve ended.
+    pub status: LcpStatus,
+    /// Which path produced `z`.
+    pub path: SolvePath,
+    /// Pivots over all Lemke attempts of this solve.
+    pub pivots: usize,
+    /// Residuals of `z` against the original problem.
+    pub residual: LcpResidual,
+}
+
 /// Check a candidate `z` of LCP(M, q) (`M` n×n, `q`, `z` length n): returns
 /// `w = M z̄ + q` (`z̄` = `z` with rounding-level entries set to zero; `z̄ = z`
 /// for this module's solutions), the residuals and whether it is accepted:
@@ -183,6 +210,28 @@ pub fn check_solution(M: &DMatrix<f64>, q: &DVector<f64>, z: &DVector<f64>) -> (
     (w, res, ok)
 }
 
+/// Calls `$f::<n>(args)` for `n ≤ SIZED_MAX_N` (`n = q.len()`), `$f::<0>`
+/// (any size) otherwise or when `$generic`.
+macro_rules! sized {
+    ($generic:expr, $n:expr, $($f:ident)::+ ( $($arg:expr),* )) => {
+        match if $generic { 0 } else { $n } {
+            1 => $($f)::+::<1>($($arg),*),
+            2 => $($f)::+::<2>($($arg),*),
+            3 => $($f)::+::<3>($($arg),*),
+            4 => $($f)::+::<4>($($arg),*),
+            5 => $($f)::+::<5>($($arg),*),
+            6 => $($f)::+::<6>($($arg),*),
+            7 => $($f)::+::<7>($($arg),*),
+            8 => $($f)::+::<8>($($arg),*),
+            9 => $($f)::+::<9>($($arg),*),
+            10 => $($f)::+::<10>($($arg),*),
+            11 => $($f)::+::<11>($($arg),*),
+            12 => $($f)::+::<12>($($arg),*),
+            _ => $($f)::+::<0>($($arg),*),
+        }
+    };
+}
+
 /// [`check_solution`] writing `w` into a caller buffer (no allocation).
 fn check_into(
     M: &DMatrix<f64>,
@@ -192,7 +241,33 @@ fn check_into(
     w: &mut [f64],
     r: &mut [f64],
 ) -> (LcpResidual, bool) {
-    let n = q.len();
+    check_into_dispatch(false, M, q, z, zbar, w, r)
+}
+
+fn check_into_dispatch(
+    generic: bool,
+    M: &DMatrix<f64>,
+    q: &DVector<f64>,
+    z: &[f64],
+    zbar: &mut [f64],
+    w: &mut [f64],
+    r: &mut [f64],
+) -> (LcpResidual, bool) {
+    sized!(generic, q.len(), check_into_sized(M, q, z, zbar, w, r))
+}
+
+/// [`check_into`] for `n = N` (`N = 0`: any `n`).
+fn check_into_sized<const N: usize>(
+    M: &DMatrix<f64>,
+    q: &DVector<f64>,
+    z: &[f64],
+    zbar: &mut [f64],
+    w: &mut [f64],
+    r: &mut [f64],
+) -> (LcpResidual, bool) {
+    let n = if N == 0 { q.len() } else { N };
+    let (z, zbar, w, r) = (&z[..n], &mut zbar[..n], &mut w[..n], &mut r[..n]);
+    let q = &q.as_slice()[..n];
     let tol = CHECK_TOL;
     let mut finite = true;
     let mut z_scale = 0.0_f64;
@@ -230,7 +305,7 @@ fn check_into(
     let mut min_w = f64::INFINITY;
     let mut complementarity = 0.0;
     // Certifiable only while the tolerance τ rᵢ stays below the data ‖q‖∞.
-    let mut ok = finite && tol * w_scale <= amax(q.as_slice());
+    let mut ok = finite && tol * w_scale <= amax(q);
     for i in 0..n {
         min_w = min_w.min(w[i]);
         complementarity += (zbar[i] * w[i]).abs();
@@ -333,6 +408,18 @@ pub struct Lemke {
     /// `self.rhs` holds its `w` and this its residual (a repeated check of
     /// the cleaned `z` gives exactly these).
     checked: Option<LcpResidual>,
+    /// Ratios of the ratio test (length n).
+    ratio: Vec<f64>,
+    /// `z` and `w` of the plain attempt, kept while [`Lemke::solve`] retries
+    /// (length n each).
+    plain_z: Vec<f64>,
+    plain_w: Vec<f64>,
+    /// Largest `n` the buffers fit.
+    capacity: usize,
+    /// Size of the last solve (the length of [`Lemke::z`], [`Lemke::w`]).
+    n: usize,
+    /// Use only the any-size kernels (for tests: see the module doc, "Speed").
+    generic: bool,
 }
 
 impl Lemke {
@@ -358,9 +445,34 @@ impl Lemke {
             support_len: 0,
             ray_entering: NONE,
             checked: None,
+            ratio: Vec::new(),
+            plain_z: Vec::new(),
+            plain_w: Vec::new(),
+            capacity: 0,
+            n: 0,
+            generic: false,
         };
         s.reserve(capacity);
         s
+    }
+
+    /// Run only the kernels compiled for any size, never those compiled for
+    /// one `n` (see the module doc, "Speed"); results are the same bit for
+    /// bit. For tests that compare the two.
+    #[doc(hidden)]
+    pub fn with_generic_kernels(mut self) -> Self {
+        self.generic = true;
+        self
+    }
+
+    /// `z` of the last solve (length n): see [`LcpSolution::z`].
+    pub fn z(&self) -> &[f64] {
+        &self.z[..self.n]
+    }
+
+    /// `w = M z + q` of the last solve (length n): see [`LcpSolution::w`].
+    pub fn w(&self) -> &[f64] {
+        &self.w[..self.n]
     }
 
     /// Set the pivot limit of every Lemke attempt (default `50·n + 100`).
@@ -370,6 +482,10 @@ impl Lemke {
     }
 
     fn reserve(&mut self, n: usize) {
+        if n <= self.capacity {
+            return;
+        }
+        self.capacity = n;
         fn grow<T: Clone>(v: &mut Vec<T>, len: usize, fill: T) {
             if v.len() < len {
                 v.resize(len, fill);
@@ -392,6 +508,9 @@ impl Lemke {
         grow(&mut self.rowscale, n, 0.0);
         grow(&mut self.zbar, n, 0.0);
         grow(&mut self.lexref, n, 0);
+        grow(&mut self.ratio, n, 0.0);
+        grow(&mut self.plain_z, n, 0.0);
+        grow(&mut self.plain_w, n, 0.0);
     }
 
     /// Plain lexicographic Lemke on LCP(M, q) (`M` n×n, `q` length n) with
@@ -404,20 +523,37 @@ impl Lemke {
     /// # Panics
     /// If the sizes of `M` and `q` disagree.
     pub fn solve_plain(&mut self, M: &DMatrix<f64>, q: &DVector<f64>) -> LcpSolution {
+        let out = self.plain_in_place(M, q);
+        self.package(out)
+    }
+
+    /// [`Lemke::solve_plain`] leaving `z`, `w` in the workspace.
+    fn plain_in_place(&mut self, M: &DMatrix<f64>, q: &DVector<f64>) -> LcpOutcome {
         assert_dims(M, q);
         let n = q.len();
-        if !all_finite(M, q) {
+        self.reserve(n);
+        self.n = n;
+        // One pass: finiteness and s_M = max|Mᵢⱼ|.
+        let (mut finite, mut s_M) = (true, 0.0_f64);
+        for &m in M.as_slice() {
+            finite &= m.is_finite();
+            s_M = s_M.max(m.abs());
+        }
+        let (mut q_finite, mut q_nonneg) = (true, true);
+        for &x in q.as_slice() {
+            q_finite &= x.is_finite();
+            q_nonneg &= x >= 0.0;
+        }
+        if !(finite && q_finite) {
             return self.finish(M, q, LcpStatus::NonFinite, SolvePath::None, 0);
         }
-        if q.as_slice().iter().all(|&x| x >= 0.0) {
-            self.reserve(n);
+        if q_nonneg {
             self.z[..n].fill(0.0);
             self.checked = None;
             return self.finish(M, q, LcpStatus::Solved, SolvePath::Trivial, 0);
         }
-        self.reserve(n);
         self.cover[..n].fill(1.0);
-        let (end, pivots) = self.run(M, q, 0.0, None);
+        let (end, pivots) = self.run(M, q, 0.0, None, s_M);
         let status = self.judge(M, q, end, 0.0);
         let path = if status == LcpStatus::Solved {
             SolvePath::Lemke
@@ -425,6 +561,18 @@ impl Lemke {
             SolvePath::None
         };
         self.finish(M, q, status, path, pivots)
+    }
+
+    /// Copy an outcome's `z`, `w` out of the workspace.
+    fn package(&self, out: LcpOutcome) -> LcpSolution {
+        LcpSolution {
+            z: DVector::from_column_slice(self.z()),
+            w: DVector::from_column_slice(self.w()),
+            status: out.status,
+            path: out.path,
+            pivots: out.pivots,
+            residual: out.residual,
+        }
     }
 
     /// Robust solve of LCP(M, q) (`M` n×n, `q` length n), the verifier's
@@ -460,12 +608,23 @@ impl Lemke {
     /// # Panics
     /// If the sizes of `M` and `q` disagree.
     pub fn solve(&mut self, M: &DMatrix<f64>, q: &DVector<f64>) -> LcpSolution {
-        let plain = self.solve_plain(M, q);
+        let out = self.solve_in_place(M, q);
+        self.package(out)
+    }
+
+    /// [`Lemke::solve`] without allocating: `z` and `w` stay in the
+    /// workspace, read them with [`Lemke::z`] and [`Lemke::w`]. The same
+    /// stages, results and panics.
+    pub fn solve_in_place(&mut self, M: &DMatrix<f64>, q: &DVector<f64>) -> LcpOutcome {
+        let plain = self.plain_in_place(M, q);
         if plain.status == LcpStatus::Solved || plain.status == LcpStatus::NonFinite {
             return plain;
         }
         let n = q.len();
+        self.plain_z[..n].copy_from_slice(&self.z[..n]);
+        self.plain_w[..n].copy_from_slice(&self.w[..n]);
         let mut pivots = plain.pivots;
+        let s_M = M.amax();
         // Stage 3, first retry: restart from the two complementary bases next to the
         // plain run's secondary ray (z₀ replaced by wₚ or zₚ, p the pair of
         // the entering variable).
@@ -484,7 +643,7 @@ impl Lemke {
                     k += 1;
                 }
                 self.cover[..n].fill(1.0);
-                let (end, p) = self.run(M, q, 0.0, Some(k));
+                let (end, p) = self.run(M, q, 0.0, Some(k), s_M);
                 pivots += p;
                 if self.judge(M, q, end, 0.0) == LcpStatus::Solved {
                     return self.finish(M, q, LcpStatus::Solved, SolvePath::Regularised, pivots);
@@ -493,11 +652,10 @@ impl Lemke {
         }
         // Stage 3, second retry: continuation on M + δI, δ decreasing to 0, each run warm
         // started from the complementary basis the previous one ended on.
-        let s_M = M.amax();
         self.cover[..n].fill(1.0);
         let mut support = None;
         for &rel in REGULARISATION_SHIFTS.iter() {
-            let (end, p) = self.run(M, q, rel * s_M, support);
+            let (end, p) = self.run(M, q, rel * s_M, support, s_M);
             pivots += p;
             if self.judge(M, q, end, rel * s_M) == LcpStatus::Solved {
                 return self.finish(M, q, LcpStatus::Solved, SolvePath::Regularised, pivots);
@@ -515,28 +673,29 @@ impl Lemke {
                 seed ^= seed << 17;
                 self.cover[i] = 0.5 + (seed >> 11) as f64 / (1u64 << 53) as f64;
             }
-            let (end, p) = self.run(M, q, 0.0, None);
+            let (end, p) = self.run(M, q, 0.0, None, s_M);
             pivots += p;
             if self.judge(M, q, end, 0.0) == LcpStatus::Solved {
                 return self.finish(M, q, LcpStatus::Solved, SolvePath::Regularised, pivots);
             }
         }
         // Stage 4: exact enumeration.
-        if n <= ENUMERATION_MAX_N {
-            if self.enumerate(M, q) {
-                return self.finish(M, q, LcpStatus::Solved, SolvePath::Enumeration, pivots);
-            }
-            let mut out = plain;
-            out.status = LcpStatus::RayTermination;
-            out.pivots = pivots;
-            return out;
+        if n <= ENUMERATION_MAX_N && self.enumerate(M, q) {
+            return self.finish(M, q, LcpStatus::Solved, SolvePath::Enumeration, pivots);
         }
+        // Nothing: the plain attempt's iterate.
+        self.z[..n].copy_from_slice(&self.plain_z[..n]);
+        self.w[..n].copy_from_slice(&self.plain_w[..n]);
         let mut out = plain;
+        if n <= ENUMERATION_MAX_N {
+            out.status = LcpStatus::RayTermination;
+        }
         out.pivots = pivots;
         out
     }
 
-    /// Package `self.z[..n]` as a solution (computes `w` and the residual).
+    /// Finish a solve with `z = self.z[..n]`: `w` into `self.w` and the
+    /// residual (NaN for non-finite data).
     fn finish(
         &mut self,
         M: &DMatrix<f64>,
@@ -544,11 +703,11 @@ impl Lemke {
         status: LcpStatus,
         path: SolvePath,
         pivots: usize,
-    ) -> LcpSolution {
+    ) -> LcpOutcome {
         let n = q.len();
-        self.reserve(n);
         if status == LcpStatus::NonFinite && !all_finite(M, q) {
-            let nan = DVector::from_element(n, f64::NAN);
+            self.z[..n].fill(f64::NAN);
+            self.w[..n].fill(f64::NAN);
             let residual = LcpResidual {
                 min_z: f64::NAN,
                 min_w: f64::NAN,
@@ -557,38 +716,32 @@ impl Lemke {
                 z_scale: f64::NAN,
                 w_scale: f64::NAN,
             };
-            return LcpSolution {
-                z: nan.clone(),
-                w: nan,
+            return LcpOutcome {
                 status,
                 path,
                 pivots,
                 residual,
             };
         }
-        let z = DVector::from_column_slice(&self.z[..n]);
         if let Some(residual) = self.checked.take().filter(|_| status == LcpStatus::Solved) {
-            return LcpSolution {
-                z,
-                w: DVector::from_column_slice(&self.rhs[..n]),
+            self.w[..n].copy_from_slice(&self.rhs[..n]);
+            return LcpOutcome {
                 status,
                 path,
                 pivots,
                 residual,
             };
         }
-        let mut w = DVector::zeros(n);
-        let (residual, _) = check_into(
+        let (residual, _) = check_into_dispatch(
+            self.generic,
             M,
             q,
-            z.as_slice(),
+            &self.z[..n],
             &mut self.zbar[..n],
-            w.as_mut_slice(),
+            &mut self.w[..n],
             &mut self.rowscale[..n],
         );
-        LcpSolution {
-            z,
-            w,
+        LcpOutcome {
             status,
             path,
             pivots,
@@ -634,7 +787,8 @@ impl Lemke {
     /// `self.z` becomes the cleaned `z̄`.
     fn check_z(&mut self, M: &DMatrix<f64>, q: &DVector<f64>) -> bool {
         let n = q.len();
-        let (mut res, ok) = check_into(
+        let (mut res, ok) = check_into_dispatch(
+            self.generic,
             M,
             q,
             &self.z[..n],
@@ -705,16 +859,35 @@ impl Lemke {
     /// the `α` block), then run Lemke on the transformed problem with
     /// covering vector of ones; if that basis is already feasible the run
     /// ends at once. A (numerically) singular `M_αα` falls back to a cold
-    /// start.
-    fn run(&mut self, M: &DMatrix<f64>, q: &DVector<f64>, shift: f64, warm: Option<usize>) -> (RunEnd, usize) {
-        let n = q.len();
+    /// start. `s_M0 = max|Mᵢⱼ|` of the original `M`.
+    fn run(
+        &mut self,
+        M: &DMatrix<f64>,
+        q: &DVector<f64>,
+        shift: f64,
+        warm: Option<usize>,
+        s_M0: f64,
+    ) -> (RunEnd, usize) {
+        sized!(self.generic, q.len(), Self::run_sized(self, M, q, shift, warm, s_M0))
+    }
+
+    /// [`Lemke::run`] for `n = N` (`N = 0`: any `n`).
+    fn run_sized<const N: usize>(
+        &mut self,
+        M: &DMatrix<f64>,
+        q: &DVector<f64>,
+        shift: f64,
+        warm: Option<usize>,
+        s_M0: f64,
+    ) -> (RunEnd, usize) {
+        let n = if N == 0 { q.len() } else { N };
         self.checked = None;
         let stride = n + 2;
         let rhs = n + 1;
         let z0 = 2 * n;
         // Normalise: M' = (M + shift I)/s_M, q' = q/s_q.
-        let data = M.as_slice();
-        let mut s_M = data.iter().fold(0.0_f64, |a, &m| a.max(m.abs()));
+        let data = &M.as_slice()[..n * n];
+        let mut s_M = s_M0;
         if shift != 0.0 {
             s_M = (0..n).fold(s_M, |a, i| a.max((data[i * n + i] + shift).abs()));
         }
@@ -771,7 +944,7 @@ impl Lemke {
                         warm = None;
                         continue 'fill;
                     }
-                    self.pivot(n, at.0, at.1);
+                    self.pivot::<N>(n, at.0, at.1);
                     pivots += 1;
                 }
                 for r in 0..n {
@@ -788,24 +961,27 @@ impl Lemke {
 
         // First pivot: z₀ enters, the row of min bᵢ/dᵢ leaves; among ties the
         // largest row keeps the tableau lexicographically positive.
-        let cover = |t: &[f64], i: usize| -t[i * stride + n];
         let mut best = f64::INFINITY;
-        for i in 0..n {
-            best = best.min(self.tab[i * stride + rhs] / cover(&self.tab, i));
+        {
+            let (tab, ratio) = (&self.tab[..n * stride], &mut self.ratio[..n]);
+            for (row, x) in tab.chunks_exact(stride).zip(ratio.iter_mut()) {
+                *x = row[rhs] / -row[n];
+                best = best.min(*x);
+            }
         }
         if best >= 0.0 {
             // Only after a warm start: the start basis is feasible.
-            return (self.extract(n, s_q / s_M, RunEnd::Terminated), pivots);
+            return (self.extract::<N>(n, s_q / s_M, RunEnd::Terminated), pivots);
         }
         let band = TIE_TOL * best.abs().max(1.0);
         let mut r = 0;
-        for i in 0..n {
-            if self.tab[i * stride + rhs] / cover(&self.tab, i) <= best + band {
+        for (i, &x) in self.ratio[..n].iter().enumerate() {
+            if x <= best + band {
                 r = i;
             }
         }
         let limit = pivots + self.pivot_limit.unwrap_or(50 * n + 100);
-        let mut leaving = self.pivot(n, r, n);
+        let mut leaving = self.pivot::<N>(n, r, n);
         pivots += 1;
         let end = loop {
             let entering = if leaving < n { leaving + n } else { leaving - n };
@@ -813,7 +989,7 @@ impl Lemke {
                 break RunEnd::PivotLimit;
             }
             let c = self.col_of[entering];
-            let r = match self.ratio_test(n, c) {
+            let r = match self.ratio_test::<N>(n, c) {
                 Ok(Some(r)) => r,
                 Ok(None) => {
                     self.ray_entering = entering;
@@ -821,18 +997,20 @@ impl Lemke {
                 }
                 Err(()) => break RunEnd::NonFinite,
             };
-            leaving = self.pivot(n, r, c);
+            leaving = self.pivot::<N>(n, r, c);
             pivots += 1;
             if leaving == z0 {
                 break RunEnd::Terminated;
             }
         };
-        (self.extract(n, s_q / s_M, end), pivots)
+        (self.extract::<N>(n, s_q / s_M, end), pivots)
     }
 
     /// Read `z = z' · back` off the tableau into `self.z` (clamped at 0);
     /// `NonFinite` if it is not finite, else `end`.
-    fn extract(&mut self, n: usize, back: f64, end: RunEnd) -> RunEnd {
+    #[inline(always)]
+    fn extract<const N: usize>(&mut self, n: usize, back: f64, end: RunEnd) -> RunEnd {
+        let n = if N == 0 { n } else { N };
         let stride = n + 2;
         let mut finite = true;
         for j in 0..n {
@@ -846,38 +1024,51 @@ impl Lemke {
 
     /// Lexicographic minimum-ratio test on column `c`: the blocking row, or
     /// `None` on a ray, `Err` on a non-finite column.
-    fn ratio_test(&mut self, n: usize, c: usize) -> Result<Option<usize>, ()> {
+    #[inline(always)]
+    fn ratio_test<const N: usize>(&mut self, n: usize, c: usize) -> Result<Option<usize>, ()> {
+        let n = if N == 0 { n } else { N };
         let stride = n + 2;
         let rhs = n + 1;
-        let tab = &self.tab;
+        let tab = &self.tab[..n * stride];
+        let ratio = &mut self.ratio[..n];
         let mut colmax = 0.0_f64;
-        for i in 0..n {
-            colmax = colmax.max(tab[i * stride + c].abs());
+        for row in tab.chunks_exact(stride) {
+            colmax = colmax.max(row[c].abs());
         }
         if !colmax.is_finite() {
             return Err(());
         }
         let tol = PIVOT_TOL * colmax.max(1.0);
+        // Ratios of the eligible rows (a > tol); the others are never read.
         let mut best = f64::INFINITY;
-        for i in 0..n {
-            let a = tab[i * stride + c];
+        for (row, x) in tab.chunks_exact(stride).zip(ratio.iter_mut()) {
+            let a = row[c];
             if a > tol {
-                best = best.min(tab[i * stride + rhs].max(0.0) / a);
+                *x = row[rhs].max(0.0) / a;
+                best = best.min(*x);
             }
         }
         if best == f64::INFINITY {
             return Ok(None);
         }
         let band = TIE_TOL * best.abs().max(1.0);
-        self.ties.clear();
-        for i in 0..n {
-            let a = tab[i * stride + c];
-            if a > tol && tab[i * stride + rhs].max(0.0) / a <= best + band {
-                self.ties.push(i);
+        let (mut count, mut first) = (0, 0);
+        for (i, row) in tab.chunks_exact(stride).enumerate() {
+            if row[c] > tol && ratio[i] <= best + band {
+                if count == 0 {
+                    first = i;
+                }
+                count += 1;
             }
         }
-        if self.ties.len() == 1 {
-            return Ok(Some(self.ties[0]));
+        if count == 1 {
+            return Ok(Some(first));
+        }
+        self.ties.clear();
+        for (i, row) in tab.chunks_exact(stride).enumerate() {
+            if row[c] > tol && ratio[i] <= best + band {
+                self.ties.push(i);
+            }
         }
         // The artificial variable leaving ends the run: prefer it.
         let z0_row = self.row_of[2 * n];
@@ -916,7 +1107,9 @@ impl Lemke {
 
     /// Pivot on row `r`, column `c` of the condensed tableau; returns the
     /// variable that left the basis (now non-basic in column `c`).
-    fn pivot(&mut self, n: usize, r: usize, c: usize) -> usize {
+    #[inline(always)]
+    fn pivot<const N: usize>(&mut self, n: usize, r: usize, c: usize) -> usize {
+        let n = if N == 0 { n } else { N };
         let stride = n + 2;
         let p = self.tab[r * stride + c];
         let inv = 1.0 / p;

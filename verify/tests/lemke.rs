@@ -44,17 +44,10 @@ fn vecd(v: &[f64]) -> DVector<f64> {
 
 /// Assert that `sol` is `Solved` and re-check it independently.
 fn assert_solved(M: &DMatrix<f64>, q: &DVector<f64>, sol: &LcpSolution) {
-    assert_eq!(
-        sol.status,
-        LcpStatus::Solved,
-        "not solved: {sol:?}\nM = {M}\nq = {q}"
-    );
+    assert_eq!(sol.status, LcpStatus::Solved, "not solved: {sol:?}\nM = {M}\nq = {q}");
     let (w, res, ok) = check_solution(M, q, &sol.z);
     assert!(ok, "solution fails the check: {res:?}\nz = {}", sol.z);
-    assert!(
-        sol.z.iter().all(|&x| x >= 0.0),
-        "solutions are returned with z ≥ 0"
-    );
+    assert!(sol.z.iter().all(|&x| x >= 0.0), "solutions are returned with z ≥ 0");
     assert!((&w - &sol.w).amax() <= 1e-12 * (1.0 + w.amax()));
 }
 
@@ -73,10 +66,7 @@ fn one_by_one_positive_m_solved_exactly() {
 fn one_by_one_negative_m_with_negative_q_is_a_ray() {
     // w = −z − 1 ≥ 0 needs z ≤ −1 < 0: no solution.
     let (M, q) = (mat(1, &[-1.0]), vecd(&[-1.0]));
-    assert_eq!(
-        Lemke::new(1).solve_plain(&M, &q).status,
-        LcpStatus::RayTermination
-    );
+    assert_eq!(Lemke::new(1).solve_plain(&M, &q).status, LcpStatus::RayTermination);
     let sol = solve_lcp(&M, &q);
     assert_eq!(sol.status, LcpStatus::RayTermination);
     assert_eq!(sol.path, SolvePath::None);
@@ -203,10 +193,7 @@ fn non_finite_input_reports_non_finite() {
     let M = mat(2, &[1.0, f64::NAN, 0.0, 1.0]);
     let q = vecd(&[-1.0, -1.0]);
     assert_eq!(solve_lcp(&M, &q).status, LcpStatus::NonFinite);
-    assert_eq!(
-        Lemke::new(2).solve_plain(&M, &q).status,
-        LcpStatus::NonFinite
-    );
+    assert_eq!(Lemke::new(2).solve_plain(&M, &q).status, LcpStatus::NonFinite);
     let M = mat(2, &[1.0, 0.0, 0.0, 1.0]);
     let q = vecd(&[f64::INFINITY, -1.0]);
     assert_eq!(solve_lcp(&M, &q).status, LcpStatus::NonFinite);
@@ -281,17 +268,10 @@ fn check_rejects_solutions_at_infinity() {
     );
     let M = &K - K.transpose();
     let q = vecd(&[0.0, 0.0, -0.28958272234407306]);
-    assert_eq!(
-        Lemke::new(3).solve_plain(&M, &q).status,
-        LcpStatus::RayTermination
-    );
+    assert_eq!(Lemke::new(3).solve_plain(&M, &q).status, LcpStatus::RayTermination);
     assert!(solve_by_enumeration(&M, &q).is_none());
     assert_ne!(solve_lcp(&M, &q).status, LcpStatus::Solved);
-    let huge = vecd(&[
-        7506597087739041.0,
-        1.5244132767828112e16,
-        4.173326849413444e16,
-    ]);
+    let huge = vecd(&[7506597087739041.0, 1.5244132767828112e16, 4.173326849413444e16]);
     assert!(!check_solution(&M, &q, &huge).2);
 }
 
@@ -433,15 +413,9 @@ fn contact_lcp(rng: &mut Rng, nr: usize, ns: usize) -> (DMatrix<f64>, DVector<f6
     // Rows/columns 0..nc: normal directions, nc..2nc: tangential.
     let D = &J * W_inv * J.transpose();
     let mu: Vec<f64> = (0..nc).map(|_| rng.range(0.1, 1.0)).collect();
-    let sign: Vec<f64> = (0..nc)
-        .map(|_| if rng.below(2) == 0 { 1.0 } else { -1.0 })
-        .collect();
+    let sign: Vec<f64> = (0..nc).map(|_| if rng.below(2) == 0 { 1.0 } else { -1.0 }).collect();
     let zero_or = |rng: &mut Rng, lo: f64, hi: f64| {
-        if rng.below(5) == 0 {
-            0.0
-        } else {
-            rng.range(lo, hi)
-        }
+        if rng.below(5) == 0 { 0.0 } else { rng.range(lo, hi) }
     };
     let b_N: Vec<f64> = (0..nc).map(|_| zero_or(rng, -1.0, 0.5)).collect();
     let b_T: Vec<f64> = (0..nc).map(|_| zero_or(rng, -1.0, 1.0)).collect();
@@ -528,11 +502,91 @@ fn contact_structured_lcps_solved_iff_solvable() {
             "contact LCPs n = {n}: {count} problems, {solvable} solvable ({trivial} trivial); plain Lemke failed on {plain_failed} ({:.1} % of solvable; {plain_fail_status:?}); paths Trivial/Lemke/Regularised/Enumeration/None = {paths:?}",
             100.0 * plain_failed as f64 / solvable.max(1) as f64
         );
-        assert!(
-            solvable > count / 2,
-            "generator should give mostly solvable problems"
-        );
+        assert!(solvable > count / 2, "generator should give mostly solvable problems");
     }
+}
+
+// ------------------------------------- size-specialised kernels
+
+/// Bit-level equality of two results (NaN equal to NaN of the same bits).
+fn same_bits(a: &LcpSolution, b: &LcpSolution) -> bool {
+    let eq = |x: f64, y: f64| x.to_bits() == y.to_bits();
+    let (ra, rb) = (&a.residual, &b.residual);
+    a.status == b.status
+        && a.path == b.path
+        && a.pivots == b.pivots
+        && a.z.len() == b.z.len()
+        && a.z.iter().zip(b.z.iter()).all(|(&x, &y)| eq(x, y))
+        && a.w.iter().zip(b.w.iter()).all(|(&x, &y)| eq(x, y))
+        && eq(ra.min_z, rb.min_z)
+        && eq(ra.min_w, rb.min_w)
+        && eq(ra.complementarity, rb.complementarity)
+        && eq(ra.z_scale, rb.z_scale)
+        && eq(ra.w_scale, rb.w_scale)
+}
+
+/// The kernels compiled for one size (n ≤ `SIZED_MAX_N`) and those for any
+/// size return bit-identical results — statuses, paths, pivot counts, `z`,
+/// `w`, residuals — for the plain and the robust solve, on frictional-contact
+/// LCPs and on small-integer problems full of ties, rays and degenerate
+/// bases (which exercise the lexicographic rule, the retries and the
+/// enumeration); `solve_in_place` leaves the same `z`, `w` as `solve`; and
+/// every `Solved` result passes the check.
+#[test]
+fn sized_kernels_match_generic() {
+    let mut rng = Rng(0x51ED_0002_BEEF_CAFE);
+    let mut sized = Lemke::new(4);
+    let mut generic = Lemke::new(4).with_generic_kernels();
+    let mut solved = [0usize; 2];
+    let mut paths = [0usize; 5];
+    for p in 0..6000 {
+        let (M, q) = if p % 2 == 0 {
+            let (nr, ns) = (rng.below(4), rng.below(5));
+            if nr + ns == 0 {
+                continue;
+            }
+            contact_lcp(&mut rng, nr, ns)
+        } else {
+            let n = 1 + rng.below(14);
+            let M = DMatrix::from_fn(n, n, |_, _| rng.below(5) as f64 - 2.0);
+            let q = DVector::from_fn(n, |_, _| rng.below(3) as f64 - 1.0);
+            (M, q)
+        };
+        let a = sized.solve_plain(&M, &q);
+        let b = generic.solve_plain(&M, &q);
+        assert!(same_bits(&a, &b), "plain: sized {a:?}\ngeneric {b:?}\nM = {M}\nq = {q}");
+        let a = sized.solve(&M, &q);
+        let b = generic.solve(&M, &q);
+        assert!(
+            same_bits(&a, &b),
+            "robust: sized {a:?}\ngeneric {b:?}\nM = {M}\nq = {q}"
+        );
+        let out = sized.solve_in_place(&M, &q);
+        assert_eq!((out.status, out.path, out.pivots), (a.status, a.path, a.pivots));
+        assert!(
+            sized
+                .z()
+                .iter()
+                .zip(a.z.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        assert!(
+            sized
+                .w()
+                .iter()
+                .zip(a.w.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        if a.status == LcpStatus::Solved {
+            assert_solved(&M, &q, &a);
+            solved[p % 2] += 1;
+        }
+        paths[a.path as usize] += 1;
+    }
+    eprintln!(
+        "sized vs generic: solved contact/integer {solved:?}; paths Trivial/Lemke/Regularised/Enumeration/None = {paths:?}"
+    );
+    assert!(paths[SolvePath::Regularised as usize] > 0 && paths[SolvePath::Enumeration as usize] > 0);
 }
 
 // ------------------------------------------------------ peer benchmark sets
@@ -542,11 +596,7 @@ fn contact_structured_lcps_solved_iff_solvable() {
 fn read_bench_set(path: &str) -> Option<Vec<(DMatrix<f64>, DVector<f64>)>> {
     let text = std::fs::read_to_string(path).ok()?;
     let mut lines = text.lines();
-    let numbers = |line: &str| -> Vec<f64> {
-        line.split_whitespace()
-            .map(|x| x.parse().expect("number"))
-            .collect()
-    };
+    let numbers = |line: &str| -> Vec<f64> { line.split_whitespace().map(|x| x.parse().expect("number")).collect() };
     let head = numbers(lines.next().expect("header"));
     let (n, count) = (head[0] as usize, head[1] as usize);
     let set: Vec<_> = (0..count)
