@@ -27,6 +27,9 @@
 //! 7. `realised_a`: the paper's `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` (21)
 //!    over the non-separated contacts (rolling: `N` and `T` rows/columns;
 //!    sliding: the `N` row and the column `W_N − μ sgn(v_T) W_T`), tested by
+//!    [`pmatrix_certified`] (for `k ≤ 6`: every principal minor by Schur
+//!    complements, certified, with the exhaustive LU test deciding any
+//!    doubtful case; the same decision as [`pmatrix_test`]), else
 //!    [`pmatrix_test`].
 
 use std::fmt::Write;
@@ -36,7 +39,9 @@ use nalgebra::{DMatrix, DVector};
 use crate::contact::{ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap};
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
-use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_small, pmatrix_test};
+#[cfg(doc)]
+use crate::pmatrix::pmatrix_test;
+use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_certified, pmatrix_small_certified};
 use crate::scenario::Scenario;
 use crate::world::{ChainPose, Model, perp, sub};
 
@@ -249,6 +254,8 @@ pub struct Forward {
     /// The LCP matrix and vector (reused while the size stays).
     lcp_m: DMatrix<f64>,
     lcp_q: DVector<f64>,
+    /// The LCP solution `z` (clamped at 0).
+    z: Vec<f64>,
     /// Forces `(f_N, f_T)` per contact.
     f: Vec<f64>,
     /// Relative accelerations `Wᵀ ẍ` per contact.
@@ -315,6 +322,7 @@ impl Forward {
             var0: Vec::new(),
             lcp_m: DMatrix::zeros(0, 0),
             lcp_q: DVector::zeros(0),
+            z: Vec::new(),
             f: Vec::new(),
             a_rel: Vec::new(),
             bounding_radius: model.object.a.max(model.object.b),
@@ -461,20 +469,21 @@ impl Forward {
             }
         }
         // 5. Solve.
-        let (z, status, path) = if m == 0 {
-            (DVector::zeros(0), LcpStatus::Solved, SolvePath::Trivial)
+        let z = &mut self.z;
+        z.clear();
+        let (status, path) = if m == 0 {
+            (LcpStatus::Solved, SolvePath::Trivial)
         } else {
-            let mut sol = self.lemke.solve(&self.lcp_m, &self.lcp_q);
-            let zs = sol.z.as_mut_slice();
+            let sol = self.lemke.solve_in_place(&self.lcp_m, &self.lcp_q);
+            let zs = self.lemke.z();
             if sol.status == LcpStatus::Solved || zs.iter().all(|v| v.is_finite()) {
-                for v in zs.iter_mut() {
-                    *v = if v.is_finite() { v.max(0.0) } else { 0.0 };
-                }
+                z.extend(zs.iter().map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 }));
             } else {
-                zs.fill(0.0);
+                z.resize(m, 0.0);
             }
-            (sol.z, sol.status, sol.path)
+            (sol.status, sol.path)
         };
+        let z = &self.z;
         // 6. Extract forces (f_N, f_T per contact) and accelerations.
         let f = &mut self.f;
         f.clear();
@@ -559,7 +568,7 @@ impl Forward {
         } else if 2 * contacts.len() <= AUTO_EXHAUSTIVE_MAX_N {
             a_matrix_small(&contacts, &D, mu)
         } else {
-            a_matrix(&contacts, &D, mu).map(|A| pmatrix_test(&A))
+            a_matrix(&contacts, &D, mu).map(|A| pmatrix_certified(&A))
         };
         let mode = mode_label(&self.model, &contacts);
         InstantResult {
@@ -785,8 +794,8 @@ pub fn a_matrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option
     }))
 }
 
-/// [`pmatrix_test`] of [`a_matrix`] on stack storage, for at most
-/// `AUTO_EXHAUSTIVE_MAX_N / 2` contacts (the same entries and report).
+/// [`pmatrix_certified`] of [`a_matrix`] on stack storage, for `A` of size
+/// at most `AUTO_EXHAUSTIVE_MAX_N` (the same entries).
 fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<PMatrixReport> {
     const N: usize = AUTO_EXHAUSTIVE_MAX_N;
     let mut rows = [0usize; N];
@@ -818,7 +827,7 @@ fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Opti
             a[r * k + c] = cols[c].iter().map(|&(j, w)| w * D[(rows[r], j)]).sum();
         }
     }
-    Some(pmatrix_small(&a[..k * k], k))
+    Some(pmatrix_small_certified(&a[..k * k], k))
 }
 
 /// One forward instant without integration (the forward/inverse consistency

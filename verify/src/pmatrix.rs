@@ -7,6 +7,15 @@
 //! * [`pmatrix_exhaustive`]: every one of the 2ⁿ − 1 principal minors by its
 //!   own LU factorisation with partial pivoting (each minor backward stable);
 //!   `O(2ⁿ n³)`, for `n ≤` [`EXHAUSTIVE_MAX_N`].
+//! * [`pmatrix_certified`]: the verifier's per-step test for `n ≤`
+//!   [`AUTO_EXHAUSTIVE_MAX_N`]. Every principal minor by the Schur-complement
+//!   recursion below (no early stop, stack storage, `O(2ⁿ n²)` flops), then
+//!   *certified*: the result is accepted only if every scaled minor exceeds
+//!   [`CERTIFY_MIN_SCALED_MINOR`], far above [`PMATRIX_TOL`], where the
+//!   rounding of the unpivoted recursion cannot change the decision; in any
+//!   other case (a minor below it, a zero pivot, non-finite data) the answer
+//!   is [`pmatrix_exhaustive`]'s. The decision is that of the exhaustive
+//!   test; the reported minima can differ from its in the last digits.
 //! * [`pmatrix_recursive`]: Tsatsomeros & Li, "A recursive test for
 //!   P-matrices" (BIT 40, 2000). With `B = A[2:n, 2:n]` and the Schur
 //!   complement `C = B − A[2:n, 1] A[1, 2:n] / a₁₁`, the minors of `A` not
@@ -38,6 +47,15 @@ pub const EXHAUSTIVE_MAX_N: usize = 16;
 /// Largest size for which [`pmatrix_test`] uses the exhaustive method.
 pub const AUTO_EXHAUSTIVE_MAX_N: usize = 6;
 
+/// [`pmatrix_certified`] accepts its Schur-complement minors only when
+/// every scaled minor exceeds this (else the exhaustive LU test decides).
+/// Why it is safe: with `A / s` P and every minor ≥ `10⁻⁶`, each pivot of
+/// the recursion is a ratio of two minors, so the entries of the Schur
+/// complements grow by at most ~`10⁶ · 6!`; the relative error of a computed
+/// minor stays below ~`10⁻⁷`, and a minor computed above `10⁻⁶` is truly
+/// above [`PMATRIX_TOL`] = `10⁻¹²`.
+pub const CERTIFY_MIN_SCALED_MINOR: f64 = 1e-6;
+
 /// Largest size [`pmatrix_recursive`] accepts (index sets are 64-bit masks).
 pub const RECURSIVE_MAX_N: usize = 64;
 
@@ -48,6 +66,9 @@ pub enum PMatrixMethod {
     Exhaustive,
     /// Tsatsomeros & Li recursive Schur-complement test.
     Recursive,
+    /// Every principal minor by Schur complements, certified (see
+    /// [`pmatrix_certified`]).
+    Certified,
 }
 
 /// Outcome of a P-matrix test of an n×n matrix.
@@ -280,6 +301,112 @@ pub(crate) fn pmatrix_small(a: &[f64], n: usize) -> PMatrixReport {
     let mut scaled = [1.0; 1 << N];
     scaled_minors_into(&scaled_a[..n * n], n, &mut scaled);
     exhaustive_report(&scaled[..1 << n], s)
+}
+
+/// P-matrix test of the paper's `A` (21) for condition (28) for `n ≤`
+/// [`AUTO_EXHAUSTIVE_MAX_N`], as the verifier runs it at every step: all
+/// `2ⁿ − 1` principal minors by Schur complements, accepted when every
+/// scaled minor exceeds [`CERTIFY_MIN_SCALED_MINOR`] (method `Certified`;
+/// `is_p = true`, `min_minor` / `min_scaled_minor` the smallest minors);
+/// otherwise [`pmatrix_exhaustive`]'s report (method `Exhaustive`). The
+/// decision `is_p` is always the exhaustive test's (module doc). For
+/// `n >` [`AUTO_EXHAUSTIVE_MAX_N`] it is [`pmatrix_test`].
+///
+/// # Panics
+/// If `A` is not square.
+pub fn pmatrix_certified(A: &DMatrix<f64>) -> PMatrixReport {
+    let n = A.nrows();
+    assert_eq!(n, A.ncols(), "P-matrix test: A is {}×{}, not square", n, A.ncols());
+    if n > AUTO_EXHAUSTIVE_MAX_N {
+        return pmatrix_test(A);
+    }
+    let mut a = [0.0; AUTO_EXHAUSTIVE_MAX_N * AUTO_EXHAUSTIVE_MAX_N];
+    for i in 0..n {
+        for j in 0..n {
+            a[i * n + j] = A[(i, j)];
+        }
+    }
+    pmatrix_small_certified(&a[..n * n], n)
+}
+
+/// [`pmatrix_certified`] of the n×n row-major `a` (n ≤
+/// [`AUTO_EXHAUSTIVE_MAX_N`]), on stack storage.
+pub(crate) fn pmatrix_small_certified(a: &[f64], n: usize) -> PMatrixReport {
+    const N: usize = AUTO_EXHAUSTIVE_MAX_N;
+    assert!(n <= N && a.len() == n * n, "pmatrix_small_certified: size");
+    if n == 0 || a.iter().any(|x| !x.is_finite()) {
+        return pmatrix_small(a, n);
+    }
+    let s = a.iter().fold(0.0_f64, |m, &x| m.max(x.abs()));
+    if s == 0.0 {
+        return pmatrix_small(a, n);
+    }
+    let inv = 1.0 / s;
+    let mut scaled_a = [0.0; N * N];
+    for (x, &y) in scaled_a.iter_mut().zip(a) {
+        *x = y * inv;
+    }
+    let mut scaled = [1.0; 1 << N];
+    if !schur_minors_small(&scaled_a, n, n, 0, 0, 0, 1.0, &mut scaled) {
+        return pmatrix_small(a, n);
+    }
+    let report = exhaustive_report(&scaled[..1 << n], s);
+    if report.min_scaled_minor > CERTIFY_MIN_SCALED_MINOR {
+        PMatrixReport {
+            method: PMatrixMethod::Certified,
+            ..report
+        }
+    } else {
+        pmatrix_small(a, n)
+    }
+}
+
+/// Schur-complement recursion (as [`pmatrix_recursive`], without early
+/// stop) on stack storage: `x` holds, with row stride `stride`, the matrix
+/// of the original indices `d..n` (size `n − d`); `mask` the indices `< d`
+/// in α, `factor` the product of their pivots. Writes every scaled minor
+/// `det (A/s)[α ∪ β, α ∪ β]` (β ⊆ d..n nonempty) into `out[mask]`. False if
+/// a pivot is zero (a Schur complement is undefined).
+#[allow(clippy::too_many_arguments)]
+fn schur_minors_small(
+    x: &[f64; AUTO_EXHAUSTIVE_MAX_N * AUTO_EXHAUSTIVE_MAX_N],
+    stride: usize,
+    n: usize,
+    off: usize,
+    d: usize,
+    mask: usize,
+    factor: f64,
+    out: &mut [f64; 1 << AUTO_EXHAUSTIVE_MAX_N],
+) -> bool {
+    let m = n - d;
+    if m == 0 {
+        return true;
+    }
+    let at = |i: usize, j: usize| (off + i) * stride + off + j;
+    let a11 = x[at(0, 0)];
+    let minor = factor * a11;
+    out[mask | (1 << d)] = minor;
+    // Minors without index d: the trailing block, same storage.
+    if !schur_minors_small(x, stride, n, off + 1, d + 1, mask, factor, out) {
+        return false;
+    }
+    if m == 1 {
+        return true;
+    }
+    if a11 == 0.0 {
+        return false;
+    }
+    // Minors with index d: a₁₁ · those of C = B − b c / a₁₁ (stride m − 1).
+    let cb = m - 1;
+    let mut c = [0.0; AUTO_EXHAUSTIVE_MAX_N * AUTO_EXHAUSTIVE_MAX_N];
+    let inv = 1.0 / a11;
+    for i in 0..cb {
+        let f = x[at(i + 1, 0)] * inv;
+        for j in 0..cb {
+            c[i * cb + j] = x[at(i + 1, j + 1)] - f * x[at(0, j + 1)];
+        }
+    }
+    schur_minors_small(&c, cb, n, 0, d + 1, mask | (1 << d), minor, out)
 }
 
 /// The report of the exhaustive test from every scaled minor and the scale.

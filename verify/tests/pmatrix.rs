@@ -6,8 +6,8 @@
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 use wholearm_verify::pmatrix::{
-    PMATRIX_TOL, PMatrixMethod, pmatrix_exhaustive, pmatrix_recursive, pmatrix_test,
-    principal_minors, principal_minors_recursive,
+    CERTIFY_MIN_SCALED_MINOR, PMATRIX_TOL, PMatrixMethod, pmatrix_certified, pmatrix_exhaustive, pmatrix_recursive,
+    pmatrix_test, principal_minors, principal_minors_recursive,
 };
 
 fn mat(n: usize, rows: &[f64]) -> DMatrix<f64> {
@@ -93,10 +93,7 @@ fn tolerance_is_relative_to_the_entry_scale() {
                 assert_eq!(r.is_p, expect, "s = {s}, eps = {eps}: {r:?}");
                 assert!((r.min_scaled_minor - eps.min(1.0)).abs() <= 1e-15 + 1e-6 * eps);
             }
-            assert!(
-                (pmatrix_exhaustive(&A).min_minor - eps * s * s).abs()
-                    <= (1e-15 + 1e-6 * eps) * s * s
-            );
+            assert!((pmatrix_exhaustive(&A).min_minor - eps * s * s).abs() <= (1e-15 + 1e-6 * eps) * s * s);
         }
     }
 }
@@ -104,11 +101,7 @@ fn tolerance_is_relative_to_the_entry_scale() {
 #[test]
 fn empty_matrix_is_vacuously_p() {
     let A = DMatrix::<f64>::zeros(0, 0);
-    for r in [
-        pmatrix_exhaustive(&A),
-        pmatrix_recursive(&A),
-        pmatrix_test(&A),
-    ] {
+    for r in [pmatrix_exhaustive(&A), pmatrix_recursive(&A), pmatrix_test(&A)] {
         assert!(r.is_p);
         assert_eq!(r.min_minor, f64::INFINITY);
     }
@@ -118,16 +111,34 @@ fn empty_matrix_is_vacuously_p() {
 fn non_finite_input_is_not_p_and_nan() {
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         let A = mat(2, &[1.0, 0.0, bad, 1.0]);
-        for r in [
-            pmatrix_exhaustive(&A),
-            pmatrix_recursive(&A),
-            pmatrix_test(&A),
-        ] {
+        for r in [pmatrix_exhaustive(&A), pmatrix_recursive(&A), pmatrix_test(&A)] {
             assert!(!r.is_p);
             assert!(r.min_minor.is_nan());
         }
         assert!(principal_minors(&A).is_none());
     }
+}
+
+/// The certified test on the edge cases: the exhaustive test's reports.
+#[test]
+fn certified_edge_cases_are_the_exhaustive_reports() {
+    let cases = [
+        DMatrix::<f64>::zeros(0, 0),
+        DMatrix::<f64>::zeros(3, 3),
+        mat(2, &[1.0, 0.0, f64::NAN, 1.0]),
+        mat(2, &[0.0, 1.0, -1.0, 0.0]),
+        mat(2, &[1.0, 2.0, 3.0, 1.0]),
+    ];
+    for A in &cases {
+        let (ex, ce) = (pmatrix_exhaustive(A), pmatrix_certified(A));
+        assert_eq!(ex.is_p, ce.is_p, "{A}");
+        assert_eq!(ce.method, PMatrixMethod::Exhaustive, "{A}");
+        assert_eq!(ex.min_minor.to_bits(), ce.min_minor.to_bits(), "{A}");
+    }
+    let A = mat(2, &[2.0, 1.0, 1.0, 2.0]);
+    let ce = pmatrix_certified(&A);
+    assert_eq!(ce.method, PMatrixMethod::Certified);
+    assert!(ce.is_p && (ce.min_minor - 2.0).abs() < 1e-15 && (ce.min_scaled_minor - 0.75).abs() < 1e-15);
 }
 
 #[test]
@@ -141,26 +152,14 @@ fn zero_matrix_is_not_p() {
 
 #[test]
 fn pmatrix_test_chooses_method_by_size() {
-    assert_eq!(
-        pmatrix_test(&DMatrix::identity(4, 4)).method,
-        PMatrixMethod::Exhaustive
-    );
-    assert_eq!(
-        pmatrix_test(&DMatrix::identity(6, 6)).method,
-        PMatrixMethod::Exhaustive
-    );
+    assert_eq!(pmatrix_test(&DMatrix::identity(4, 4)).method, PMatrixMethod::Exhaustive);
+    assert_eq!(pmatrix_test(&DMatrix::identity(6, 6)).method, PMatrixMethod::Exhaustive);
     let r = pmatrix_test(&DMatrix::identity(7, 7));
     assert_eq!(r.method, PMatrixMethod::Recursive);
     assert!(r.is_p && (r.min_minor - 1.0).abs() < 1e-15);
     // A large P-matrix: 2²⁰ − 1 minors by the recursion.
     let n = 20;
-    let A = DMatrix::from_fn(n, n, |i, j| {
-        if i == j {
-            3.0
-        } else {
-            1.0 / (1.0 + (i + 2 * j) as f64)
-        }
-    });
+    let A = DMatrix::from_fn(n, n, |i, j| if i == j { 3.0 } else { 1.0 / (1.0 + (i + 2 * j) as f64) });
     let r = pmatrix_test(&A);
     assert!(r.is_p, "{r:?}");
 }
@@ -233,6 +232,38 @@ proptest! {
             prop_assert!(is_a_minor, "stopping minor {} is not a principal minor", rec.min_minor);
         }
         prop_assert_eq!(ex.min_minor, minors.iter().skip(1).cloned().fold(f64::INFINITY, f64::min));
+    }
+
+    /// The verifier's certified test makes the exhaustive test's decision:
+    /// when it certifies (`Certified`) the matrix is P and its minima agree
+    /// with the exhaustive ones to 1e-9 relative; otherwise its report is the
+    /// exhaustive one, bit for bit.
+    #[test]
+    fn certified_decides_as_exhaustive((A, kind) in matrix_kinds(), tiny in 0u8..4) {
+        let mut A = A;
+        if tiny == 0 {
+            // Push the smallest minors toward the certification threshold.
+            A[(0, 0)] *= 1e-7;
+        }
+        let ex = pmatrix_exhaustive(&A);
+        let ce = pmatrix_certified(&A);
+        prop_assert_eq!(ex.is_p, ce.is_p, "{:?} vs {:?}", ex, ce);
+        if A.nrows() > 6 {
+            prop_assert_eq!(ce.method, PMatrixMethod::Recursive);
+        } else if ce.method == PMatrixMethod::Certified {
+            prop_assert!(ce.is_p && ce.min_scaled_minor > CERTIFY_MIN_SCALED_MINOR);
+            prop_assert!((ex.min_minor - ce.min_minor).abs() <= 1e-9 * ex.min_minor.abs(), "{:?} vs {:?}", ex, ce);
+            prop_assert!(
+                (ex.min_scaled_minor - ce.min_scaled_minor).abs() <= 1e-9 * ex.min_scaled_minor.abs()
+            );
+        } else {
+            prop_assert_eq!(ce.method, PMatrixMethod::Exhaustive);
+            prop_assert_eq!(ex.min_minor.to_bits(), ce.min_minor.to_bits());
+            prop_assert_eq!(ex.min_scaled_minor.to_bits(), ce.min_scaled_minor.to_bits());
+        }
+        if kind == 0 && tiny != 0 && A.nrows() <= 6 && ex.min_scaled_minor > 1e-3 {
+            prop_assert_eq!(ce.method, PMatrixMethod::Certified);
+        }
     }
 
     /// Without early stop the recursion reproduces every principal minor,
