@@ -85,7 +85,8 @@ pub fn segment_gap<S: Real>(
         -1.0
     };
     let n = [nl[0].scale(side), nl[1].scale(side)];
-    let e1 = [q[2].cos(), q[2].sin()];
+    let (c2, s2) = q[2].cos_sin();
+    let e1 = [c2, s2];
     let e2 = [-e1[1], e1[0]];
     let (a2, b2) = (obj.a * obj.a, obj.b * obj.b);
     let ne1 = n[0] * e1[0] + n[1] * e1[1];
@@ -123,7 +124,8 @@ pub fn segment_gap<S: Real>(
 /// or only shallowly inside.
 pub fn point_gap<S: Real>(obj: &ObjectModel, q: [S; 3], p: [S; 2], radius: f64) -> GapGeometry<S> {
     let (a, b) = (obj.a, obj.b);
-    let e1 = [q[2].cos(), q[2].sin()];
+    let (c2, s2) = q[2].cos_sin();
+    let e1 = [c2, s2];
     let e2 = [-e1[1], e1[0]];
     let r = [p[0] - q[0], p[1] - q[1]];
     let ux = r[0] * e1[0] + r[1] * e1[1];
@@ -148,12 +150,12 @@ pub fn point_gap<S: Real>(obj: &ObjectModel, q: [S; 3], p: [S; 2], radius: f64) 
     let mut psi_s = S::cst(psi);
     let ab = a * a - b * b;
     for _ in 0..3 {
-        let (sn, cn) = (psi_s.sin(), psi_s.cos());
+        let (cn, sn) = psi_s.cos_sin();
         let g = -(ux * sn).scale(a) + (uy * cn).scale(b) + (sn * cn).scale(ab);
         let dg = -(ux * cn).scale(a) - (uy * sn).scale(b) + (cn * cn - sn * sn).scale(ab);
         psi_s = psi_s - g / dg;
     }
-    let (sn, cn) = (psi_s.sin(), psi_s.cos());
+    let (cn, sn) = psi_s.cos_sin();
     let ex = cn.scale(a);
     let ey = sn.scale(b);
     let nx = cn.scale(b);

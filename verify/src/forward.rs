@@ -375,9 +375,8 @@ impl Forward {
         // 4. LCP. Columns W_N, W_T and Y = M⁻¹ W for each contact.
         let nc = self.active.len();
         let nw = 2 * nc;
-        self.w_cols.clear();
+        // Every entry is written below: no clearing.
         self.w_cols.resize(n * nw, 0.0);
-        self.y_cols.clear();
         self.y_cols.resize(n * nw, 0.0);
         for (ci, (i, _)) in self.active.iter().enumerate() {
             let fr = &self.frames[*i];
@@ -395,13 +394,9 @@ impl Forward {
         }
         let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
-        let mut D = DMatrix::zeros(nw, nw);
-        for c in 0..nw {
-            let y = &self.y_cols[c * n..(c + 1) * n];
-            for r in 0..nw {
-                D[(r, c)] = dotn(&self.w_cols[r * n..(r + 1) * n], y);
-            }
-        }
+        let D = DMatrix::from_fn(nw, nw, |r, c| {
+            dotn(&self.w_cols[r * n..(r + 1) * n], &self.y_cols[c * n..(c + 1) * n])
+        });
         self.a_free.clear();
         for r in 0..nw {
             self.a_free.push(dotn(&self.w_cols[r * n..(r + 1) * n], &self.x0));

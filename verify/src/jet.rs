@@ -27,6 +27,11 @@ pub trait Real:
     fn cos(self) -> Self;
     /// Square root; precondition: value > 0 for jets.
     fn sqrt(self) -> Self;
+    /// `(cos, sin)`, the same values as [`Real::cos`] and [`Real::sin`]
+    /// (one evaluation of the sine and cosine of the value).
+    fn cos_sin(self) -> (Self, Self) {
+        (self.cos(), self.sin())
+    }
     /// Product with a plain number.
     fn scale(self, k: f64) -> Self {
         self * Self::cst(k)
@@ -155,6 +160,21 @@ impl Real for Jet {
             d: -s * self.d,
             dd: -c * self.d * self.d - s * self.dd,
         }
+    }
+    fn cos_sin(self) -> (Self, Self) {
+        let (s, c) = self.v.sin_cos();
+        (
+            Jet {
+                v: c,
+                d: -s * self.d,
+                dd: -c * self.d * self.d - s * self.dd,
+            },
+            Jet {
+                v: s,
+                d: c * self.d,
+                dd: -s * self.d * self.d + c * self.dd,
+            },
+        )
     }
     fn sqrt(self) -> Self {
         let s = self.v.sqrt();

@@ -346,8 +346,8 @@ pub(crate) fn pmatrix_small_certified(a: &[f64], n: usize) -> PMatrixReport {
     for (x, &y) in scaled_a.iter_mut().zip(a) {
         *x = y * inv;
     }
-    let mut scaled = [1.0; 1 << N];
-    if !schur_minors_small(&scaled_a, n, n, 0, 0, 0, 1.0, &mut scaled) {
+    let mut scaled: MinorTable = [1.0; 1 << N];
+    if !schur_minors_small(&scaled_a[..n * n], n, &mut scaled) {
         return pmatrix_small(a, n);
     }
     let report = exhaustive_report(&scaled[..1 << n], s);
@@ -361,61 +361,89 @@ pub(crate) fn pmatrix_small_certified(a: &[f64], n: usize) -> PMatrixReport {
     }
 }
 
-/// Schur-complement recursion (as [`pmatrix_recursive`], without early
-/// stop) on stack storage: `x` holds, with row stride `stride`, the matrix
-/// of the original indices `d..n` (size `n − d`); `mask` the indices `< d`
-/// in α, `factor` the product of their pivots. Writes every scaled minor
+/// One node of the Schur-complement recursion (as [`pmatrix_recursive`],
+/// without early stop) for a matrix of fixed size: `x` is the matrix of the
+/// original indices `d..n` (`m × m`, `m = n − d`), `mask` the indices `< d`
+/// in α and `factor` the product of their pivots. Writes every scaled minor
 /// `det (A/s)[α ∪ β, α ∪ β]` (β ⊆ d..n nonempty) into `out[mask]`. False if
-/// a pivot is zero (a Schur complement is undefined).
-#[allow(clippy::too_many_arguments)]
-fn schur_minors_small(
-    x: &[f64; AUTO_EXHAUSTIVE_MAX_N * AUTO_EXHAUSTIVE_MAX_N],
-    stride: usize,
-    n: usize,
-    off: usize,
-    d: usize,
-    mask: usize,
-    factor: f64,
-    out: &mut [f64; 1 << AUTO_EXHAUSTIVE_MAX_N],
-) -> bool {
-    let m = n - d;
-    if m == 0 {
-        return true;
-    }
-    let at = |i: usize, j: usize| (off + i) * stride + off + j;
-    let a11 = x[at(0, 0)];
-    let minor = factor * a11;
-    out[mask | (1 << d)] = minor;
-    // Minors without index d: the trailing block, same storage.
-    if !schur_minors_small(x, stride, n, off + 1, d + 1, mask, factor, out) {
-        return false;
-    }
-    if m == 1 {
-        return true;
-    }
-    if a11 == 0.0 {
-        return false;
-    }
-    // Minors with index d: a₁₁ · those of C = B − b c / a₁₁ (stride m − 1).
-    let cb = m - 1;
-    let mut c = [0.0; AUTO_EXHAUSTIVE_MAX_N * AUTO_EXHAUSTIVE_MAX_N];
-    let inv = 1.0 / a11;
-    for i in 0..cb {
-        let f = x[at(i + 1, 0)] * inv;
-        for j in 0..cb {
-            c[i * cb + j] = x[at(i + 1, j + 1)] - f * x[at(0, j + 1)];
+/// a pivot is zero (a Schur complement is undefined). `$next` is the node
+/// of size `m − 1`.
+macro_rules! schur_node {
+    ($name:ident, $m:expr, $next:ident) => {
+        fn $name(x: &[[f64; $m]; $m], d: usize, mask: usize, factor: f64, out: &mut MinorTable) -> bool {
+            const C: usize = $m - 1;
+            let a11 = x[0][0];
+            let minor = factor * a11;
+            out[mask | (1 << d)] = minor;
+            // Minors without index d: those of the trailing block B.
+            let mut b = [[0.0; C]; C];
+            for i in 0..C {
+                b[i].copy_from_slice(&x[i + 1][1..]);
+            }
+            if !$next(&b, d + 1, mask, factor, out) || a11 == 0.0 {
+                return false;
+            }
+            // Minors with index d: a₁₁ · those of C = B − b c / a₁₁.
+            let inv = 1.0 / a11;
+            for i in 0..C {
+                let f = x[i + 1][0] * inv;
+                for j in 0..C {
+                    b[i][j] = x[i + 1][j + 1] - f * x[0][j + 1];
+                }
+            }
+            $next(&b, d + 1, mask | (1 << d), minor, out)
         }
+    };
+}
+
+/// Scaled minors by index mask, for `n ≤ AUTO_EXHAUSTIVE_MAX_N`.
+type MinorTable = [f64; 1 << AUTO_EXHAUSTIVE_MAX_N];
+
+fn schur_node1(x: &[[f64; 1]; 1], d: usize, mask: usize, factor: f64, out: &mut MinorTable) -> bool {
+    out[mask | (1 << d)] = factor * x[0][0];
+    true
+}
+schur_node!(schur_node2, 2, schur_node1);
+schur_node!(schur_node3, 3, schur_node2);
+schur_node!(schur_node4, 4, schur_node3);
+schur_node!(schur_node5, 5, schur_node4);
+schur_node!(schur_node6, 6, schur_node5);
+
+/// Every scaled minor of the n×n row-major `a` (finite, 1 ≤ n ≤
+/// [`AUTO_EXHAUSTIVE_MAX_N`]) by the fixed-size Schur recursion; false on
+/// a zero pivot.
+fn schur_minors_small(a: &[f64], n: usize, out: &mut MinorTable) -> bool {
+    fn square<const M: usize>(a: &[f64]) -> [[f64; M]; M] {
+        let mut x = [[0.0; M]; M];
+        for (row, src) in x.iter_mut().zip(a.chunks_exact(M)) {
+            row.copy_from_slice(src);
+        }
+        x
     }
-    schur_minors_small(&c, cb, n, 0, d + 1, mask | (1 << d), minor, out)
+    match n {
+        1 => schur_node1(&square::<1>(a), 0, 0, 1.0, out),
+        2 => schur_node2(&square::<2>(a), 0, 0, 1.0, out),
+        3 => schur_node3(&square::<3>(a), 0, 0, 1.0, out),
+        4 => schur_node4(&square::<4>(a), 0, 0, 1.0, out),
+        5 => schur_node5(&square::<5>(a), 0, 0, 1.0, out),
+        6 => schur_node6(&square::<6>(a), 0, 0, 1.0, out),
+        _ => unreachable!("schur_minors_small: n = {n}"),
+    }
 }
 
 /// The report of the exhaustive test from every scaled minor and the scale.
 fn exhaustive_report(scaled: &[f64], s: f64) -> PMatrixReport {
     let mut min_minor = f64::INFINITY;
     let mut min_scaled_minor = f64::INFINITY;
+    // s^|α| for every order (n ≤ EXHAUSTIVE_MAX_N), by `powi` as before.
+    let mut power = [1.0; EXHAUSTIVE_MAX_N + 1];
+    let n = scaled.len().trailing_zeros() as usize;
+    for (k, p) in power.iter_mut().enumerate().take(n + 1) {
+        *p = s.powi(k as i32);
+    }
     for (mask, &m) in scaled.iter().enumerate().skip(1) {
         min_scaled_minor = min_scaled_minor.min(m);
-        min_minor = min_minor.min(m * s.powi(mask.count_ones() as i32));
+        min_minor = min_minor.min(m * power[mask.count_ones() as usize]);
     }
     PMatrixReport {
         is_p: min_scaled_minor > PMATRIX_TOL,

@@ -221,7 +221,8 @@ impl Model {
         let mut alpha = S::cst(0.0);
         for j in 0..=k {
             alpha = alpha + theta[chain.offset + j];
-            let u = [alpha.cos(), alpha.sin()];
+            let (c, s) = alpha.cos_sin();
+            let u = [c, s];
             if j == k {
                 return (p, u);
             }
