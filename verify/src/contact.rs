@@ -76,6 +76,20 @@ pub fn segment_gap<S: Real>(
     length: f64,
     radius: f64,
 ) -> GapGeometry<S> {
+    segment_gap_rotated(obj, q, q[2].cos_sin(), start, u, length, radius)
+}
+
+/// [`segment_gap`] given `rot = q[2].cos_sin()` (the object's `(cos φ,
+/// sin φ)`, shared by all bodies at one state).
+pub fn segment_gap_rotated<S: Real>(
+    obj: &ObjectModel,
+    q: [S; 3],
+    rot: (S, S),
+    start: [S; 2],
+    u: [S; 2],
+    length: f64,
+    radius: f64,
+) -> GapGeometry<S> {
     let c = [q[0], q[1]];
     let cs = [c[0] - start[0], c[1] - start[1]];
     let nl = [-u[1], u[0]];
@@ -85,8 +99,7 @@ pub fn segment_gap<S: Real>(
         -1.0
     };
     let n = [nl[0].scale(side), nl[1].scale(side)];
-    let (c2, s2) = q[2].cos_sin();
-    let e1 = [c2, s2];
+    let e1 = [rot.0, rot.1];
     let e2 = [-e1[1], e1[0]];
     let (a2, b2) = (obj.a * obj.a, obj.b * obj.b);
     let ne1 = n[0] * e1[0] + n[1] * e1[1];
@@ -114,7 +127,7 @@ pub fn segment_gap<S: Real>(
             Feature::End,
         )
     };
-    let mut g = point_gap(obj, q, end, radius);
+    let mut g = point_gap_rotated(obj, q, rot, end, radius);
     g.feature = feature;
     g
 }
@@ -123,9 +136,13 @@ pub fn segment_gap<S: Real>(
 /// centred at `p` (a link's end). Precondition: `p` is outside the ellipse
 /// or only shallowly inside.
 pub fn point_gap<S: Real>(obj: &ObjectModel, q: [S; 3], p: [S; 2], radius: f64) -> GapGeometry<S> {
+    point_gap_rotated(obj, q, q[2].cos_sin(), p, radius)
+}
+
+/// [`point_gap`] given `rot = q[2].cos_sin()`.
+pub fn point_gap_rotated<S: Real>(obj: &ObjectModel, q: [S; 3], rot: (S, S), p: [S; 2], radius: f64) -> GapGeometry<S> {
     let (a, b) = (obj.a, obj.b);
-    let (c2, s2) = q[2].cos_sin();
-    let e1 = [c2, s2];
+    let e1 = [rot.0, rot.1];
     let e2 = [-e1[1], e1[0]];
     let r = [p[0] - q[0], p[1] - q[1]];
     let ux = r[0] * e1[0] + r[1] * e1[1];
@@ -293,7 +310,22 @@ pub fn contact_frame(
     out: &mut ContactFrame,
 ) {
     let qj = seed(q, qd, theta, theta_dot, &mut scratch.theta_jets);
-    let g = body_gap(model, body, qj, &scratch.theta_jets);
+    // body_gap on the jets, with the link's direction from the pose (the
+    // same values as evaluating the sines and cosines again).
+    let rot = qj[2].cos_sin();
+    let g = match body {
+        ContactBody::Link { finger, link } => {
+            let (p, u) = model.link_frame_posed(finger, link, &scratch.theta_jets, &poses[finger]);
+            let l = model.fingers[finger].links[link];
+            segment_gap_rotated(&model.object, qj, rot, p, u, l.length, l.radius)
+        }
+        ContactBody::Palm => {
+            let pm = &model.palm;
+            let p = [Jet::cst(pm.from[0]), Jet::cst(pm.from[1])];
+            let u = [Jet::cst(pm.dir[0]), Jet::cst(pm.dir[1])];
+            segment_gap_rotated(&model.object, qj, rot, p, u, pm.length, 0.0)
+        }
+    };
     let n = [g.normal[0].v, g.normal[1].v];
     let t = perp(n);
     let p_o = [g.p_object[0].v, g.p_object[1].v];

@@ -36,7 +36,10 @@ use std::fmt::Write;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::contact::{ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap};
+use crate::contact::{
+    ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap_rotated,
+};
+use crate::jet::Real;
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
 #[cfg(doc)]
@@ -622,6 +625,7 @@ impl Forward {
     /// Stage 2: contact candidates and their frames.
     fn detect_contacts(&mut self, s: StateRef<'_>, opts: &ForwardOptions, predict_s: Option<f64>) {
         self.active.clear();
+        let rot = s.q[2].cos_sin();
         for (i, &body) in self.bodies.iter().enumerate() {
             // Cheap pre-filter: anything farther than a generous bound is out.
             let bound = opts.activation_gap_m + 0.05;
@@ -646,7 +650,7 @@ impl Forward {
             if lower > bound {
                 continue;
             }
-            let g = segment_gap(&self.model.object, *s.q, start, u, length, radius);
+            let g = segment_gap_rotated(&self.model.object, *s.q, rot, start, u, length, radius);
             let d = g.d;
             if !d.is_finite() || d > bound {
                 continue;

@@ -32,6 +32,10 @@ pub trait Real:
     fn cos_sin(self) -> (Self, Self) {
         (self.cos(), self.sin())
     }
+    /// [`Real::cos_sin`] given `c = cos(self.val())`, `s = sin(self.val())`
+    /// (exactly those values, e.g. from `f64::sin_cos`): the same result
+    /// without evaluating them again.
+    fn cos_sin_known(self, c: f64, s: f64) -> (Self, Self);
     /// Product with a plain number.
     fn scale(self, k: f64) -> Self {
         self * Self::cst(k)
@@ -56,6 +60,9 @@ impl Real for f64 {
     }
     fn scale(self, k: f64) -> Self {
         self * k
+    }
+    fn cos_sin_known(self, c: f64, s: f64) -> (Self, Self) {
+        (c, s)
     }
 }
 
@@ -163,6 +170,9 @@ impl Real for Jet {
     }
     fn cos_sin(self) -> (Self, Self) {
         let (s, c) = self.v.sin_cos();
+        self.cos_sin_known(c, s)
+    }
+    fn cos_sin_known(self, c: f64, s: f64) -> (Self, Self) {
         (
             Jet {
                 v: c,

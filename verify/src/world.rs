@@ -232,6 +232,26 @@ impl Model {
         unreachable!("k < number of links")
     }
 
+    /// [`Model::link_frame`] with the directions' cosines and sines taken
+    /// from `pose` ([`Model::chain_pose`] at the values of `theta`): the
+    /// same result without evaluating them again.
+    pub fn link_frame_posed<S: Real>(&self, f: usize, k: usize, theta: &[S], pose: &ChainPose) -> ([S; 2], [S; 2]) {
+        let chain = &self.fingers[f];
+        let mut p = [S::cst(chain.base[0]), S::cst(chain.base[1])];
+        let mut alpha = S::cst(0.0);
+        for j in 0..=k {
+            alpha = alpha + theta[chain.offset + j];
+            let (c, s) = alpha.cos_sin_known(pose.dirs[j][0], pose.dirs[j][1]);
+            let u = [c, s];
+            if j == k {
+                return (p, u);
+            }
+            let l = chain.links[j].length;
+            p = [p[0] + u[0].scale(l), p[1] + u[1].scale(l)];
+        }
+        unreachable!("k < number of links")
+    }
+
     /// Hand Jacobian of the material point of link `k` of finger `f` that is
     /// at world point `p` (`2 × nθ`, written into `J` as two rows
     /// `J[0], J[1]` of length `nθ`): column `j` of the finger's joints up to
