@@ -174,6 +174,23 @@ pub struct InstantResult {
     pub delassus: DMatrix<f64>,
 }
 
+impl InstantResult {
+    /// A result with empty storage, to be filled by [`Forward::instant_into`].
+    pub fn empty() -> Self {
+        InstantResult {
+            object_acceleration: [0.0; 3],
+            joint_accelerations: Vec::new(),
+            contacts: Vec::new(),
+            status: LcpStatus::Solved,
+            path: SolvePath::Trivial,
+            lcp_size: 0,
+            pmatrix: None,
+            mode: String::new(),
+            delassus: DMatrix::zeros(0, 0),
+        }
+    }
+}
+
 /// How the caller wants a body's tangential behaviour treated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TangentialHint {
@@ -191,6 +208,13 @@ pub enum TangentialHint {
 /// all is `-`. Examples: `R1R2`, `S1R2`, `S1.1S1R2`.
 pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
     let mut s = String::with_capacity(4 * contacts.len() + 1);
+    mode_label_into(model, contacts, &mut s);
+    s
+}
+
+/// [`mode_label`] into `s` (cleared first).
+fn mode_label_into(model: &Model, contacts: &[ContactResult], s: &mut String) {
+    s.clear();
     for c in contacts {
         let Some(letter) = c.mode.letter() else {
             continue;
@@ -198,10 +222,10 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
         s.push(letter);
         match (c.finger, c.link) {
             (Some(f), Some(k)) => {
-                push_number(&mut s, f + 1);
+                push_number(s, f + 1);
                 if k + 1 != model.fingers[f].links.len() {
                     s.push('.');
-                    push_number(&mut s, k + 1);
+                    push_number(s, k + 1);
                 }
             }
             _ => s.push('P'),
@@ -210,7 +234,6 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
     if s.is_empty() {
         s.push('-');
     }
-    s
 }
 
 /// Append the decimal digits of `v`.
@@ -354,12 +377,30 @@ impl Forward {
         hints: &[TangentialHint],
         predict_s: Option<f64>,
     ) -> InstantResult {
+        let mut out = InstantResult::empty();
+        self.instant_into(s, tau, opts, hints, predict_s, &mut out);
+        out
+    }
+
+    /// [`Forward::instant`] into `out`, reusing its storage (the rollout's
+    /// loop allocates nothing once the sizes settle). Every field of `out` is
+    /// overwritten.
+    pub fn instant_into(
+        &mut self,
+        s: StateRef<'_>,
+        tau: &[f64],
+        opts: &ForwardOptions,
+        hints: &[TangentialHint],
+        predict_s: Option<f64>,
+        out: &mut InstantResult,
+    ) {
         let n = self.model.n_dof();
         let nj = self.model.n_joints;
         // 1. Dynamics: M ẍ = F₀ + Σ W f.
         self.assemble_dynamics(s, tau);
         if !cholesky(&self.M, &self.block_lo, &mut self.chol) {
-            return self.failed(LcpStatus::NonFinite, nj);
+            Self::failed_into(LcpStatus::NonFinite, nj, out);
+            return;
         }
         self.x0.copy_from_slice(self.bias.as_slice());
         chol_solve(&self.chol, &self.block_lo, &self.block_hi, &mut self.x0);
@@ -397,9 +438,15 @@ impl Forward {
         }
         let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
-        let D = DMatrix::from_fn(nw, nw, |r, c| {
-            dotn(&self.w_cols[r * n..(r + 1) * n], &self.y_cols[c * n..(c + 1) * n])
-        });
+        if out.delassus.shape() != (nw, nw) {
+            out.delassus = DMatrix::zeros(nw, nw);
+        }
+        for c in 0..nw {
+            for r in 0..nw {
+                out.delassus[(r, c)] = dotn(&self.w_cols[r * n..(r + 1) * n], &self.y_cols[c * n..(c + 1) * n]);
+            }
+        }
+        let D = &out.delassus;
         self.a_free.clear();
         for r in 0..nw {
             self.a_free.push(dotn(&self.w_cols[r * n..(r + 1) * n], &self.x0));
@@ -494,7 +541,9 @@ impl Forward {
             });
         }
         let mut xdd = [0.0; 3];
-        let mut joint_accelerations = vec![0.0; nj];
+        let joint_accelerations = &mut out.joint_accelerations;
+        joint_accelerations.clear();
+        joint_accelerations.resize(nj, 0.0);
         for r in 0..n {
             let mut v = 0.0;
             for (c, fc) in f.iter().enumerate() {
@@ -520,7 +569,8 @@ impl Forward {
         let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let f_tol = opts.mode_tolerance * (1.0 + f_max);
         let l_tol = opts.mode_tolerance * (1.0 + a_max);
-        let mut contacts = Vec::with_capacity(nc);
+        let contacts = &mut out.contacts;
+        contacts.clear();
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
             let fr = &self.frames[i];
             let r0 = var0[ci];
@@ -561,39 +611,32 @@ impl Forward {
             });
         }
         // 7. A (21) of the realised mode.
-        let pmatrix = if !opts.check_pmatrix {
+        out.pmatrix = if !opts.check_pmatrix {
             None
         } else if 2 * contacts.len() <= AUTO_EXHAUSTIVE_MAX_N {
-            a_matrix_small(&contacts, &D, mu)
+            a_matrix_small(contacts, D, mu)
         } else {
-            a_matrix(&contacts, &D, mu).map(|A| pmatrix_certified(&A))
+            a_matrix(contacts, D, mu).map(|A| pmatrix_certified(&A))
         };
-        let mode = mode_label(&self.model, &contacts);
-        InstantResult {
-            object_acceleration: xdd,
-            joint_accelerations,
-            contacts,
-            status,
-            path,
-            lcp_size: m,
-            pmatrix,
-            mode,
-            delassus: D,
-        }
+        mode_label_into(&self.model, &out.contacts, &mut out.mode);
+        out.object_acceleration = xdd;
+        out.status = status;
+        out.path = path;
+        out.lcp_size = m;
     }
 
-    fn failed(&self, status: LcpStatus, nj: usize) -> InstantResult {
-        InstantResult {
-            object_acceleration: [f64::NAN; 3],
-            joint_accelerations: vec![f64::NAN; nj],
-            contacts: Vec::new(),
-            status,
-            path: SolvePath::None,
-            lcp_size: 0,
-            pmatrix: None,
-            mode: "-".into(),
-            delassus: DMatrix::zeros(0, 0),
-        }
+    fn failed_into(status: LcpStatus, nj: usize, out: &mut InstantResult) {
+        out.object_acceleration = [f64::NAN; 3];
+        out.joint_accelerations.clear();
+        out.joint_accelerations.resize(nj, f64::NAN);
+        out.contacts.clear();
+        out.status = status;
+        out.path = SolvePath::None;
+        out.lcp_size = 0;
+        out.pmatrix = None;
+        out.mode.clear();
+        out.mode.push('-');
+        out.delassus = DMatrix::zeros(0, 0);
     }
 
     /// Stage 1: `M` and `F₀ = [go; τ − ga]` into `self.M`, `self.bias`.

@@ -17,7 +17,7 @@
 
 use serde::Serialize;
 
-use crate::forward::{ContactMode, Forward, ForwardOptions, StateRef, TangentialHint};
+use crate::forward::{ContactMode, Forward, ForwardOptions, InstantResult, StateRef, TangentialHint};
 use crate::lemke::LcpStatus;
 use crate::plan::{Plan, State};
 use crate::scenario::Scenario;
@@ -230,6 +230,7 @@ pub fn rollout_with_feedback(
     let mut raw_modes: Vec<(usize, String)> = Vec::new(); // (substep index of start, label)
     traj.states.push(initial.clone());
     let mut torque = vec![0.0; nj];
+    let mut res = InstantResult::empty();
     'steps: for (k, row) in tau.iter().enumerate() {
         for sub in 0..substeps {
             let t = (k * substeps + sub) as f64 * h;
@@ -242,7 +243,7 @@ pub fn rollout_with_feedback(
                 theta: &th,
                 theta_dot: &thd,
             };
-            let mut res = fw.instant(state, &torque, &opts, &hints, Some(h));
+            fw.instant_into(state, &torque, &opts, &hints, Some(h), &mut res);
             // A sliding contact whose slip would reverse within h: re-solve as a stick candidate.
             let mut resolve = false;
             for c in &res.contacts {
@@ -261,7 +262,7 @@ pub fn rollout_with_feedback(
                 }
             }
             if resolve {
-                res = fw.instant(state, &torque, &opts, &hints, Some(h));
+                fw.instant_into(state, &torque, &opts, &hints, Some(h), &mut res);
             }
             // Checks.
             if res.status != LcpStatus::Solved {
