@@ -115,7 +115,8 @@ fn percentile(v: &[f64], p: f64) -> f64 {
 }
 
 /// Solve every problem of an LCP set with one reused [`Lemke`] solver
-/// ([`Lemke::solve`], every solution checked), timing each solve (repeated
+/// ([`Lemke::solve_in_place`], the call the verifier makes: every solution
+/// checked, `z` and `w` left in the solver), timing each solve (repeated
 /// until [`MIN_SAMPLE`] has passed). Errors name the malformed line.
 pub fn bench_lemke_text(text: &str) -> Result<LemkeFigures, String> {
     let (n, problems) = parse_lcp_set(text)?;
@@ -132,7 +133,8 @@ pub fn bench_lemke_text(text: &str) -> Result<LemkeFigures, String> {
         let started = Instant::now();
         let mut reps = 0u32;
         while started.elapsed() < MIN_SAMPLE || reps == 0 {
-            std::hint::black_box(lemke.solve(std::hint::black_box(M), std::hint::black_box(q)));
+            std::hint::black_box(lemke.solve_in_place(std::hint::black_box(M), std::hint::black_box(q)));
+            std::hint::black_box(lemke.z());
             reps += 1;
         }
         times.push(started.elapsed().as_secs_f64() * 1e6 / f64::from(reps));
