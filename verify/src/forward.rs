@@ -398,7 +398,7 @@ impl Forward {
         let nj = self.model.n_joints;
         // 1. Dynamics: M ẍ = F₀ + Σ W f.
         self.assemble_dynamics(s, tau);
-        if !cholesky(&self.M, &self.block_lo, &mut self.chol) {
+        if !cholesky(&self.M, &self.block_lo, &self.block_hi, &mut self.chol) {
             Self::failed_into(LcpStatus::NonFinite, nj, out);
             return;
         }
@@ -753,9 +753,11 @@ impl Forward {
 /// Cholesky factor `L` (`M = L Lᵀ`, row-major lower triangle into `l`,
 /// `n × n`) of the SPD matrix `M`, whose row `i` is structurally zero left
 /// of column `lo[i]` (`M` block diagonal: `lo[i]` is the first index of
-/// row `i`'s block; so is `L`, and the exact zeros are skipped). False if a
-/// pivot is not positive (or NaN).
-fn cholesky(M: &DMatrix<f64>, lo: &[usize], l: &mut [f64]) -> bool {
+/// row `i`'s block; so is `L`, and the exact zeros are skipped; `hi[j]` is
+/// one past the last row of column `j`'s block). Entries of `l` outside the
+/// blocks are not written (nor read by [`chol_solve`]): they keep the zeros
+/// `l` was made with. False if a pivot is not positive (or NaN).
+fn cholesky(M: &DMatrix<f64>, lo: &[usize], hi: &[usize], l: &mut [f64]) -> bool {
     let n = M.nrows();
     for j in 0..n {
         let mut d = M[(j, j)];
@@ -768,11 +770,7 @@ fn cholesky(M: &DMatrix<f64>, lo: &[usize], l: &mut [f64]) -> bool {
         let d = d.sqrt();
         l[j * n + j] = d;
         let inv = 1.0 / d;
-        for i in j + 1..n {
-            if lo[i] > j {
-                l[i * n + j] = 0.0;
-                continue;
-            }
+        for i in j + 1..hi[j] {
             let mut v = M[(i, j)];
             for k in lo[i].max(lo[j])..j {
                 v -= l[i * n + k] * l[j * n + k];

@@ -901,13 +901,10 @@ impl Lemke {
         'fill: loop {
             // Tableau x_B + T x_N = b with x_B = w, x_N = (z, z₀):
             // w − M' z − d z₀ = q'  ⇒  T = [−M', −d], b = q'.
-            for (j, col) in data.chunks_exact(n).enumerate() {
-                for (i, &m) in col.iter().enumerate() {
-                    self.tab[i * stride + j] = -m * inv_M;
+            for (i, row) in self.tab[..n * stride].chunks_exact_mut(stride).enumerate() {
+                for (j, x) in row[..n].iter_mut().enumerate() {
+                    *x = -data[j * n + i] * inv_M;
                 }
-            }
-            for i in 0..n {
-                let row = &mut self.tab[i * stride..(i + 1) * stride];
                 row[i] -= shift * inv_M;
                 row[n] = -self.cover[i];
                 row[rhs] = q[i] * inv_q;
@@ -1120,13 +1117,10 @@ impl Lemke {
             }
             row_r[c] = inv;
         }
-        let (before, rest) = self.tab.split_at_mut(r * stride);
+        let (before, rest) = self.tab[..n * stride].split_at_mut(r * stride);
         let (row_r, after) = rest.split_at_mut(stride);
         let row_r = &*row_r;
-        for row in before
-            .chunks_exact_mut(stride)
-            .chain(after[..(n - r - 1) * stride].chunks_exact_mut(stride))
-        {
+        let update = |row: &mut [f64]| {
             let f = row[c];
             if f != 0.0 {
                 for (x, &y) in row.iter_mut().zip(row_r.iter()) {
@@ -1134,7 +1128,9 @@ impl Lemke {
                 }
                 row[c] = -f * inv;
             }
-        }
+        };
+        before.chunks_exact_mut(stride).for_each(update);
+        after.chunks_exact_mut(stride).for_each(update);
         let entering = self.nonbasic[c];
         let leaving = self.basic[r];
         self.basic[r] = entering;
