@@ -76,6 +76,20 @@ pub fn segment_gap<S: Real>(
     length: f64,
     radius: f64,
 ) -> GapGeometry<S> {
+    segment_gap_rotated(obj, q, q[2].cos_sin(), start, u, length, radius)
+}
+
+/// [`segment_gap`] given `rot = q[2].cos_sin()` (the object's `(cos φ,
+/// sin φ)`, shared by all bodies at one state).
+pub fn segment_gap_rotated<S: Real>(
+    obj: &ObjectModel,
+    q: [S; 3],
+    rot: (S, S),
+    start: [S; 2],
+    u: [S; 2],
+    length: f64,
+    radius: f64,
+) -> GapGeometry<S> {
     let c = [q[0], q[1]];
     let cs = [c[0] - start[0], c[1] - start[1]];
     let nl = [-u[1], u[0]];
@@ -85,7 +99,7 @@ pub fn segment_gap<S: Real>(
         -1.0
     };
     let n = [nl[0].scale(side), nl[1].scale(side)];
-    let e1 = [q[2].cos(), q[2].sin()];
+    let e1 = [rot.0, rot.1];
     let e2 = [-e1[1], e1[0]];
     let (a2, b2) = (obj.a * obj.a, obj.b * obj.b);
     let ne1 = n[0] * e1[0] + n[1] * e1[1];
@@ -113,7 +127,7 @@ pub fn segment_gap<S: Real>(
             Feature::End,
         )
     };
-    let mut g = point_gap(obj, q, end, radius);
+    let mut g = point_gap_rotated(obj, q, rot, end, radius);
     g.feature = feature;
     g
 }
@@ -122,8 +136,13 @@ pub fn segment_gap<S: Real>(
 /// centred at `p` (a link's end). Precondition: `p` is outside the ellipse
 /// or only shallowly inside.
 pub fn point_gap<S: Real>(obj: &ObjectModel, q: [S; 3], p: [S; 2], radius: f64) -> GapGeometry<S> {
+    point_gap_rotated(obj, q, q[2].cos_sin(), p, radius)
+}
+
+/// [`point_gap`] given `rot = q[2].cos_sin()`.
+pub fn point_gap_rotated<S: Real>(obj: &ObjectModel, q: [S; 3], rot: (S, S), p: [S; 2], radius: f64) -> GapGeometry<S> {
     let (a, b) = (obj.a, obj.b);
-    let e1 = [q[2].cos(), q[2].sin()];
+    let e1 = [rot.0, rot.1];
     let e2 = [-e1[1], e1[0]];
     let r = [p[0] - q[0], p[1] - q[1]];
     let ux = r[0] * e1[0] + r[1] * e1[1];
@@ -148,12 +167,12 @@ pub fn point_gap<S: Real>(obj: &ObjectModel, q: [S; 3], p: [S; 2], radius: f64) 
     let mut psi_s = S::cst(psi);
     let ab = a * a - b * b;
     for _ in 0..3 {
-        let (sn, cn) = (psi_s.sin(), psi_s.cos());
+        let (cn, sn) = psi_s.cos_sin();
         let g = -(ux * sn).scale(a) + (uy * cn).scale(b) + (sn * cn).scale(ab);
         let dg = -(ux * cn).scale(a) - (uy * sn).scale(b) + (cn * cn - sn * sn).scale(ab);
         psi_s = psi_s - g / dg;
     }
-    let (sn, cn) = (psi_s.sin(), psi_s.cos());
+    let (cn, sn) = psi_s.cos_sin();
     let ex = cn.scale(a);
     let ey = sn.scale(b);
     let nx = cn.scale(b);
@@ -291,7 +310,22 @@ pub fn contact_frame(
     out: &mut ContactFrame,
 ) {
     let qj = seed(q, qd, theta, theta_dot, &mut scratch.theta_jets);
-    let g = body_gap(model, body, qj, &scratch.theta_jets);
+    // body_gap on the jets, with the link's direction from the pose (the
+    // same values as evaluating the sines and cosines again).
+    let rot = qj[2].cos_sin();
+    let g = match body {
+        ContactBody::Link { finger, link } => {
+            let (p, u) = model.link_frame_posed(finger, link, &scratch.theta_jets, &poses[finger]);
+            let l = model.fingers[finger].links[link];
+            segment_gap_rotated(&model.object, qj, rot, p, u, l.length, l.radius)
+        }
+        ContactBody::Palm => {
+            let pm = &model.palm;
+            let p = [Jet::cst(pm.from[0]), Jet::cst(pm.from[1])];
+            let u = [Jet::cst(pm.dir[0]), Jet::cst(pm.dir[1])];
+            segment_gap_rotated(&model.object, qj, rot, p, u, pm.length, 0.0)
+        }
+    };
     let n = [g.normal[0].v, g.normal[1].v];
     let t = perp(n);
     let p_o = [g.p_object[0].v, g.p_object[1].v];

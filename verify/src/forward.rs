@@ -27,16 +27,24 @@
 //! 7. `realised_a`: the paper's `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` (21)
 //!    over the non-separated contacts (rolling: `N` and `T` rows/columns;
 //!    sliding: the `N` row and the column `W_N − μ sgn(v_T) W_T`), tested by
+//!    [`pmatrix_certified`] (for `k ≤ 6`: every principal minor by Schur
+//!    complements, certified, with the exhaustive LU test deciding any
+//!    doubtful case; the same decision as [`pmatrix_test`]), else
 //!    [`pmatrix_test`].
 
 use std::fmt::Write;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::contact::{ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap};
+use crate::contact::{
+    ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap_rotated,
+};
+use crate::jet::Real;
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::plan::State;
-use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_small, pmatrix_test};
+#[cfg(doc)]
+use crate::pmatrix::pmatrix_test;
+use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_certified, pmatrix_small_certified};
 use crate::scenario::Scenario;
 use crate::world::{ChainPose, Model, perp, sub};
 
@@ -166,6 +174,23 @@ pub struct InstantResult {
     pub delassus: DMatrix<f64>,
 }
 
+impl InstantResult {
+    /// A result with empty storage, to be filled by [`Forward::instant_into`].
+    pub fn empty() -> Self {
+        InstantResult {
+            object_acceleration: [0.0; 3],
+            joint_accelerations: Vec::new(),
+            contacts: Vec::new(),
+            status: LcpStatus::Solved,
+            path: SolvePath::Trivial,
+            lcp_size: 0,
+            pmatrix: None,
+            mode: String::new(),
+            delassus: DMatrix::zeros(0, 0),
+        }
+    }
+}
+
 /// How the caller wants a body's tangential behaviour treated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TangentialHint {
@@ -183,6 +208,13 @@ pub enum TangentialHint {
 /// all is `-`. Examples: `R1R2`, `S1R2`, `S1.1S1R2`.
 pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
     let mut s = String::with_capacity(4 * contacts.len() + 1);
+    mode_label_into(model, contacts, &mut s);
+    s
+}
+
+/// [`mode_label`] into `s` (cleared first).
+fn mode_label_into(model: &Model, contacts: &[ContactResult], s: &mut String) {
+    s.clear();
     for c in contacts {
         let Some(letter) = c.mode.letter() else {
             continue;
@@ -190,10 +222,10 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
         s.push(letter);
         match (c.finger, c.link) {
             (Some(f), Some(k)) => {
-                push_number(&mut s, f + 1);
+                push_number(s, f + 1);
                 if k + 1 != model.fingers[f].links.len() {
                     s.push('.');
-                    push_number(&mut s, k + 1);
+                    push_number(s, k + 1);
                 }
             }
             _ => s.push('P'),
@@ -202,7 +234,6 @@ pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
     if s.is_empty() {
         s.push('-');
     }
-    s
 }
 
 /// Append the decimal digits of `v`.
@@ -249,6 +280,8 @@ pub struct Forward {
     /// The LCP matrix and vector (reused while the size stays).
     lcp_m: DMatrix<f64>,
     lcp_q: DVector<f64>,
+    /// The LCP solution `z` (clamped at 0).
+    z: Vec<f64>,
     /// Forces `(f_N, f_T)` per contact.
     f: Vec<f64>,
     /// Relative accelerations `Wᵀ ẍ` per contact.
@@ -315,6 +348,7 @@ impl Forward {
             var0: Vec::new(),
             lcp_m: DMatrix::zeros(0, 0),
             lcp_q: DVector::zeros(0),
+            z: Vec::new(),
             f: Vec::new(),
             a_rel: Vec::new(),
             bounding_radius: model.object.a.max(model.object.b),
@@ -343,12 +377,30 @@ impl Forward {
         hints: &[TangentialHint],
         predict_s: Option<f64>,
     ) -> InstantResult {
+        let mut out = InstantResult::empty();
+        self.instant_into(s, tau, opts, hints, predict_s, &mut out);
+        out
+    }
+
+    /// [`Forward::instant`] into `out`, reusing its storage (the rollout's
+    /// loop allocates nothing once the sizes settle). Every field of `out` is
+    /// overwritten.
+    pub fn instant_into(
+        &mut self,
+        s: StateRef<'_>,
+        tau: &[f64],
+        opts: &ForwardOptions,
+        hints: &[TangentialHint],
+        predict_s: Option<f64>,
+        out: &mut InstantResult,
+    ) {
         let n = self.model.n_dof();
         let nj = self.model.n_joints;
         // 1. Dynamics: M ẍ = F₀ + Σ W f.
         self.assemble_dynamics(s, tau);
-        if !cholesky(&self.M, &self.block_lo, &mut self.chol) {
-            return self.failed(LcpStatus::NonFinite, nj);
+        if !cholesky(&self.M, &self.block_lo, &self.block_hi, &mut self.chol) {
+            Self::failed_into(LcpStatus::NonFinite, nj, out);
+            return;
         }
         self.x0.copy_from_slice(self.bias.as_slice());
         chol_solve(&self.chol, &self.block_lo, &self.block_hi, &mut self.x0);
@@ -367,9 +419,8 @@ impl Forward {
         // 4. LCP. Columns W_N, W_T and Y = M⁻¹ W for each contact.
         let nc = self.active.len();
         let nw = 2 * nc;
-        self.w_cols.clear();
+        // Every entry is written below: no clearing.
         self.w_cols.resize(n * nw, 0.0);
-        self.y_cols.clear();
         self.y_cols.resize(n * nw, 0.0);
         for (ci, (i, _)) in self.active.iter().enumerate() {
             let fr = &self.frames[*i];
@@ -387,13 +438,15 @@ impl Forward {
         }
         let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
-        let mut D = DMatrix::zeros(nw, nw);
+        if out.delassus.shape() != (nw, nw) {
+            out.delassus = DMatrix::zeros(nw, nw);
+        }
         for c in 0..nw {
-            let y = &self.y_cols[c * n..(c + 1) * n];
             for r in 0..nw {
-                D[(r, c)] = dotn(&self.w_cols[r * n..(r + 1) * n], y);
+                out.delassus[(r, c)] = dotn(&self.w_cols[r * n..(r + 1) * n], &self.y_cols[c * n..(c + 1) * n]);
             }
         }
+        let D = &out.delassus;
         self.a_free.clear();
         for r in 0..nw {
             self.a_free.push(dotn(&self.w_cols[r * n..(r + 1) * n], &self.x0));
@@ -461,20 +514,21 @@ impl Forward {
             }
         }
         // 5. Solve.
-        let (z, status, path) = if m == 0 {
-            (DVector::zeros(0), LcpStatus::Solved, SolvePath::Trivial)
+        let z = &mut self.z;
+        z.clear();
+        let (status, path) = if m == 0 {
+            (LcpStatus::Solved, SolvePath::Trivial)
         } else {
-            let mut sol = self.lemke.solve(&self.lcp_m, &self.lcp_q);
-            let zs = sol.z.as_mut_slice();
+            let sol = self.lemke.solve_in_place(&self.lcp_m, &self.lcp_q);
+            let zs = self.lemke.z();
             if sol.status == LcpStatus::Solved || zs.iter().all(|v| v.is_finite()) {
-                for v in zs.iter_mut() {
-                    *v = if v.is_finite() { v.max(0.0) } else { 0.0 };
-                }
+                z.extend(zs.iter().map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 }));
             } else {
-                zs.fill(0.0);
+                z.resize(m, 0.0);
             }
-            (sol.z, sol.status, sol.path)
+            (sol.status, sol.path)
         };
+        let z = &self.z;
         // 6. Extract forces (f_N, f_T per contact) and accelerations.
         let f = &mut self.f;
         f.clear();
@@ -487,7 +541,9 @@ impl Forward {
             });
         }
         let mut xdd = [0.0; 3];
-        let mut joint_accelerations = vec![0.0; nj];
+        let joint_accelerations = &mut out.joint_accelerations;
+        joint_accelerations.clear();
+        joint_accelerations.resize(nj, 0.0);
         for r in 0..n {
             let mut v = 0.0;
             for (c, fc) in f.iter().enumerate() {
@@ -513,7 +569,8 @@ impl Forward {
         let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let f_tol = opts.mode_tolerance * (1.0 + f_max);
         let l_tol = opts.mode_tolerance * (1.0 + a_max);
-        let mut contacts = Vec::with_capacity(nc);
+        let contacts = &mut out.contacts;
+        contacts.clear();
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
             let fr = &self.frames[i];
             let r0 = var0[ci];
@@ -554,39 +611,32 @@ impl Forward {
             });
         }
         // 7. A (21) of the realised mode.
-        let pmatrix = if !opts.check_pmatrix {
+        out.pmatrix = if !opts.check_pmatrix {
             None
         } else if 2 * contacts.len() <= AUTO_EXHAUSTIVE_MAX_N {
-            a_matrix_small(&contacts, &D, mu)
+            a_matrix_small(contacts, D, mu)
         } else {
-            a_matrix(&contacts, &D, mu).map(|A| pmatrix_test(&A))
+            a_matrix(contacts, D, mu).map(|A| pmatrix_certified(&A))
         };
-        let mode = mode_label(&self.model, &contacts);
-        InstantResult {
-            object_acceleration: xdd,
-            joint_accelerations,
-            contacts,
-            status,
-            path,
-            lcp_size: m,
-            pmatrix,
-            mode,
-            delassus: D,
-        }
+        mode_label_into(&self.model, &out.contacts, &mut out.mode);
+        out.object_acceleration = xdd;
+        out.status = status;
+        out.path = path;
+        out.lcp_size = m;
     }
 
-    fn failed(&self, status: LcpStatus, nj: usize) -> InstantResult {
-        InstantResult {
-            object_acceleration: [f64::NAN; 3],
-            joint_accelerations: vec![f64::NAN; nj],
-            contacts: Vec::new(),
-            status,
-            path: SolvePath::None,
-            lcp_size: 0,
-            pmatrix: None,
-            mode: "-".into(),
-            delassus: DMatrix::zeros(0, 0),
-        }
+    fn failed_into(status: LcpStatus, nj: usize, out: &mut InstantResult) {
+        out.object_acceleration = [f64::NAN; 3];
+        out.joint_accelerations.clear();
+        out.joint_accelerations.resize(nj, f64::NAN);
+        out.contacts.clear();
+        out.status = status;
+        out.path = SolvePath::None;
+        out.lcp_size = 0;
+        out.pmatrix = None;
+        out.mode.clear();
+        out.mode.push('-');
+        out.delassus = DMatrix::zeros(0, 0);
     }
 
     /// Stage 1: `M` and `F₀ = [go; τ − ga]` into `self.M`, `self.bias`.
@@ -618,6 +668,7 @@ impl Forward {
     /// Stage 2: contact candidates and their frames.
     fn detect_contacts(&mut self, s: StateRef<'_>, opts: &ForwardOptions, predict_s: Option<f64>) {
         self.active.clear();
+        let rot = s.q[2].cos_sin();
         for (i, &body) in self.bodies.iter().enumerate() {
             // Cheap pre-filter: anything farther than a generous bound is out.
             let bound = opts.activation_gap_m + 0.05;
@@ -642,7 +693,7 @@ impl Forward {
             if lower > bound {
                 continue;
             }
-            let g = segment_gap(&self.model.object, *s.q, start, u, length, radius);
+            let g = segment_gap_rotated(&self.model.object, *s.q, rot, start, u, length, radius);
             let d = g.d;
             if !d.is_finite() || d > bound {
                 continue;
@@ -702,9 +753,11 @@ impl Forward {
 /// Cholesky factor `L` (`M = L Lᵀ`, row-major lower triangle into `l`,
 /// `n × n`) of the SPD matrix `M`, whose row `i` is structurally zero left
 /// of column `lo[i]` (`M` block diagonal: `lo[i]` is the first index of
-/// row `i`'s block; so is `L`, and the exact zeros are skipped). False if a
-/// pivot is not positive (or NaN).
-fn cholesky(M: &DMatrix<f64>, lo: &[usize], l: &mut [f64]) -> bool {
+/// row `i`'s block; so is `L`, and the exact zeros are skipped; `hi[j]` is
+/// one past the last row of column `j`'s block). Entries of `l` outside the
+/// blocks are not written (nor read by [`chol_solve`]): they keep the zeros
+/// `l` was made with. False if a pivot is not positive (or NaN).
+fn cholesky(M: &DMatrix<f64>, lo: &[usize], hi: &[usize], l: &mut [f64]) -> bool {
     let n = M.nrows();
     for j in 0..n {
         let mut d = M[(j, j)];
@@ -717,11 +770,7 @@ fn cholesky(M: &DMatrix<f64>, lo: &[usize], l: &mut [f64]) -> bool {
         let d = d.sqrt();
         l[j * n + j] = d;
         let inv = 1.0 / d;
-        for i in j + 1..n {
-            if lo[i] > j {
-                l[i * n + j] = 0.0;
-                continue;
-            }
+        for i in j + 1..hi[j] {
             let mut v = M[(i, j)];
             for k in lo[i].max(lo[j])..j {
                 v -= l[i * n + k] * l[j * n + k];
@@ -785,8 +834,8 @@ pub fn a_matrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option
     }))
 }
 
-/// [`pmatrix_test`] of [`a_matrix`] on stack storage, for at most
-/// `AUTO_EXHAUSTIVE_MAX_N / 2` contacts (the same entries and report).
+/// [`pmatrix_certified`] of [`a_matrix`] on stack storage, for `A` of size
+/// at most `AUTO_EXHAUSTIVE_MAX_N` (the same entries).
 fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<PMatrixReport> {
     const N: usize = AUTO_EXHAUSTIVE_MAX_N;
     let mut rows = [0usize; N];
@@ -818,7 +867,7 @@ fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Opti
             a[r * k + c] = cols[c].iter().map(|&(j, w)| w * D[(rows[r], j)]).sum();
         }
     }
-    Some(pmatrix_small(&a[..k * k], k))
+    Some(pmatrix_small_certified(&a[..k * k], k))
 }
 
 /// One forward instant without integration (the forward/inverse consistency

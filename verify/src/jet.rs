@@ -27,6 +27,15 @@ pub trait Real:
     fn cos(self) -> Self;
     /// Square root; precondition: value > 0 for jets.
     fn sqrt(self) -> Self;
+    /// `(cos, sin)`, the same values as [`Real::cos`] and [`Real::sin`]
+    /// (one evaluation of the sine and cosine of the value).
+    fn cos_sin(self) -> (Self, Self) {
+        (self.cos(), self.sin())
+    }
+    /// [`Real::cos_sin`] given `c = cos(self.val())`, `s = sin(self.val())`
+    /// (exactly those values, e.g. from `f64::sin_cos`): the same result
+    /// without evaluating them again.
+    fn cos_sin_known(self, c: f64, s: f64) -> (Self, Self);
     /// Product with a plain number.
     fn scale(self, k: f64) -> Self {
         self * Self::cst(k)
@@ -51,6 +60,9 @@ impl Real for f64 {
     }
     fn scale(self, k: f64) -> Self {
         self * k
+    }
+    fn cos_sin_known(self, c: f64, s: f64) -> (Self, Self) {
+        (c, s)
     }
 }
 
@@ -155,6 +167,24 @@ impl Real for Jet {
             d: -s * self.d,
             dd: -c * self.d * self.d - s * self.dd,
         }
+    }
+    fn cos_sin(self) -> (Self, Self) {
+        let (s, c) = self.v.sin_cos();
+        self.cos_sin_known(c, s)
+    }
+    fn cos_sin_known(self, c: f64, s: f64) -> (Self, Self) {
+        (
+            Jet {
+                v: c,
+                d: -s * self.d,
+                dd: -c * self.d * self.d - s * self.dd,
+            },
+            Jet {
+                v: s,
+                d: c * self.d,
+                dd: -s * self.d * self.d + c * self.dd,
+            },
+        )
     }
     fn sqrt(self) -> Self {
         let s = self.v.sqrt();

@@ -7,6 +7,15 @@
 //! * [`pmatrix_exhaustive`]: every one of the 2ⁿ − 1 principal minors by its
 //!   own LU factorisation with partial pivoting (each minor backward stable);
 //!   `O(2ⁿ n³)`, for `n ≤` [`EXHAUSTIVE_MAX_N`].
+//! * [`pmatrix_certified`]: the verifier's per-step test for `n ≤`
+//!   [`AUTO_EXHAUSTIVE_MAX_N`]. Every principal minor by the Schur-complement
+//!   recursion below (no early stop, stack storage, `O(2ⁿ n²)` flops), then
+//!   *certified*: the result is accepted only if every scaled minor exceeds
+//!   [`CERTIFY_MIN_SCALED_MINOR`], far above [`PMATRIX_TOL`], where the
+//!   rounding of the unpivoted recursion cannot change the decision; in any
+//!   other case (a minor below it, a zero pivot, non-finite data) the answer
+//!   is [`pmatrix_exhaustive`]'s. The decision is that of the exhaustive
+//!   test; the reported minima can differ from its in the last digits.
 //! * [`pmatrix_recursive`]: Tsatsomeros & Li, "A recursive test for
 //!   P-matrices" (BIT 40, 2000). With `B = A[2:n, 2:n]` and the Schur
 //!   complement `C = B − A[2:n, 1] A[1, 2:n] / a₁₁`, the minors of `A` not
@@ -38,6 +47,15 @@ pub const EXHAUSTIVE_MAX_N: usize = 16;
 /// Largest size for which [`pmatrix_test`] uses the exhaustive method.
 pub const AUTO_EXHAUSTIVE_MAX_N: usize = 6;
 
+/// [`pmatrix_certified`] accepts its Schur-complement minors only when
+/// every scaled minor exceeds this (else the exhaustive LU test decides).
+/// Why it is safe: with `A / s` P and every minor ≥ `10⁻⁶`, each pivot of
+/// the recursion is a ratio of two minors, so the entries of the Schur
+/// complements grow by at most ~`10⁶ · 6!`; the relative error of a computed
+/// minor stays below ~`10⁻⁷`, and a minor computed above `10⁻⁶` is truly
+/// above [`PMATRIX_TOL`] = `10⁻¹²`.
+pub const CERTIFY_MIN_SCALED_MINOR: f64 = 1e-6;
+
 /// Largest size [`pmatrix_recursive`] accepts (index sets are 64-bit masks).
 pub const RECURSIVE_MAX_N: usize = 64;
 
@@ -48,6 +66,9 @@ pub enum PMatrixMethod {
     Exhaustive,
     /// Tsatsomeros & Li recursive Schur-complement test.
     Recursive,
+    /// Every principal minor by Schur complements, certified (see
+    /// [`pmatrix_certified`]).
+    Certified,
 }
 
 /// Outcome of a P-matrix test of an n×n matrix.
@@ -282,13 +303,147 @@ pub(crate) fn pmatrix_small(a: &[f64], n: usize) -> PMatrixReport {
     exhaustive_report(&scaled[..1 << n], s)
 }
 
+/// P-matrix test of the paper's `A` (21) for condition (28) for `n ≤`
+/// [`AUTO_EXHAUSTIVE_MAX_N`], as the verifier runs it at every step: all
+/// `2ⁿ − 1` principal minors by Schur complements, accepted when every
+/// scaled minor exceeds [`CERTIFY_MIN_SCALED_MINOR`] (method `Certified`;
+/// `is_p = true`, `min_minor` / `min_scaled_minor` the smallest minors);
+/// otherwise [`pmatrix_exhaustive`]'s report (method `Exhaustive`). The
+/// decision `is_p` is always the exhaustive test's (module doc). For
+/// `n >` [`AUTO_EXHAUSTIVE_MAX_N`] it is [`pmatrix_test`].
+///
+/// # Panics
+/// If `A` is not square.
+pub fn pmatrix_certified(A: &DMatrix<f64>) -> PMatrixReport {
+    let n = A.nrows();
+    assert_eq!(n, A.ncols(), "P-matrix test: A is {}×{}, not square", n, A.ncols());
+    if n > AUTO_EXHAUSTIVE_MAX_N {
+        return pmatrix_test(A);
+    }
+    let mut a = [0.0; AUTO_EXHAUSTIVE_MAX_N * AUTO_EXHAUSTIVE_MAX_N];
+    for i in 0..n {
+        for j in 0..n {
+            a[i * n + j] = A[(i, j)];
+        }
+    }
+    pmatrix_small_certified(&a[..n * n], n)
+}
+
+/// [`pmatrix_certified`] of the n×n row-major `a` (n ≤
+/// [`AUTO_EXHAUSTIVE_MAX_N`]), on stack storage.
+pub(crate) fn pmatrix_small_certified(a: &[f64], n: usize) -> PMatrixReport {
+    const N: usize = AUTO_EXHAUSTIVE_MAX_N;
+    assert!(n <= N && a.len() == n * n, "pmatrix_small_certified: size");
+    if n == 0 || a.iter().any(|x| !x.is_finite()) {
+        return pmatrix_small(a, n);
+    }
+    let s = a.iter().fold(0.0_f64, |m, &x| m.max(x.abs()));
+    if s == 0.0 {
+        return pmatrix_small(a, n);
+    }
+    let inv = 1.0 / s;
+    let mut scaled_a = [0.0; N * N];
+    for (x, &y) in scaled_a.iter_mut().zip(a) {
+        *x = y * inv;
+    }
+    let mut scaled: MinorTable = [1.0; 1 << N];
+    if !schur_minors_small(&scaled_a[..n * n], n, &mut scaled) {
+        return pmatrix_small(a, n);
+    }
+    let report = exhaustive_report(&scaled[..1 << n], s);
+    if report.min_scaled_minor > CERTIFY_MIN_SCALED_MINOR {
+        PMatrixReport {
+            method: PMatrixMethod::Certified,
+            ..report
+        }
+    } else {
+        pmatrix_small(a, n)
+    }
+}
+
+/// One node of the Schur-complement recursion (as [`pmatrix_recursive`],
+/// without early stop) for a matrix of fixed size: `x` is the matrix of the
+/// original indices `d..n` (`m × m`, `m = n − d`), `mask` the indices `< d`
+/// in α and `factor` the product of their pivots. Writes every scaled minor
+/// `det (A/s)[α ∪ β, α ∪ β]` (β ⊆ d..n nonempty) into `out[mask]`. False if
+/// a pivot is zero (a Schur complement is undefined). `$next` is the node
+/// of size `m − 1`.
+macro_rules! schur_node {
+    ($name:ident, $m:expr, $next:ident) => {
+        fn $name(x: &[[f64; $m]; $m], d: usize, mask: usize, factor: f64, out: &mut MinorTable) -> bool {
+            const C: usize = $m - 1;
+            let a11 = x[0][0];
+            let minor = factor * a11;
+            out[mask | (1 << d)] = minor;
+            // Minors without index d: those of the trailing block B.
+            let mut b = [[0.0; C]; C];
+            for i in 0..C {
+                b[i].copy_from_slice(&x[i + 1][1..]);
+            }
+            if !$next(&b, d + 1, mask, factor, out) || a11 == 0.0 {
+                return false;
+            }
+            // Minors with index d: a₁₁ · those of C = B − b c / a₁₁.
+            let inv = 1.0 / a11;
+            for i in 0..C {
+                let f = x[i + 1][0] * inv;
+                for j in 0..C {
+                    b[i][j] = x[i + 1][j + 1] - f * x[0][j + 1];
+                }
+            }
+            $next(&b, d + 1, mask | (1 << d), minor, out)
+        }
+    };
+}
+
+/// Scaled minors by index mask, for `n ≤ AUTO_EXHAUSTIVE_MAX_N`.
+type MinorTable = [f64; 1 << AUTO_EXHAUSTIVE_MAX_N];
+
+fn schur_node1(x: &[[f64; 1]; 1], d: usize, mask: usize, factor: f64, out: &mut MinorTable) -> bool {
+    out[mask | (1 << d)] = factor * x[0][0];
+    true
+}
+schur_node!(schur_node2, 2, schur_node1);
+schur_node!(schur_node3, 3, schur_node2);
+schur_node!(schur_node4, 4, schur_node3);
+schur_node!(schur_node5, 5, schur_node4);
+schur_node!(schur_node6, 6, schur_node5);
+
+/// Every scaled minor of the n×n row-major `a` (finite, 1 ≤ n ≤
+/// [`AUTO_EXHAUSTIVE_MAX_N`]) by the fixed-size Schur recursion; false on
+/// a zero pivot.
+fn schur_minors_small(a: &[f64], n: usize, out: &mut MinorTable) -> bool {
+    fn square<const M: usize>(a: &[f64]) -> [[f64; M]; M] {
+        let mut x = [[0.0; M]; M];
+        for (row, src) in x.iter_mut().zip(a.chunks_exact(M)) {
+            row.copy_from_slice(src);
+        }
+        x
+    }
+    match n {
+        1 => schur_node1(&square::<1>(a), 0, 0, 1.0, out),
+        2 => schur_node2(&square::<2>(a), 0, 0, 1.0, out),
+        3 => schur_node3(&square::<3>(a), 0, 0, 1.0, out),
+        4 => schur_node4(&square::<4>(a), 0, 0, 1.0, out),
+        5 => schur_node5(&square::<5>(a), 0, 0, 1.0, out),
+        6 => schur_node6(&square::<6>(a), 0, 0, 1.0, out),
+        _ => unreachable!("schur_minors_small: n = {n}"),
+    }
+}
+
 /// The report of the exhaustive test from every scaled minor and the scale.
 fn exhaustive_report(scaled: &[f64], s: f64) -> PMatrixReport {
     let mut min_minor = f64::INFINITY;
     let mut min_scaled_minor = f64::INFINITY;
+    // s^|α| for every order (n ≤ EXHAUSTIVE_MAX_N), by `powi` as before.
+    let mut power = [1.0; EXHAUSTIVE_MAX_N + 1];
+    let n = scaled.len().trailing_zeros() as usize;
+    for (k, p) in power.iter_mut().enumerate().take(n + 1) {
+        *p = s.powi(k as i32);
+    }
     for (mask, &m) in scaled.iter().enumerate().skip(1) {
         min_scaled_minor = min_scaled_minor.min(m);
-        min_minor = min_minor.min(m * s.powi(mask.count_ones() as i32));
+        min_minor = min_minor.min(m * power[mask.count_ones() as usize]);
     }
     PMatrixReport {
         is_p: min_scaled_minor > PMATRIX_TOL,
