@@ -170,6 +170,15 @@ impl<T: Real> V2<T> {
     }
 }
 
+impl V2<Dual> {
+    /// The value part, as a vector of `f64` (bit-identical to the same
+    /// computation done in `f64`: every real part of a [`Dual`] operation is
+    /// the `f64` operation on the real parts).
+    pub fn value(self) -> V2<f64> {
+        V2::new(self.x.re, self.z.re)
+    }
+}
+
 impl<T: Real> Add for V2<T> {
     type Output = Self;
     fn add(self, o: Self) -> Self {

@@ -17,7 +17,7 @@ use nalgebra::{DVector, Vector3};
 use wholearm_verify::scenario::LinkRef;
 
 use crate::dual::{Dual, Real, V2};
-use crate::model::Model;
+use crate::model::{Frames, Model};
 
 /// Which side of link `l`'s centre line the object's centre is on: `+1` if on
 /// the side of `e_k^⊥`, else `−1`.
@@ -31,8 +31,22 @@ pub fn contact_side(model: &Model, l: LinkRef, q: [f64; 3], theta: &[f64]) -> f6
 /// link (from its joint) of the edge contact of link `l` on side `side`.
 pub fn edge_contact<T: Real>(model: &Model, l: LinkRef, side: f64, q: [T; 3], theta: &[T]) -> (T, V2<T>, V2<T>, T) {
     let (p, e) = model.link_frame(l, theta);
+    edge_contact_at(model, l, side, V2::new(q[0], q[1]), V2::unit(q[2]), p, e)
+}
+
+/// [`edge_contact`] for the object centred at `c` with first body axis `u`
+/// and link `l`'s frame `(p_k, e_k)` given.
+pub fn edge_contact_at<T: Real>(
+    model: &Model,
+    l: LinkRef,
+    side: f64,
+    c: V2<T>,
+    u: V2<T>,
+    p: V2<T>,
+    e: V2<T>,
+) -> (T, V2<T>, V2<T>, T) {
     let n = e.perp().scale(T::cst(side));
-    let x_o = model.object_support(q, -n);
+    let x_o = model.object_support_at(c, u, -n);
     let gap = n.dot(x_o - p) + (-model.link(l).radius);
     let s = e.dot(x_o - p);
     (gap, n, x_o, s)
@@ -114,28 +128,67 @@ pub fn contact_kinematics(
     theta: &[f64],
     theta_dot: &[f64],
 ) -> ContactKinematics {
-    let (gap, n, x_o, s) = edge_contact(model, l, side, q, theta);
+    contact_kinematics_at(
+        model,
+        &model.frames(q, q_dot, theta, theta_dot),
+        l,
+        side,
+        q_dot,
+        theta_dot,
+    )
+}
+
+/// [`contact_kinematics`] at the instant of `fr` (whose velocities are
+/// `q_dot`, `theta_dot`): no sine or cosine is evaluated here.
+///
+/// The contact is computed once in dual numbers seeded along the motion;
+/// its real parts are the values (gap, normal, point) and its dual parts
+/// give the normal velocity-product term, as in [`contact_velocity`].
+pub fn contact_kinematics_at(
+    model: &Model,
+    fr: &Frames,
+    l: LinkRef,
+    side: f64,
+    q_dot: [f64; 3],
+    theta_dot: &[f64],
+) -> ContactKinematics {
+    let k = model.joint_index(l);
+    let first = model.fingers[l.finger].offset;
+    let (pd, ed) = (fr.p[k], fr.e[k]);
+    let cd = V2::new(fr.q[0], fr.q[1]);
+    let (gap_d, n_d, x_o_d, s_d) = edge_contact_at(model, l, side, cd, fr.u, pd, ed);
+    let (gap, n, x_o, s) = (gap_d.re, n_d.value(), x_o_d.value(), s_d.re);
+    // Relative velocity (15) and its derivative along the motion (see `contact_velocity`).
+    let v_o = V2::cst([q_dot[0], q_dot[1]]) + (x_o_d - cd).perp().scale(Dual::cst(q_dot[2]));
+    let v_l = model.point_velocity_at(fr, l, x_o_d - n_d.scale(gap_d), theta_dot);
+    let dv = v_o - v_l;
+    let (vn, vt) = (n_d.dot(dv), n_d.perp().dot(dv));
     let t = n.perp();
-    let r = x_o - V2::new(q[0], q[1]);
+    let r = x_o - cd.value();
     let g_n = Vector3::new(n.x, n.z, r.cross(n));
     let g_t = Vector3::new(t.x, t.z, r.cross(t));
     let x_l = x_o - n.scale(gap);
-    let cols = model.point_jacobian(l, x_l, theta);
-    let j_n = DVector::from_iterator(cols.len(), cols.iter().map(|c| n.dot(*c)));
-    let j_t = DVector::from_iterator(cols.len(), cols.iter().map(|c| t.dot(*c)));
-    let qd: [Dual; 3] = std::array::from_fn(|i| Dual::new(q[i], q_dot[i]));
-    let td: Vec<Dual> = theta.iter().zip(theta_dot).map(|(&x, &v)| Dual::new(x, v)).collect();
-    let (_, vn, vt) = contact_velocity(model, l, side, qd, &td, q_dot, theta_dot);
+    // Columns of J_p: `(x_l − p_j)^⊥` for the joints of the link's chain, zero elsewhere.
+    let zero = V2::new(0.0, 0.0);
+    let col = |j: usize| {
+        if (first..=k).contains(&j) {
+            (x_l - fr.p[j].value()).perp()
+        } else {
+            zero
+        }
+    };
+    let nj = model.n_joints;
+    let j_n = DVector::from_fn(nj, |j, _| n.dot(col(j)));
+    let j_t = DVector::from_fn(nj, |j, _| t.dot(col(j)));
     // Tangential velocity-product term: relative acceleration of the material
     // points. The object point's is `−φ̇² (x_o − c)`; the link point's, `J̇_p θ̇`,
     // is the derivative along θ̇ of its velocity with the point carried by the
     // link (fixed link-frame coordinates `(a, b)` along `e_k`, `e_k^⊥`).
     let a_o = r.scale(-q_dot[2] * q_dot[2]);
-    let (p_k, e_k) = model.link_frame(l, theta);
+    let (p_k, e_k) = (pd.value(), ed.value());
     let (a, b) = (e_k.dot(x_l - p_k), e_k.perp().dot(x_l - p_k));
-    let (pd, ed) = model.link_frame(l, &td);
     let x_l_moving = pd + ed.scale(Dual::cst(a)) + ed.perp().scale(Dual::cst(b));
-    let v_l = model.point_velocity(l, x_l_moving, &td, theta_dot);
+    let v_l = model.point_velocity_at(fr, l, x_l_moving, theta_dot);
     let a_l = V2::new(v_l.x.du, v_l.z.du);
     let bias_t = t.dot(a_o - a_l);
     ContactKinematics {
@@ -160,9 +213,16 @@ pub fn contact_kinematics(
 /// Signed distance from point `p` to the object's boundary (negative inside).
 pub fn point_object_distance(model: &Model, q: [f64; 3], p: [f64; 2]) -> f64 {
     let (s, c) = q[2].sin_cos();
-    let (dx, dz) = (p[0] - q[0], p[1] - q[1]);
-    let u = dx * c + dz * s;
-    let v = -dx * s + dz * c;
+    point_object_distance_at(model, V2::new(q[0], q[1]), V2::new(c, s), p)
+}
+
+/// [`point_object_distance`] for the object centred at `c` with first body
+/// axis `u = (cos φ, sin φ)`.
+pub fn point_object_distance_at(model: &Model, c: V2<f64>, u: V2<f64>, p: [f64; 2]) -> f64 {
+    let (s, co) = (u.z, u.x);
+    let (dx, dz) = (p[0] - c.x, p[1] - c.z);
+    let u = dx * co + dz * s;
+    let v = -dx * s + dz * co;
     point_ellipse_signed_distance(model.object.a, model.object.b, u, v)
 }
 
@@ -239,19 +299,33 @@ fn bisect_root(r0: f64, z0: f64, z1: f64, g: f64) -> f64 {
 /// overlap (then it is the depth of the deepest object point past the edge's
 /// line, or of the edge's end inside the object).
 pub fn edge_object_distance(model: &Model, q: [f64; 3], p0: [f64; 2], e: [f64; 2], len: f64, radius: f64) -> f64 {
+    let c = V2::new(q[0], q[1]);
+    edge_object_distance_at(model, c, V2::unit(q[2]), p0, e, len, radius)
+}
+
+/// [`edge_object_distance`] for the object centred at `c` with first body
+/// axis `u = (cos φ, sin φ)`.
+pub fn edge_object_distance_at(
+    model: &Model,
+    c: V2<f64>,
+    u: V2<f64>,
+    p0: [f64; 2],
+    e: [f64; 2],
+    len: f64,
+    radius: f64,
+) -> f64 {
     let p = V2::cst(p0);
     let e = V2::cst(e);
-    let c = V2::new(q[0], q[1]);
     let side = if e.perp().dot(c - p) >= 0.0 { 1.0 } else { -1.0 };
     let n = e.perp().scale(side);
-    let x_o = model.object_support(q, -n);
+    let x_o = model.object_support_at(c, u, -n);
     let s = e.dot(x_o - p);
     if (0.0..=len).contains(&s) {
         n.dot(x_o - p) - radius
     } else {
         let p1 = p + e.scale(len);
-        let d0 = point_object_distance(model, q, p.re());
-        let d1 = point_object_distance(model, q, p1.re());
+        let d0 = point_object_distance_at(model, c, u, p.re());
+        let d1 = point_object_distance_at(model, c, u, p1.re());
         d0.min(d1) - radius
     }
 }
@@ -263,12 +337,34 @@ pub fn link_object_distance(model: &Model, l: LinkRef, q: [f64; 3], theta: &[f64
     edge_object_distance(model, q, p.re(), e.re(), link.length, link.radius)
 }
 
+/// [`link_object_distance`] at the instant of `fr`.
+pub fn link_object_distance_at(model: &Model, fr: &Frames, l: LinkRef) -> f64 {
+    let k = model.joint_index(l);
+    let link = model.link(l);
+    let (c, u) = (V2::new(fr.q[0].re, fr.q[1].re), fr.u.value());
+    edge_object_distance_at(
+        model,
+        c,
+        u,
+        fr.p[k].value().re(),
+        fr.e[k].value().re(),
+        link.length,
+        link.radius,
+    )
+}
+
 /// Signed distance between the palm segment and the object.
 pub fn palm_object_distance(model: &Model, q: [f64; 3]) -> f64 {
+    palm_object_distance_at(model, V2::new(q[0], q[1]), V2::unit(q[2]))
+}
+
+/// [`palm_object_distance`] for the object centred at `c` with first body
+/// axis `u = (cos φ, sin φ)`.
+pub fn palm_object_distance_at(model: &Model, c: V2<f64>, u: V2<f64>) -> f64 {
     let [a, b] = model.palm;
     let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
     let e = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
-    edge_object_distance(model, q, a, e, len, 0.0)
+    edge_object_distance_at(model, c, u, a, e, len, 0.0)
 }
 
 /// Distance between segments `[a0, a1]` and `[b0, b1]` (0 when they cross).
@@ -276,13 +372,18 @@ pub fn segment_distance(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) 
     if segments_cross(a0, a1, b0, b1) {
         return 0.0;
     }
-    point_segment_distance(a0, b0, b1)
-        .min(point_segment_distance(a1, b0, b1))
-        .min(point_segment_distance(b0, a0, a1))
-        .min(point_segment_distance(b1, a0, a1))
+    // One square root of the smallest square: the same number as the
+    // smallest of the four distances (the square root is monotone and
+    // correctly rounded).
+    point_segment_distance2(a0, b0, b1)
+        .min(point_segment_distance2(a1, b0, b1))
+        .min(point_segment_distance2(b0, a0, a1))
+        .min(point_segment_distance2(b1, a0, a1))
+        .sqrt()
 }
 
-fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+/// Squared distance from `p` to the segment `[a, b]`.
+fn point_segment_distance2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dz * dz;
     let t = if len2 > 0.0 {
@@ -290,7 +391,7 @@ fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     } else {
         0.0
     };
-    ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dz).powi(2)).sqrt()
+    (p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dz).powi(2)
 }
 
 fn segments_cross(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) -> bool {

@@ -33,26 +33,62 @@ pub struct GraspMatrices {
     pub is_normal: Vec<bool>,
 }
 
+impl GraspMatrices {
+    /// Empty matrices (0 × 0), to be filled by [`grasp_matrices_into`].
+    pub fn empty() -> Self {
+        GraspMatrices {
+            G_A: DMatrix::zeros(0, 0),
+            G_Amu: DMatrix::zeros(0, 0),
+            J_A: DMatrix::zeros(0, 0),
+            J_Amu: DMatrix::zeros(0, 0),
+            bias: DVector::zeros(0),
+            velocity: DVector::zeros(0),
+            gap: DVector::zeros(0),
+            is_normal: Vec::new(),
+        }
+    }
+}
+
 /// Build the grasp matrices of `mode` from the contacts' kinematics `kin`
 /// (one per mode contact, same order) and the sliding signs `sigma`
 /// (`sgn(v_T)` per contact, ignored for rolling ones).
 pub fn grasp_matrices(mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu: f64) -> GraspMatrices {
+    let mut g = GraspMatrices::empty();
+    grasp_matrices_into(&mut g, mode, kin, sigma, mu);
+    g
+}
+
+/// [`grasp_matrices`] written into `g`, whose buffers are reused when their
+/// sizes already fit (as along a segment in one mode).
+pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu: f64) {
     let k = mode.k();
     let n = kin.first().map_or(0, |c| c.j_n.len());
-    let mut g = GraspMatrices {
-        G_A: DMatrix::zeros(3, k),
-        G_Amu: DMatrix::zeros(3, k),
-        J_A: DMatrix::zeros(k, n),
-        J_Amu: DMatrix::zeros(k, n),
-        bias: DVector::zeros(k),
-        velocity: DVector::zeros(k),
-        gap: DVector::zeros(k),
-        is_normal: Vec::with_capacity(k),
+    let zero_matrix = |m: &mut DMatrix<f64>, r: usize, c: usize| {
+        if m.shape() == (r, c) {
+            m.fill(0.0);
+        } else {
+            *m = DMatrix::zeros(r, c);
+        }
     };
+    let zero_vector = |v: &mut DVector<f64>| {
+        if v.len() == k {
+            v.fill(0.0);
+        } else {
+            *v = DVector::zeros(k);
+        }
+    };
+    zero_matrix(&mut g.G_A, 3, k);
+    zero_matrix(&mut g.G_Amu, 3, k);
+    zero_matrix(&mut g.J_A, k, n);
+    zero_matrix(&mut g.J_Amu, k, n);
+    zero_vector(&mut g.bias);
+    zero_vector(&mut g.velocity);
+    zero_vector(&mut g.gap);
+    g.is_normal.clear();
     let mut row = 0;
     for (i, (c, kc)) in mode.contacts.iter().zip(kin).enumerate() {
         g.G_A.set_column(row, &kc.g_n);
-        g.J_A.set_row(row, &kc.j_n.transpose());
+        set_row(&mut g.J_A, row, kc.j_n.iter().copied());
         g.bias[row] = kc.bias_n;
         g.velocity[row] = kc.v_n;
         g.gap[row] = kc.gap;
@@ -60,25 +96,33 @@ pub fn grasp_matrices(mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu:
         match c.kind {
             ContactKind::Rolling => {
                 g.G_Amu.set_column(row, &kc.g_n);
-                g.J_Amu.set_row(row, &kc.j_n.transpose());
+                set_row(&mut g.J_Amu, row, kc.j_n.iter().copied());
                 row += 1;
                 g.G_A.set_column(row, &kc.g_t);
                 g.G_Amu.set_column(row, &kc.g_t);
-                g.J_A.set_row(row, &kc.j_t.transpose());
-                g.J_Amu.set_row(row, &kc.j_t.transpose());
+                set_row(&mut g.J_A, row, kc.j_t.iter().copied());
+                set_row(&mut g.J_Amu, row, kc.j_t.iter().copied());
                 g.bias[row] = kc.bias_t;
                 g.velocity[row] = kc.v_t;
                 g.is_normal.push(false);
             }
             ContactKind::Sliding => {
                 let u = -mu * sigma[i];
-                g.G_Amu.set_column(row, &(kc.g_n + kc.g_t * u));
-                g.J_Amu.set_row(row, &(&kc.j_n + &kc.j_t * u).transpose());
+                for r in 0..3 {
+                    g.G_Amu[(r, row)] = kc.g_n[r] + kc.g_t[r] * u;
+                }
+                set_row(&mut g.J_Amu, row, kc.j_n.iter().zip(&kc.j_t).map(|(a, b)| a + b * u));
             }
         }
         row += 1;
     }
-    g
+}
+
+/// Row `r` of `m` from `values` (one per column).
+fn set_row(m: &mut DMatrix<f64>, r: usize, values: impl Iterator<Item = f64>) {
+    for (c, v) in values.enumerate() {
+        m[(r, c)] = v;
+    }
 }
 
 /// Margins of the conditions (22)–(28) at an instant.

@@ -20,11 +20,12 @@ use wholearm_verify::scenario::{LinkRef, PlannerSettings};
 
 use crate::contact_mode::{ContactKind, Mode, contact_token};
 use crate::dense_qp::{KMAX, QpOutcome, SmallQp};
+use crate::dual::V2;
 use crate::geometry::{
-    ContactKinematics, contact_kinematics, link_object_distance, link_segment, palm_object_distance, segment_distance,
+    ContactKinematics, contact_kinematics_at, link_object_distance_at, palm_object_distance_at, segment_distance,
 };
-use crate::grasp::{ConditionFailure, check_conditions, grasp_matrices};
-use crate::model::Model;
+use crate::grasp::{ConditionFailure, GraspMatrices, check_conditions, grasp_matrices_into};
+use crate::model::{Frames, Model};
 use crate::trajectory::RestToRest;
 
 /// Object and hand state.
@@ -271,13 +272,28 @@ pub fn check_geometry(
     q: [f64; 3],
     theta: &[f64],
 ) -> Result<(), Failure> {
+    let zero = vec![0.0; theta.len()];
+    let fr = model.frames(q, [0.0; 3], theta, &zero);
+    check_geometry_at(model, settings, contacts, kin, &fr, theta)
+}
+
+/// [`check_geometry`] at the instant of `fr` (joint angles `theta`).
+pub fn check_geometry_at(
+    model: &Model,
+    settings: &PlannerSettings,
+    contacts: &[LinkRef],
+    kin: &[ContactKinematics],
+    fr: &Frames,
+    theta: &[f64],
+) -> Result<(), Failure> {
     for kc in kin {
         let len = model.link(kc.link).length;
         if kc.s < settings.link_end_margin_m || kc.s > len - settings.link_end_margin_m {
             return Err(Failure::ContactOffLink { link: kc.link, s: kc.s });
         }
     }
-    let palm_gap = palm_object_distance(model, q);
+    let (c, u) = (V2::new(fr.q[0].re, fr.q[1].re), fr.u.value());
+    let palm_gap = palm_object_distance_at(model, c, u);
     if palm_gap < -PENETRATION_TOL {
         return Err(Failure::Penetration {
             a: Body::Object,
@@ -285,10 +301,12 @@ pub fn check_geometry(
             depth: -palm_gap,
         });
     }
-    let links: Vec<LinkRef> = model.links().collect();
-    // Every link's segment once (each is a chain of sin/cos).
-    let segments: Vec<([f64; 2], [f64; 2])> = links.iter().map(|&l| link_segment(model, l, theta)).collect();
-    for (li, &l) in links.iter().enumerate() {
+    // Every link's segment, from the frames.
+    let segment = |l: LinkRef| {
+        let j = model.joint_index(l);
+        (fr.p[j].value().re(), fr.tip[j].value().re())
+    };
+    for l in model.links() {
         if let Some((lo, hi)) = model.link(l).limits {
             let j = model.joint_index(l);
             if theta[j] < lo || theta[j] > hi {
@@ -296,7 +314,7 @@ pub fn check_geometry(
             }
         }
         if !contacts.contains(&l) {
-            let d = link_object_distance(model, l, q, theta);
+            let d = link_object_distance_at(model, fr, l);
             if d < -TOUCH_DEPTH {
                 return Err(Failure::Penetration {
                     a: Body::Link(l),
@@ -308,7 +326,7 @@ pub fn check_geometry(
                 return Err(Failure::NewContact { link: l });
             }
         }
-        let (mut a0, a1) = segments[li];
+        let (mut a0, a1) = segment(l);
         if l.link == 0 {
             // The first link is jointed to the palm at its base: test from just past it.
             let trim = 1e-6;
@@ -323,14 +341,11 @@ pub fn check_geometry(
             });
         }
     }
-    for (i, &la) in links.iter().enumerate() {
-        for (j, &lb) in links.iter().enumerate().skip(i + 1) {
+    for (i, la) in model.links().enumerate() {
+        for lb in model.links().skip(i + 1) {
             if la.finger == lb.finger && lb.link == la.link + 1 {
                 // Jointed neighbours may not fold onto each other.
-                let bend = theta[model.joint_index(lb)]
-                    .sin()
-                    .atan2(theta[model.joint_index(lb)].cos());
-                if bend.abs() > MAX_FOLD_RAD {
+                if folded(theta[model.joint_index(lb)]) {
                     return Err(Failure::Penetration {
                         a: Body::Link(la),
                         b: Body::Link(lb),
@@ -339,8 +354,8 @@ pub fn check_geometry(
                 }
                 continue;
             }
-            let (a0, a1) = segments[i];
-            let (b0, b1) = segments[j];
+            let (a0, a1) = segment(la);
+            let (b0, b1) = segment(lb);
             let d = segment_distance(a0, a1, b0, b1) - model.link(la).radius - model.link(lb).radius;
             if d <= 0.0 {
                 return Err(Failure::Penetration {
@@ -354,38 +369,69 @@ pub fn check_geometry(
     Ok(())
 }
 
+/// Whether the relative joint angle `theta` folds two jointed links onto
+/// each other: `|atan2(sin θ, cos θ)| > MAX_FOLD_RAD`. An angle clearly
+/// inside `±MAX_FOLD_RAD` (by far more than the round-off of that
+/// expression) is decided without the trigonometry.
+fn folded(theta: f64) -> bool {
+    if theta.abs() < MAX_FOLD_RAD - 1e-9 {
+        return false;
+    }
+    theta.sin().atan2(theta.cos()).abs() > MAX_FOLD_RAD
+}
+
 /// Joint accelerations (33): `θ̈ = J_A⁺ (G_Aᵀ q̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ − a*) + (I − J_A⁺J_A)(−c θ̇)`,
 /// where `a* = −2ω v − ω² d` stabilises gaps and velocities and the last
 /// term damps null-space joint motion in redundant modes (c =
-/// `nullspace_damping`). `rows` are the constrained directions (k of them).
-#[allow(clippy::too_many_arguments)]
+/// `nullspace_damping`). `g` holds the k constrained directions; returns
+/// `θ̈` (length nθ).
 fn joint_accelerations(
     settings: &PlannerSettings,
-    G_A: &DMatrix<f64>,
-    J_A: &DMatrix<f64>,
-    bias: &DVector<f64>,
-    velocity: &DVector<f64>,
-    gap: &DVector<f64>,
-    q_ddot: &Vector3<f64>,
-    theta_dot: &DVector<f64>,
-) -> Result<DVector<f64>, Failure> {
+    g: &GraspMatrices,
+    q_ddot: [f64; 3],
+    theta_dot: &[f64],
+) -> Result<Vec<f64>, Failure> {
     let w = settings.stabilisation_omega;
-    let target = velocity * (-2.0 * w) - gap * (w * w);
-    let rhs = G_A.transpose() * q_ddot + bias - target;
+    let damping = -settings.nullspace_damping;
+    let (k, n) = g.J_A.shape();
     // θ̈ = v + J_A⁺ (rhs − J_A v) with v = −c θ̇, the same as (33); by
     // Gram–Schmidt on the rows of J_A when they are clearly independent.
-    let v = theta_dot * -settings.nullspace_damping;
-    let r = &rhs - J_A * &v;
-    if let Some(x) = min_norm_solve(J_A, r.as_slice()) {
-        return Ok(v + x);
+    // On the stack; each sum is taken in the order nalgebra's products use.
+    if k <= MN_ROWS && n <= MN_COLS {
+        let mut v = [0.0; MN_COLS];
+        for (vj, &td) in v.iter_mut().zip(theta_dot) {
+            *vj = td * damping;
+        }
+        let mut r = [0.0; MN_ROWS];
+        for (i, ri) in r[..k].iter_mut().enumerate() {
+            let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w);
+            let mut gq = g.G_A[(0, i)] * q_ddot[0];
+            gq += g.G_A[(1, i)] * q_ddot[1];
+            gq += g.G_A[(2, i)] * q_ddot[2];
+            let rhs = gq + g.bias[i] - target;
+            let mut jv = 0.0;
+            if n > 0 {
+                jv = g.J_A[(i, 0)] * v[0];
+                for (j, &vj) in v[..n].iter().enumerate().skip(1) {
+                    jv += g.J_A[(i, j)] * vj;
+                }
+            }
+            *ri = rhs - jv;
+        }
+        if let Some(x) = min_norm_solve(&g.J_A, &r[..k]) {
+            return Ok(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b).collect());
+        }
     }
+    let (G_A, J_A) = (&g.G_A, &g.J_A);
+    let target = &g.velocity * (-2.0 * w) - &g.gap * (w * w);
+    let rhs = G_A.transpose() * Vector3::from(q_ddot) + &g.bias - target;
+    let theta_dot = DVector::from_column_slice(theta_dot);
     let svd = J_A.clone().svd(true, true);
     let pinv = svd.pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite {
         stage: "pseudo-inverse",
     })?;
-    let n = J_A.ncols();
     let null = DMatrix::identity(n, n) - &pinv * J_A;
-    Ok(&pinv * rhs + null * (theta_dot * -settings.nullspace_damping))
+    Ok((&pinv * rhs + null * (theta_dot * damping)).iter().copied().collect())
 }
 
 /// Largest sizes [`min_norm_solve`] handles on the stack.
@@ -398,7 +444,7 @@ const MN_COLS: usize = 32;
 /// within a relative 1e-8 of the span of the earlier ones (then the caller
 /// uses the SVD), or the sizes exceed the stack buffers.
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
-fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<DVector<f64>> {
+fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
     let (k, n) = J.shape();
     if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {
         return None;
@@ -437,8 +483,11 @@ fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<DVector<f64>> {
         }
         y[i] = s / l[i][i];
     }
-    let x: DVector<f64> = DVector::from_fn(n, |c, _| (0..k).map(|i| q[i][c] * y[i]).sum());
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    let mut x = [0.0; MN_COLS];
+    for (c, xc) in x[..n].iter_mut().enumerate() {
+        *xc = (0..k).map(|i| q[i][c] * y[i]).sum();
+    }
+    x[..n].iter().all(|v| v.is_finite()).then_some(x)
 }
 
 /// Contact forces by QP (32): `min ½ f_Aᵀ f_A` s.t. `G_Aμ f_A = Mo q̈ − go`
@@ -676,8 +725,25 @@ struct KinematicStep {
     t: f64,
     state: HandObjectState,
     q_ddot: [f64; 3],
-    theta_ddot: DVector<f64>,
+    theta_ddot: Vec<f64>,
     kin: Vec<ContactKinematics>,
+}
+
+/// Scratch reused from instant to instant along a segment (one mode, so
+/// every size stays the same): no allocation per instant for these.
+struct Workspace {
+    /// Link and object frames of the current instant.
+    frames: Frames,
+    /// Grasp matrices of the current instant.
+    g: GraspMatrices,
+    /// `Ma(θ)`.
+    ma: DMatrix<f64>,
+    /// `Ma(θ)⁻¹`.
+    ma_inv: DMatrix<f64>,
+    /// Coriolis matrix (scratch of `ga`).
+    coriolis: DMatrix<f64>,
+    /// `ga(θ, θ̇)`.
+    ga: DVector<f64>,
 }
 
 /// Run the inverse problem over a segment in one mode.
@@ -701,33 +767,34 @@ pub fn run_segment(
     let links = mode.links();
     let mut state = start.clone();
     let mut pass1 = Vec::with_capacity(k1 - k0);
-    let kin_of = |s: &HandObjectState| -> Vec<ContactKinematics> {
+    let mut ws = Workspace {
+        frames: Frames::default(),
+        g: GraspMatrices::empty(),
+        ma: DMatrix::zeros(0, 0),
+        ma_inv: DMatrix::zeros(0, 0),
+        coriolis: DMatrix::zeros(0, 0),
+        ga: DVector::zeros(0),
+    };
+    // The frames of `s` into `fr`, then the contacts' kinematics from them.
+    let kin_of = |fr: &mut Frames, s: &HandObjectState| -> Vec<ContactKinematics> {
+        model.update_frames(fr, s.q, s.q_dot, &s.theta, &s.theta_dot);
         links
             .iter()
             .zip(sides)
-            .map(|(&l, &side)| contact_kinematics(model, l, side, s.q, s.q_dot, &s.theta, &s.theta_dot))
+            .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot))
             .collect()
     };
+    let no_sliding = vec![0.0; links.len()];
     // Pass 1: kinematics, (33), integration, geometry.
     for k in k0..k1 {
         let t = k as f64 * dt;
         let fail = |failure| TimedFailure { t, failure };
-        let kin = kin_of(&state);
-        check_geometry(model, settings, &links, &kin, state.q, &state.theta).map_err(fail)?;
+        let kin = kin_of(&mut ws.frames, &state);
+        check_geometry_at(model, settings, &links, &kin, &ws.frames, &state.theta).map_err(fail)?;
         let next = traj.at_step(k + 1 - k0, k1 - k0);
         let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt);
-        let g = grasp_matrices(mode, &kin, &vec![0.0; links.len()], model.mu);
-        let theta_ddot = joint_accelerations(
-            settings,
-            &g.G_A,
-            &g.J_A,
-            &g.bias,
-            &g.velocity,
-            &g.gap,
-            &Vector3::from(q_ddot),
-            &DVector::from_column_slice(&state.theta_dot),
-        )
-        .map_err(fail)?;
+        grasp_matrices_into(&mut ws.g, mode, &kin, &no_sliding, model.mu);
+        let theta_ddot = joint_accelerations(settings, &ws.g, q_ddot, &state.theta_dot).map_err(fail)?;
         if theta_ddot.iter().any(|x| !x.is_finite()) {
             return Err(fail(Failure::NonFinite {
                 stage: "joint accelerations (33)",
@@ -752,16 +819,17 @@ pub fn run_segment(
         state = nxt;
     }
     let t_end = k1 as f64 * dt;
-    let end_kin = kin_of(&state);
-    check_geometry(model, settings, &links, &end_kin, state.q, &state.theta)
+    let end_kin = kin_of(&mut ws.frames, &state);
+    check_geometry_at(model, settings, &links, &end_kin, &ws.frames, &state.theta)
         .map_err(|failure| TimedFailure { t: t_end, failure })?;
 
     // Sliding directions: the sign of v_T once it is clear of round-off and
     // of the stabilisation's residual drift (a threshold relative to the
     // segment's largest slip speed, capped well below the speed at which a
     // forward simulation stops treating the contact as possibly sticking);
-    // the first steps, at rest, take the sign the motion then takes.
-    let mut sigma = vec![vec![0.0; links.len()]; pass1.len()];
+    // the first steps, at rest, take the sign the motion then takes. One
+    // sign per contact for the whole segment (0 for rolling contacts).
+    let mut sigma = vec![0.0; links.len()];
     for (i, c) in mode.contacts.iter().enumerate() {
         if c.kind != ContactKind::Sliding {
             continue;
@@ -775,21 +843,20 @@ pub fn run_segment(
             });
         };
         let sign = pass1[first].kin[i].v_t.signum();
-        for (k, step) in pass1.iter().enumerate() {
-            if step.kin[i].v_t * sign < -eps {
-                return Err(TimedFailure {
-                    t: step.t,
-                    failure: Failure::SlidingReversal { link: c.link },
-                });
-            }
-            sigma[k][i] = sign;
+        if let Some(step) = pass1.iter().find(|step| step.kin[i].v_t * sign < -eps) {
+            return Err(TimedFailure {
+                t: step.t,
+                failure: Failure::SlidingReversal { link: c.link },
+            });
         }
+        sigma[i] = sign;
     }
 
     // Pass 2: conditions (22)–(28), forces (32), torques (13).
     let mu_r = settings.rolling_friction_margin * model.mu;
     let mo = model.object_mass_matrix();
     let go = model.object_gravity();
+    let n = model.n_joints;
     let mut steps = Vec::with_capacity(pass1.len());
     let mut stats = SegmentStats {
         min_friction_margin: f64::INFINITY,
@@ -798,15 +865,22 @@ pub fn run_segment(
         max_gap: 0.0,
     };
     let (mut cost_sq, mut cost_pow) = (0.0, 0.0);
-    for (step, sig) in pass1.into_iter().zip(&sigma) {
+    for step in pass1 {
         let fail = |failure| TimedFailure { t: step.t, failure };
-        let g = grasp_matrices(mode, &step.kin, sig, model.mu);
-        let ma = model.mass_matrix(&step.state.theta);
-        let ma_inv = ma
-            .clone()
-            .try_inverse()
-            .ok_or(fail(Failure::NonFinite { stage: "Ma inverse" }))?;
-        let margins = check_conditions(model, mode, &g, &ma_inv, settings.rank_tolerance).map_err(|e| {
+        let st = &step.state;
+        grasp_matrices_into(&mut ws.g, mode, &step.kin, &sigma, model.mu);
+        let g = &ws.g;
+        model.update_frames(&mut ws.frames, st.q, st.q_dot, &st.theta, &st.theta_dot);
+        model.mass_matrix_into(&ws.frames, &mut ws.ma);
+        if ws.ma_inv.shape() == ws.ma.shape() {
+            ws.ma_inv.copy_from(&ws.ma);
+        } else {
+            ws.ma_inv = ws.ma.clone();
+        }
+        if !ws.ma_inv.try_inverse_mut() {
+            return Err(fail(Failure::NonFinite { stage: "Ma inverse" }));
+        }
+        let margins = check_conditions(model, mode, g, &ws.ma_inv, settings.rank_tolerance).map_err(|e| {
             fail(match e {
                 ConditionFailure::Counts => Failure::Counts,
                 ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
@@ -815,15 +889,27 @@ pub fn run_segment(
         })?;
         let wrench = mo * Vector3::from(step.q_ddot) - go;
         let f = contact_forces(mode, &g.G_Amu, &wrench, mu_r).map_err(fail)?;
-        let ga = model.bias_torques(&step.state.theta, &step.state.theta_dot);
-        let tau = &ma * &step.theta_ddot + g.J_Amu.transpose() * &f + ga;
+        model.bias_torques_into(&ws.frames, &st.theta_dot, &mut ws.coriolis, &mut ws.ga);
+        // τ = Ma θ̈ + J_Aμᵀ f + ga (13), each product summed in the order nalgebra's use.
+        let k = f.len();
+        let tau = DVector::from_fn(n, |i, _| {
+            let mut m_a = ws.ma[(i, 0)] * step.theta_ddot[0];
+            for j in 1..n {
+                m_a += ws.ma[(i, j)] * step.theta_ddot[j];
+            }
+            let mut j_f = g.J_Amu[(0, i)] * f[0];
+            for r in 1..k {
+                j_f += g.J_Amu[(r, i)] * f[r];
+            }
+            m_a + j_f + ws.ga[i]
+        });
         if tau.iter().any(|x| !x.is_finite()) {
             return Err(fail(Failure::NonFinite { stage: "torques (13)" }));
         }
         // Record.
         let mut contacts = Vec::with_capacity(mode.contacts.len());
         let mut row = 0;
-        for ((c, kc), s) in mode.contacts.iter().zip(&step.kin).zip(sig) {
+        for ((c, kc), s) in mode.contacts.iter().zip(&step.kin).zip(&sigma) {
             let f_n = f[row];
             let f_t = match c.kind {
                 ContactKind::Rolling => {
@@ -856,14 +942,14 @@ pub fn run_segment(
                 .min(margins.sigma_G_A)
                 .min(margins.sigma_G_Amu),
         );
-        let td = DVector::from_column_slice(&step.state.theta_dot);
+        let td = DVector::from_column_slice(&st.theta_dot);
         cost_sq += tau.norm_squared() * dt;
         cost_pow += tau.dot(&td).abs() * dt;
         steps.push(StepRecord {
             t: step.t,
             state: step.state,
             q_ddot: step.q_ddot,
-            theta_ddot: step.theta_ddot.iter().copied().collect(),
+            theta_ddot: step.theta_ddot,
             tau: tau.iter().copied().collect(),
             contacts,
         });

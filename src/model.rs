@@ -190,64 +190,170 @@ impl Model {
         v
     }
 
+    /// [`Model::point_velocity`] at the instant of `fr` for a point `p`
+    /// carried by link `l` (dual parts: its motion along `θ̇`).
+    pub fn point_velocity_at(&self, fr: &Frames, l: LinkRef, p: V2<Dual>, theta_dot: &[f64]) -> V2<Dual> {
+        let f = &self.fingers[l.finger];
+        let mut v = V2::new(Dual::cst(0.0), Dual::cst(0.0));
+        for j in 0..=l.link {
+            v = v
+                + (p - fr.p[f.offset + j])
+                    .perp()
+                    .scale(Dual::cst(theta_dot[f.offset + j]));
+        }
+        v
+    }
+
     /// Centre of mass of link `l`.
     pub fn link_com<T: Real>(&self, l: LinkRef, theta: &[T]) -> V2<T> {
         let (p, e) = self.link_frame(l, theta);
         p + e.scale(T::cst(0.5 * self.link(l).length))
     }
 
+    /// The frames of every link and of the object at `(q, q̇, θ, θ̇)`; see [`Frames`].
+    pub fn frames(&self, q: [f64; 3], q_dot: [f64; 3], theta: &[f64], theta_dot: &[f64]) -> Frames {
+        let mut fr = Frames::default();
+        self.update_frames(&mut fr, q, q_dot, theta, theta_dot);
+        fr
+    }
+
+    /// Recompute `fr` for `(q, q̇, θ, θ̇)` in place (its buffers are reused).
+    /// `θ`, `θ̇` have length nθ.
+    pub fn update_frames(&self, fr: &mut Frames, q: [f64; 3], q_dot: [f64; 3], theta: &[f64], theta_dot: &[f64]) {
+        fr.p.clear();
+        fr.e.clear();
+        fr.tip.clear();
+        // The operations of `finger_points` / `link_frame`, once per link.
+        for f in &self.fingers {
+            let mut p = V2::<Dual>::cst(f.base);
+            let mut alpha = Dual::cst(0.0);
+            for (k, link) in f.links.iter().enumerate() {
+                let j = f.offset + k;
+                alpha = alpha + Dual::new(theta[j], theta_dot[j]);
+                let e = V2::unit(alpha);
+                fr.p.push(p);
+                fr.e.push(e);
+                p = p + e.scale(Dual::cst(link.length));
+                fr.tip.push(p);
+            }
+        }
+        fr.q = std::array::from_fn(|i| Dual::new(q[i], q_dot[i]));
+        fr.u = V2::unit(fr.q[2]);
+    }
+
     /// Hand inertia matrix `Ma(θ)` (nθ × nθ, symmetric positive definite):
     /// `Σ_links m J_cᵀ J_c + I J_ωᵀ J_ω`.
     pub fn mass_matrix(&self, theta: &[f64]) -> DMatrix<f64> {
+        let zero = vec![0.0; theta.len()];
+        let mut m = DMatrix::zeros(0, 0);
+        self.mass_matrix_into(&self.frames([0.0; 3], [0.0; 3], theta, &zero), &mut m);
+        m
+    }
+
+    /// [`Model::mass_matrix`] at the instant of `fr`, written into `m`
+    /// (resized to nθ × nθ if needed).
+    pub fn mass_matrix_into(&self, fr: &Frames, m: &mut DMatrix<f64>) {
         let n = self.n_joints;
-        let mut m = DMatrix::zeros(n, n);
+        if m.shape() == (n, n) {
+            m.fill(0.0);
+        } else {
+            *m = DMatrix::zeros(n, n);
+        }
         for l in self.links() {
             let link = self.link(l);
-            let cols = self.point_jacobian(l, self.link_com(l, theta), theta);
             let f = &self.fingers[l.finger];
+            let k = f.offset + l.link;
+            let com = fr.p[k].value() + fr.e[k].value().scale(0.5 * link.length);
             for i in 0..=l.link {
+                let ci = (com - fr.p[f.offset + i].value()).perp();
                 for j in 0..=l.link {
-                    let (ci, cj) = (cols[f.offset + i], cols[f.offset + j]);
+                    let cj = (com - fr.p[f.offset + j].value()).perp();
                     m[(f.offset + i, f.offset + j)] += link.mass * ci.dot(cj) + link.inertia;
                 }
             }
         }
-        m
     }
 
     /// Coriolis matrix `C(θ, θ̇) = Σ m J_cᵀ J̇_c` (nθ × nθ), so that the
     /// velocity-product torque is `C θ̇` and `Ṁa − 2C` is skew-symmetric.
     pub fn coriolis_matrix(&self, theta: &[f64], theta_dot: &[f64]) -> DMatrix<f64> {
+        let mut c = DMatrix::zeros(0, 0);
+        self.coriolis_matrix_into(&self.frames([0.0; 3], [0.0; 3], theta, theta_dot), &mut c);
+        c
+    }
+
+    /// [`Model::coriolis_matrix`] at the instant of `fr`, written into `c`
+    /// (resized to nθ × nθ if needed).
+    pub fn coriolis_matrix_into(&self, fr: &Frames, c: &mut DMatrix<f64>) {
         let n = self.n_joints;
-        let td: Vec<Dual> = theta.iter().zip(theta_dot).map(|(&t, &v)| Dual::new(t, v)).collect();
-        let mut c = DMatrix::zeros(n, n);
+        if c.shape() == (n, n) {
+            c.fill(0.0);
+        } else {
+            *c = DMatrix::zeros(n, n);
+        }
         for l in self.links() {
             let link = self.link(l);
-            let cols = self.point_jacobian(l, self.link_com(l, &td), &td);
             let f = &self.fingers[l.finger];
+            let k = f.offset + l.link;
+            let com = fr.p[k] + fr.e[k].scale(Dual::cst(0.5 * link.length));
             for i in 0..=l.link {
+                let ci = (com - fr.p[f.offset + i]).perp();
                 for j in 0..=l.link {
-                    let (ci, cj) = (cols[f.offset + i], cols[f.offset + j]);
+                    let cj = (com - fr.p[f.offset + j]).perp();
                     c[(f.offset + i, f.offset + j)] += link.mass * (ci.x.re * cj.x.du + ci.z.re * cj.z.du);
                 }
             }
         }
-        c
     }
 
     /// `ga(θ, θ̇)` of (13): velocity-product and gravity torques,
     /// `Σ m J_cᵀ (J̇_c θ̇ − g)`; length nθ.
     pub fn bias_torques(&self, theta: &[f64], theta_dot: &[f64]) -> DVector<f64> {
-        let mut ga = self.coriolis_matrix(theta, theta_dot) * DVector::from_column_slice(theta_dot);
+        let mut ga = DVector::zeros(0);
+        let mut c = DMatrix::zeros(0, 0);
+        self.bias_torques_into(
+            &self.frames([0.0; 3], [0.0; 3], theta, theta_dot),
+            theta_dot,
+            &mut c,
+            &mut ga,
+        );
+        ga
+    }
+
+    /// [`Model::bias_torques`] at the instant of `fr` (whose `θ̇` is
+    /// `theta_dot`), written into `ga` (resized to nθ if needed); `c` is
+    /// scratch for the Coriolis matrix.
+    pub fn bias_torques_into(&self, fr: &Frames, theta_dot: &[f64], c: &mut DMatrix<f64>, ga: &mut DVector<f64>) {
+        let n = self.n_joints;
+        self.coriolis_matrix_into(fr, c);
+        if ga.len() != n {
+            *ga = DVector::zeros(n);
+        }
+        // `C θ̇`, summed over the columns in order (as nalgebra's gemv does).
+        for i in 0..n {
+            let mut s = c[(i, 0)] * theta_dot[0];
+            for (j, &v) in theta_dot.iter().enumerate().skip(1) {
+                s += c[(i, j)] * v;
+            }
+            ga[i] = s;
+        }
         let g = V2::cst(self.gravity);
+        let zero = V2::new(0.0, 0.0);
         for l in self.links() {
-            let cols = self.point_jacobian(l, self.link_com(l, theta), theta);
-            let m = self.link(l).mass;
-            for (j, c) in cols.iter().enumerate() {
-                ga[j] -= m * c.dot(g);
+            let f = &self.fingers[l.finger];
+            let k = f.offset + l.link;
+            let link = self.link(l);
+            let com = fr.p[k].value() + fr.e[k].value().scale(0.5 * link.length);
+            for j in 0..n {
+                // Columns of joints outside the link's chain are zero.
+                let col = if j >= f.offset && j <= k {
+                    (com - fr.p[j].value()).perp()
+                } else {
+                    zero
+                };
+                ga[j] -= link.mass * col.dot(g);
             }
         }
-        ga
     }
 
     /// Hand kinetic energy `½ θ̇ᵀ Ma θ̇`.
@@ -281,13 +387,54 @@ impl Model {
     /// The object's boundary point farthest along unit direction `d`
     /// (support point), at pose `q = (x, z, φ)`.
     pub fn object_support<T: Real>(&self, q: [T; 3], d: V2<T>) -> V2<T> {
+        self.object_support_at(V2::new(q[0], q[1]), V2::unit(q[2]), d)
+    }
+
+    /// [`Model::object_support`] for the object centred at `c` with first
+    /// body axis `u = (cos φ, sin φ)` (as in [`Frames::u`]).
+    pub fn object_support_at<T: Real>(&self, c: V2<T>, u: V2<T>, d: V2<T>) -> V2<T> {
         let (a, b) = (self.object.a, self.object.b);
-        let u = V2::unit(q[2]);
         let v = u.perp();
         let du = d.dot(u);
         let dv = d.dot(v);
         let h = (du * du * (a * a) + dv * dv * (b * b)).sqrt();
-        let c = V2::new(q[0], q[1]);
         c + u.scale(du * (a * a) / h) + v.scale(dv * (b * b) / h)
+    }
+}
+
+/// The frames of every link and of the object at one instant `(q, q̇, θ, θ̇)`,
+/// computed once (one sine and cosine per joint and one for `φ`) and shared
+/// by the contact kinematics, Jacobians and dynamics of that instant
+/// ([`Model::update_frames`]).
+///
+/// Entries are dual numbers whose dual parts are the time derivatives along
+/// `(q̇, θ̇)`. Their real parts are bit-identical to the `f64` results of
+/// [`Model::link_frame`] and [`Model::finger_points`] (the same operations in
+/// the same order), so code using either agrees exactly. Per-link vectors
+/// are indexed by the link's joint index (length nθ).
+#[derive(Debug, Clone)]
+pub struct Frames {
+    /// Joint point `p_k` (the link's base), m.
+    pub p: Vec<V2<Dual>>,
+    /// Unit direction `e_k`.
+    pub e: Vec<V2<Dual>>,
+    /// End point `p_{k+1} = p_k + l_k e_k`, m.
+    pub tip: Vec<V2<Dual>>,
+    /// Object pose `q` (dual parts `q̇`).
+    pub q: [Dual; 3],
+    /// The object's first body axis `u = (cos φ, sin φ)`.
+    pub u: V2<Dual>,
+}
+
+impl Default for Frames {
+    fn default() -> Self {
+        let zero = Dual::cst(0.0);
+        Frames {
+            p: Vec::new(),
+            e: Vec::new(),
+            tip: Vec::new(),
+            q: [zero; 3],
+            u: V2::new(zero, zero),
+        }
     }
 }
