@@ -160,7 +160,12 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
         && m.ncols() <= JACOBI_COLS
         && m.iter().all(|x| x.is_finite())
     {
-        return relative_sigma_jacobi(m);
+        // The smallest stack buffer that fits (the same arithmetic either way).
+        return if m.nrows() <= 4 && m.ncols() <= 8 {
+            relative_sigma_jacobi::<4, 8>(m)
+        } else {
+            relative_sigma_jacobi::<JACOBI_ROWS, JACOBI_COLS>(m)
+        };
     }
     let mut s: Vec<f64> = m.singular_values().iter().copied().collect();
     s.sort_by(|a, b| b.total_cmp(a));
@@ -173,14 +178,14 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
 const JACOBI_ROWS: usize = 16;
 const JACOBI_COLS: usize = 32;
 
-/// `σ_min/σ_max` of an `r × c` matrix with `r ≤ c` (its `r` singular
+/// `σ_min/σ_max` of an `r × c` matrix with `r ≤ c ≤ C`, `r ≤ R` (its `r` singular
 /// values), by one-sided (Hestenes) Jacobi on its rows: rotate pairs of rows
 /// until they are mutually orthogonal; the row norms are then the singular
 /// values, to high relative accuracy. On the stack, no allocation.
 #[allow(clippy::needless_range_loop)]
-fn relative_sigma_jacobi(m: &DMatrix<f64>) -> f64 {
+fn relative_sigma_jacobi<const R: usize, const C: usize>(m: &DMatrix<f64>) -> f64 {
     let (r, c) = m.shape();
-    let mut u = [[0.0; JACOBI_COLS]; JACOBI_ROWS];
+    let mut u = [[0.0; C]; R];
     for (i, row) in u[..r].iter_mut().enumerate() {
         for (j, x) in row[..c].iter_mut().enumerate() {
             *x = m[(i, j)];
@@ -222,6 +227,11 @@ fn relative_sigma_jacobi(m: &DMatrix<f64>) -> f64 {
     if r == 0 || hi <= 0.0 { 0.0 } else { lo / hi }
 }
 
+/// Whether `a` and `b` have the same shape and the same bits in every entry.
+fn same_bits(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
+    a.shape() == b.shape() && a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 /// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of (21), k × k, with
 /// `M = diag(Mo, Ma)`; `Ma_inv` is `Ma(θ)⁻¹`.
 pub fn lcp_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMatrix<f64> {
@@ -247,10 +257,20 @@ pub fn check_conditions(
         return Err(ConditionFailure::Counts);
     }
     let k = mode.k();
+    // With no sliding contact `J_Aμ = J_A` and `G_Aμ = G_A` bit for bit:
+    // their tests are the same computation, done once.
     let sigma_J_A = relative_sigma(&g.J_A, k);
-    let sigma_J_Amu = relative_sigma(&g.J_Amu, k);
+    let sigma_J_Amu = if same_bits(&g.J_Amu, &g.J_A) {
+        sigma_J_A
+    } else {
+        relative_sigma(&g.J_Amu, k)
+    };
     let sigma_G_A = relative_sigma(&g.G_A, 3);
-    let sigma_G_Amu = relative_sigma(&g.G_Amu, 3);
+    let sigma_G_Amu = if same_bits(&g.G_Amu, &g.G_A) {
+        sigma_G_A
+    } else {
+        relative_sigma(&g.G_Amu, 3)
+    };
     for (name, s) in [
         ("J_A", sigma_J_A),
         ("J_Amu", sigma_J_Amu),

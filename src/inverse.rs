@@ -15,7 +15,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector, Vector3};
 use wholearm_verify::scenario::{LinkRef, PlannerSettings};
 
 use crate::contact_mode::{ContactKind, Mode, contact_token};
@@ -332,7 +332,11 @@ pub fn check_geometry_at(
             let trim = 1e-6;
             a0 = [a0[0] + trim * (a1[0] - a0[0]), a0[1] + trim * (a1[1] - a0[1])];
         }
-        let d = segment_distance(a0, a1, model.palm[0], model.palm[1]) - model.link(l).radius;
+        let radius = model.link(l).radius;
+        if boxes_apart(a0, a1, model.palm[0], model.palm[1], radius) {
+            continue;
+        }
+        let d = segment_distance(a0, a1, model.palm[0], model.palm[1]) - radius;
         if d <= 0.0 {
             return Err(Failure::Penetration {
                 a: Body::Link(l),
@@ -356,7 +360,11 @@ pub fn check_geometry_at(
             }
             let (a0, a1) = segment(la);
             let (b0, b1) = segment(lb);
-            let d = segment_distance(a0, a1, b0, b1) - model.link(la).radius - model.link(lb).radius;
+            let (ra, rb) = (model.link(la).radius, model.link(lb).radius);
+            if boxes_apart(a0, a1, b0, b1, ra + rb) {
+                continue;
+            }
+            let d = segment_distance(a0, a1, b0, b1) - ra - rb;
             if d <= 0.0 {
                 return Err(Failure::Penetration {
                     a: Body::Link(la),
@@ -367,6 +375,23 @@ pub fn check_geometry_at(
         }
     }
     Ok(())
+}
+
+/// Whether the bounding boxes of segments `[a0, a1]` and `[b0, b1]` are
+/// clearly farther apart than `clearance`: then so are the segments (the box
+/// gap is a lower bound of their distance), and the computed
+/// [`segment_distance`] exceeds `clearance` too (the relative margin 1e-6
+/// and absolute 1e-12 m dwarf its round-off), so the exact test can be skipped
+/// without changing its outcome.
+fn boxes_apart(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2], clearance: f64) -> bool {
+    let gap = |i: usize| {
+        let (alo, ahi) = (a0[i].min(a1[i]), a0[i].max(a1[i]));
+        let (blo, bhi) = (b0[i].min(b1[i]), b0[i].max(b1[i]));
+        (blo - ahi).max(alo - bhi).max(0.0)
+    };
+    let (gx, gz) = (gap(0), gap(1));
+    let bound = clearance * (1.0 + 1e-6) + 1e-12;
+    gx * gx + gz * gz > bound * bound
 }
 
 /// Whether the relative joint angle `theta` folds two jointed links onto
@@ -425,14 +450,45 @@ fn joint_accelerations(
     let (G_A, J_A) = (&g.G_A, &g.J_A);
     let target = &g.velocity * (-2.0 * w) - &g.gap * (w * w);
     let rhs = G_A.transpose() * Vector3::from(q_ddot) + &g.bias - target;
-    let theta_dot = DVector::from_column_slice(theta_dot);
-    let svd = J_A.clone().svd(true, true);
-    let pinv = svd.pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite {
+    let v = DVector::from_column_slice(theta_dot) * damping;
+    let x = match (k, n) {
+        // The paper hand's sizes with fixed-size matrices (no allocation);
+        // nalgebra runs the same arithmetic for either (test
+        // `fixed_size_pseudo_inverse_step_matches_dynamic`).
+        (3, 4) => pseudo_inverse_step_3x4(J_A, &rhs, &v),
+        (4, 4) => pseudo_inverse_step_4x4(J_A, &rhs, &v),
+        _ => pseudo_inverse_step(J_A, &rhs, &v),
+    };
+    x.ok_or(Failure::NonFinite {
         stage: "pseudo-inverse",
-    })?;
-    let null = DMatrix::identity(n, n) - &pinv * J_A;
-    Ok((&pinv * rhs + null * (theta_dot * damping)).iter().copied().collect())
+    })
 }
+
+/// `J⁺ rhs + (I − J⁺J) v` for a `k × n` matrix `J` by the SVD (`None` if
+/// the pseudo-inverse fails).
+fn pseudo_inverse_step(J: &DMatrix<f64>, rhs: &DVector<f64>, v: &DVector<f64>) -> Option<Vec<f64>> {
+    let n = J.ncols();
+    let pinv = J.clone().svd(true, true).pseudo_inverse(1e-12).ok()?;
+    let null = DMatrix::identity(n, n) - &pinv * J;
+    Some((&pinv * rhs + null * v).iter().copied().collect())
+}
+
+/// [`pseudo_inverse_step`] with fixed-size matrices: `$name(J, rhs, v)` for
+/// a `$k × $n` matrix `J`.
+macro_rules! pseudo_inverse_step_fixed {
+    ($name:ident, $k:literal, $n:literal) => {
+        fn $name(J: &DMatrix<f64>, rhs: &DVector<f64>, v: &DVector<f64>) -> Option<Vec<f64>> {
+            let j = SMatrix::<f64, $k, $n>::from_fn(|r, c| J[(r, c)]);
+            let rhs = SVector::<f64, $k>::from_fn(|r, _| rhs[r]);
+            let v = SVector::<f64, $n>::from_fn(|r, _| v[r]);
+            let pinv = j.svd(true, true).pseudo_inverse(1e-12).ok()?;
+            let null = SMatrix::<f64, $n, $n>::identity() - pinv * j;
+            Some((pinv * rhs + null * v).iter().copied().collect())
+        }
+    };
+}
+pseudo_inverse_step_fixed!(pseudo_inverse_step_3x4, 3, 4);
+pseudo_inverse_step_fixed!(pseudo_inverse_step_4x4, 4, 4);
 
 /// Largest sizes [`min_norm_solve`] handles on the stack.
 const MN_ROWS: usize = 16;
@@ -443,16 +499,30 @@ const MN_COLS: usize = 32;
 /// to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`). `None` when a row is
 /// within a relative 1e-8 of the span of the earlier ones (then the caller
 /// uses the SVD), or the sizes exceed the stack buffers.
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
 fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
     let (k, n) = J.shape();
     if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {
         return None;
     }
-    let mut q = [[0.0; MN_COLS]; MN_ROWS];
-    let mut l = [[0.0; MN_ROWS]; MN_ROWS];
+    // The smallest stack buffers that fit (the same arithmetic either way).
+    let mut x = [0.0; MN_COLS];
+    let solved = if n <= 8 {
+        min_norm_solve_in::<8, 8>(J, b, &mut x)
+    } else {
+        min_norm_solve_in::<MN_ROWS, MN_COLS>(J, b, &mut x)
+    };
+    solved.then_some(x)
+}
+
+/// [`min_norm_solve`] with buffers for `k ≤ R` rows and `n ≤ C` columns,
+/// into `x` (length ≥ n); false where it returns `None`.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
+fn min_norm_solve_in<const R: usize, const C: usize>(J: &DMatrix<f64>, b: &[f64], x: &mut [f64]) -> bool {
+    let (k, n) = J.shape();
+    let mut q = [[0.0; C]; R];
+    let mut l = [[0.0; R]; R];
     for i in 0..k {
-        let mut u = [0.0; MN_COLS];
+        let mut u = [0.0; C];
         for (c, x) in u[..n].iter_mut().enumerate() {
             *x = J[(i, c)];
         }
@@ -468,14 +538,14 @@ fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
         }
         let norm = u[..n].iter().map(|x| x * x).sum::<f64>().sqrt();
         if !(norm > 1e-8 * norm0) {
-            return None;
+            return false;
         }
         l[i][i] = norm;
         for (qc, x) in q[i][..n].iter_mut().zip(&u[..n]) {
             *qc = x / norm;
         }
     }
-    let mut y = [0.0; MN_ROWS];
+    let mut y = [0.0; R];
     for i in 0..k {
         let mut s = b[i];
         for p in 0..i {
@@ -483,11 +553,10 @@ fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
         }
         y[i] = s / l[i][i];
     }
-    let mut x = [0.0; MN_COLS];
     for (c, xc) in x[..n].iter_mut().enumerate() {
         *xc = (0..k).map(|i| q[i][c] * y[i]).sum();
     }
-    x[..n].iter().all(|v| v.is_finite()).then_some(x)
+    x[..n].iter().all(|v| v.is_finite())
 }
 
 /// Contact forces by QP (32): `min ½ f_Aᵀ f_A` s.t. `G_Aμ f_A = Mo q̈ − go`
@@ -966,4 +1035,50 @@ pub fn run_segment(
 /// Label of a contact, for messages: `R1`, `S2.1`, …
 pub fn contact_label(model: &Model, c: &ContactForce) -> String {
     contact_token(model, c.link, c.kind)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fixed-size pseudo-inverse step of (33) gives the same bits as the
+    /// dynamic one, on full-rank and rank-deficient matrices.
+    #[test]
+    fn fixed_size_pseudo_inverse_step_matches_dynamic() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..2000 {
+            let k = 3 + case % 2;
+            let mut j = DMatrix::from_fn(k, 4, |_, _| next());
+            match case % 5 {
+                // A zero column, a repeated row, a row in the span of two others.
+                1 => j.column_mut(3).fill(0.0),
+                2 => {
+                    let r = j.row(0).clone_owned();
+                    j.set_row(1, &r);
+                }
+                3 => {
+                    let r = j.row(0) * 0.3 - j.row(1) * 1.7;
+                    j.set_row(2, &r);
+                }
+                _ => {}
+            }
+            let rhs = DVector::from_fn(k, |_, _| next());
+            let v = DVector::from_fn(4, |_, _| next());
+            let dynamic = pseudo_inverse_step(&j, &rhs, &v).expect("solves");
+            let fixed = if k == 3 {
+                pseudo_inverse_step_3x4(&j, &rhs, &v)
+            } else {
+                pseudo_inverse_step_4x4(&j, &rhs, &v)
+            }
+            .expect("solves");
+            let bits = |x: &[f64]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&dynamic), bits(&fixed), "case {case}: {j}");
+        }
+    }
 }
