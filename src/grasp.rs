@@ -236,12 +236,47 @@ fn same_bits(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
 /// `M = diag(Mo, Ma)`; `Ma_inv` is `Ma(θ)⁻¹`.
 pub fn lcp_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMatrix<f64> {
     let mo = model.object_mass_matrix();
-    let mo_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-        1.0 / mo[(0, 0)],
-        1.0 / mo[(1, 1)],
-        1.0 / mo[(2, 2)],
-    ]));
-    g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose()
+    let d = [1.0 / mo[(0, 0)], 1.0 / mo[(1, 1)], 1.0 / mo[(2, 2)]];
+    let (k, n) = g.J_A.shape();
+    if k > 5 && n > 5 {
+        // nalgebra multiplies matrices this large by another method (matrixmultiply).
+        let mo_inv = DMatrix::from_diagonal(&DVector::from_vec(d.to_vec()));
+        return g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose();
+    }
+    // `(G_Aᵀ Mo⁻¹) G_Aμ + (J_A Ma⁻¹) J_Aμᵀ`, each product summed over the inner
+    // index in order from its first term, exactly as nalgebra's small-matrix
+    // products are (so the entries are the same bits); `Mo⁻¹`'s zero
+    // off-diagonal terms included.
+    let mo_inv = |i: usize, j: usize| if i == j { d[i] } else { 0.0 };
+    let mut a = DMatrix::zeros(k, k);
+    let mut x = [0.0; 3];
+    let mut z = vec![0.0; n];
+    for i in 0..k {
+        for (c, xc) in x.iter_mut().enumerate() {
+            let mut s = g.G_A[(0, i)] * mo_inv(0, c);
+            s += g.G_A[(1, i)] * mo_inv(1, c);
+            s += g.G_A[(2, i)] * mo_inv(2, c);
+            *xc = s;
+        }
+        for (c, zc) in z.iter_mut().enumerate() {
+            let mut s = g.J_A[(i, 0)] * Ma_inv[(0, c)];
+            for j in 1..n {
+                s += g.J_A[(i, j)] * Ma_inv[(j, c)];
+            }
+            *zc = s;
+        }
+        for c in 0..k {
+            let mut y = x[0] * g.G_Amu[(0, c)];
+            y += x[1] * g.G_Amu[(1, c)];
+            y += x[2] * g.G_Amu[(2, c)];
+            let mut w = z[0] * g.J_Amu[(c, 0)];
+            for j in 1..n {
+                w += z[j] * g.J_Amu[(c, j)];
+            }
+            a[(i, c)] = y + w;
+        }
+    }
+    a
 }
 
 /// Check (22)–(28) for `mode` with grasp matrices `g`; rank tests use
