@@ -48,25 +48,32 @@ pub enum QpOutcome {
 
 /// The data of one QP: rows `0..me` are equalities `a·f = b`, rows
 /// `me..me+mi` inequalities `a·f ≤ 0`.
+///
+/// The capacities are parameters so that small problems live in small stack
+/// buffers: at most `K ≤ KMAX` unknowns, `R` rows, and `A` active rows,
+/// where `A ≥ min(R, KMAX)`. The arithmetic does not depend on them: every
+/// capacity that fits a problem gives the same bits. The defaults are the
+/// documented limits [`KMAX`], [`RMAX`].
 #[derive(Debug, Clone)]
-pub struct SmallQp {
+pub struct SmallQp<const K: usize = KMAX, const R: usize = RMAX, const A: usize = KMAX> {
     k: usize,
     me: usize,
     m: usize,
-    a: [[f64; KMAX]; RMAX],
-    b: [f64; RMAX],
+    a: [[f64; K]; R],
+    b: [f64; R],
 }
 
-impl SmallQp {
-    /// An empty problem with `k` unknowns (`k ≤ KMAX`, else every solve is
+impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
+    /// An empty problem with `k` unknowns (`k ≤ K`, else every solve is
     /// `Undecided`).
     pub fn new(k: usize) -> Self {
+        const { assert!(K <= KMAX && A <= KMAX && (A >= R || A == KMAX)) };
         SmallQp {
             k,
             me: 0,
             m: 0,
-            a: [[0.0; KMAX]; RMAX],
-            b: [0.0; RMAX],
+            a: [[0.0; K]; R],
+            b: [0.0; R],
         }
     }
 
@@ -103,18 +110,18 @@ impl SmallQp {
     }
 
     fn fits(&self, row: &[f64]) -> bool {
-        self.k <= KMAX && row.len() >= self.k && self.m < RMAX
+        self.k <= K && row.len() >= self.k && self.m < R
     }
 
-    fn dot(&self, i: usize, f: &[f64; KMAX]) -> f64 {
+    fn dot(&self, i: usize, f: &[f64; K]) -> f64 {
         self.a[i][..self.k].iter().zip(&f[..self.k]).map(|(a, b)| a * b).sum()
     }
 
     /// For the active rows `act`: `y = (N Nᵀ)⁻¹ N v` (by Cholesky) and
     /// `z = v − Nᵀ y`. False if `N Nᵀ` is not numerically positive definite.
-    fn project(&self, act: &[usize], v: &[f64; KMAX], y: &mut [f64; KMAX], z: &mut [f64; KMAX]) -> bool {
+    fn project(&self, act: &[usize], v: &[f64; K], y: &mut [f64; A], z: &mut [f64; K]) -> bool {
         let na = act.len();
-        let mut rhs = [0.0; KMAX];
+        let mut rhs = [0.0; A];
         for (r, &i) in rhs.iter_mut().zip(act) {
             *r = self.dot(i, v);
         }
@@ -132,9 +139,9 @@ impl SmallQp {
     }
 
     /// Solve `(N Nᵀ) x = rhs` in place, `N` the rows `act`.
-    fn gram_solve(&self, act: &[usize], rhs: &mut [f64; KMAX]) -> bool {
+    fn gram_solve(&self, act: &[usize], rhs: &mut [f64; A]) -> bool {
         let na = act.len();
-        let mut l = [[0.0; KMAX]; KMAX];
+        let mut l = [[0.0; A]; A];
         for r in 0..na {
             for c in 0..=r {
                 let mut s: f64 = self.a[act[r]][..self.k]
@@ -174,8 +181,8 @@ impl SmallQp {
     }
 
     /// The least-norm point on the active rows: `f = Nᵀ (N Nᵀ)⁻¹ b_N`.
-    fn least_norm(&self, act: &[usize], f: &mut [f64; KMAX]) -> bool {
-        let mut y = [0.0; KMAX];
+    fn least_norm(&self, act: &[usize], f: &mut [f64; K]) -> bool {
+        let mut y = [0.0; A];
         for (yy, &i) in y.iter_mut().zip(act) {
             *yy = self.b[i];
         }
@@ -195,34 +202,34 @@ impl SmallQp {
     /// `E Eᵀ` is singular).
     pub fn equality_least_norm(&self) -> Option<[f64; KMAX]> {
         let act: Vec<usize> = (0..self.me).collect();
-        let mut f = [0.0; KMAX];
-        self.least_norm(&act, &mut f).then_some(f)
+        let mut f = [0.0; K];
+        self.least_norm(&act, &mut f).then(|| widen(&f))
     }
 
     /// Solve the QP (see the module doc).
     pub fn solve(&self) -> QpOutcome {
         let k = self.k;
-        if k > KMAX || self.me > k {
+        if k > K || self.me > k || self.me > A {
             return QpOutcome::Undecided;
         }
-        let mut act = [0usize; KMAX];
+        let mut act = [0usize; A];
         let mut na = self.me;
         for (i, a) in act[..na].iter_mut().enumerate() {
             *a = i;
         }
-        let mut u = [0.0; RMAX];
-        let mut f = [0.0; KMAX];
+        let mut u = [0.0; R];
+        let mut f = [0.0; K];
         if !self.least_norm(&act[..na], &mut f) {
             return QpOutcome::Undecided;
         }
-        let norms: [f64; RMAX] = std::array::from_fn(|i| {
+        let norms: [f64; R] = std::array::from_fn(|i| {
             if i < self.m {
                 self.a[i][..k].iter().map(|x| x * x).sum::<f64>().sqrt()
             } else {
                 0.0
             }
         });
-        let mut is_active = [false; RMAX];
+        let mut is_active = [false; R];
         is_active[..na].fill(true);
         let limit = 8 * (self.m + 2);
         let mut iters = 0;
@@ -250,8 +257,8 @@ impl SmallQp {
                 if iters > limit {
                     return QpOutcome::Undecided;
                 }
-                let (mut r, mut z) = ([0.0; KMAX], [0.0; KMAX]);
-                let ap: [f64; KMAX] = self.a[p];
+                let (mut r, mut z) = ([0.0; A], [0.0; K]);
+                let ap: [f64; K] = self.a[p];
                 if !self.project(&act[..na], &ap, &mut r, &mut z) {
                     return QpOutcome::Undecided;
                 }
@@ -292,7 +299,8 @@ impl SmallQp {
                 }
                 u_p += t;
                 if t2 <= t1 {
-                    if na == KMAX {
+                    // (Active rows are distinct, so `na < m ≤ R` here.)
+                    if na == KMAX || na == A {
                         return QpOutcome::Undecided;
                     }
                     act[na] = p;
@@ -312,7 +320,7 @@ impl SmallQp {
             }
         }
         // Polish on the active set and certify.
-        let mut g = [0.0; KMAX];
+        let mut g = [0.0; K];
         if !self.least_norm(&act[..na], &mut g) {
             return QpOutcome::Undecided;
         }
@@ -329,9 +337,16 @@ impl SmallQp {
         let ineq_ok = (self.me..self.m).all(|i| self.dot(i, &g) >= -1e-12 * scale * norms[i].max(1.0));
         let close = f[..k].iter().zip(&g[..k]).all(|(a, b)| (a - b).abs() <= 1e-6 * scale);
         if eq <= 1e-10 * (1.0 + wn) && ineq_ok && close && g[..k].iter().all(|x| x.is_finite()) {
-            QpOutcome::Solved(g)
+            QpOutcome::Solved(widen(&g))
         } else {
             QpOutcome::Undecided
         }
     }
+}
+
+/// `f` padded with zeros to [`KMAX`] entries.
+fn widen<const K: usize>(f: &[f64; K]) -> [f64; KMAX] {
+    let mut out = [0.0; KMAX];
+    out[..K].copy_from_slice(f);
+    out
 }

@@ -85,23 +85,31 @@ pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKin
     zero_vector(&mut g.velocity);
     zero_vector(&mut g.gap);
     g.is_normal.clear();
+    // Column-major storage: `G` entry (i, c) at `3c + i`, `J` entry (r, j) at `jk + r`.
+    let (G_A, G_Amu) = (g.G_A.as_mut_slice(), g.G_Amu.as_mut_slice());
+    let (J_A, J_Amu) = (g.J_A.as_mut_slice(), g.J_Amu.as_mut_slice());
+    let set_row = |J: &mut [f64], row: usize, v: &DVector<f64>| {
+        for (j, &x) in v.iter().enumerate() {
+            J[j * k + row] = x;
+        }
+    };
     let mut row = 0;
     for (i, (c, kc)) in mode.contacts.iter().zip(kin).enumerate() {
-        g.G_A.set_column(row, &kc.g_n);
-        set_row(&mut g.J_A, row, kc.j_n.iter().copied());
+        G_A[3 * row..3 * row + 3].copy_from_slice(kc.g_n.as_slice());
+        set_row(J_A, row, &kc.j_n);
         g.bias[row] = kc.bias_n;
         g.velocity[row] = kc.v_n;
         g.gap[row] = kc.gap;
         g.is_normal.push(true);
         match c.kind {
             ContactKind::Rolling => {
-                g.G_Amu.set_column(row, &kc.g_n);
-                set_row(&mut g.J_Amu, row, kc.j_n.iter().copied());
+                G_Amu[3 * row..3 * row + 3].copy_from_slice(kc.g_n.as_slice());
+                set_row(J_Amu, row, &kc.j_n);
                 row += 1;
-                g.G_A.set_column(row, &kc.g_t);
-                g.G_Amu.set_column(row, &kc.g_t);
-                set_row(&mut g.J_A, row, kc.j_t.iter().copied());
-                set_row(&mut g.J_Amu, row, kc.j_t.iter().copied());
+                G_A[3 * row..3 * row + 3].copy_from_slice(kc.g_t.as_slice());
+                G_Amu[3 * row..3 * row + 3].copy_from_slice(kc.g_t.as_slice());
+                set_row(J_A, row, &kc.j_t);
+                set_row(J_Amu, row, &kc.j_t);
                 g.bias[row] = kc.bias_t;
                 g.velocity[row] = kc.v_t;
                 g.is_normal.push(false);
@@ -109,19 +117,14 @@ pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKin
             ContactKind::Sliding => {
                 let u = -mu * sigma[i];
                 for r in 0..3 {
-                    g.G_Amu[(r, row)] = kc.g_n[r] + kc.g_t[r] * u;
+                    G_Amu[3 * row + r] = kc.g_n[r] + kc.g_t[r] * u;
                 }
-                set_row(&mut g.J_Amu, row, kc.j_n.iter().zip(&kc.j_t).map(|(a, b)| a + b * u));
+                for (j, (a, b)) in kc.j_n.iter().zip(&kc.j_t).enumerate() {
+                    J_Amu[j * k + row] = a + b * u;
+                }
             }
         }
         row += 1;
-    }
-}
-
-/// Row `r` of `m` from `values` (one per column).
-fn set_row(m: &mut DMatrix<f64>, r: usize, values: impl Iterator<Item = f64>) {
-    for (c, v) in values.enumerate() {
-        m[(r, c)] = v;
     }
 }
 

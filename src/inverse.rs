@@ -15,7 +15,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
-use nalgebra::{DMatrix, DVector, SMatrix, SVector, Vector3};
+use nalgebra::{DMatrix, DVector, DVectorView, SMatrix, SVector, Vector3};
 use wholearm_verify::scenario::{LinkRef, PlannerSettings};
 
 use crate::contact_mode::{ContactKind, Mode, contact_token};
@@ -576,30 +576,60 @@ pub fn contact_forces(
     mu_r: f64,
 ) -> Result<DVector<f64>, Failure> {
     let k = mode.k();
-    let qp = force_qp(mode, G_Amu, wrench, mu_r);
-    if let Some(qp) = qp {
-        match qp.solve() {
-            QpOutcome::Solved(f) => return Ok(DVector::from_column_slice(&f[..k])),
-            QpOutcome::Infeasible => {
-                if let Some(f0) = qp.equality_least_norm() {
-                    let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r);
-                    return Err(Failure::FrictionCone {
-                        link: mode.contacts[worst_index(&violation)].link,
-                    });
-                }
-            }
-            QpOutcome::Undecided => {}
-        }
+    let rows: usize = 3 + mode
+        .contacts
+        .iter()
+        .map(|c| if c.kind == ContactKind::Rolling { 3 } else { 1 })
+        .sum::<usize>();
+    // Small problems (the paper hand's) in small buffers: the same arithmetic.
+    let dense = if k <= 8 && rows <= 12 {
+        force_qp_in::<8, 12, 12>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+    } else {
+        force_qp(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+    };
+    match dense {
+        Some(Some(outcome)) => outcome,
+        _ => contact_forces_clarabel(mode, G_Amu, wrench, mu_r),
     }
-    contact_forces_clarabel(mode, G_Amu, wrench, mu_r)
+}
+
+/// The dense solver's answer for [`contact_forces`]: `None` when it is
+/// undecided (then clarabel decides).
+fn dense_forces<const K: usize, const R: usize, const A: usize>(
+    mode: &Mode,
+    qp: &SmallQp<K, R, A>,
+    mu_r: f64,
+) -> Option<Result<DVector<f64>, Failure>> {
+    let k = mode.k();
+    match qp.solve() {
+        QpOutcome::Solved(f) => Some(Ok(DVector::from_column_slice(&f[..k]))),
+        QpOutcome::Infeasible => {
+            let f0 = qp.equality_least_norm()?;
+            let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r);
+            Some(Err(Failure::FrictionCone {
+                link: mode.contacts[worst_index(&violation)].link,
+            }))
+        }
+        QpOutcome::Undecided => None,
+    }
 }
 
 /// The QP (32) as a [`SmallQp`]: the three rows of (12) as equalities, then
 /// per contact `−f_N ≤ 0` and, rolling, `±f_T − μ_r f_N ≤ 0`. `None` if it
 /// does not fit.
 pub fn force_qp(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Option<SmallQp> {
+    force_qp_in(mode, G_Amu, wrench, mu_r)
+}
+
+/// [`force_qp`] with the capacities of `SmallQp<K, R, A>`.
+fn force_qp_in<const K: usize, const R: usize, const A: usize>(
+    mode: &Mode,
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+    mu_r: f64,
+) -> Option<SmallQp<K, R, A>> {
     let k = mode.k();
-    if k > KMAX || G_Amu.ncols() != k {
+    if k > K || G_Amu.ncols() != k {
         return None;
     }
     let mut qp = SmallQp::new(k);
@@ -961,17 +991,19 @@ pub fn run_segment(
         model.bias_torques_into(&ws.frames, &st.theta_dot, &mut ws.coriolis, &mut ws.ga);
         // τ = Ma θ̈ + J_Aμᵀ f + ga (13), each product summed in the order nalgebra's use.
         let k = f.len();
-        let tau = DVector::from_fn(n, |i, _| {
-            let mut m_a = ws.ma[(i, 0)] * step.theta_ddot[0];
-            for j in 1..n {
-                m_a += ws.ma[(i, j)] * step.theta_ddot[j];
-            }
-            let mut j_f = g.J_Amu[(0, i)] * f[0];
-            for r in 1..k {
-                j_f += g.J_Amu[(r, i)] * f[r];
-            }
-            m_a + j_f + ws.ga[i]
-        });
+        let tau: Vec<f64> = (0..n)
+            .map(|i| {
+                let mut m_a = ws.ma[(i, 0)] * step.theta_ddot[0];
+                for j in 1..n {
+                    m_a += ws.ma[(i, j)] * step.theta_ddot[j];
+                }
+                let mut j_f = g.J_Amu[(0, i)] * f[0];
+                for r in 1..k {
+                    j_f += g.J_Amu[(r, i)] * f[r];
+                }
+                m_a + j_f + ws.ga[i]
+            })
+            .collect();
         if tau.iter().any(|x| !x.is_finite()) {
             return Err(fail(Failure::NonFinite { stage: "torques (13)" }));
         }
@@ -1011,15 +1043,15 @@ pub fn run_segment(
                 .min(margins.sigma_G_A)
                 .min(margins.sigma_G_Amu),
         );
-        let td = DVector::from_column_slice(&st.theta_dot);
-        cost_sq += tau.norm_squared() * dt;
-        cost_pow += tau.dot(&td).abs() * dt;
+        let tau_v = DVectorView::from_slice(&tau, n);
+        cost_sq += tau_v.norm_squared() * dt;
+        cost_pow += tau_v.dot(&DVectorView::from_slice(&st.theta_dot, n)).abs() * dt;
         steps.push(StepRecord {
             t: step.t,
             state: step.state,
             q_ddot: step.q_ddot,
             theta_ddot: step.theta_ddot,
-            tau: tau.iter().copied().collect(),
+            tau,
             contacts,
         });
     }
