@@ -61,6 +61,20 @@ pub fn grasp_matrices(mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu:
 /// [`grasp_matrices`] written into `g`, whose buffers are reused when their
 /// sizes already fit (as along a segment in one mode).
 pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu: f64) {
+    fill_grasp_matrices(g, mode, kin, Some((sigma, mu)));
+}
+
+/// The constrained directions only — `G_A`, `J_A`, `bias`, `velocity`,
+/// `gap`, `is_normal` as [`grasp_matrices_into`] writes them — for the
+/// joint accelerations (33), which need no force components; `G_Aμ`, `J_Aμ`
+/// are left as they are.
+pub fn constraint_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics]) {
+    fill_grasp_matrices(g, mode, kin, None);
+}
+
+/// [`grasp_matrices_into`]; the force components `G_Aμ`, `J_Aμ` only when
+/// `force` (the sliding signs and μ) is given.
+fn fill_grasp_matrices(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics], force: Option<(&[f64], f64)>) {
     let k = mode.k();
     let n = kin.first().map_or(0, |c| c.j_n.len());
     let zero_matrix = |m: &mut DMatrix<f64>, r: usize, c: usize| {
@@ -78,9 +92,11 @@ pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKin
         }
     };
     zero_matrix(&mut g.G_A, 3, k);
-    zero_matrix(&mut g.G_Amu, 3, k);
     zero_matrix(&mut g.J_A, k, n);
-    zero_matrix(&mut g.J_Amu, k, n);
+    if force.is_some() {
+        zero_matrix(&mut g.G_Amu, 3, k);
+        zero_matrix(&mut g.J_Amu, k, n);
+    }
     zero_vector(&mut g.bias);
     zero_vector(&mut g.velocity);
     zero_vector(&mut g.gap);
@@ -101,20 +117,23 @@ pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKin
         g.velocity[row] = kc.v_n;
         g.gap[row] = kc.gap;
         g.is_normal.push(true);
-        match c.kind {
-            ContactKind::Rolling => {
-                G_Amu[3 * row..3 * row + 3].copy_from_slice(kc.g_n.as_slice());
-                set_row(J_Amu, row, &kc.j_n);
+        match (c.kind, force) {
+            (ContactKind::Rolling, _) => {
+                if force.is_some() {
+                    G_Amu[3 * row..3 * row + 3].copy_from_slice(kc.g_n.as_slice());
+                    set_row(J_Amu, row, &kc.j_n);
+                    G_Amu[3 * row + 3..3 * row + 6].copy_from_slice(kc.g_t.as_slice());
+                    set_row(J_Amu, row + 1, &kc.j_t);
+                }
                 row += 1;
                 G_A[3 * row..3 * row + 3].copy_from_slice(kc.g_t.as_slice());
-                G_Amu[3 * row..3 * row + 3].copy_from_slice(kc.g_t.as_slice());
                 set_row(J_A, row, &kc.j_t);
-                set_row(J_Amu, row, &kc.j_t);
                 g.bias[row] = kc.bias_t;
                 g.velocity[row] = kc.v_t;
                 g.is_normal.push(false);
             }
-            ContactKind::Sliding => {
+            (ContactKind::Sliding, None) => {}
+            (ContactKind::Sliding, Some((sigma, mu))) => {
                 let u = -mu * sigma[i];
                 for r in 0..3 {
                     G_Amu[3 * row + r] = kc.g_n[r] + kc.g_t[r] * u;
@@ -238,22 +257,38 @@ fn same_bits(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
 /// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of (21), k × k, with
 /// `M = diag(Mo, Ma)`; `Ma_inv` is `Ma(θ)⁻¹`.
 pub fn lcp_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut a = DMatrix::zeros(0, 0);
+    lcp_matrix_into(model, g, Ma_inv, &mut a);
+    a
+}
+
+/// [`lcp_matrix`] written into `a` (resized to k × k if needed).
+pub fn lcp_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, a: &mut DMatrix<f64>) {
     let mo = model.object_mass_matrix();
     let d = [1.0 / mo[(0, 0)], 1.0 / mo[(1, 1)], 1.0 / mo[(2, 2)]];
     let (k, n) = g.J_A.shape();
     if k > 5 && n > 5 {
         // nalgebra multiplies matrices this large by another method (matrixmultiply).
         let mo_inv = DMatrix::from_diagonal(&DVector::from_vec(d.to_vec()));
-        return g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose();
+        *a = g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose();
+        return;
     }
     // `(G_Aᵀ Mo⁻¹) G_Aμ + (J_A Ma⁻¹) J_Aμᵀ`, each product summed over the inner
     // index in order from its first term, exactly as nalgebra's small-matrix
     // products are (so the entries are the same bits); `Mo⁻¹`'s zero
     // off-diagonal terms included.
     let mo_inv = |i: usize, j: usize| if i == j { d[i] } else { 0.0 };
-    let mut a = DMatrix::zeros(k, k);
+    if a.shape() != (k, k) {
+        *a = DMatrix::zeros(k, k);
+    }
     let mut x = [0.0; 3];
-    let mut z = vec![0.0; n];
+    let (mut z_stack, mut z_heap) = ([0.0; 16], Vec::new());
+    let z: &mut [f64] = if n <= z_stack.len() {
+        &mut z_stack[..n]
+    } else {
+        z_heap.resize(n, 0.0);
+        &mut z_heap
+    };
     for i in 0..k {
         for (c, xc) in x.iter_mut().enumerate() {
             let mut s = g.G_A[(0, i)] * mo_inv(0, c);
@@ -279,17 +314,17 @@ pub fn lcp_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DM
             a[(i, c)] = y + w;
         }
     }
-    a
 }
 
 /// Check (22)–(28) for `mode` with grasp matrices `g`; rank tests use
-/// relative tolerance `tol` on singular values.
+/// relative tolerance `tol` on singular values. `a` is scratch for `A` (21).
 pub fn check_conditions(
     model: &Model,
     mode: &Mode,
     g: &GraspMatrices,
     Ma_inv: &DMatrix<f64>,
     tol: f64,
+    a: &mut DMatrix<f64>,
 ) -> Result<ConditionMargins, ConditionFailure> {
     if !crate::contact_mode::counts_allowed(mode, model.n_joints) {
         return Err(ConditionFailure::Counts);
@@ -320,7 +355,8 @@ pub fn check_conditions(
             return Err(ConditionFailure::Rank(name, s));
         }
     }
-    let pmatrix = pmatrix_test(&lcp_matrix(model, g, Ma_inv));
+    lcp_matrix_into(model, g, Ma_inv, a);
+    let pmatrix = pmatrix_test(a);
     if !pmatrix.is_p {
         return Err(ConditionFailure::NotPMatrix(pmatrix.min_minor));
     }

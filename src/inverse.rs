@@ -24,7 +24,7 @@ use crate::dual::V2;
 use crate::geometry::{
     ContactKinematics, contact_kinematics_at, link_object_distance_at, palm_object_distance_at, segment_distance,
 };
-use crate::grasp::{ConditionFailure, GraspMatrices, check_conditions, grasp_matrices_into};
+use crate::grasp::{ConditionFailure, GraspMatrices, check_conditions, constraint_matrices_into, grasp_matrices_into};
 use crate::model::{Frames, Model};
 use crate::trajectory::RestToRest;
 
@@ -843,6 +843,8 @@ struct Workspace {
     coriolis: DMatrix<f64>,
     /// `ga(θ, θ̇)`.
     ga: DVector<f64>,
+    /// `A` of (21).
+    a: DMatrix<f64>,
 }
 
 /// Run the inverse problem over a segment in one mode.
@@ -873,6 +875,7 @@ pub fn run_segment(
         ma_inv: DMatrix::zeros(0, 0),
         coriolis: DMatrix::zeros(0, 0),
         ga: DVector::zeros(0),
+        a: DMatrix::zeros(0, 0),
     };
     // The frames of `s` into `fr`, then the contacts' kinematics from them.
     let kin_of = |fr: &mut Frames, s: &HandObjectState| -> Vec<ContactKinematics> {
@@ -883,7 +886,6 @@ pub fn run_segment(
             .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot))
             .collect()
     };
-    let no_sliding = vec![0.0; links.len()];
     // Pass 1: kinematics, (33), integration, geometry.
     for k in k0..k1 {
         let t = k as f64 * dt;
@@ -892,7 +894,7 @@ pub fn run_segment(
         check_geometry_at(model, settings, &links, &kin, &ws.frames, &state.theta).map_err(fail)?;
         let next = traj.at_step(k + 1 - k0, k1 - k0);
         let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt);
-        grasp_matrices_into(&mut ws.g, mode, &kin, &no_sliding, model.mu);
+        constraint_matrices_into(&mut ws.g, mode, &kin);
         let theta_ddot = joint_accelerations(settings, &ws.g, q_ddot, &state.theta_dot).map_err(fail)?;
         if theta_ddot.iter().any(|x| !x.is_finite()) {
             return Err(fail(Failure::NonFinite {
@@ -979,13 +981,14 @@ pub fn run_segment(
         if !ws.ma_inv.try_inverse_mut() {
             return Err(fail(Failure::NonFinite { stage: "Ma inverse" }));
         }
-        let margins = check_conditions(model, mode, g, &ws.ma_inv, settings.rank_tolerance).map_err(|e| {
-            fail(match e {
-                ConditionFailure::Counts => Failure::Counts,
-                ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
-                ConditionFailure::NotPMatrix(min_minor) => Failure::NotPMatrix { min_minor },
-            })
-        })?;
+        let margins =
+            check_conditions(model, mode, g, &ws.ma_inv, settings.rank_tolerance, &mut ws.a).map_err(|e| {
+                fail(match e {
+                    ConditionFailure::Counts => Failure::Counts,
+                    ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
+                    ConditionFailure::NotPMatrix(min_minor) => Failure::NotPMatrix { min_minor },
+                })
+            })?;
         let wrench = mo * Vector3::from(step.q_ddot) - go;
         let f = contact_forces(mode, &g.G_Amu, &wrench, mu_r).map_err(fail)?;
         model.bias_torques_into(&ws.frames, &st.theta_dot, &mut ws.coriolis, &mut ws.ga);
