@@ -182,11 +182,14 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
         && m.ncols() <= JACOBI_COLS
         && m.iter().all(|x| x.is_finite())
     {
-        // The smallest stack buffer that fits (the same arithmetic either way).
-        return if m.nrows() <= 4 && m.ncols() <= 8 {
-            relative_sigma_jacobi::<4, 8>(m)
-        } else {
-            relative_sigma_jacobi::<JACOBI_ROWS, JACOBI_COLS>(m)
+        // The paper hand's shapes compiled for their size, others in the
+        // smallest stack buffer that fits: the same arithmetic either way.
+        return match m.shape() {
+            (3, 3) => relative_sigma_jacobi::<3, 3>(m, 3, 3),
+            (3, 4) => relative_sigma_jacobi::<3, 4>(m, 3, 4),
+            (4, 4) => relative_sigma_jacobi::<4, 4>(m, 4, 4),
+            (r, c) if r <= 4 && c <= 8 => relative_sigma_jacobi::<4, 8>(m, r, c),
+            (r, c) => relative_sigma_jacobi::<JACOBI_ROWS, JACOBI_COLS>(m, r, c),
         };
     }
     let mut s: Vec<f64> = m.singular_values().iter().copied().collect();
@@ -200,13 +203,13 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
 const JACOBI_ROWS: usize = 16;
 const JACOBI_COLS: usize = 32;
 
-/// `σ_min/σ_max` of an `r × c` matrix with `r ≤ c ≤ C`, `r ≤ R` (its `r` singular
+/// `σ_min/σ_max` of the `r × c` matrix `m` with `r ≤ c ≤ C`, `r ≤ R` (its `r` singular
 /// values), by one-sided (Hestenes) Jacobi on its rows: rotate pairs of rows
 /// until they are mutually orthogonal; the row norms are then the singular
 /// values, to high relative accuracy. On the stack, no allocation.
 #[allow(clippy::needless_range_loop)]
-fn relative_sigma_jacobi<const R: usize, const C: usize>(m: &DMatrix<f64>) -> f64 {
-    let (r, c) = m.shape();
+#[inline(always)]
+fn relative_sigma_jacobi<const R: usize, const C: usize>(m: &DMatrix<f64>, r: usize, c: usize) -> f64 {
     let mut u = [[0.0; C]; R];
     for (i, row) in u[..r].iter_mut().enumerate() {
         for (j, x) in row[..c].iter_mut().enumerate() {
