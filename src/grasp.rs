@@ -79,14 +79,14 @@ fn fill_grasp_matrices(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinemat
     let n = kin.first().map_or(0, |c| c.j_n.len());
     let zero_matrix = |m: &mut DMatrix<f64>, r: usize, c: usize| {
         if m.shape() == (r, c) {
-            m.fill(0.0);
+            m.as_mut_slice().fill(0.0);
         } else {
             *m = DMatrix::zeros(r, c);
         }
     };
     let zero_vector = |v: &mut DVector<f64>| {
         if v.len() == k {
-            v.fill(0.0);
+            v.as_mut_slice().fill(0.0);
         } else {
             *v = DVector::zeros(k);
         }
@@ -105,7 +105,7 @@ fn fill_grasp_matrices(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinemat
     let (G_A, G_Amu) = (g.G_A.as_mut_slice(), g.G_Amu.as_mut_slice());
     let (J_A, J_Amu) = (g.J_A.as_mut_slice(), g.J_Amu.as_mut_slice());
     let set_row = |J: &mut [f64], row: usize, v: &DVector<f64>| {
-        for (j, &x) in v.iter().enumerate() {
+        for (j, &x) in v.as_slice().iter().enumerate() {
             J[j * k + row] = x;
         }
     };
@@ -138,7 +138,7 @@ fn fill_grasp_matrices(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinemat
                 for r in 0..3 {
                     G_Amu[3 * row + r] = kc.g_n[r] + kc.g_t[r] * u;
                 }
-                for (j, (a, b)) in kc.j_n.iter().zip(&kc.j_t).enumerate() {
+                for (j, (a, b)) in kc.j_n.as_slice().iter().zip(kc.j_t.as_slice()).enumerate() {
                     J_Amu[j * k + row] = a + b * u;
                 }
             }
@@ -180,7 +180,7 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
         && m.nrows() <= m.ncols()
         && m.nrows() <= JACOBI_ROWS
         && m.ncols() <= JACOBI_COLS
-        && m.iter().all(|x| x.is_finite())
+        && m.as_slice().iter().all(|x| x.is_finite())
     {
         // The paper hand's shapes compiled for their size, others in the
         // smallest stack buffer that fits: the same arithmetic either way.
@@ -254,7 +254,11 @@ fn relative_sigma_jacobi<const R: usize, const C: usize>(m: &DMatrix<f64>, r: us
 
 /// Whether `a` and `b` have the same shape and the same bits in every entry.
 fn same_bits(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
-    a.shape() == b.shape() && a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits())
+    a.shape() == b.shape()
+        && a.as_slice()
+            .iter()
+            .zip(b.as_slice())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of (21), k × k, with
@@ -284,6 +288,11 @@ pub fn lcp_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, 
     if a.shape() != (k, k) {
         *a = DMatrix::zeros(k, k);
     }
+    // Column-major storage: `G` (3 × k) entry (i, c) at `3c + i`, `J` (k × n)
+    // entry (r, j) at `jk + r`, `Ma⁻¹` (n × n) entry (j, c) at `cn + j`.
+    let (G_A, G_Amu) = (g.G_A.as_slice(), g.G_Amu.as_slice());
+    let (J_A, J_Amu, Mi) = (g.J_A.as_slice(), g.J_Amu.as_slice(), Ma_inv.as_slice());
+    let out = a.as_mut_slice();
     let mut x = [0.0; 3];
     let (mut z_stack, mut z_heap) = ([0.0; 16], Vec::new());
     let z: &mut [f64] = if n <= z_stack.len() {
@@ -293,28 +302,31 @@ pub fn lcp_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, 
         &mut z_heap
     };
     for i in 0..k {
+        let gi = &G_A[3 * i..3 * i + 3];
         for (c, xc) in x.iter_mut().enumerate() {
-            let mut s = g.G_A[(0, i)] * mo_inv(0, c);
-            s += g.G_A[(1, i)] * mo_inv(1, c);
-            s += g.G_A[(2, i)] * mo_inv(2, c);
+            let mut s = gi[0] * mo_inv(0, c);
+            s += gi[1] * mo_inv(1, c);
+            s += gi[2] * mo_inv(2, c);
             *xc = s;
         }
         for (c, zc) in z.iter_mut().enumerate() {
-            let mut s = g.J_A[(i, 0)] * Ma_inv[(0, c)];
+            let mc = &Mi[c * n..c * n + n];
+            let mut s = J_A[i] * mc[0];
             for j in 1..n {
-                s += g.J_A[(i, j)] * Ma_inv[(j, c)];
+                s += J_A[j * k + i] * mc[j];
             }
             *zc = s;
         }
         for c in 0..k {
-            let mut y = x[0] * g.G_Amu[(0, c)];
-            y += x[1] * g.G_Amu[(1, c)];
-            y += x[2] * g.G_Amu[(2, c)];
-            let mut w = z[0] * g.J_Amu[(c, 0)];
+            let gc = &G_Amu[3 * c..3 * c + 3];
+            let mut y = x[0] * gc[0];
+            y += x[1] * gc[1];
+            y += x[2] * gc[2];
+            let mut w = if n > 0 { z[0] * J_Amu[c] } else { 0.0 };
             for j in 1..n {
-                w += z[j] * g.J_Amu[(c, j)];
+                w += z[j] * J_Amu[j * k + c];
             }
-            a[(i, c)] = y + w;
+            out[c * k + i] = y + w;
         }
     }
 }

@@ -506,7 +506,9 @@ fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
     }
     // The smallest stack buffers that fit (the same arithmetic either way).
     let mut x = [0.0; MN_COLS];
-    let solved = if n <= 8 {
+    let solved = if n <= 4 {
+        min_norm_solve_in::<4, 4>(J, b, &mut x)
+    } else if n <= 8 {
         min_norm_solve_in::<8, 8>(J, b, &mut x)
     } else {
         min_norm_solve_in::<MN_ROWS, MN_COLS>(J, b, &mut x)
@@ -582,7 +584,9 @@ pub fn contact_forces(
         .map(|c| if c.kind == ContactKind::Rolling { 3 } else { 1 })
         .sum::<usize>();
     // Small problems (the paper hand's) in small buffers: the same arithmetic.
-    let dense = if k <= 8 && rows <= 12 {
+    let dense = if k <= 4 && rows <= 9 {
+        force_qp_in::<4, 9, 9>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+    } else if k <= 8 && rows <= 12 {
         force_qp_in::<8, 12, 12>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
     } else {
         force_qp(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))

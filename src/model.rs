@@ -255,7 +255,7 @@ impl Model {
     pub fn mass_matrix_into(&self, fr: &Frames, m: &mut DMatrix<f64>) {
         let n = self.n_joints;
         if m.shape() == (n, n) {
-            m.fill(0.0);
+            m.as_mut_slice().fill(0.0);
         } else {
             *m = DMatrix::zeros(n, n);
         }
@@ -287,7 +287,7 @@ impl Model {
     pub fn coriolis_matrix_into(&self, fr: &Frames, c: &mut DMatrix<f64>) {
         let n = self.n_joints;
         if c.shape() == (n, n) {
-            c.fill(0.0);
+            c.as_mut_slice().fill(0.0);
         } else {
             *c = DMatrix::zeros(n, n);
         }
