@@ -80,9 +80,56 @@ pub fn contact_velocity<T: Real>(
     (gap, n.dot(dv), n.perp().dot(dv))
 }
 
-/// Everything about one contact at an instant, in f64.
+/// Storage of a hand Jacobian row (length nθ) in [`ContactKinematics`].
+pub trait JacobianRow: Clone + std::fmt::Debug {
+    /// The row of length `n` with entries `f(j)`.
+    fn from_fn(n: usize, f: impl FnMut(usize) -> f64) -> Self;
+    /// Its entries.
+    fn as_slice(&self) -> &[f64];
+}
+
+impl JacobianRow for DVector<f64> {
+    fn from_fn(n: usize, mut f: impl FnMut(usize) -> f64) -> Self {
+        DVector::from_fn(n, |j, _| f(j))
+    }
+    fn as_slice(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+/// A Jacobian row of at most [`StackRow::CAPACITY`] entries on the stack,
+/// for the inverse problem's hot loop (no allocation per contact).
+#[derive(Debug, Clone, Copy)]
+pub struct StackRow {
+    len: usize,
+    v: [f64; StackRow::CAPACITY],
+}
+
+impl StackRow {
+    /// Largest row length.
+    pub const CAPACITY: usize = 8;
+}
+
+impl JacobianRow for StackRow {
+    /// # Panics
+    /// If `n > CAPACITY`.
+    fn from_fn(n: usize, mut f: impl FnMut(usize) -> f64) -> Self {
+        assert!(n <= Self::CAPACITY, "StackRow: {n} entries");
+        let mut v = [0.0; Self::CAPACITY];
+        for (j, x) in v[..n].iter_mut().enumerate() {
+            *x = f(j);
+        }
+        StackRow { len: n, v }
+    }
+    fn as_slice(&self) -> &[f64] {
+        &self.v[..self.len]
+    }
+}
+
+/// Everything about one contact at an instant, in f64. The Jacobian rows
+/// are `DVector`s unless another [`JacobianRow`] is asked for.
 #[derive(Debug, Clone)]
-pub struct ContactKinematics {
+pub struct ContactKinematics<J = DVector<f64>> {
     /// The link.
     pub link: LinkRef,
     /// Side of the link's centre line the contact is on (±1).
@@ -102,9 +149,9 @@ pub struct ContactKinematics {
     /// Object wrench of a unit force along `T`.
     pub g_t: Vector3<f64>,
     /// Hand Jacobian row along `N`: `Nᵀ J_p(θ)` (length nθ).
-    pub j_n: DVector<f64>,
+    pub j_n: J,
     /// Hand Jacobian row along `T`.
-    pub j_t: DVector<f64>,
+    pub j_t: J,
     /// Relative normal velocity `v_N = g_nᵀ q̇ − j_nᵀ θ̇` (= ḋ), m/s.
     pub v_n: f64,
     /// Relative tangential velocity `v_T` (object minus link), m/s.
@@ -144,14 +191,14 @@ pub fn contact_kinematics(
 /// The contact is computed once in dual numbers seeded along the motion;
 /// its real parts are the values (gap, normal, point) and its dual parts
 /// give the normal velocity-product term, as in [`contact_velocity`].
-pub fn contact_kinematics_at(
+pub fn contact_kinematics_at<J: JacobianRow>(
     model: &Model,
     fr: &Frames,
     l: LinkRef,
     side: f64,
     q_dot: [f64; 3],
     theta_dot: &[f64],
-) -> ContactKinematics {
+) -> ContactKinematics<J> {
     let k = model.joint_index(l);
     let first = model.fingers[l.finger].offset;
     let (pd, ed) = (fr.p[k], fr.e[k]);
@@ -178,8 +225,8 @@ pub fn contact_kinematics_at(
         }
     };
     let nj = model.n_joints;
-    let j_n = DVector::from_fn(nj, |j, _| n.dot(col(j)));
-    let j_t = DVector::from_fn(nj, |j, _| t.dot(col(j)));
+    let j_n = J::from_fn(nj, |j| n.dot(col(j)));
+    let j_t = J::from_fn(nj, |j| t.dot(col(j)));
     // Tangential velocity-product term: relative acceleration of the material
     // points. The object point's is `−φ̇² (x_o − c)`; the link point's, `J̇_p θ̇`,
     // is the derivative along θ̇ of its velocity with the point carried by the

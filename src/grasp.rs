@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, DVector};
 use wholearm_verify::pmatrix::{PMatrixReport, pmatrix_test};
 
 use crate::contact_mode::{ContactKind, Mode};
-use crate::geometry::ContactKinematics;
+use crate::geometry::{ContactKinematics, JacobianRow};
 use crate::model::Model;
 
 /// The grasp matrices of a mode at an instant.
@@ -52,7 +52,12 @@ impl GraspMatrices {
 /// Build the grasp matrices of `mode` from the contacts' kinematics `kin`
 /// (one per mode contact, same order) and the sliding signs `sigma`
 /// (`sgn(v_T)` per contact, ignored for rolling ones).
-pub fn grasp_matrices(mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu: f64) -> GraspMatrices {
+pub fn grasp_matrices<J: JacobianRow>(
+    mode: &Mode,
+    kin: &[ContactKinematics<J>],
+    sigma: &[f64],
+    mu: f64,
+) -> GraspMatrices {
     let mut g = GraspMatrices::empty();
     grasp_matrices_into(&mut g, mode, kin, sigma, mu);
     g
@@ -60,7 +65,13 @@ pub fn grasp_matrices(mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu:
 
 /// [`grasp_matrices`] written into `g`, whose buffers are reused when their
 /// sizes already fit (as along a segment in one mode).
-pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu: f64) {
+pub fn grasp_matrices_into<J: JacobianRow>(
+    g: &mut GraspMatrices,
+    mode: &Mode,
+    kin: &[ContactKinematics<J>],
+    sigma: &[f64],
+    mu: f64,
+) {
     fill_grasp_matrices(g, mode, kin, Some((sigma, mu)));
 }
 
@@ -68,15 +79,20 @@ pub fn grasp_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKin
 /// `gap`, `is_normal` as [`grasp_matrices_into`] writes them — for the
 /// joint accelerations (33), which need no force components; `G_Aμ`, `J_Aμ`
 /// are left as they are.
-pub fn constraint_matrices_into(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics]) {
+pub fn constraint_matrices_into<J: JacobianRow>(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics<J>]) {
     fill_grasp_matrices(g, mode, kin, None);
 }
 
 /// [`grasp_matrices_into`]; the force components `G_Aμ`, `J_Aμ` only when
 /// `force` (the sliding signs and μ) is given.
-fn fill_grasp_matrices(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics], force: Option<(&[f64], f64)>) {
+fn fill_grasp_matrices<J: JacobianRow>(
+    g: &mut GraspMatrices,
+    mode: &Mode,
+    kin: &[ContactKinematics<J>],
+    force: Option<(&[f64], f64)>,
+) {
     let k = mode.k();
-    let n = kin.first().map_or(0, |c| c.j_n.len());
+    let n = kin.first().map_or(0, |c| c.j_n.as_slice().len());
     let zero_matrix = |m: &mut DMatrix<f64>, r: usize, c: usize| {
         if m.shape() == (r, c) {
             m.as_mut_slice().fill(0.0);
@@ -104,9 +120,9 @@ fn fill_grasp_matrices(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinemat
     // Column-major storage: `G` entry (i, c) at `3c + i`, `J` entry (r, j) at `jk + r`.
     let (G_A, G_Amu) = (g.G_A.as_mut_slice(), g.G_Amu.as_mut_slice());
     let (J_A, J_Amu) = (g.J_A.as_mut_slice(), g.J_Amu.as_mut_slice());
-    let set_row = |J: &mut [f64], row: usize, v: &DVector<f64>| {
+    let set_row = |m: &mut [f64], row: usize, v: &J| {
         for (j, &x) in v.as_slice().iter().enumerate() {
-            J[j * k + row] = x;
+            m[j * k + row] = x;
         }
     };
     let mut row = 0;

@@ -22,7 +22,8 @@ use crate::contact_mode::{ContactKind, Mode, contact_token};
 use crate::dense_qp::{KMAX, QpOutcome, SmallQp};
 use crate::dual::V2;
 use crate::geometry::{
-    ContactKinematics, contact_kinematics_at, link_object_distance_at, palm_object_distance_at, segment_distance,
+    ContactKinematics, JacobianRow, StackRow, contact_kinematics_at, link_object_distance_at, palm_object_distance_at,
+    segment_distance,
 };
 use crate::grasp::{ConditionFailure, GraspMatrices, check_conditions, constraint_matrices_into, grasp_matrices_into};
 use crate::model::{Frames, Model};
@@ -278,11 +279,11 @@ pub fn check_geometry(
 }
 
 /// [`check_geometry`] at the instant of `fr` (joint angles `theta`).
-pub fn check_geometry_at(
+pub fn check_geometry_at<J>(
     model: &Model,
     settings: &PlannerSettings,
     contacts: &[LinkRef],
-    kin: &[ContactKinematics],
+    kin: &[ContactKinematics<J>],
     fr: &Frames,
     theta: &[f64],
 ) -> Result<(), Failure> {
@@ -824,12 +825,12 @@ fn cone_violations(mode: &Mode, f: &DVector<f64>, mu_r: f64) -> Vec<f64> {
 }
 
 /// Everything the kinematic pass stores for one step.
-struct KinematicStep {
+struct KinematicStep<J> {
     t: f64,
     state: HandObjectState,
     q_ddot: [f64; 3],
     theta_ddot: Vec<f64>,
-    kin: Vec<ContactKinematics>,
+    kin: Vec<ContactKinematics<J>>,
 }
 
 /// Scratch reused from instant to instant along a segment (one mode, so
@@ -868,10 +869,30 @@ pub fn run_segment(
     k1: usize,
     start: &HandObjectState,
 ) -> Result<SegmentOutcome, TimedFailure> {
+    // Jacobian rows on the stack when they fit (the same numbers either way).
+    if model.n_joints <= StackRow::CAPACITY {
+        run_segment_with::<StackRow>(model, settings, mode, sides, traj, k0, k1, start)
+    } else {
+        run_segment_with::<DVector<f64>>(model, settings, mode, sides, traj, k0, k1, start)
+    }
+}
+
+/// [`run_segment`] with the contacts' Jacobian rows stored as `J`.
+#[allow(clippy::too_many_arguments)]
+fn run_segment_with<J: JacobianRow>(
+    model: &Model,
+    settings: &PlannerSettings,
+    mode: &Mode,
+    sides: &[f64],
+    traj: &RestToRest,
+    k0: usize,
+    k1: usize,
+    start: &HandObjectState,
+) -> Result<SegmentOutcome, TimedFailure> {
     let dt = settings.dt_s;
     let links = mode.links();
     let mut state = start.clone();
-    let mut pass1 = Vec::with_capacity(k1 - k0);
+    let mut pass1: Vec<KinematicStep<J>> = Vec::with_capacity(k1 - k0);
     let mut ws = Workspace {
         frames: Frames::default(),
         g: GraspMatrices::empty(),
@@ -882,7 +903,7 @@ pub fn run_segment(
         a: DMatrix::zeros(0, 0),
     };
     // The frames of `s` into `fr`, then the contacts' kinematics from them.
-    let kin_of = |fr: &mut Frames, s: &HandObjectState| -> Vec<ContactKinematics> {
+    let kin_of = |fr: &mut Frames, s: &HandObjectState| -> Vec<ContactKinematics<J>> {
         model.update_frames(fr, s.q, s.q_dot, &s.theta, &s.theta_dot);
         links
             .iter()
