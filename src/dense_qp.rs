@@ -119,13 +119,13 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
 
     /// For the active rows `act`: `y = (N Nᵀ)⁻¹ N v` (by Cholesky) and
     /// `z = v − Nᵀ y`. False if `N Nᵀ` is not numerically positive definite.
-    fn project(&self, act: &[usize], v: &[f64; K], y: &mut [f64; A], z: &mut [f64; K]) -> bool {
+    fn project(&self, act: &[usize], chol: &mut Cholesky<A>, v: &[f64; K], y: &mut [f64; A], z: &mut [f64; K]) -> bool {
         let na = act.len();
         let mut rhs = [0.0; A];
         for (r, &i) in rhs.iter_mut().zip(act) {
             *r = self.dot(i, v);
         }
-        if !self.gram_solve(act, &mut rhs) {
+        if !self.gram_solve(act, chol, &mut rhs) {
             return false;
         }
         y[..na].copy_from_slice(&rhs[..na]);
@@ -138,11 +138,14 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
         true
     }
 
-    /// Solve `(N Nᵀ) x = rhs` in place, `N` the rows `act`.
-    fn gram_solve(&self, act: &[usize], rhs: &mut [f64; A]) -> bool {
+    /// Solve `(N Nᵀ) x = rhs` in place, `N` the rows `act`, by the Cholesky
+    /// factor `N Nᵀ = L Lᵀ`. Row `r` of `L` depends only on `act[..=r]`, so
+    /// the rows `chol` holds for the current prefix of `act` are reused and
+    /// only the missing ones computed (the same numbers as a fresh factor).
+    fn gram_solve(&self, act: &[usize], chol: &mut Cholesky<A>, rhs: &mut [f64; A]) -> bool {
         let na = act.len();
-        let mut l = [[0.0; A]; A];
-        for r in 0..na {
+        let l = &mut chol.l;
+        for r in chol.rows.min(na)..na {
             for c in 0..=r {
                 let mut s: f64 = self.a[act[r]][..self.k]
                     .iter()
@@ -155,6 +158,7 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
                 if r == c {
                     let norm2: f64 = self.a[act[r]][..self.k].iter().map(|x| x * x).sum();
                     if !(s > 1e-24 * norm2) {
+                        chol.rows = r;
                         return false;
                     }
                     l[r][r] = s.sqrt();
@@ -163,6 +167,8 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
                 }
             }
         }
+        chol.rows = na;
+        let l = &chol.l;
         for r in 0..na {
             let mut s = rhs[r];
             for p in 0..r {
@@ -181,12 +187,12 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
     }
 
     /// The least-norm point on the active rows: `f = Nᵀ (N Nᵀ)⁻¹ b_N`.
-    fn least_norm(&self, act: &[usize], f: &mut [f64; K]) -> bool {
+    fn least_norm(&self, act: &[usize], chol: &mut Cholesky<A>, f: &mut [f64; K]) -> bool {
         let mut y = [0.0; A];
         for (yy, &i) in y.iter_mut().zip(act) {
             *yy = self.b[i];
         }
-        if !self.gram_solve(act, &mut y) {
+        if !self.gram_solve(act, chol, &mut y) {
             return false;
         }
         f.fill(0.0);
@@ -203,7 +209,7 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
     pub fn equality_least_norm(&self) -> Option<[f64; KMAX]> {
         let act: Vec<usize> = (0..self.me).collect();
         let mut f = [0.0; K];
-        self.least_norm(&act, &mut f).then(|| widen(&f))
+        self.least_norm(&act, &mut Cholesky::new(), &mut f).then(|| widen(&f))
     }
 
     /// Solve the QP (see the module doc).
@@ -219,7 +225,10 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
         }
         let mut u = [0.0; R];
         let mut f = [0.0; K];
-        if !self.least_norm(&act[..na], &mut f) {
+        // The Cholesky factor of the active rows' Gram matrix, kept in step
+        // with `act` (rows past a dropped constraint are recomputed).
+        let mut chol = Cholesky::new();
+        if !self.least_norm(&act[..na], &mut chol, &mut f) {
             return QpOutcome::Undecided;
         }
         let norms: [f64; R] = std::array::from_fn(|i| {
@@ -259,7 +268,7 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
                 }
                 let (mut r, mut z) = ([0.0; A], [0.0; K]);
                 let ap: [f64; K] = self.a[p];
-                if !self.project(&act[..na], &ap, &mut r, &mut z) {
+                if !self.project(&act[..na], &mut chol, &ap, &mut r, &mut z) {
                     return QpOutcome::Undecided;
                 }
                 // Partial step: the first active inequality whose multiplier reaches 0.
@@ -317,11 +326,12 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
                     act[a] = act[a + 1];
                 }
                 na -= 1;
+                chol.rows = chol.rows.min(l);
             }
         }
         // Polish on the active set and certify.
         let mut g = [0.0; K];
-        if !self.least_norm(&act[..na], &mut g) {
+        if !self.least_norm(&act[..na], &mut chol, &mut g) {
             return QpOutcome::Undecided;
         }
         let u_scale = u.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
@@ -340,6 +350,22 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
             QpOutcome::Solved(widen(&g))
         } else {
             QpOutcome::Undecided
+        }
+    }
+}
+
+/// The lower Cholesky factor `L` of the Gram matrix of the first `rows`
+/// active rows (valid for the active set it was computed with).
+struct Cholesky<const A: usize> {
+    l: [[f64; A]; A],
+    rows: usize,
+}
+
+impl<const A: usize> Cholesky<A> {
+    fn new() -> Self {
+        Cholesky {
+            l: [[0.0; A]; A],
+            rows: 0,
         }
     }
 }
