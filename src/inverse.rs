@@ -931,9 +931,9 @@ fn run_segment_with<J: JacobianRow>(
             *v += dt * a;
             *x += dt * *v;
         }
-        for j in 0..model.n_joints {
-            nxt.theta_dot[j] += dt * theta_ddot[j];
-            nxt.theta[j] += dt * nxt.theta_dot[j];
+        for ((v, x), a) in nxt.theta_dot.iter_mut().zip(nxt.theta.iter_mut()).zip(&theta_ddot) {
+            *v += dt * a;
+            *x += dt * *v;
         }
         pass1.push(KinematicStep {
             t,
