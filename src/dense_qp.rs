@@ -48,25 +48,32 @@ pub enum QpOutcome {
 
 /// The data of one QP: rows `0..me` are equalities `a·f = b`, rows
 /// `me..me+mi` inequalities `a·f ≤ 0`.
+///
+/// The capacities are parameters so that small problems live in small stack
+/// buffers: at most `K ≤ KMAX` unknowns, `R` rows, and `A` active rows,
+/// where `A ≥ min(R, KMAX)`. The arithmetic does not depend on them: every
+/// capacity that fits a problem gives the same bits. The defaults are the
+/// documented limits [`KMAX`], [`RMAX`].
 #[derive(Debug, Clone)]
-pub struct SmallQp {
+pub struct SmallQp<const K: usize = KMAX, const R: usize = RMAX, const A: usize = KMAX> {
     k: usize,
     me: usize,
     m: usize,
-    a: [[f64; KMAX]; RMAX],
-    b: [f64; RMAX],
+    a: [[f64; K]; R],
+    b: [f64; R],
 }
 
-impl SmallQp {
-    /// An empty problem with `k` unknowns (`k ≤ KMAX`, else every solve is
+impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
+    /// An empty problem with `k` unknowns (`k ≤ K`, else every solve is
     /// `Undecided`).
     pub fn new(k: usize) -> Self {
+        const { assert!(K <= KMAX && A <= KMAX && (A >= R || A == KMAX)) };
         SmallQp {
             k,
             me: 0,
             m: 0,
-            a: [[0.0; KMAX]; RMAX],
-            b: [0.0; RMAX],
+            a: [[0.0; K]; R],
+            b: [0.0; R],
         }
     }
 
@@ -103,22 +110,22 @@ impl SmallQp {
     }
 
     fn fits(&self, row: &[f64]) -> bool {
-        self.k <= KMAX && row.len() >= self.k && self.m < RMAX
+        self.k <= K && row.len() >= self.k && self.m < R
     }
 
-    fn dot(&self, i: usize, f: &[f64; KMAX]) -> f64 {
+    fn dot(&self, i: usize, f: &[f64; K]) -> f64 {
         self.a[i][..self.k].iter().zip(&f[..self.k]).map(|(a, b)| a * b).sum()
     }
 
     /// For the active rows `act`: `y = (N Nᵀ)⁻¹ N v` (by Cholesky) and
     /// `z = v − Nᵀ y`. False if `N Nᵀ` is not numerically positive definite.
-    fn project(&self, act: &[usize], v: &[f64; KMAX], y: &mut [f64; KMAX], z: &mut [f64; KMAX]) -> bool {
+    fn project(&self, act: &[usize], chol: &mut Cholesky<A>, v: &[f64; K], y: &mut [f64; A], z: &mut [f64; K]) -> bool {
         let na = act.len();
-        let mut rhs = [0.0; KMAX];
+        let mut rhs = [0.0; A];
         for (r, &i) in rhs.iter_mut().zip(act) {
             *r = self.dot(i, v);
         }
-        if !self.gram_solve(act, &mut rhs) {
+        if !self.gram_solve(act, chol, &mut rhs) {
             return false;
         }
         y[..na].copy_from_slice(&rhs[..na]);
@@ -131,11 +138,14 @@ impl SmallQp {
         true
     }
 
-    /// Solve `(N Nᵀ) x = rhs` in place, `N` the rows `act`.
-    fn gram_solve(&self, act: &[usize], rhs: &mut [f64; KMAX]) -> bool {
+    /// Solve `(N Nᵀ) x = rhs` in place, `N` the rows `act`, by the Cholesky
+    /// factor `N Nᵀ = L Lᵀ`. Row `r` of `L` depends only on `act[..=r]`, so
+    /// the rows `chol` holds for the current prefix of `act` are reused and
+    /// only the missing ones computed (the same numbers as a fresh factor).
+    fn gram_solve(&self, act: &[usize], chol: &mut Cholesky<A>, rhs: &mut [f64; A]) -> bool {
         let na = act.len();
-        let mut l = [[0.0; KMAX]; KMAX];
-        for r in 0..na {
+        let l = &mut chol.l;
+        for r in chol.rows.min(na)..na {
             for c in 0..=r {
                 let mut s: f64 = self.a[act[r]][..self.k]
                     .iter()
@@ -148,6 +158,7 @@ impl SmallQp {
                 if r == c {
                     let norm2: f64 = self.a[act[r]][..self.k].iter().map(|x| x * x).sum();
                     if !(s > 1e-24 * norm2) {
+                        chol.rows = r;
                         return false;
                     }
                     l[r][r] = s.sqrt();
@@ -156,6 +167,8 @@ impl SmallQp {
                 }
             }
         }
+        chol.rows = na;
+        let l = &chol.l;
         for r in 0..na {
             let mut s = rhs[r];
             for p in 0..r {
@@ -174,12 +187,12 @@ impl SmallQp {
     }
 
     /// The least-norm point on the active rows: `f = Nᵀ (N Nᵀ)⁻¹ b_N`.
-    fn least_norm(&self, act: &[usize], f: &mut [f64; KMAX]) -> bool {
-        let mut y = [0.0; KMAX];
+    fn least_norm(&self, act: &[usize], chol: &mut Cholesky<A>, f: &mut [f64; K]) -> bool {
+        let mut y = [0.0; A];
         for (yy, &i) in y.iter_mut().zip(act) {
             *yy = self.b[i];
         }
-        if !self.gram_solve(act, &mut y) {
+        if !self.gram_solve(act, chol, &mut y) {
             return false;
         }
         f.fill(0.0);
@@ -195,34 +208,37 @@ impl SmallQp {
     /// `E Eᵀ` is singular).
     pub fn equality_least_norm(&self) -> Option<[f64; KMAX]> {
         let act: Vec<usize> = (0..self.me).collect();
-        let mut f = [0.0; KMAX];
-        self.least_norm(&act, &mut f).then_some(f)
+        let mut f = [0.0; K];
+        self.least_norm(&act, &mut Cholesky::new(), &mut f).then(|| widen(&f))
     }
 
     /// Solve the QP (see the module doc).
     pub fn solve(&self) -> QpOutcome {
         let k = self.k;
-        if k > KMAX || self.me > k {
+        if k > K || self.me > k || self.me > A {
             return QpOutcome::Undecided;
         }
-        let mut act = [0usize; KMAX];
+        let mut act = [0usize; A];
         let mut na = self.me;
         for (i, a) in act[..na].iter_mut().enumerate() {
             *a = i;
         }
-        let mut u = [0.0; RMAX];
-        let mut f = [0.0; KMAX];
-        if !self.least_norm(&act[..na], &mut f) {
+        let mut u = [0.0; R];
+        let mut f = [0.0; K];
+        // The Cholesky factor of the active rows' Gram matrix, kept in step
+        // with `act` (rows past a dropped constraint are recomputed).
+        let mut chol = Cholesky::new();
+        if !self.least_norm(&act[..na], &mut chol, &mut f) {
             return QpOutcome::Undecided;
         }
-        let norms: [f64; RMAX] = std::array::from_fn(|i| {
+        let norms: [f64; R] = std::array::from_fn(|i| {
             if i < self.m {
                 self.a[i][..k].iter().map(|x| x * x).sum::<f64>().sqrt()
             } else {
                 0.0
             }
         });
-        let mut is_active = [false; RMAX];
+        let mut is_active = [false; R];
         is_active[..na].fill(true);
         let limit = 8 * (self.m + 2);
         let mut iters = 0;
@@ -250,9 +266,9 @@ impl SmallQp {
                 if iters > limit {
                     return QpOutcome::Undecided;
                 }
-                let (mut r, mut z) = ([0.0; KMAX], [0.0; KMAX]);
-                let ap: [f64; KMAX] = self.a[p];
-                if !self.project(&act[..na], &ap, &mut r, &mut z) {
+                let (mut r, mut z) = ([0.0; A], [0.0; K]);
+                let ap: [f64; K] = self.a[p];
+                if !self.project(&act[..na], &mut chol, &ap, &mut r, &mut z) {
                     return QpOutcome::Undecided;
                 }
                 // Partial step: the first active inequality whose multiplier reaches 0.
@@ -292,7 +308,8 @@ impl SmallQp {
                 }
                 u_p += t;
                 if t2 <= t1 {
-                    if na == KMAX {
+                    // (Active rows are distinct, so `na < m ≤ R` here.)
+                    if na == KMAX || na == A {
                         return QpOutcome::Undecided;
                     }
                     act[na] = p;
@@ -309,11 +326,12 @@ impl SmallQp {
                     act[a] = act[a + 1];
                 }
                 na -= 1;
+                chol.rows = chol.rows.min(l);
             }
         }
         // Polish on the active set and certify.
-        let mut g = [0.0; KMAX];
-        if !self.least_norm(&act[..na], &mut g) {
+        let mut g = [0.0; K];
+        if !self.least_norm(&act[..na], &mut chol, &mut g) {
             return QpOutcome::Undecided;
         }
         let u_scale = u.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
@@ -329,9 +347,32 @@ impl SmallQp {
         let ineq_ok = (self.me..self.m).all(|i| self.dot(i, &g) >= -1e-12 * scale * norms[i].max(1.0));
         let close = f[..k].iter().zip(&g[..k]).all(|(a, b)| (a - b).abs() <= 1e-6 * scale);
         if eq <= 1e-10 * (1.0 + wn) && ineq_ok && close && g[..k].iter().all(|x| x.is_finite()) {
-            QpOutcome::Solved(g)
+            QpOutcome::Solved(widen(&g))
         } else {
             QpOutcome::Undecided
         }
     }
+}
+
+/// The lower Cholesky factor `L` of the Gram matrix of the first `rows`
+/// active rows (valid for the active set it was computed with).
+struct Cholesky<const A: usize> {
+    l: [[f64; A]; A],
+    rows: usize,
+}
+
+impl<const A: usize> Cholesky<A> {
+    fn new() -> Self {
+        Cholesky {
+            l: [[0.0; A]; A],
+            rows: 0,
+        }
+    }
+}
+
+/// `f` padded with zeros to [`KMAX`] entries.
+fn widen<const K: usize>(f: &[f64; K]) -> [f64; KMAX] {
+    let mut out = [0.0; KMAX];
+    out[..K].copy_from_slice(f);
+    out
 }

@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, DVector};
 use wholearm_verify::pmatrix::{PMatrixReport, pmatrix_test};
 
 use crate::contact_mode::{ContactKind, Mode};
-use crate::geometry::ContactKinematics;
+use crate::geometry::{ContactKinematics, JacobianRow};
 use crate::model::Model;
 
 /// The grasp matrices of a mode at an instant.
@@ -33,52 +33,134 @@ pub struct GraspMatrices {
     pub is_normal: Vec<bool>,
 }
 
+impl GraspMatrices {
+    /// Empty matrices (0 × 0), to be filled by [`grasp_matrices_into`].
+    pub fn empty() -> Self {
+        GraspMatrices {
+            G_A: DMatrix::zeros(0, 0),
+            G_Amu: DMatrix::zeros(0, 0),
+            J_A: DMatrix::zeros(0, 0),
+            J_Amu: DMatrix::zeros(0, 0),
+            bias: DVector::zeros(0),
+            velocity: DVector::zeros(0),
+            gap: DVector::zeros(0),
+            is_normal: Vec::new(),
+        }
+    }
+}
+
 /// Build the grasp matrices of `mode` from the contacts' kinematics `kin`
 /// (one per mode contact, same order) and the sliding signs `sigma`
 /// (`sgn(v_T)` per contact, ignored for rolling ones).
-pub fn grasp_matrices(mode: &Mode, kin: &[ContactKinematics], sigma: &[f64], mu: f64) -> GraspMatrices {
+pub fn grasp_matrices<J: JacobianRow>(
+    mode: &Mode,
+    kin: &[ContactKinematics<J>],
+    sigma: &[f64],
+    mu: f64,
+) -> GraspMatrices {
+    let mut g = GraspMatrices::empty();
+    grasp_matrices_into(&mut g, mode, kin, sigma, mu);
+    g
+}
+
+/// [`grasp_matrices`] written into `g`, whose buffers are reused when their
+/// sizes already fit (as along a segment in one mode).
+pub fn grasp_matrices_into<J: JacobianRow>(
+    g: &mut GraspMatrices,
+    mode: &Mode,
+    kin: &[ContactKinematics<J>],
+    sigma: &[f64],
+    mu: f64,
+) {
+    fill_grasp_matrices(g, mode, kin, Some((sigma, mu)));
+}
+
+/// The constrained directions only — `G_A`, `J_A`, `bias`, `velocity`,
+/// `gap`, `is_normal` as [`grasp_matrices_into`] writes them — for the
+/// joint accelerations (33), which need no force components; `G_Aμ`, `J_Aμ`
+/// are left as they are.
+pub fn constraint_matrices_into<J: JacobianRow>(g: &mut GraspMatrices, mode: &Mode, kin: &[ContactKinematics<J>]) {
+    fill_grasp_matrices(g, mode, kin, None);
+}
+
+/// [`grasp_matrices_into`]; the force components `G_Aμ`, `J_Aμ` only when
+/// `force` (the sliding signs and μ) is given.
+fn fill_grasp_matrices<J: JacobianRow>(
+    g: &mut GraspMatrices,
+    mode: &Mode,
+    kin: &[ContactKinematics<J>],
+    force: Option<(&[f64], f64)>,
+) {
     let k = mode.k();
-    let n = kin.first().map_or(0, |c| c.j_n.len());
-    let mut g = GraspMatrices {
-        G_A: DMatrix::zeros(3, k),
-        G_Amu: DMatrix::zeros(3, k),
-        J_A: DMatrix::zeros(k, n),
-        J_Amu: DMatrix::zeros(k, n),
-        bias: DVector::zeros(k),
-        velocity: DVector::zeros(k),
-        gap: DVector::zeros(k),
-        is_normal: Vec::with_capacity(k),
+    let n = kin.first().map_or(0, |c| c.j_n.as_slice().len());
+    let zero_matrix = |m: &mut DMatrix<f64>, r: usize, c: usize| {
+        if m.shape() == (r, c) {
+            m.as_mut_slice().fill(0.0);
+        } else {
+            *m = DMatrix::zeros(r, c);
+        }
+    };
+    let zero_vector = |v: &mut DVector<f64>| {
+        if v.len() == k {
+            v.as_mut_slice().fill(0.0);
+        } else {
+            *v = DVector::zeros(k);
+        }
+    };
+    zero_matrix(&mut g.G_A, 3, k);
+    zero_matrix(&mut g.J_A, k, n);
+    if force.is_some() {
+        zero_matrix(&mut g.G_Amu, 3, k);
+        zero_matrix(&mut g.J_Amu, k, n);
+    }
+    zero_vector(&mut g.bias);
+    zero_vector(&mut g.velocity);
+    zero_vector(&mut g.gap);
+    g.is_normal.clear();
+    // Column-major storage: `G` entry (i, c) at `3c + i`, `J` entry (r, j) at `jk + r`.
+    let (G_A, G_Amu) = (g.G_A.as_mut_slice(), g.G_Amu.as_mut_slice());
+    let (J_A, J_Amu) = (g.J_A.as_mut_slice(), g.J_Amu.as_mut_slice());
+    let set_row = |m: &mut [f64], row: usize, v: &J| {
+        for (j, &x) in v.as_slice().iter().enumerate() {
+            m[j * k + row] = x;
+        }
     };
     let mut row = 0;
     for (i, (c, kc)) in mode.contacts.iter().zip(kin).enumerate() {
-        g.G_A.set_column(row, &kc.g_n);
-        g.J_A.set_row(row, &kc.j_n.transpose());
+        G_A[3 * row..3 * row + 3].copy_from_slice(kc.g_n.as_slice());
+        set_row(J_A, row, &kc.j_n);
         g.bias[row] = kc.bias_n;
         g.velocity[row] = kc.v_n;
         g.gap[row] = kc.gap;
         g.is_normal.push(true);
-        match c.kind {
-            ContactKind::Rolling => {
-                g.G_Amu.set_column(row, &kc.g_n);
-                g.J_Amu.set_row(row, &kc.j_n.transpose());
+        match (c.kind, force) {
+            (ContactKind::Rolling, _) => {
+                if force.is_some() {
+                    G_Amu[3 * row..3 * row + 3].copy_from_slice(kc.g_n.as_slice());
+                    set_row(J_Amu, row, &kc.j_n);
+                    G_Amu[3 * row + 3..3 * row + 6].copy_from_slice(kc.g_t.as_slice());
+                    set_row(J_Amu, row + 1, &kc.j_t);
+                }
                 row += 1;
-                g.G_A.set_column(row, &kc.g_t);
-                g.G_Amu.set_column(row, &kc.g_t);
-                g.J_A.set_row(row, &kc.j_t.transpose());
-                g.J_Amu.set_row(row, &kc.j_t.transpose());
+                G_A[3 * row..3 * row + 3].copy_from_slice(kc.g_t.as_slice());
+                set_row(J_A, row, &kc.j_t);
                 g.bias[row] = kc.bias_t;
                 g.velocity[row] = kc.v_t;
                 g.is_normal.push(false);
             }
-            ContactKind::Sliding => {
+            (ContactKind::Sliding, None) => {}
+            (ContactKind::Sliding, Some((sigma, mu))) => {
                 let u = -mu * sigma[i];
-                g.G_Amu.set_column(row, &(kc.g_n + kc.g_t * u));
-                g.J_Amu.set_row(row, &(&kc.j_n + &kc.j_t * u).transpose());
+                for r in 0..3 {
+                    G_Amu[3 * row + r] = kc.g_n[r] + kc.g_t[r] * u;
+                }
+                for (j, (a, b)) in kc.j_n.as_slice().iter().zip(kc.j_t.as_slice()).enumerate() {
+                    J_Amu[j * k + row] = a + b * u;
+                }
             }
         }
         row += 1;
     }
-    g
 }
 
 /// Margins of the conditions (22)–(28) at an instant.
@@ -114,9 +196,17 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
         && m.nrows() <= m.ncols()
         && m.nrows() <= JACOBI_ROWS
         && m.ncols() <= JACOBI_COLS
-        && m.iter().all(|x| x.is_finite())
+        && m.as_slice().iter().all(|x| x.is_finite())
     {
-        return relative_sigma_jacobi(m);
+        // The paper hand's shapes compiled for their size, others in the
+        // smallest stack buffer that fits: the same arithmetic either way.
+        return match m.shape() {
+            (3, 3) => relative_sigma_jacobi::<3, 3>(m, 3, 3),
+            (3, 4) => relative_sigma_jacobi::<3, 4>(m, 3, 4),
+            (4, 4) => relative_sigma_jacobi::<4, 4>(m, 4, 4),
+            (r, c) if r <= 4 && c <= 8 => relative_sigma_jacobi::<4, 8>(m, r, c),
+            (r, c) => relative_sigma_jacobi::<JACOBI_ROWS, JACOBI_COLS>(m, r, c),
+        };
     }
     let mut s: Vec<f64> = m.singular_values().iter().copied().collect();
     s.sort_by(|a, b| b.total_cmp(a));
@@ -129,14 +219,14 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
 const JACOBI_ROWS: usize = 16;
 const JACOBI_COLS: usize = 32;
 
-/// `σ_min/σ_max` of an `r × c` matrix with `r ≤ c` (its `r` singular
+/// `σ_min/σ_max` of the `r × c` matrix `m` with `r ≤ c ≤ C`, `r ≤ R` (its `r` singular
 /// values), by one-sided (Hestenes) Jacobi on its rows: rotate pairs of rows
 /// until they are mutually orthogonal; the row norms are then the singular
 /// values, to high relative accuracy. On the stack, no allocation.
 #[allow(clippy::needless_range_loop)]
-fn relative_sigma_jacobi(m: &DMatrix<f64>) -> f64 {
-    let (r, c) = m.shape();
-    let mut u = [[0.0; JACOBI_COLS]; JACOBI_ROWS];
+#[inline(always)]
+fn relative_sigma_jacobi<const R: usize, const C: usize>(m: &DMatrix<f64>, r: usize, c: usize) -> f64 {
+    let mut u = [[0.0; C]; R];
     for (i, row) in u[..r].iter_mut().enumerate() {
         for (j, x) in row[..c].iter_mut().enumerate() {
             *x = m[(i, j)];
@@ -178,35 +268,113 @@ fn relative_sigma_jacobi(m: &DMatrix<f64>) -> f64 {
     if r == 0 || hi <= 0.0 { 0.0 } else { lo / hi }
 }
 
+/// Whether `a` and `b` have the same shape and the same bits in every entry.
+fn same_bits(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
+    a.shape() == b.shape()
+        && a.as_slice()
+            .iter()
+            .zip(b.as_slice())
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 /// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of (21), k × k, with
 /// `M = diag(Mo, Ma)`; `Ma_inv` is `Ma(θ)⁻¹`.
 pub fn lcp_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut a = DMatrix::zeros(0, 0);
+    lcp_matrix_into(model, g, Ma_inv, &mut a);
+    a
+}
+
+/// [`lcp_matrix`] written into `a` (resized to k × k if needed).
+pub fn lcp_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, a: &mut DMatrix<f64>) {
     let mo = model.object_mass_matrix();
-    let mo_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-        1.0 / mo[(0, 0)],
-        1.0 / mo[(1, 1)],
-        1.0 / mo[(2, 2)],
-    ]));
-    g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose()
+    let d = [1.0 / mo[(0, 0)], 1.0 / mo[(1, 1)], 1.0 / mo[(2, 2)]];
+    let (k, n) = g.J_A.shape();
+    if k > 5 && n > 5 {
+        // nalgebra multiplies matrices this large by another method (matrixmultiply).
+        let mo_inv = DMatrix::from_diagonal(&DVector::from_vec(d.to_vec()));
+        *a = g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose();
+        return;
+    }
+    // `(G_Aᵀ Mo⁻¹) G_Aμ + (J_A Ma⁻¹) J_Aμᵀ`, each product summed over the inner
+    // index in order from its first term, exactly as nalgebra's small-matrix
+    // products are (so the entries are the same bits); `Mo⁻¹`'s zero
+    // off-diagonal terms included.
+    let mo_inv = |i: usize, j: usize| if i == j { d[i] } else { 0.0 };
+    if a.shape() != (k, k) {
+        *a = DMatrix::zeros(k, k);
+    }
+    // Column-major storage: `G` (3 × k) entry (i, c) at `3c + i`, `J` (k × n)
+    // entry (r, j) at `jk + r`, `Ma⁻¹` (n × n) entry (j, c) at `cn + j`.
+    let (G_A, G_Amu) = (g.G_A.as_slice(), g.G_Amu.as_slice());
+    let (J_A, J_Amu, Mi) = (g.J_A.as_slice(), g.J_Amu.as_slice(), Ma_inv.as_slice());
+    let out = a.as_mut_slice();
+    let mut x = [0.0; 3];
+    let (mut z_stack, mut z_heap) = ([0.0; 16], Vec::new());
+    let z: &mut [f64] = if n <= z_stack.len() {
+        &mut z_stack[..n]
+    } else {
+        z_heap.resize(n, 0.0);
+        &mut z_heap
+    };
+    for i in 0..k {
+        let gi = &G_A[3 * i..3 * i + 3];
+        for (c, xc) in x.iter_mut().enumerate() {
+            let mut s = gi[0] * mo_inv(0, c);
+            s += gi[1] * mo_inv(1, c);
+            s += gi[2] * mo_inv(2, c);
+            *xc = s;
+        }
+        for (c, zc) in z.iter_mut().enumerate() {
+            let mc = &Mi[c * n..c * n + n];
+            let mut s = J_A[i] * mc[0];
+            for j in 1..n {
+                s += J_A[j * k + i] * mc[j];
+            }
+            *zc = s;
+        }
+        for c in 0..k {
+            let gc = &G_Amu[3 * c..3 * c + 3];
+            let mut y = x[0] * gc[0];
+            y += x[1] * gc[1];
+            y += x[2] * gc[2];
+            let mut w = if n > 0 { z[0] * J_Amu[c] } else { 0.0 };
+            for j in 1..n {
+                w += z[j] * J_Amu[j * k + c];
+            }
+            out[c * k + i] = y + w;
+        }
+    }
 }
 
 /// Check (22)–(28) for `mode` with grasp matrices `g`; rank tests use
-/// relative tolerance `tol` on singular values.
+/// relative tolerance `tol` on singular values. `a` is scratch for `A` (21).
 pub fn check_conditions(
     model: &Model,
     mode: &Mode,
     g: &GraspMatrices,
     Ma_inv: &DMatrix<f64>,
     tol: f64,
+    a: &mut DMatrix<f64>,
 ) -> Result<ConditionMargins, ConditionFailure> {
     if !crate::contact_mode::counts_allowed(mode, model.n_joints) {
         return Err(ConditionFailure::Counts);
     }
     let k = mode.k();
+    // With no sliding contact `J_Aμ = J_A` and `G_Aμ = G_A` bit for bit:
+    // their tests are the same computation, done once.
     let sigma_J_A = relative_sigma(&g.J_A, k);
-    let sigma_J_Amu = relative_sigma(&g.J_Amu, k);
+    let sigma_J_Amu = if same_bits(&g.J_Amu, &g.J_A) {
+        sigma_J_A
+    } else {
+        relative_sigma(&g.J_Amu, k)
+    };
     let sigma_G_A = relative_sigma(&g.G_A, 3);
-    let sigma_G_Amu = relative_sigma(&g.G_Amu, 3);
+    let sigma_G_Amu = if same_bits(&g.G_Amu, &g.G_A) {
+        sigma_G_A
+    } else {
+        relative_sigma(&g.G_Amu, 3)
+    };
     for (name, s) in [
         ("J_A", sigma_J_A),
         ("J_Amu", sigma_J_Amu),
@@ -218,7 +386,8 @@ pub fn check_conditions(
             return Err(ConditionFailure::Rank(name, s));
         }
     }
-    let pmatrix = pmatrix_test(&lcp_matrix(model, g, Ma_inv));
+    lcp_matrix_into(model, g, Ma_inv, a);
+    let pmatrix = pmatrix_test(a);
     if !pmatrix.is_p {
         return Err(ConditionFailure::NotPMatrix(pmatrix.min_minor));
     }

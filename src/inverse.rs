@@ -15,16 +15,18 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DMatrix, DVector, DVectorView, SMatrix, SVector, Vector3};
 use wholearm_verify::scenario::{LinkRef, PlannerSettings};
 
 use crate::contact_mode::{ContactKind, Mode, contact_token};
 use crate::dense_qp::{KMAX, QpOutcome, SmallQp};
+use crate::dual::V2;
 use crate::geometry::{
-    ContactKinematics, contact_kinematics, link_object_distance, link_segment, palm_object_distance, segment_distance,
+    ContactKinematics, JacobianRow, StackRow, contact_kinematics_at, link_object_distance_at, palm_object_distance_at,
+    segment_distance,
 };
-use crate::grasp::{ConditionFailure, check_conditions, grasp_matrices};
-use crate::model::Model;
+use crate::grasp::{ConditionFailure, GraspMatrices, check_conditions, constraint_matrices_into, grasp_matrices_into};
+use crate::model::{Frames, Model};
 use crate::trajectory::{RestToRest, min_jerk_derivatives};
 
 /// Object and hand state.
@@ -279,13 +281,28 @@ pub fn check_geometry(
     q: [f64; 3],
     theta: &[f64],
 ) -> Result<(), Failure> {
+    let zero = vec![0.0; theta.len()];
+    let fr = model.frames(q, [0.0; 3], theta, &zero);
+    check_geometry_at(model, settings, contacts, kin, &fr, theta)
+}
+
+/// [`check_geometry`] at the instant of `fr` (joint angles `theta`).
+pub fn check_geometry_at<J>(
+    model: &Model,
+    settings: &PlannerSettings,
+    contacts: &[LinkRef],
+    kin: &[ContactKinematics<J>],
+    fr: &Frames,
+    theta: &[f64],
+) -> Result<(), Failure> {
     for kc in kin {
         let len = model.link(kc.link).length;
         if kc.s < settings.link_end_margin_m || kc.s > len - settings.link_end_margin_m {
             return Err(Failure::ContactOffLink { link: kc.link, s: kc.s });
         }
     }
-    let palm_gap = palm_object_distance(model, q);
+    let (c, u) = (V2::new(fr.q[0].re, fr.q[1].re), fr.u.value());
+    let palm_gap = palm_object_distance_at(model, c, u);
     if palm_gap < -PENETRATION_TOL {
         return Err(Failure::Penetration {
             a: Body::Object,
@@ -293,10 +310,12 @@ pub fn check_geometry(
             depth: -palm_gap,
         });
     }
-    let links: Vec<LinkRef> = model.links().collect();
-    // Every link's segment once (each is a chain of sin/cos).
-    let segments: Vec<([f64; 2], [f64; 2])> = links.iter().map(|&l| link_segment(model, l, theta)).collect();
-    for (li, &l) in links.iter().enumerate() {
+    // Every link's segment, from the frames.
+    let segment = |l: LinkRef| {
+        let j = model.joint_index(l);
+        (fr.p[j].value().re(), fr.tip[j].value().re())
+    };
+    for l in model.links() {
         if let Some((lo, hi)) = model.link(l).limits {
             let j = model.joint_index(l);
             if theta[j] < lo || theta[j] > hi {
@@ -304,7 +323,7 @@ pub fn check_geometry(
             }
         }
         if !contacts.contains(&l) {
-            let d = link_object_distance(model, l, q, theta);
+            let d = link_object_distance_at(model, fr, l);
             if d < -TOUCH_DEPTH {
                 return Err(Failure::Penetration {
                     a: Body::Link(l),
@@ -316,13 +335,17 @@ pub fn check_geometry(
                 return Err(Failure::NewContact { link: l });
             }
         }
-        let (mut a0, a1) = segments[li];
+        let (mut a0, a1) = segment(l);
         if l.link == 0 {
             // The first link is jointed to the palm at its base: test from just past it.
             let trim = 1e-6;
             a0 = [a0[0] + trim * (a1[0] - a0[0]), a0[1] + trim * (a1[1] - a0[1])];
         }
-        let d = segment_distance(a0, a1, model.palm[0], model.palm[1]) - model.link(l).radius;
+        let radius = model.link(l).radius;
+        if boxes_apart(a0, a1, model.palm[0], model.palm[1], radius) {
+            continue;
+        }
+        let d = segment_distance(a0, a1, model.palm[0], model.palm[1]) - radius;
         if d <= 0.0 {
             return Err(Failure::Penetration {
                 a: Body::Link(l),
@@ -331,14 +354,11 @@ pub fn check_geometry(
             });
         }
     }
-    for (i, &la) in links.iter().enumerate() {
-        for (j, &lb) in links.iter().enumerate().skip(i + 1) {
+    for (i, la) in model.links().enumerate() {
+        for lb in model.links().skip(i + 1) {
             if la.finger == lb.finger && lb.link == la.link + 1 {
                 // Jointed neighbours may not fold onto each other.
-                let bend = theta[model.joint_index(lb)]
-                    .sin()
-                    .atan2(theta[model.joint_index(lb)].cos());
-                if bend.abs() > MAX_FOLD_RAD {
+                if folded(theta[model.joint_index(lb)]) {
                     return Err(Failure::Penetration {
                         a: Body::Link(la),
                         b: Body::Link(lb),
@@ -347,9 +367,13 @@ pub fn check_geometry(
                 }
                 continue;
             }
-            let (a0, a1) = segments[i];
-            let (b0, b1) = segments[j];
-            let d = segment_distance(a0, a1, b0, b1) - model.link(la).radius - model.link(lb).radius;
+            let (a0, a1) = segment(la);
+            let (b0, b1) = segment(lb);
+            let (ra, rb) = (model.link(la).radius, model.link(lb).radius);
+            if boxes_apart(a0, a1, b0, b1, ra + rb) {
+                continue;
+            }
+            let d = segment_distance(a0, a1, b0, b1) - ra - rb;
             if d <= 0.0 {
                 return Err(Failure::Penetration {
                     a: Body::Link(la),
@@ -362,41 +386,120 @@ pub fn check_geometry(
     Ok(())
 }
 
+/// Whether the bounding boxes of segments `[a0, a1]` and `[b0, b1]` are
+/// clearly farther apart than `clearance`: then so are the segments (the box
+/// gap is a lower bound of their distance), and the computed
+/// [`segment_distance`] exceeds `clearance` too (the relative margin 1e-6
+/// and absolute 1e-12 m dwarf its round-off), so the exact test can be skipped
+/// without changing its outcome.
+fn boxes_apart(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2], clearance: f64) -> bool {
+    let gap = |i: usize| {
+        let (alo, ahi) = (a0[i].min(a1[i]), a0[i].max(a1[i]));
+        let (blo, bhi) = (b0[i].min(b1[i]), b0[i].max(b1[i]));
+        (blo - ahi).max(alo - bhi).max(0.0)
+    };
+    let (gx, gz) = (gap(0), gap(1));
+    let bound = clearance * (1.0 + 1e-6) + 1e-12;
+    gx * gx + gz * gz > bound * bound
+}
+
+/// Whether the relative joint angle `theta` folds two jointed links onto
+/// each other: `|atan2(sin θ, cos θ)| > MAX_FOLD_RAD`. An angle clearly
+/// inside `±MAX_FOLD_RAD` (by far more than the round-off of that
+/// expression) is decided without the trigonometry.
+fn folded(theta: f64) -> bool {
+    if theta.abs() < MAX_FOLD_RAD - 1e-9 {
+        return false;
+    }
+    theta.sin().atan2(theta.cos()).abs() > MAX_FOLD_RAD
+}
+
 /// Joint accelerations (33): `θ̈ = J_A⁺ (G_Aᵀ q̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ − a*) + (I − J_A⁺J_A)(−c θ̇)`,
 /// where `a* = −2ω v − ω² d + r` stabilises gaps and velocities and the last
 /// term damps null-space joint motion in redundant modes (c =
-/// `nullspace_damping`). `r` (`gap_reference`, per row) steers the gap to
-/// its reference instead of zero: `r = d̈_ref + 2ω ḋ_ref + ω² d_ref`.
-#[allow(clippy::too_many_arguments)]
+/// `nullspace_damping`). `g` holds the k constrained directions;
+/// `gap_reference` (`r`, one per row) steers a gap to its reference instead
+/// of zero: `r = d̈_ref + 2ω ḋ_ref + ω² d_ref`. Returns `θ̈` (length nθ).
 fn joint_accelerations(
     settings: &PlannerSettings,
-    G_A: &DMatrix<f64>,
-    J_A: &DMatrix<f64>,
-    bias: &DVector<f64>,
-    velocity: &DVector<f64>,
-    gap: &DVector<f64>,
-    gap_reference: &DVector<f64>,
-    q_ddot: &Vector3<f64>,
-    theta_dot: &DVector<f64>,
-) -> Result<DVector<f64>, Failure> {
+    g: &GraspMatrices,
+    gap_reference: &[f64],
+    q_ddot: [f64; 3],
+    theta_dot: &[f64],
+) -> Result<Vec<f64>, Failure> {
     let w = settings.stabilisation_omega;
-    let target = velocity * (-2.0 * w) - gap * (w * w) + gap_reference;
-    let rhs = G_A.transpose() * q_ddot + bias - target;
+    let damping = -settings.nullspace_damping;
+    let (k, n) = g.J_A.shape();
     // θ̈ = v + J_A⁺ (rhs − J_A v) with v = −c θ̇, the same as (33); by
     // Gram–Schmidt on the rows of J_A when they are clearly independent.
-    let v = theta_dot * -settings.nullspace_damping;
-    let r = &rhs - J_A * &v;
-    if let Some(x) = min_norm_solve(J_A, r.as_slice()) {
-        return Ok(v + x);
+    // On the stack; each sum is taken in the order nalgebra's products use.
+    if k <= MN_ROWS && n <= MN_COLS {
+        let mut v = [0.0; MN_COLS];
+        for (vj, &td) in v.iter_mut().zip(theta_dot) {
+            *vj = td * damping;
+        }
+        let mut r = [0.0; MN_ROWS];
+        for (i, ri) in r[..k].iter_mut().enumerate() {
+            let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + gap_reference[i];
+            let mut gq = g.G_A[(0, i)] * q_ddot[0];
+            gq += g.G_A[(1, i)] * q_ddot[1];
+            gq += g.G_A[(2, i)] * q_ddot[2];
+            let rhs = gq + g.bias[i] - target;
+            let mut jv = 0.0;
+            if n > 0 {
+                jv = g.J_A[(i, 0)] * v[0];
+                for (j, &vj) in v[..n].iter().enumerate().skip(1) {
+                    jv += g.J_A[(i, j)] * vj;
+                }
+            }
+            *ri = rhs - jv;
+        }
+        if let Some(x) = min_norm_solve(&g.J_A, &r[..k]) {
+            return Ok(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b).collect());
+        }
     }
-    let svd = J_A.clone().svd(true, true);
-    let pinv = svd.pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite {
+    let (G_A, J_A) = (&g.G_A, &g.J_A);
+    let target = &g.velocity * (-2.0 * w) - &g.gap * (w * w) + DVector::from_column_slice(gap_reference);
+    let rhs = G_A.transpose() * Vector3::from(q_ddot) + &g.bias - target;
+    let v = DVector::from_column_slice(theta_dot) * damping;
+    let x = match (k, n) {
+        // The paper hand's sizes with fixed-size matrices (no allocation);
+        // nalgebra runs the same arithmetic for either (test
+        // `fixed_size_pseudo_inverse_step_matches_dynamic`).
+        (3, 4) => pseudo_inverse_step_3x4(J_A, &rhs, &v),
+        (4, 4) => pseudo_inverse_step_4x4(J_A, &rhs, &v),
+        _ => pseudo_inverse_step(J_A, &rhs, &v),
+    };
+    x.ok_or(Failure::NonFinite {
         stage: "pseudo-inverse",
-    })?;
-    let n = J_A.ncols();
-    let null = DMatrix::identity(n, n) - &pinv * J_A;
-    Ok(&pinv * rhs + null * (theta_dot * -settings.nullspace_damping))
+    })
 }
+
+/// `J⁺ rhs + (I − J⁺J) v` for a `k × n` matrix `J` by the SVD (`None` if
+/// the pseudo-inverse fails).
+fn pseudo_inverse_step(J: &DMatrix<f64>, rhs: &DVector<f64>, v: &DVector<f64>) -> Option<Vec<f64>> {
+    let n = J.ncols();
+    let pinv = J.clone().svd(true, true).pseudo_inverse(1e-12).ok()?;
+    let null = DMatrix::identity(n, n) - &pinv * J;
+    Some((&pinv * rhs + null * v).iter().copied().collect())
+}
+
+/// [`pseudo_inverse_step`] with fixed-size matrices: `$name(J, rhs, v)` for
+/// a `$k × $n` matrix `J`.
+macro_rules! pseudo_inverse_step_fixed {
+    ($name:ident, $k:literal, $n:literal) => {
+        fn $name(J: &DMatrix<f64>, rhs: &DVector<f64>, v: &DVector<f64>) -> Option<Vec<f64>> {
+            let j = SMatrix::<f64, $k, $n>::from_fn(|r, c| J[(r, c)]);
+            let rhs = SVector::<f64, $k>::from_fn(|r, _| rhs[r]);
+            let v = SVector::<f64, $n>::from_fn(|r, _| v[r]);
+            let pinv = j.svd(true, true).pseudo_inverse(1e-12).ok()?;
+            let null = SMatrix::<f64, $n, $n>::identity() - pinv * j;
+            Some((pinv * rhs + null * v).iter().copied().collect())
+        }
+    };
+}
+pseudo_inverse_step_fixed!(pseudo_inverse_step_3x4, 3, 4);
+pseudo_inverse_step_fixed!(pseudo_inverse_step_4x4, 4, 4);
 
 /// Largest sizes [`min_norm_solve`] handles on the stack.
 const MN_ROWS: usize = 16;
@@ -407,16 +510,32 @@ const MN_COLS: usize = 32;
 /// to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`). `None` when a row is
 /// within a relative 1e-8 of the span of the earlier ones (then the caller
 /// uses the SVD), or the sizes exceed the stack buffers.
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
-fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<DVector<f64>> {
+fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
     let (k, n) = J.shape();
     if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {
         return None;
     }
-    let mut q = [[0.0; MN_COLS]; MN_ROWS];
-    let mut l = [[0.0; MN_ROWS]; MN_ROWS];
+    // The smallest stack buffers that fit (the same arithmetic either way).
+    let mut x = [0.0; MN_COLS];
+    let solved = if n <= 4 {
+        min_norm_solve_in::<4, 4>(J, b, &mut x)
+    } else if n <= 8 {
+        min_norm_solve_in::<8, 8>(J, b, &mut x)
+    } else {
+        min_norm_solve_in::<MN_ROWS, MN_COLS>(J, b, &mut x)
+    };
+    solved.then_some(x)
+}
+
+/// [`min_norm_solve`] with buffers for `k ≤ R` rows and `n ≤ C` columns,
+/// into `x` (length ≥ n); false where it returns `None`.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
+fn min_norm_solve_in<const R: usize, const C: usize>(J: &DMatrix<f64>, b: &[f64], x: &mut [f64]) -> bool {
+    let (k, n) = J.shape();
+    let mut q = [[0.0; C]; R];
+    let mut l = [[0.0; R]; R];
     for i in 0..k {
-        let mut u = [0.0; MN_COLS];
+        let mut u = [0.0; C];
         for (c, x) in u[..n].iter_mut().enumerate() {
             *x = J[(i, c)];
         }
@@ -432,14 +551,14 @@ fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<DVector<f64>> {
         }
         let norm = u[..n].iter().map(|x| x * x).sum::<f64>().sqrt();
         if !(norm > 1e-8 * norm0) {
-            return None;
+            return false;
         }
         l[i][i] = norm;
         for (qc, x) in q[i][..n].iter_mut().zip(&u[..n]) {
             *qc = x / norm;
         }
     }
-    let mut y = [0.0; MN_ROWS];
+    let mut y = [0.0; R];
     for i in 0..k {
         let mut s = b[i];
         for p in 0..i {
@@ -447,8 +566,10 @@ fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<DVector<f64>> {
         }
         y[i] = s / l[i][i];
     }
-    let x: DVector<f64> = DVector::from_fn(n, |c, _| (0..k).map(|i| q[i][c] * y[i]).sum());
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    for (c, xc) in x[..n].iter_mut().enumerate() {
+        *xc = (0..k).map(|i| q[i][c] * y[i]).sum();
+    }
+    x[..n].iter().all(|v| v.is_finite())
 }
 
 /// Contact forces by QP (32): `min ½ f_Aᵀ f_A` s.t. `G_Aμ f_A = Mo q̈ − go`
@@ -468,30 +589,62 @@ pub fn contact_forces(
     mu_r: f64,
 ) -> Result<DVector<f64>, Failure> {
     let k = mode.k();
-    let qp = force_qp(mode, G_Amu, wrench, mu_r);
-    if let Some(qp) = qp {
-        match qp.solve() {
-            QpOutcome::Solved(f) => return Ok(DVector::from_column_slice(&f[..k])),
-            QpOutcome::Infeasible => {
-                if let Some(f0) = qp.equality_least_norm() {
-                    let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r);
-                    return Err(Failure::FrictionCone {
-                        link: mode.contacts[worst_index(&violation)].link,
-                    });
-                }
-            }
-            QpOutcome::Undecided => {}
-        }
+    let rows: usize = 3 + mode
+        .contacts
+        .iter()
+        .map(|c| if c.kind == ContactKind::Rolling { 3 } else { 1 })
+        .sum::<usize>();
+    // Small problems (the paper hand's) in small buffers: the same arithmetic.
+    let dense = if k <= 4 && rows <= 9 {
+        force_qp_in::<4, 9, 9>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+    } else if k <= 8 && rows <= 12 {
+        force_qp_in::<8, 12, 12>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+    } else {
+        force_qp(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+    };
+    match dense {
+        Some(Some(outcome)) => outcome,
+        _ => contact_forces_clarabel(mode, G_Amu, wrench, mu_r),
     }
-    contact_forces_clarabel(mode, G_Amu, wrench, mu_r)
+}
+
+/// The dense solver's answer for [`contact_forces`]: `None` when it is
+/// undecided (then clarabel decides).
+fn dense_forces<const K: usize, const R: usize, const A: usize>(
+    mode: &Mode,
+    qp: &SmallQp<K, R, A>,
+    mu_r: f64,
+) -> Option<Result<DVector<f64>, Failure>> {
+    let k = mode.k();
+    match qp.solve() {
+        QpOutcome::Solved(f) => Some(Ok(DVector::from_column_slice(&f[..k]))),
+        QpOutcome::Infeasible => {
+            let f0 = qp.equality_least_norm()?;
+            let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r);
+            Some(Err(Failure::FrictionCone {
+                link: mode.contacts[worst_index(&violation)].link,
+            }))
+        }
+        QpOutcome::Undecided => None,
+    }
 }
 
 /// The QP (32) as a [`SmallQp`]: the three rows of (12) as equalities, then
 /// per contact `−f_N ≤ 0` and, rolling, `±f_T − μ_r f_N ≤ 0`. `None` if it
 /// does not fit.
 pub fn force_qp(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Option<SmallQp> {
+    force_qp_in(mode, G_Amu, wrench, mu_r)
+}
+
+/// [`force_qp`] with the capacities of `SmallQp<K, R, A>`.
+fn force_qp_in<const K: usize, const R: usize, const A: usize>(
+    mode: &Mode,
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+    mu_r: f64,
+) -> Option<SmallQp<K, R, A>> {
     let k = mode.k();
-    if k > KMAX || G_Amu.ncols() != k {
+    if k > K || G_Amu.ncols() != k {
         return None;
     }
     let mut qp = SmallQp::new(k);
@@ -682,12 +835,31 @@ fn cone_violations(mode: &Mode, f: &DVector<f64>, mu_r: f64) -> Vec<f64> {
 }
 
 /// Everything the kinematic pass stores for one step.
-struct KinematicStep {
+struct KinematicStep<J> {
     t: f64,
     state: HandObjectState,
     q_ddot: [f64; 3],
-    theta_ddot: DVector<f64>,
-    kin: Vec<ContactKinematics>,
+    theta_ddot: Vec<f64>,
+    kin: Vec<ContactKinematics<J>>,
+}
+
+/// Scratch reused from instant to instant along a segment (one mode, so
+/// every size stays the same): no allocation per instant for these.
+struct Workspace {
+    /// Link and object frames of the current instant.
+    frames: Frames,
+    /// Grasp matrices of the current instant.
+    g: GraspMatrices,
+    /// `Ma(θ)`.
+    ma: DMatrix<f64>,
+    /// `Ma(θ)⁻¹`.
+    ma_inv: DMatrix<f64>,
+    /// Coriolis matrix (scratch of `ga`).
+    coriolis: DMatrix<f64>,
+    /// `ga(θ, θ̇)`.
+    ga: DVector<f64>,
+    /// `A` of (21).
+    a: DMatrix<f64>,
 }
 
 /// Run the inverse problem over a segment in one mode.
@@ -707,15 +879,46 @@ pub fn run_segment(
     k1: usize,
     start: &HandObjectState,
 ) -> Result<SegmentOutcome, TimedFailure> {
+    // Jacobian rows on the stack when they fit (the same numbers either way).
+    if model.n_joints <= StackRow::CAPACITY {
+        run_segment_with::<StackRow>(model, settings, mode, sides, traj, k0, k1, start)
+    } else {
+        run_segment_with::<DVector<f64>>(model, settings, mode, sides, traj, k0, k1, start)
+    }
+}
+
+/// [`run_segment`] with the contacts' Jacobian rows stored as `J`.
+#[allow(clippy::too_many_arguments)]
+fn run_segment_with<J: JacobianRow>(
+    model: &Model,
+    settings: &PlannerSettings,
+    mode: &Mode,
+    sides: &[f64],
+    traj: &RestToRest,
+    k0: usize,
+    k1: usize,
+    start: &HandObjectState,
+) -> Result<SegmentOutcome, TimedFailure> {
     let dt = settings.dt_s;
     let links = mode.links();
     let mut state = start.clone();
-    let mut pass1 = Vec::with_capacity(k1 - k0);
-    let kin_of = |s: &HandObjectState| -> Vec<ContactKinematics> {
+    let mut pass1: Vec<KinematicStep<J>> = Vec::with_capacity(k1 - k0);
+    let mut ws = Workspace {
+        frames: Frames::default(),
+        g: GraspMatrices::empty(),
+        ma: DMatrix::zeros(0, 0),
+        ma_inv: DMatrix::zeros(0, 0),
+        coriolis: DMatrix::zeros(0, 0),
+        ga: DVector::zeros(0),
+        a: DMatrix::zeros(0, 0),
+    };
+    // The frames of `s` into `fr`, then the contacts' kinematics from them.
+    let kin_of = |fr: &mut Frames, s: &HandObjectState| -> Vec<ContactKinematics<J>> {
+        model.update_frames(fr, s.q, s.q_dot, &s.theta, &s.theta_dot);
         links
             .iter()
             .zip(sides)
-            .map(|(&l, &side)| contact_kinematics(model, l, side, s.q, s.q_dot, &s.theta, &s.theta_dot))
+            .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot))
             .collect()
     };
     // A contact that starts the segment open by more than round-off (one
@@ -723,44 +926,36 @@ pub fn run_segment(
     // steered to zero along the segment's blend, rather than pulled shut at
     // the stabilisation's rate, which would jolt the hand; the others are
     // held closed by the stabilisation alone.
-    let start_gaps: Vec<f64> = kin_of(&state)
+    let start_gaps: Vec<f64> = kin_of(&mut ws.frames, &state)
         .iter()
         .map(|c| if c.gap > OPEN_GAP { c.gap } else { 0.0 })
         .collect();
     let duration = (k1 - k0) as f64 * dt;
     let omega = settings.stabilisation_omega;
-    let gap_reference = |t: f64| -> DVector<f64> {
+    let any_open = start_gaps.iter().any(|&d0| d0 != 0.0);
+    let mut reference = vec![0.0; mode.k()];
+    let fill_reference = |r: &mut [f64], t: f64| {
         let (s, s1, s2) = min_jerk_derivatives((t - k0 as f64 * dt) / duration);
         let (d, dd, ddd) = (1.0 - s, -s1 / duration, -s2 / (duration * duration));
-        let mut r = DVector::zeros(mode.k());
         let mut row = 0;
         for (c, &d0) in mode.contacts.iter().zip(&start_gaps) {
             r[row] = d0 * (ddd + 2.0 * omega * dd + omega * omega * d);
             row += if c.kind == ContactKind::Rolling { 2 } else { 1 };
         }
-        r
     };
     // Pass 1: kinematics, (33), integration, geometry.
     for k in k0..k1 {
         let t = k as f64 * dt;
         let fail = |failure| TimedFailure { t, failure };
-        let kin = kin_of(&state);
-        check_geometry(model, settings, &links, &kin, state.q, &state.theta).map_err(fail)?;
+        let kin = kin_of(&mut ws.frames, &state);
+        check_geometry_at(model, settings, &links, &kin, &ws.frames, &state.theta).map_err(fail)?;
         let next = traj.at_step(k + 1 - k0, k1 - k0);
         let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt);
-        let g = grasp_matrices(mode, &kin, &vec![0.0; links.len()], model.mu);
-        let theta_ddot = joint_accelerations(
-            settings,
-            &g.G_A,
-            &g.J_A,
-            &g.bias,
-            &g.velocity,
-            &g.gap,
-            &gap_reference(t),
-            &Vector3::from(q_ddot),
-            &DVector::from_column_slice(&state.theta_dot),
-        )
-        .map_err(fail)?;
+        constraint_matrices_into(&mut ws.g, mode, &kin);
+        if any_open {
+            fill_reference(&mut reference, t);
+        }
+        let theta_ddot = joint_accelerations(settings, &ws.g, &reference, q_ddot, &state.theta_dot).map_err(fail)?;
         if theta_ddot.iter().any(|x| !x.is_finite()) {
             return Err(fail(Failure::NonFinite {
                 stage: "joint accelerations (33)",
@@ -771,9 +966,9 @@ pub fn run_segment(
             *v += dt * a;
             *x += dt * *v;
         }
-        for j in 0..model.n_joints {
-            nxt.theta_dot[j] += dt * theta_ddot[j];
-            nxt.theta[j] += dt * nxt.theta_dot[j];
+        for ((v, x), a) in nxt.theta_dot.iter_mut().zip(nxt.theta.iter_mut()).zip(&theta_ddot) {
+            *v += dt * a;
+            *x += dt * *v;
         }
         pass1.push(KinematicStep {
             t,
@@ -785,16 +980,17 @@ pub fn run_segment(
         state = nxt;
     }
     let t_end = k1 as f64 * dt;
-    let end_kin = kin_of(&state);
-    check_geometry(model, settings, &links, &end_kin, state.q, &state.theta)
+    let end_kin = kin_of(&mut ws.frames, &state);
+    check_geometry_at(model, settings, &links, &end_kin, &ws.frames, &state.theta)
         .map_err(|failure| TimedFailure { t: t_end, failure })?;
 
     // Sliding directions: the sign of v_T once it is clear of round-off and
     // of the stabilisation's residual drift (a threshold relative to the
     // segment's largest slip speed, capped well below the speed at which a
     // forward simulation stops treating the contact as possibly sticking);
-    // the first steps, at rest, take the sign the motion then takes.
-    let mut sigma = vec![vec![0.0; links.len()]; pass1.len()];
+    // the first steps, at rest, take the sign the motion then takes. One
+    // sign per contact for the whole segment (0 for rolling contacts).
+    let mut sigma = vec![0.0; links.len()];
     for (i, c) in mode.contacts.iter().enumerate() {
         if c.kind != ContactKind::Sliding {
             continue;
@@ -817,21 +1013,24 @@ pub fn run_segment(
             });
         };
         let sign = pass1[first].kin[i].v_t.signum();
-        for (k, step) in pass1.iter().enumerate() {
-            if step.kin[i].v_t * sign < -(if k < first { eps_start } else { eps }) {
-                return Err(TimedFailure {
-                    t: step.t,
-                    failure: Failure::SlidingReversal { link: c.link },
-                });
-            }
-            sigma[k][i] = sign;
+        if let Some((_, step)) = pass1
+            .iter()
+            .enumerate()
+            .find(|(k, step)| step.kin[i].v_t * sign < -(if *k < first { eps_start } else { eps }))
+        {
+            return Err(TimedFailure {
+                t: step.t,
+                failure: Failure::SlidingReversal { link: c.link },
+            });
         }
+        sigma[i] = sign;
     }
 
     // Pass 2: conditions (22)–(28), forces (32), torques (13).
     let mu_r = settings.rolling_friction_margin * model.mu;
     let mo = model.object_mass_matrix();
     let go = model.object_gravity();
+    let n = model.n_joints;
     let mut steps = Vec::with_capacity(pass1.len());
     let mut stats = SegmentStats {
         min_friction_margin: f64::INFINITY,
@@ -840,32 +1039,54 @@ pub fn run_segment(
         max_gap: 0.0,
     };
     let (mut cost_sq, mut cost_pow) = (0.0, 0.0);
-    for (step, sig) in pass1.into_iter().zip(&sigma) {
+    for step in pass1 {
         let fail = |failure| TimedFailure { t: step.t, failure };
-        let g = grasp_matrices(mode, &step.kin, sig, model.mu);
-        let ma = model.mass_matrix(&step.state.theta);
-        let ma_inv = ma
-            .clone()
-            .try_inverse()
-            .ok_or(fail(Failure::NonFinite { stage: "Ma inverse" }))?;
-        let margins = check_conditions(model, mode, &g, &ma_inv, settings.rank_tolerance).map_err(|e| {
-            fail(match e {
-                ConditionFailure::Counts => Failure::Counts,
-                ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
-                ConditionFailure::NotPMatrix(min_minor) => Failure::NotPMatrix { min_minor },
-            })
-        })?;
+        let st = &step.state;
+        grasp_matrices_into(&mut ws.g, mode, &step.kin, &sigma, model.mu);
+        let g = &ws.g;
+        model.update_frames(&mut ws.frames, st.q, st.q_dot, &st.theta, &st.theta_dot);
+        model.mass_matrix_into(&ws.frames, &mut ws.ma);
+        if ws.ma_inv.shape() == ws.ma.shape() {
+            ws.ma_inv.copy_from(&ws.ma);
+        } else {
+            ws.ma_inv = ws.ma.clone();
+        }
+        if !ws.ma_inv.try_inverse_mut() {
+            return Err(fail(Failure::NonFinite { stage: "Ma inverse" }));
+        }
+        let margins =
+            check_conditions(model, mode, g, &ws.ma_inv, settings.rank_tolerance, &mut ws.a).map_err(|e| {
+                fail(match e {
+                    ConditionFailure::Counts => Failure::Counts,
+                    ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
+                    ConditionFailure::NotPMatrix(min_minor) => Failure::NotPMatrix { min_minor },
+                })
+            })?;
         let wrench = mo * Vector3::from(step.q_ddot) - go;
         let f = contact_forces(mode, &g.G_Amu, &wrench, mu_r).map_err(fail)?;
-        let ga = model.bias_torques(&step.state.theta, &step.state.theta_dot);
-        let tau = &ma * &step.theta_ddot + g.J_Amu.transpose() * &f + ga;
+        model.bias_torques_into(&ws.frames, &st.theta_dot, &mut ws.coriolis, &mut ws.ga);
+        // τ = Ma θ̈ + J_Aμᵀ f + ga (13), each product summed in the order nalgebra's use.
+        let k = f.len();
+        let tau: Vec<f64> = (0..n)
+            .map(|i| {
+                let mut m_a = ws.ma[(i, 0)] * step.theta_ddot[0];
+                for j in 1..n {
+                    m_a += ws.ma[(i, j)] * step.theta_ddot[j];
+                }
+                let mut j_f = g.J_Amu[(0, i)] * f[0];
+                for r in 1..k {
+                    j_f += g.J_Amu[(r, i)] * f[r];
+                }
+                m_a + j_f + ws.ga[i]
+            })
+            .collect();
         if tau.iter().any(|x| !x.is_finite()) {
             return Err(fail(Failure::NonFinite { stage: "torques (13)" }));
         }
         // Record.
         let mut contacts = Vec::with_capacity(mode.contacts.len());
         let mut row = 0;
-        for ((c, kc), s) in mode.contacts.iter().zip(&step.kin).zip(sig) {
+        for ((c, kc), s) in mode.contacts.iter().zip(&step.kin).zip(&sigma) {
             let f_n = f[row];
             let f_t = match c.kind {
                 ContactKind::Rolling => {
@@ -898,15 +1119,15 @@ pub fn run_segment(
                 .min(margins.sigma_G_A)
                 .min(margins.sigma_G_Amu),
         );
-        let td = DVector::from_column_slice(&step.state.theta_dot);
-        cost_sq += tau.norm_squared() * dt;
-        cost_pow += tau.dot(&td).abs() * dt;
+        let tau_v = DVectorView::from_slice(&tau, n);
+        cost_sq += tau_v.norm_squared() * dt;
+        cost_pow += tau_v.dot(&DVectorView::from_slice(&st.theta_dot, n)).abs() * dt;
         steps.push(StepRecord {
             t: step.t,
             state: step.state,
             q_ddot: step.q_ddot,
-            theta_ddot: step.theta_ddot.iter().copied().collect(),
-            tau: tau.iter().copied().collect(),
+            theta_ddot: step.theta_ddot,
+            tau,
             contacts,
         });
     }
@@ -922,4 +1143,50 @@ pub fn run_segment(
 /// Label of a contact, for messages: `R1`, `S2.1`, …
 pub fn contact_label(model: &Model, c: &ContactForce) -> String {
     contact_token(model, c.link, c.kind)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fixed-size pseudo-inverse step of (33) gives the same bits as the
+    /// dynamic one, on full-rank and rank-deficient matrices.
+    #[test]
+    fn fixed_size_pseudo_inverse_step_matches_dynamic() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..2000 {
+            let k = 3 + case % 2;
+            let mut j = DMatrix::from_fn(k, 4, |_, _| next());
+            match case % 5 {
+                // A zero column, a repeated row, a row in the span of two others.
+                1 => j.column_mut(3).fill(0.0),
+                2 => {
+                    let r = j.row(0).clone_owned();
+                    j.set_row(1, &r);
+                }
+                3 => {
+                    let r = j.row(0) * 0.3 - j.row(1) * 1.7;
+                    j.set_row(2, &r);
+                }
+                _ => {}
+            }
+            let rhs = DVector::from_fn(k, |_, _| next());
+            let v = DVector::from_fn(4, |_, _| next());
+            let dynamic = pseudo_inverse_step(&j, &rhs, &v).expect("solves");
+            let fixed = if k == 3 {
+                pseudo_inverse_step_3x4(&j, &rhs, &v)
+            } else {
+                pseudo_inverse_step_4x4(&j, &rhs, &v)
+            }
+            .expect("solves");
+            let bits = |x: &[f64]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&dynamic), bits(&fixed), "case {case}: {j}");
+        }
+    }
 }

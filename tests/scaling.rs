@@ -76,7 +76,9 @@ fn scaling_table() {
         s.planner.dt_s = dt;
         row(&format!("horizon 2 s, dt {} ms", dt * 1e3), &s);
     }
-    for extra in [&[-0.05][..], &[-0.05, 0.05][..]] {
+    // Extra fingers based past the palm's ends (the palm is extended to
+    // them), free of the object: 3 and 4 fingers, 6 and 8 joints.
+    for extra in [&[0.3][..], &[-0.3, 0.3][..]] {
         let mut s = paper.clone();
         for &x in extra {
             let mut f = paper.fingers[0].clone();
@@ -84,9 +86,21 @@ fn scaling_table() {
             s.fingers.push(f);
         }
         s.fingers.sort_by(|a, b| a.base_m[0].total_cmp(&b.base_m[0]));
-        // The initial contacts stay the outer fingers' last links.
-        let last = s.fingers.len() - 1;
-        s.task.initial_contacts = vec![LinkRef { finger: 0, link: 1 }, LinkRef { finger: last, link: 1 }];
+        s.palm.from_m = s.fingers[0].base_m;
+        s.palm.to_m = s.fingers[s.fingers.len() - 1].base_m;
+        // The initial contacts stay the paper fingers' last links.
+        let first = s
+            .fingers
+            .iter()
+            .position(|f| f.base_m[0] == -0.1)
+            .expect("the paper's left finger");
+        s.task.initial_contacts = vec![
+            LinkRef { finger: first, link: 1 },
+            LinkRef {
+                finger: first + 1,
+                link: 1,
+            },
+        ];
         row(&format!("{} fingers x 2 links", s.fingers.len()), &s);
     }
     let mut s = paper.clone();
