@@ -812,14 +812,14 @@ impl Lemke {
     fn solve_on_support(&mut self, M: &DMatrix<f64>, q: &DVector<f64>, k: usize) -> bool {
         let n = q.len();
         self.checked = None;
-        for a in 0..k {
-            let i = self.idx[a];
+        let (data, idx) = (&M.as_slice()[..n * n], &self.idx[..k]);
+        for (a, &i) in idx.iter().enumerate() {
             self.rhs[a] = -q[i];
-            for b in 0..k {
-                self.lu[a * k + b] = M[(i, self.idx[b])];
+            for (x, &j) in self.lu[a * k..(a + 1) * k].iter_mut().zip(idx) {
+                *x = data[j * n + i];
             }
         }
-        if !lu_solve(&mut self.lu[..k * k], k, &mut self.rhs[..k]) {
+        if !sized!(self.generic, k, lu_solve(&mut self.lu[..k * k], k, &mut self.rhs[..k])) {
             return false;
         }
         self.z[..n].fill(0.0);
@@ -1145,8 +1145,11 @@ impl Lemke {
 
 /// Solve `A x = b` in place by Gaussian elimination with partial pivoting
 /// (`A` k×k row-major, overwritten; `b` overwritten by `x`). False if a pivot
-/// is zero or the result is not finite.
-fn lu_solve(a: &mut [f64], k: usize, b: &mut [f64]) -> bool {
+/// is zero or the result is not finite. Compiled for `k = K` (`K = 0`: any
+/// `k`; the same operations).
+fn lu_solve<const K: usize>(a: &mut [f64], k: usize, b: &mut [f64]) -> bool {
+    let k = if K == 0 { k } else { K };
+    let (a, b) = (&mut a[..k * k], &mut b[..k]);
     for col in 0..k {
         let mut p = col;
         let mut pmax = a[col * k + col].abs();
