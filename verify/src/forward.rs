@@ -20,7 +20,9 @@
 //!    `w_λ = μ f_N − f_T⁺ − f_T⁻`, and per sliding contact `w_N = a_N + s_N`,
 //!    with the stabilisation `s_N = 2ω v_N + ω² d` (Baumgarte) and
 //!    `s_T = β v_T`, both zero when switched off.
-//! 5. `solve`: [`Lemke::solve`].
+//! 5. `solve`: [`Lemke::solve`]; with [`Forward::set_warm_start`] (the
+//!    rollout) first [`Lemke::solve_warm_in_place`] from the support of the
+//!    previous instant's solution.
 //! 6. `extract`: forces, accelerations and each contact's mode: separated
 //!    (`f_N ≈ 0`), sliding (`λ > 0`: sliding starts in the direction the
 //!    LCP picks; or already sliding), otherwise rolling.
@@ -292,6 +294,15 @@ pub struct Forward {
     /// diagonal by finger): first and one-past-last index of each row's block.
     block_lo: Vec<usize>,
     block_hi: Vec<usize>,
+    /// Warm-start the LCP from the previous instant's solution (see
+    /// [`Forward::set_warm_start`]).
+    warm_start: bool,
+    /// Per body: its kind and the support of its LCP variables (bit `v` set
+    /// when variable `v` of its block was positive) in the last solved
+    /// instant, `None` if it was no contact then or that LCP failed.
+    history: Vec<Option<(Kind, u8)>>,
+    /// The support guess of the warm start (length of the LCP).
+    guess: Vec<bool>,
 }
 
 /// A state by reference: `q, q̇` (3 each), `θ, θ̇` (`nθ` each).
@@ -323,6 +334,7 @@ impl Forward {
     /// A workspace for `model`.
     pub fn new(model: Model) -> Self {
         let bodies = all_bodies(&model);
+        let bodies_len = bodies.len();
         let n = model.n_dof();
         let (mut block_lo, mut block_hi): (Vec<usize>, Vec<usize>) = (0..3).map(|i| (i, i + 1)).unzip();
         for chain in &model.fingers {
@@ -354,7 +366,57 @@ impl Forward {
             bounding_radius: model.object.a.max(model.object.b),
             block_lo,
             block_hi,
+            warm_start: false,
+            history: vec![None; bodies_len],
+            guess: Vec::new(),
             model,
+        }
+    }
+
+    /// Warm-start each contact LCP from the solution of the previous instant
+    /// of this workspace [off]: the support of each contact's variables,
+    /// for the contacts that were contacts of the same kind (stick candidate
+    /// or sliding in the same direction) then (others: guessed separated),
+    /// is tried first with [`Lemke::solve_warm_in_place`], which accepts it
+    /// only if it passes the full solution check and else runs Lemke as
+    /// usual. With it on, an instant's result depends on the instants before
+    /// it (deterministically); where the contact LCP has several solutions
+    /// the previous instant's mode persists while it stays one of them.
+    /// The rollout ([`crate::verifier::rollout`]) turns it on.
+    pub fn set_warm_start(&mut self, on: bool) {
+        self.warm_start = on;
+        self.history.fill(None);
+    }
+
+    /// Fill `self.guess` for the current contacts from `self.history`;
+    /// false if nothing is guessed positive.
+    fn fill_guess(&mut self) -> bool {
+        self.guess.clear();
+        let mut any = false;
+        for &(i, kind) in &self.active {
+            let nv = if kind == Kind::Stick { 4 } else { 1 };
+            let bits = match self.history[i] {
+                Some((k, bits)) if k == kind => bits,
+                _ => 0,
+            };
+            any |= bits != 0;
+            self.guess.extend((0..nv).map(|v| bits & (1 << v) != 0));
+        }
+        any
+    }
+
+    /// Record the supports of the solution `z` (or forget everything when
+    /// `solved` is false) for the next instant's warm start.
+    fn record_history(&mut self, solved: bool) {
+        self.history.fill(None);
+        if !solved {
+            return;
+        }
+        for (ci, &(i, kind)) in self.active.iter().enumerate() {
+            let nv = if kind == Kind::Stick { 4 } else { 1 };
+            let r0 = self.var0[ci];
+            let bits = (0..nv).fold(0u8, |b, v| if self.z[r0 + v] > 0.0 { b | (1 << v) } else { b });
+            self.history[i] = Some((kind, bits));
         }
     }
 
@@ -399,6 +461,7 @@ impl Forward {
         // 1. Dynamics: M ẍ = F₀ + Σ W f.
         self.assemble_dynamics(s, tau);
         if !cholesky(&self.M, &self.block_lo, &self.block_hi, &mut self.chol) {
+            self.history.fill(None);
             Self::failed_into(LcpStatus::NonFinite, nj, out);
             return;
         }
@@ -514,21 +577,28 @@ impl Forward {
             }
         }
         // 5. Solve.
-        let z = &mut self.z;
-        z.clear();
+        self.z.clear();
         let (status, path) = if m == 0 {
             (LcpStatus::Solved, SolvePath::Trivial)
         } else {
-            let sol = self.lemke.solve_in_place(&self.lcp_m, &self.lcp_q);
+            let sol = if self.warm_start && self.fill_guess() {
+                self.lemke.solve_warm_in_place(&self.lcp_m, &self.lcp_q, &self.guess)
+            } else {
+                self.lemke.solve_in_place(&self.lcp_m, &self.lcp_q)
+            };
             let zs = self.lemke.z();
             if sol.status == LcpStatus::Solved || zs.iter().all(|v| v.is_finite()) {
-                z.extend(zs.iter().map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 }));
+                self.z
+                    .extend(zs.iter().map(|v| if v.is_finite() { v.max(0.0) } else { 0.0 }));
             } else {
-                z.resize(m, 0.0);
+                self.z.resize(m, 0.0);
             }
             (sol.status, sol.path)
         };
-        let z = &self.z;
+        if self.warm_start {
+            self.record_history(status == LcpStatus::Solved);
+        }
+        let (z, var0, a_free) = (&self.z, &self.var0, &self.a_free);
         // 6. Extract forces (f_N, f_T per contact) and accelerations.
         let f = &mut self.f;
         f.clear();

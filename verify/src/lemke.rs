@@ -23,6 +23,15 @@
 //!   enumeration of complementary bases for `n ≤ ENUMERATION_MAX_N`. Plain
 //!   lexicographic Lemke can stop on a secondary ray although a solution
 //!   exists; this driver does not give up on a solvable problem of that size.
+//! * [`Lemke::solve_warm_in_place`]: a guessed complementary basis (the
+//!   support of the previous solution of a slowly changing problem) solved
+//!   directly and checked like every other answer; [`Lemke::solve`]'s
+//!   stages run unchanged when the guess fails. Where LCP(M, q) has a
+//!   unique solution the answer is Lemke's up to rounding; where it has
+//!   several (degenerate problems) a guess that is one of them is kept,
+//!   which may not be the one Lemke would pivot to: a mode-persistence
+//!   choice (the verifier's contact mode of the previous step persists
+//!   while it is consistent).
 //!
 //! Every result called [`LcpStatus::Solved`] has passed [`check_solution`]
 //! against the original `M` and `q`.
@@ -115,6 +124,9 @@ pub enum SolvePath {
     Enumeration,
     /// Nothing produced a checked solution.
     None,
+    /// The guessed complementary basis of [`Lemke::solve_warm_in_place`],
+    /// solved directly and checked; no pivoting.
+    WarmStart,
 }
 
 /// Residuals of a candidate `z` of LCP(M, q), all in the units of the
@@ -692,6 +704,60 @@ impl Lemke {
         }
         out.pivots = pivots;
         out
+    }
+
+    /// [`Lemke::solve_in_place`] with a guess of the solution's support
+    /// (`guess[i]`: `zᵢ > 0`, `wᵢ = 0`), typically the support of the
+    /// previous solution of a slowly changing problem (the verifier's
+    /// rollout). First, as in [`Lemke::solve_in_place`], non-finite data and
+    /// `q ≥ 0` are settled; then the guessed complementary basis
+    /// `α = {i : guess[i]}` is solved directly, `z_α = −M_αα⁻¹ q_α` (LU with
+    /// partial pivoting), `z = 0` elsewhere, and the point is accepted only
+    /// if it passes [`check_solution`] against `M` and `q`, the same test
+    /// every answer of [`Lemke::solve`] passes (path
+    /// [`SolvePath::WarmStart`], no pivots). Otherwise — an empty guess, a
+    /// singular `M_αα`, a failed check — [`Lemke::solve_in_place`] runs
+    /// exactly as without a guess.
+    ///
+    /// When LCP(M, q) has a unique solution (e.g. `M` a P-matrix) the answer
+    /// is Lemke's up to rounding. When it has several, the guess picks the
+    /// one on the guessed basis if that is one of them, which need not be
+    /// the one Lemke would pivot to (for the verifier: the previous step's
+    /// contact mode persists while it stays consistent). Deterministic: the
+    /// answer depends only on `M`, `q` and `guess`.
+    ///
+    /// # Panics
+    /// If the sizes of `M`, `q` and `guess` disagree.
+    pub fn solve_warm_in_place(&mut self, M: &DMatrix<f64>, q: &DVector<f64>, guess: &[bool]) -> LcpOutcome {
+        assert_dims(M, q);
+        let n = q.len();
+        assert_eq!(
+            guess.len(),
+            n,
+            "solve_warm_in_place: guess has length {}, expected {n}",
+            guess.len()
+        );
+        self.reserve(n);
+        self.n = n;
+        let mut finite = M.as_slice().iter().all(|m| m.is_finite());
+        let mut q_nonneg = true;
+        for &x in q.as_slice() {
+            finite &= x.is_finite();
+            q_nonneg &= x >= 0.0;
+        }
+        // Non-finite data and q ≥ 0 take the cold path's answers (NonFinite,
+        // Trivial); so does an empty guess (z = 0 fails when q ≱ 0).
+        if finite && !q_nonneg {
+            let mut k = 0;
+            for (j, _) in guess.iter().enumerate().filter(|(_, g)| **g) {
+                self.idx[k] = j;
+                k += 1;
+            }
+            if k > 0 && self.solve_on_support(M, q, k) && self.check_z(M, q) {
+                return self.finish(M, q, LcpStatus::Solved, SolvePath::WarmStart, 0);
+            }
+        }
+        self.solve_in_place(M, q)
     }
 
     /// Finish a solve with `z = self.z[..n]`: `w` into `self.w` and the

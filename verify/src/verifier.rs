@@ -9,7 +9,11 @@
 //! within `h` joins); a sliding contact whose slip velocity would reverse
 //! within the step is re-solved as a stick candidate (so it may stick or slide
 //! back, as the LCP says). The paper's `A` (21) of the realised mode is tested
-//! at every substep.
+//! at every substep. Each LCP is first tried on the complementary basis of
+//! the previous substep's solution ([`Forward::set_warm_start`]; accepted
+//! only if it passes the full solution check, else Lemke runs as usual):
+//! where the LCP has several solutions, the previous contact mode persists
+//! while it remains one of them.
 //!
 //! The verifier reads only the scenario, `dt_s`, the initial state and the
 //! torques of a plan; the planned states and segments are used only to
@@ -198,6 +202,7 @@ pub fn rollout_with_feedback(
     let model = Model::new(scenario);
     let nj = model.n_joints;
     let mut fw = Forward::new(model);
+    fw.set_warm_start(true);
     let substeps = settings.substeps.max(1);
     let h = dt_s / substeps as f64;
     let opts = ForwardOptions {

@@ -589,6 +589,154 @@ fn sized_kernels_match_generic() {
     assert!(paths[SolvePath::Regularised as usize] > 0 && paths[SolvePath::Enumeration as usize] > 0);
 }
 
+// ------------------------------------------------------------ warm start
+
+/// The support `{i : zᵢ > 0}` of a solution.
+fn support(z: &DVector<f64>) -> Vec<bool> {
+    z.iter().map(|&x| x > 0.0).collect()
+}
+
+/// Relative distance `‖a − b‖∞ / max(1, ‖b‖∞)`.
+fn rel_diff(a: &[f64], b: &DVector<f64>) -> f64 {
+    let d = a.iter().zip(b.iter()).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    d / b.amax().max(1.0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 300,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    /// P-matrix LCPs (M = BᵀB + I, unique solution): warm-started from the
+    /// support of Lemke's solution the direct solve is taken (no pivots) and
+    /// equals Lemke's answer to 1e-12; from any other guess the answer is
+    /// still Lemke's (to 1e-12), and when the guess is clearly wrong (it
+    /// disagrees with the solution on an index where zᵢ or wᵢ is far from
+    /// zero) the fallback runs and gives Lemke's answer bit for bit.
+    #[test]
+    fn warm_start_on_p_matrix_problems_equals_lemke(
+        (B, _K, q) in problem_strategy(),
+        bits in prop::collection::vec(any::<bool>(), 10),
+    ) {
+        let n = q.len();
+        let M = B.transpose() * &B + DMatrix::identity(n, n);
+        let cold = Lemke::new(n).solve(&M, &q);
+        assert_solved(&M, &q, &cold);
+        let mut lemke = Lemke::new(n);
+        let right = support(&cold.z);
+        let out = lemke.solve_warm_in_place(&M, &q, &right);
+        prop_assert_eq!(out.status, LcpStatus::Solved);
+        if cold.path != SolvePath::Trivial {
+            prop_assert_eq!(out.path, SolvePath::WarmStart);
+            prop_assert_eq!(out.pivots, 0);
+        }
+        prop_assert!(rel_diff(lemke.z(), &cold.z) <= 1e-12, "warm {:?} vs cold {}", lemke.z(), cold.z);
+        let (_, _, ok) = check_solution(&M, &q, &DVector::from_column_slice(lemke.z()));
+        prop_assert!(ok);
+
+        let guess = &bits[..n];
+        let out = lemke.solve_warm_in_place(&M, &q, guess);
+        prop_assert_eq!(out.status, LcpStatus::Solved);
+        prop_assert!(rel_diff(lemke.z(), &cold.z) <= 1e-12, "warm {:?} vs cold {}", lemke.z(), cold.z);
+        let scale = cold.z.amax().max(cold.w.amax());
+        let clearly_wrong = (0..n).any(|i| {
+            guess[i] != right[i] && (cold.z[i] > 1e-6 * scale || cold.w[i] > 1e-6 * scale)
+        });
+        if clearly_wrong {
+            prop_assert_ne!(out.path, SolvePath::WarmStart);
+            prop_assert_eq!((out.status, out.path, out.pivots), (cold.status, cold.path, cold.pivots));
+            prop_assert!(lemke.z().iter().zip(cold.z.iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
+            prop_assert!(lemke.w().iter().zip(cold.w.iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+    }
+}
+
+/// Frictional-contact LCPs (degenerate, often several solutions): a warm
+/// start from any guess returns `Solved` exactly when the problem is
+/// solvable, every answer passes the check, the support of Lemke's own
+/// solution is taken directly, a failed guess gives Lemke's answer bit for
+/// bit, and the answer is deterministic.
+#[test]
+fn warm_start_on_contact_lcps_is_checked_and_falls_back() {
+    let mut rng = Rng(0x5EED_0003_0A11_CE55);
+    let mut lemke = Lemke::new(4);
+    let mut again = Lemke::new(12);
+    let (mut taken, mut fell_back, mut unsolvable) = (0, 0, 0);
+    let mut own = [0usize; 2];
+    for p in 0..3000 {
+        // n = 4 nr + ns ≤ 12, where the enumeration oracle runs.
+        let (nr, ns) = (rng.below(3), rng.below(5));
+        if nr + ns == 0 {
+            continue;
+        }
+        let (M, q) = contact_lcp(&mut rng, nr, ns);
+        let n = q.len();
+        let cold = Lemke::new(n).solve(&M, &q);
+        let solvable = solve_by_enumeration(&M, &q).is_some();
+        let guesses: [Vec<bool>; 2] = [support(&cold.z), (0..n).map(|_| rng.below(2) == 0).collect()];
+        for (g, guess) in guesses.iter().enumerate() {
+            let out = lemke.solve_warm_in_place(&M, &q, guess);
+            let z = DVector::from_column_slice(lemke.z());
+            assert_eq!(
+                out.status == LcpStatus::Solved,
+                solvable,
+                "p = {p}: {out:?}\nM = {M}\nq = {q}"
+            );
+            if out.status == LcpStatus::Solved {
+                let (w, res, ok) = check_solution(&M, &q, &z);
+                assert!(ok, "p = {p}: warm answer fails the check: {res:?}\nz = {z}");
+                assert!(z.iter().all(|&x| x >= 0.0));
+                assert!((&w - &DVector::from_column_slice(lemke.w())).amax() <= 1e-12 * (1.0 + w.amax()));
+            }
+            if g == 0 && cold.status == LcpStatus::Solved && cold.path != SolvePath::Trivial {
+                // Lemke's own support α: not taken when M_αα is (nearly)
+                // singular, frequent here since D is often rank deficient
+                // (Lemke's basis then also holds variables at zero).
+                own[usize::from(out.path == SolvePath::WarmStart)] += 1;
+            }
+            if out.path == SolvePath::WarmStart {
+                taken += 1;
+            } else {
+                fell_back += 1;
+                assert_eq!(
+                    (out.status, out.path, out.pivots),
+                    (cold.status, cold.path, cold.pivots)
+                );
+                assert!(
+                    lemke
+                        .z()
+                        .iter()
+                        .zip(cold.z.iter())
+                        .all(|(x, y)| x.to_bits() == y.to_bits())
+                );
+                assert!(
+                    lemke
+                        .w()
+                        .iter()
+                        .zip(cold.w.iter())
+                        .all(|(x, y)| x.to_bits() == y.to_bits())
+                );
+            }
+            let z1 = lemke.z().to_vec();
+            let out2 = again.solve_warm_in_place(&M, &q, guess);
+            assert_eq!(
+                (out.status, out.path, out.pivots),
+                (out2.status, out2.path, out2.pivots)
+            );
+            assert!(again.z().iter().zip(&z1).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+        if !solvable {
+            unsolvable += 1;
+        }
+    }
+    eprintln!(
+        "warm start on contact LCPs: taken {taken}, fell back {fell_back}; {unsolvable} unsolvable problems; support of Lemke's solution not taken / taken {own:?}"
+    );
+    assert!(taken > 1000 && fell_back > 100 && own[1] > own[0]);
+}
+
 // ------------------------------------------------------ peer benchmark sets
 
 /// Read a benchmark set (first line `n count`, then per problem a line with
