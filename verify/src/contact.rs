@@ -309,10 +309,30 @@ pub fn contact_frame(
     scratch: &mut ContactScratch,
     out: &mut ContactFrame,
 ) {
+    let rot = q[2].cos_sin();
+    contact_frame_rotated(model, body, q, qd, theta, theta_dot, poses, rot, scratch, out);
+}
+
+/// [`contact_frame`] given `rot = q[2].cos_sin()` (the object's `(cos φ,
+/// sin φ)`, shared by all bodies at one state; the same result).
+#[allow(clippy::too_many_arguments)]
+pub fn contact_frame_rotated(
+    model: &Model,
+    body: ContactBody,
+    q: &[f64; 3],
+    qd: &[f64; 3],
+    theta: &[f64],
+    theta_dot: &[f64],
+    poses: &[ChainPose],
+    rot: (f64, f64),
+    scratch: &mut ContactScratch,
+    out: &mut ContactFrame,
+) {
     let qj = seed(q, qd, theta, theta_dot, &mut scratch.theta_jets);
-    // body_gap on the jets, with the link's direction from the pose (the
-    // same values as evaluating the sines and cosines again).
-    let rot = qj[2].cos_sin();
+    // body_gap on the jets, with the link's direction from the pose and the
+    // object's rotation from `rot` (the same values as evaluating the sines
+    // and cosines again).
+    let rot = qj[2].cos_sin_known(rot.0, rot.1);
     let g = match body {
         ContactBody::Link { finger, link } => {
             let (p, u) = model.link_frame_posed(finger, link, &scratch.theta_jets, &poses[finger]);

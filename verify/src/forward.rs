@@ -39,7 +39,7 @@ use std::fmt::Write;
 use nalgebra::{DMatrix, DVector};
 
 use crate::contact::{
-    ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame, segment_gap_rotated,
+    ContactBody, ContactFrame, ContactScratch, GapGeometry, all_bodies, contact_frame_rotated, segment_gap_rotated,
 };
 use crate::jet::Real;
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
@@ -778,7 +778,7 @@ impl Forward {
                     continue;
                 }
             }
-            contact_frame(
+            contact_frame_rotated(
                 &self.model,
                 body,
                 s.q,
@@ -786,6 +786,7 @@ impl Forward {
                 s.theta,
                 s.theta_dot,
                 &self.poses,
+                rot,
                 &mut self.scratch,
                 &mut self.frames[i],
             );
@@ -801,7 +802,7 @@ impl Forward {
 impl Forward {
     /// Relative normal velocity `G_Nᵀ q̇ − J_N θ̇` (15) of `body` from its
     /// plain gap geometry `g` at the state `s` (the same formula as
-    /// [`contact_frame`], without the jets).
+    /// [`crate::contact::contact_frame`], without the jets).
     fn normal_velocity(&self, body: ContactBody, s: StateRef<'_>, g: &GapGeometry<f64>) -> f64 {
         let n = g.normal;
         let p_o = g.p_object;
