@@ -2,14 +2,15 @@
 //! second links of both fingers with the static torques of
 //! `common::disk_hold` (derived by hand there), for 1 s.
 //!
-//! Tolerances, from measurements at the default settings (256-gon, 4
-//! substeps, 120 Hz / ζ 5; the tests print the figures): the verifier's
-//! rollout holds the disk to round-off (1e-17 m: it integrates the exact
-//! static equilibrium), bound 1e-6 m. rapier's soft contacts settle 2.4e-5 m
-//! into the links and the open-loop hand, force-controlled, drifts to a new
-//! equilibrium: 2.3e-4 m and 0.11° after 1 s (with rapier's own 30 Hz / ζ 10
-//! contacts and a 128-gon: 1.5e-3 m), bound 1e-3 m and 0.5°. With PD tracking
-//! rapier drifts 1.4e-5 m, bound 1e-4 m.
+//! Tolerances, from measurements at the default settings (the disk as
+//! rapier's ball, 4 substeps, 120 Hz / ζ 5; the tests print the figures): the
+//! verifier's rollout holds the disk to round-off (1e-17 m: it integrates the
+//! exact static equilibrium), bound 1e-6 m. rapier's soft contacts settle
+//! 2.4e-5 m into the links and the open-loop hand, force-controlled, drifts to
+//! a new equilibrium: 2.1e-5 m (largest over the second) and 0.004° after 1 s,
+//! bound 2e-4 m and 0.05° (with the 256-gon the disk used to be: 2.3e-4 m and
+//! 0.11°; with rapier's own 30 Hz / ζ 10 contacts and a 128-gon: 1.5e-3 m).
+//! With PD tracking rapier drifts 1.6e-5 m, bound 1e-4 m.
 
 mod common;
 
@@ -61,8 +62,8 @@ fn static_hold_keeps_the_disk_in_both_simulators() {
     );
     assert!(lp < 1e-6, "lemke drift {lp} m");
     assert!(la.abs() < 1e-4, "lemke angle drift {la}°");
-    assert!(rmax < 1e-3, "rapier drift {rmax} m");
-    assert!(ra.abs() < 0.5, "rapier angle drift {ra}°");
+    assert!(rmax < 2e-4, "rapier drift {rmax} m");
+    assert!(ra.abs() < 0.05, "rapier angle drift {ra}°");
     // Both fingers carry the disk at the end, with forces near the hand-derived f_N.
     let (_, _, _, f_n) = disk_hold();
     assert_eq!(last.contacts.len(), 2, "two contacts: {:?}", last.contacts);

@@ -529,7 +529,8 @@ impl fmt::Display for ComparisonReport {
 /// The settings a sensitivity sweep varies, one at a time from the base settings.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SweepAxes {
-    /// Polygon resolutions to try.
+    /// Polygon resolutions to try (an ellipse's; a disk is an exact ball, so
+    /// these points repeat the base point).
     pub polygon_vertices: Vec<usize>,
     /// Solver substeps to try.
     pub substeps: Vec<usize>,

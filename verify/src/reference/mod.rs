@@ -5,7 +5,8 @@
 //!
 //! Stages:
 //! 1. [`scene`]: the scenario as a rapier world (palm fixed, links dynamic,
-//!    the object as a fine convex polygon, μ on every collider with the `Min`
+//!    the object as rapier's ball (a disk) or a fine convex polygon (an
+//!    ellipse), μ on every collider with the `Min`
 //!    combine rule, restitution 0, no collisions between jointed bodies,
 //!    contact recycling off).
 //! 2. [`rapier_rollout`]: the torques `tau[k]` held over `[k·dt, (k+1)·dt)`
@@ -55,7 +56,8 @@ use crate::plan::Plan;
 /// Settings of the rapier reference. Every field has a default (in brackets).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReferenceSettings {
-    /// Vertices of the convex polygon that stands for the ellipse [256]
+    /// Vertices of the convex polygon that stands for an ellipse [256] (a
+    /// disk is rapier's exact ball and ignores this)
     /// (facet error about `±a·(π/n)²/4`: 7e-6 m for `a` = 0.185 m; facet
     /// length 4.2 mm on the paper's ellipse).
     pub polygon_vertices: usize,

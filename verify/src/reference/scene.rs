@@ -7,8 +7,9 @@
 //!   link's midpoint (the centre of mass) and its `x` axis along the link,
 //!   so the body's angle is the link's absolute angle `α_k`; collider: the
 //!   segment `(−L/2, 0) → (L/2, 0)`, a capsule when the link has a radius;
-//! - the object: a dynamic body at the object's centre, angle `φ`, with the
-//!   ellipse as a convex polygon ([`ellipse_polygon`]).
+//! - the object: a dynamic body at the object's centre, angle `φ`; collider:
+//!   a disk as rapier's exact ball, an ellipse as a convex polygon
+//!   ([`ellipse_polygon`]); see [`object_shape`].
 //!
 //! Every collider has density 0; each body's mass and inertia are set
 //! explicitly from the scenario (`additional_mass_properties`, centre of mass
@@ -22,7 +23,7 @@
 use rapier2d_f64::prelude::*;
 
 use crate::plan::State;
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, Shape};
 
 use super::ReferenceSettings;
 
@@ -48,6 +49,34 @@ pub fn ellipse_polygon(a: f64, b: f64, n: usize) -> Vec<[f64; 2]> {
             [s * a * psi.cos(), s * b * psi.sin()]
         })
         .collect()
+}
+
+/// The object's collider shape: a disk is rapier's exact ball; an ellipse is
+/// the convex polygon of [`ellipse_polygon`] with
+/// [`ReferenceSettings::polygon_vertices`] vertices (rapier has no ellipse).
+///
+/// Why not a polygon for the disk too: a polygon rolling or sliding on a link
+/// rocks over its vertices. Measured on a disk (r = 0.1 m, 1 kg) on a segment
+/// (`tests/reference_sliding.rs`): sliding at 1 m/s, the 256-gon's normal force
+/// swings between 0.5 and 2.3 mg from step to step (the ball: mg to 2e-4);
+/// rolling at 1 m/s it loses 0.6 % of its speed in 0.1 s (4096-gon 0.05 %, the
+/// ball 0.003 %). On the spin_disk plan the polygon's contact points sit up to
+/// 2 mm (256-gon) or 1 mm (4096-gon) from the tangent point, the ball's within
+/// 0.1 mm; restarted from the Lemke state every 0.1 s, rapier's object
+/// position after 0.1 s is 0.12–0.18 mm (rms) from Lemke's with the 256-gon and
+/// 0.035 mm with the ball.
+pub(crate) fn object_shape(shape: &Shape, settings: &ReferenceSettings) -> ColliderBuilder {
+    match *shape {
+        Shape::Disk { radius_m } => ColliderBuilder::ball(radius_m),
+        Shape::Ellipse { .. } => {
+            let (a, b) = shape.semi_axes();
+            let pts: Vec<Vector> = ellipse_polygon(a, b, settings.polygon_vertices)
+                .into_iter()
+                .map(v)
+                .collect();
+            ColliderBuilder::convex_polyline(pts).expect("a regular sampling of an ellipse is convex")
+        }
+    }
 }
 
 /// A link of the hand in the rapier world.
@@ -212,17 +241,8 @@ impl Scene {
                 ))
                 .can_sleep(false),
         );
-        let (a, b) = scenario.object.shape.semi_axes();
-        let pts: Vec<Vector> = ellipse_polygon(a, b, settings.polygon_vertices)
-            .into_iter()
-            .map(v)
-            .collect();
         let object_collider = world.insert_collider(
-            material(
-                ColliderBuilder::convex_polyline(pts).expect("a regular sampling of an ellipse is convex"),
-                mu,
-                object_groups,
-            ),
+            material(object_shape(&scenario.object.shape, settings), mu, object_groups),
             Some(object),
         );
         Scene {
