@@ -303,6 +303,14 @@ pub struct Forward {
     history: Vec<Option<(Kind, u8)>>,
     /// The support guess of the warm start (length of the LCP).
     guess: Vec<bool>,
+    /// Per body: whether it was a contact at the last instant (its frame is
+    /// then computed directly, without the plain gap first; the same
+    /// decision, see [`Forward::detect_contacts`]).
+    was_active: Vec<bool>,
+    /// Per contact: the rows `lo..hi` of its finger's joints (empty for the
+    /// palm). Its columns of `W` and `Y = M⁻¹ W` are zero outside the
+    /// object rows `0..3` and these.
+    hand_rows: Vec<(usize, usize)>,
 }
 
 /// A state by reference: `q, q̇` (3 each), `θ, θ̇` (`nθ` each).
@@ -369,6 +377,8 @@ impl Forward {
             warm_start: false,
             history: vec![None; bodies_len],
             guess: Vec::new(),
+            was_active: vec![false; bodies_len],
+            hand_rows: Vec::new(),
             model,
         }
     }
@@ -485,8 +495,16 @@ impl Forward {
         // Every entry is written below: no clearing.
         self.w_cols.resize(n * nw, 0.0);
         self.y_cols.resize(n * nw, 0.0);
+        self.hand_rows.clear();
         for (ci, (i, _)) in self.active.iter().enumerate() {
             let fr = &self.frames[*i];
+            self.hand_rows.push(match fr.body {
+                ContactBody::Link { finger, .. } => {
+                    let chain = &self.model.fingers[finger];
+                    (3 + chain.offset, 3 + chain.offset + chain.links.len())
+                }
+                ContactBody::Palm => (3, 3),
+            });
             let (wn, wt) = self.w_cols[2 * ci * n..(2 * ci + 2) * n].split_at_mut(n);
             wn[..3].copy_from_slice(&fr.G_N);
             wt[..3].copy_from_slice(&fr.G_T);
@@ -496,23 +514,36 @@ impl Forward {
             }
         }
         self.y_cols.copy_from_slice(&self.w_cols);
-        for y in self.y_cols.chunks_exact_mut(n) {
-            chol_solve(&self.chol, &self.block_lo, &self.block_hi, y);
+        for (c, y) in self.y_cols.chunks_exact_mut(n).enumerate() {
+            let (a, e) = self.hand_rows[c / 2];
+            chol_solve_part(&self.chol, &self.block_lo, &self.block_hi, y, a, e);
         }
-        let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        // Dot products over the rows where both vectors can be nonzero (the
+        // object rows, then `a..e`), in row order: the exact zeros left out.
+        let dotp = |x: &[f64], y: &[f64], a: usize, e: usize| {
+            let mut s = x[..3].iter().zip(&y[..3]).map(|(u, v)| u * v).sum::<f64>();
+            for i in a..e {
+                s += x[i] * y[i];
+            }
+            s
+        };
         // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
         if out.delassus.shape() != (nw, nw) {
             out.delassus = DMatrix::zeros(nw, nw);
         }
         for c in 0..nw {
+            let (ca, ce) = self.hand_rows[c / 2];
             for r in 0..nw {
-                out.delassus[(r, c)] = dotn(&self.w_cols[r * n..(r + 1) * n], &self.y_cols[c * n..(c + 1) * n]);
+                let (ra, re) = self.hand_rows[r / 2];
+                let (a, e) = (ca.max(ra), ce.min(re));
+                out.delassus[(r, c)] = dotp(&self.w_cols[r * n..(r + 1) * n], &self.y_cols[c * n..(c + 1) * n], a, e);
             }
         }
         let D = &out.delassus;
         self.a_free.clear();
         for r in 0..nw {
-            self.a_free.push(dotn(&self.w_cols[r * n..(r + 1) * n], &self.x0));
+            let (a, e) = self.hand_rows[r / 2];
+            self.a_free.push(dotp(&self.w_cols[r * n..(r + 1) * n], &self.x0, a, e));
         }
         let a_free = &self.a_free;
         let mu = self.model.mu;
@@ -739,7 +770,17 @@ impl Forward {
     fn detect_contacts(&mut self, s: StateRef<'_>, opts: &ForwardOptions, predict_s: Option<f64>) {
         self.active.clear();
         let rot = s.q[2].cos_sin();
-        for (i, &body) in self.bodies.iter().enumerate() {
+        for i in 0..self.bodies.len() {
+            let body = self.bodies[i];
+            // A contact of the last instant: its frame straight away. The
+            // plain-gap tests below only reject bodies whose gap (or
+            // predicted gap) exceeds the activation gap by at least 1e-9,
+            // which the frame's test then rejects as well (the frame's gap
+            // and normal velocity agree with the plain ones to round-off).
+            if self.was_active[i] {
+                self.frame_test(i, body, s, opts, predict_s, rot);
+                continue;
+            }
             // Cheap pre-filter: anything farther than a generous bound is out.
             let bound = opts.activation_gap_m + 0.05;
             let (start, u, length, radius) = match body {
@@ -778,23 +819,41 @@ impl Forward {
                     continue;
                 }
             }
-            contact_frame_rotated(
-                &self.model,
-                body,
-                s.q,
-                s.qd,
-                s.theta,
-                s.theta_dot,
-                &self.poses,
-                rot,
-                &mut self.scratch,
-                &mut self.frames[i],
-            );
-            let fr = &self.frames[i];
-            let ahead = predict_s.map_or(0.0, |h| (fr.v_N * h).min(0.0));
-            if fr.gap + ahead <= opts.activation_gap_m {
-                self.active.push((i, Kind::Stick));
-            }
+            self.frame_test(i, body, s, opts, predict_s, rot);
+        }
+        self.was_active.fill(false);
+        for &(i, _) in &self.active {
+            self.was_active[i] = true;
+        }
+    }
+
+    /// The frame of body `i` at `s`; a contact if its (predicted) gap is at
+    /// most the activation gap.
+    fn frame_test(
+        &mut self,
+        i: usize,
+        body: ContactBody,
+        s: StateRef<'_>,
+        opts: &ForwardOptions,
+        predict_s: Option<f64>,
+        rot: (f64, f64),
+    ) {
+        contact_frame_rotated(
+            &self.model,
+            body,
+            s.q,
+            s.qd,
+            s.theta,
+            s.theta_dot,
+            &self.poses,
+            rot,
+            &mut self.scratch,
+            &mut self.frames[i],
+        );
+        let fr = &self.frames[i];
+        let ahead = predict_s.map_or(0.0, |h| (fr.v_N * h).min(0.0));
+        if fr.gap + ahead <= opts.activation_gap_m {
+            self.active.push((i, Kind::Stick));
         }
     }
 }
@@ -864,6 +923,27 @@ fn chol_solve(l: &[f64], lo: &[usize], hi: &[usize], b: &mut [f64]) {
         b[i] = v / l[i * n + i];
     }
     for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in i + 1..hi[i] {
+            v -= l[k * n + i] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+}
+
+/// [`chol_solve`] of a `b` that is zero outside the object rows `0..3` and
+/// one block `a..e` of `M` (`a = e`: none): only those rows are solved (the
+/// others stay zero in exact arithmetic and are left as they are).
+fn chol_solve_part(l: &[f64], lo: &[usize], hi: &[usize], b: &mut [f64], a: usize, e: usize) {
+    let n = lo.len();
+    for i in (0..3).chain(a..e) {
+        let mut v = b[i];
+        for k in lo[i]..i {
+            v -= l[i * n + k] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+    for i in (a..e).rev().chain((0..3).rev()) {
         let mut v = b[i];
         for k in i + 1..hi[i] {
             v -= l[k * n + i] * b[k];
