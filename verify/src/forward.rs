@@ -575,6 +575,9 @@ impl Forward {
                 (Kind::Slide(sg), _) => ([(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)], 2),
             }
         };
+        // Column-major storage of 𝕄 (m × m) and D (nw × nw): the same sums as
+        // indexing them, without the bounds checks per entry.
+        let (Ls, Ds) = (L.as_mut_slice(), D.as_slice());
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
             let fr = &self.frames[i];
             let sN = opts.gap_omega_rad_s * (2.0 * fr.v_N + opts.gap_omega_rad_s * fr.gap);
@@ -583,25 +586,28 @@ impl Forward {
             let rowN = 2 * ci;
             let rowT = 2 * ci + 1;
             lq[r0] = a_free[rowN] + fr.b_N + sN;
-            if kind == Kind::Stick {
+            let stick = kind == Kind::Stick;
+            if stick {
                 lq[r0 + 1] = a_free[rowT] + fr.b_T + sT;
                 lq[r0 + 2] = -(a_free[rowT] + fr.b_T + sT);
-                L[(r0 + 1, r0 + 3)] = 1.0;
-                L[(r0 + 2, r0 + 3)] = 1.0;
-                L[(r0 + 3, r0)] = mu;
-                L[(r0 + 3, r0 + 1)] = -1.0;
-                L[(r0 + 3, r0 + 2)] = -1.0;
+                Ls[(r0 + 3) * m + r0 + 1] = 1.0;
+                Ls[(r0 + 3) * m + r0 + 2] = 1.0;
+                Ls[r0 * m + r0 + 3] = mu;
+                Ls[(r0 + 1) * m + r0 + 3] = -1.0;
+                Ls[(r0 + 2) * m + r0 + 3] = -1.0;
             }
             for (cj, &(_, kj)) in self.active.iter().enumerate() {
                 let nv = if kj == Kind::Stick { 3 } else { 1 };
                 for v in 0..nv {
                     let c = var0[cj] + v;
                     let (terms, nt) = col(cj, kj, v);
+                    let lc = &mut Ls[c * m..(c + 1) * m];
                     for &(dc, k) in &terms[..nt] {
-                        L[(r0, c)] += k * D[(rowN, dc)];
-                        if kind == Kind::Stick {
-                            L[(r0 + 1, c)] += k * D[(rowT, dc)];
-                            L[(r0 + 2, c)] -= k * D[(rowT, dc)];
+                        let dcol = &Ds[dc * nw..(dc + 1) * nw];
+                        lc[r0] += k * dcol[rowN];
+                        if stick {
+                            lc[r0 + 1] += k * dcol[rowT];
+                            lc[r0 + 2] -= k * dcol[rowT];
                         }
                     }
                 }
@@ -889,8 +895,10 @@ impl Forward {
 /// `l` was made with. False if a pivot is not positive (or NaN).
 fn cholesky(M: &DMatrix<f64>, lo: &[usize], hi: &[usize], l: &mut [f64]) -> bool {
     let n = M.nrows();
+    // Column-major storage: M (i, j) at j·n + i.
+    let M = M.as_slice();
     for j in 0..n {
-        let mut d = M[(j, j)];
+        let mut d = M[j * n + j];
         for k in lo[j]..j {
             d -= l[j * n + k] * l[j * n + k];
         }
@@ -901,7 +909,7 @@ fn cholesky(M: &DMatrix<f64>, lo: &[usize], hi: &[usize], l: &mut [f64]) -> bool
         l[j * n + j] = d;
         let inv = 1.0 / d;
         for i in j + 1..hi[j] {
-            let mut v = M[(i, j)];
+            let mut v = M[j * n + i];
             for k in lo[i].max(lo[j])..j {
                 v -= l[i * n + k] * l[j * n + k];
             }

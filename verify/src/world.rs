@@ -309,10 +309,17 @@ impl Model {
     /// ([`Model::chain_pose`]) at the state.
     pub fn hand_dynamics_posed(&self, poses: &[ChainPose], M: &mut DMatrix<f64>, g: &mut DVector<f64>, at: usize) {
         let n = self.n_joints;
+        // Column-major storage: entry (r, c) at c·nr + r.
+        let nr = M.nrows();
+        assert!(
+            M.ncols() >= at + n && nr >= at + n && g.len() >= at + n,
+            "hand_dynamics: storage too small"
+        );
+        let M = M.as_mut_slice();
         for i in 0..n {
             g[at + i] = 0.0;
             for j in 0..n {
-                M[(at + i, at + j)] = 0.0;
+                M[(at + j) * nr + at + i] = 0.0;
             }
         }
         let max_links = self.fingers.iter().map(|c| c.links.len()).max().unwrap_or(0);
@@ -337,7 +344,7 @@ impl Model {
                 for i in 0..=k {
                     g[at + off + i] += link.mass * dot(jc[i], rhs);
                     for j in 0..=k {
-                        M[(at + off + i, at + off + j)] += link.mass * dot(jc[i], jc[j]) + link.inertia;
+                        M[(at + off + j) * nr + at + off + i] += link.mass * dot(jc[i], jc[j]) + link.inertia;
                     }
                 }
             }
