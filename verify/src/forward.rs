@@ -514,9 +514,10 @@ impl Forward {
             }
         }
         self.y_cols.copy_from_slice(&self.w_cols);
-        for (c, y) in self.y_cols.chunks_exact_mut(n).enumerate() {
-            let (a, e) = self.hand_rows[c / 2];
-            chol_solve_part(&self.chol, &self.block_lo, &self.block_hi, y, a, e);
+        for (ci, y) in self.y_cols.chunks_exact_mut(2 * n).enumerate() {
+            let (a, e) = self.hand_rows[ci];
+            let (yn, yt) = y.split_at_mut(n);
+            chol_solve_part2(&self.chol, &self.block_lo, &self.block_hi, yn, yt, a, e);
         }
         // Dot products over the rows where both vectors can be nonzero (the
         // object rows, then `a..e`), in row order: the exact zeros left out.
@@ -810,6 +811,9 @@ impl Forward {
             if lower > bound {
                 continue;
             }
+            if self.surely_open(body, s, opts, predict_s, rot, (start, u, radius), e) {
+                continue;
+            }
             let g = segment_gap_rotated(&self.model.object, *s.q, rot, start, u, length, radius);
             let d = g.d;
             if !d.is_finite() || d > bound {
@@ -865,6 +869,67 @@ impl Forward {
 }
 
 impl Forward {
+    /// True when `body` (segment `start → start + length·u`, capsule radius
+    /// `radius`; `e` = centre minus the segment's point nearest to it) is
+    /// certainly rejected by the plain-gap tests of
+    /// [`Forward::detect_contacts`]: its gap `d` and predicted gap `d + h v_N`
+    /// exceed the activation gap by more than 1e-9. Two lower bounds of the
+    /// gap by separating axes (the ellipse lies within `h(n)` of its centre
+    /// along any unit `n`): the direction from the centre to the nearest
+    /// segment point (a lower bound of the distance to the segment, whichever
+    /// feature is nearest) and the line's normal (the face formula itself);
+    /// `|v_N|` is bounded by the velocities of the object and of the link's
+    /// joints (the contact point lies within `max(a, b)` of the centre and
+    /// the capsule point within the rejection bound of it).
+    fn surely_open(
+        &self,
+        body: ContactBody,
+        s: StateRef<'_>,
+        opts: &ForwardOptions,
+        predict_s: Option<f64>,
+        rot: (f64, f64),
+        seg: ([f64; 2], [f64; 2], f64),
+        e: [f64; 2],
+    ) -> bool {
+        let (start, u, radius) = seg;
+        let obj = &self.model.object;
+        let (a2, b2) = (obj.a * obj.a, obj.b * obj.b);
+        let support = |n: [f64; 2]| {
+            let ne1 = n[0] * rot.0 + n[1] * rot.1;
+            let ne2 = -n[0] * rot.1 + n[1] * rot.0;
+            (a2 * ne1 * ne1 + b2 * ne2 * ne2).sqrt()
+        };
+        let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
+        if !(dist > 0.0) {
+            return false;
+        }
+        let lb_near = dist - support([e[0] / dist, e[1] / dist]) - radius;
+        let cs = [s.q[0] - start[0], s.q[1] - start[1]];
+        let line = (-u[1] * cs[0] + u[0] * cs[1]).abs();
+        let lb_line = line - support([-u[1], u[0]]) - radius;
+        let lb = lb_near.min(lb_line);
+        // Largest |v_N| · h.
+        let ahead = match predict_s {
+            None => 0.0,
+            Some(h) => {
+                let r = self.bounding_radius;
+                let mut v = s.qd[0].abs() + s.qd[1].abs() + r * s.qd[2].abs();
+                if let ContactBody::Link { finger, link } = body {
+                    let pose = &self.poses[finger];
+                    let off = self.model.fingers[finger].offset;
+                    let reach = r + opts.activation_gap_m + 0.05;
+                    for j in 0..=link {
+                        let pj = pose.joints[j];
+                        let cj = ((s.q[0] - pj[0]).powi(2) + (s.q[1] - pj[1]).powi(2)).sqrt();
+                        v += (reach + cj) * s.theta_dot[off + j].abs();
+                    }
+                }
+                h.abs() * v * (1.0 + 1e-6)
+            }
+        };
+        lb.is_finite() && ahead.is_finite() && lb - ahead > opts.activation_gap_m + 1e-9 + 1e-12
+    }
+
     /// Relative normal velocity `G_Nᵀ q̇ − J_N θ̇` (15) of `body` from its
     /// plain gap geometry `g` at the state `s` (the same formula as
     /// [`crate::contact::contact_frame`], without the jets).
@@ -939,24 +1004,35 @@ fn chol_solve(l: &[f64], lo: &[usize], hi: &[usize], b: &mut [f64]) {
     }
 }
 
-/// [`chol_solve`] of a `b` that is zero outside the object rows `0..3` and
-/// one block `a..e` of `M` (`a = e`: none): only those rows are solved (the
-/// others stay zero in exact arithmetic and are left as they are).
-fn chol_solve_part(l: &[f64], lo: &[usize], hi: &[usize], b: &mut [f64], a: usize, e: usize) {
+/// [`chol_solve`] of two vectors `b1`, `b2` that are zero outside the
+/// object rows `0..3` and one block `a..e` of `M` (`a = e`: none): only those
+/// rows are solved (the others stay zero in exact arithmetic and are left as
+/// they are), both vectors in one pass (the same operations on each; the two
+/// chains of divisions overlap).
+fn chol_solve_part2(l: &[f64], lo: &[usize], hi: &[usize], b1: &mut [f64], b2: &mut [f64], a: usize, e: usize) {
     let n = lo.len();
+    let (b1, b2) = (&mut b1[..n], &mut b2[..n]);
     for i in (0..3).chain(a..e) {
-        let mut v = b[i];
+        let (mut v1, mut v2) = (b1[i], b2[i]);
         for k in lo[i]..i {
-            v -= l[i * n + k] * b[k];
+            let lik = l[i * n + k];
+            v1 -= lik * b1[k];
+            v2 -= lik * b2[k];
         }
-        b[i] = v / l[i * n + i];
+        let d = l[i * n + i];
+        b1[i] = v1 / d;
+        b2[i] = v2 / d;
     }
     for i in (a..e).rev().chain((0..3).rev()) {
-        let mut v = b[i];
+        let (mut v1, mut v2) = (b1[i], b2[i]);
         for k in i + 1..hi[i] {
-            v -= l[k * n + i] * b[k];
+            let lki = l[k * n + i];
+            v1 -= lki * b1[k];
+            v2 -= lki * b2[k];
         }
-        b[i] = v / l[i * n + i];
+        let d = l[i * n + i];
+        b1[i] = v1 / d;
+        b2[i] = v2 / d;
     }
 }
 
