@@ -311,6 +311,8 @@ pub struct Forward {
     /// palm). Its columns of `W` and `Y = M⁻¹ W` are zero outside the
     /// object rows `0..3` and these.
     hand_rows: Vec<(usize, usize)>,
+    /// `M⁻¹ W f` (`n`).
+    acc: Vec<f64>,
 }
 
 /// A state by reference: `q, q̇` (3 each), `θ, θ̇` (`nθ` each).
@@ -379,6 +381,7 @@ impl Forward {
             guess: Vec::new(),
             was_active: vec![false; bodies_len],
             hand_rows: Vec::new(),
+            acc: Vec::new(),
             model,
         }
     }
@@ -652,12 +655,18 @@ impl Forward {
         let joint_accelerations = &mut out.joint_accelerations;
         joint_accelerations.clear();
         joint_accelerations.resize(nj, 0.0);
-        for r in 0..n {
-            let mut v = 0.0;
-            for (c, fc) in f.iter().enumerate() {
-                v += self.y_cols[c * n + r] * fc;
+        // Σ_c Y[:, c] f_c, column by column (for each row the same sum in
+        // the same order as row by row).
+        let acc = &mut self.acc;
+        acc.clear();
+        acc.resize(n, 0.0);
+        for (y, fc) in self.y_cols.chunks_exact(n).zip(f.iter()) {
+            for (a, yr) in acc.iter_mut().zip(y) {
+                *a += yr * fc;
             }
-            let v = self.x0[r] + v;
+        }
+        for r in 0..n {
+            let v = self.x0[r] + acc[r];
             if r < 3 {
                 xdd[r] = v;
             } else {
@@ -751,7 +760,7 @@ impl Forward {
     fn assemble_dynamics(&mut self, s: StateRef<'_>, tau: &[f64]) {
         let mo = self.model.object_mass();
         let go = self.model.object_gravity();
-        self.M.fill(0.0);
+        self.M.as_mut_slice().fill(0.0);
         for r in 0..3 {
             self.M[(r, r)] = mo[r];
             self.bias[r] = go[r];
