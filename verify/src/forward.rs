@@ -535,12 +535,12 @@ impl Forward {
         if out.delassus.shape() != (nw, nw) {
             out.delassus = DMatrix::zeros(nw, nw);
         }
-        for c in 0..nw {
+        let dm = out.delassus.as_mut_slice();
+        for (c, (dcol, y)) in dm.chunks_exact_mut(nw).zip(self.y_cols.chunks_exact(n)).enumerate() {
             let (ca, ce) = self.hand_rows[c / 2];
-            for r in 0..nw {
+            for (r, (dv, w)) in dcol.iter_mut().zip(self.w_cols.chunks_exact(n)).enumerate() {
                 let (ra, re) = self.hand_rows[r / 2];
-                let (a, e) = (ca.max(ra), ce.min(re));
-                out.delassus[(r, c)] = dotp(&self.w_cols[r * n..(r + 1) * n], &self.y_cols[c * n..(c + 1) * n], a, e);
+                *dv = dotp(w, y, ca.max(ra), ce.min(re));
             }
         }
         let D = &out.delassus;
@@ -674,13 +674,16 @@ impl Forward {
             }
         }
         let a_rel = &mut self.a_rel;
+        // D f column by column (per row the same sum in the same order).
         a_rel.clear();
-        for r in 0..nw {
-            let mut v = 0.0;
-            for (c, fc) in f.iter().enumerate() {
-                v += D[(r, c)] * fc;
+        a_rel.resize(nw, 0.0);
+        for (dc, fc) in D.as_slice().chunks_exact(nw).zip(f.iter()) {
+            for (a, d) in a_rel.iter_mut().zip(dc) {
+                *a += d * fc;
             }
-            a_rel.push(a_free[r] + v);
+        }
+        for (a, af) in a_rel.iter_mut().zip(a_free) {
+            *a = af + *a;
         }
         let f_max = (0..nc).map(|ci| f[2 * ci]).fold(0.0f64, f64::max);
         let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -981,6 +984,9 @@ fn cholesky(M: &DMatrix<f64>, lo: &[usize], hi: &[usize], l: &mut [f64]) -> bool
         }
         let d = d.sqrt();
         l[j * n + j] = d;
+        if j + 1 >= hi[j] {
+            continue;
+        }
         let inv = 1.0 / d;
         for i in j + 1..hi[j] {
             let mut v = M[j * n + i];
