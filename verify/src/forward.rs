@@ -535,8 +535,13 @@ impl Forward {
         if out.delassus.shape() != (nw, nw) {
             out.delassus = DMatrix::zeros(nw, nw);
         }
+        // (`nw.max(1)`: no contact, no columns.)
         let dm = out.delassus.as_mut_slice();
-        for (c, (dcol, y)) in dm.chunks_exact_mut(nw).zip(self.y_cols.chunks_exact(n)).enumerate() {
+        for (c, (dcol, y)) in dm
+            .chunks_exact_mut(nw.max(1))
+            .zip(self.y_cols.chunks_exact(n))
+            .enumerate()
+        {
             let (ca, ce) = self.hand_rows[c / 2];
             for (r, (dv, w)) in dcol.iter_mut().zip(self.w_cols.chunks_exact(n)).enumerate() {
                 let (ra, re) = self.hand_rows[r / 2];
@@ -677,7 +682,7 @@ impl Forward {
         // D f column by column (per row the same sum in the same order).
         a_rel.clear();
         a_rel.resize(nw, 0.0);
-        for (dc, fc) in D.as_slice().chunks_exact(nw).zip(f.iter()) {
+        for (dc, fc) in D.as_slice().chunks_exact(nw.max(1)).zip(f.iter()) {
             for (a, d) in a_rel.iter_mut().zip(dc) {
                 *a += d * fc;
             }
