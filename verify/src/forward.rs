@@ -688,7 +688,7 @@ impl Forward {
             }
         }
         for (a, af) in a_rel.iter_mut().zip(a_free) {
-            *a = af + *a;
+            *a += af;
         }
         let f_max = (0..nc).map(|ci| f[2 * ci]).fold(0.0f64, f64::max);
         let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -898,6 +898,7 @@ impl Forward {
     /// `|v_N|` is bounded by the velocities of the object and of the link's
     /// joints (the contact point lies within `max(a, b)` of the centre and
     /// the capsule point within the rejection bound of it).
+    #[allow(clippy::too_many_arguments)]
     fn surely_open(
         &self,
         body: ContactBody,
@@ -917,7 +918,7 @@ impl Forward {
             (a2 * ne1 * ne1 + b2 * ne2 * ne2).sqrt()
         };
         let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
-        if !(dist > 0.0) {
+        if dist.is_nan() || dist <= 0.0 {
             return false;
         }
         let lb_near = dist - support([e[0] / dist, e[1] / dist]) - radius;
