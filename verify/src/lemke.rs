@@ -739,7 +739,8 @@ impl Lemke {
         );
         self.reserve(n);
         self.n = n;
-        let mut finite = M.as_slice().iter().all(|m| m.is_finite());
+        // (A fold without early exit: vectorised.)
+        let mut finite = M.as_slice().iter().fold(true, |f, m| f & m.is_finite());
         let mut q_nonneg = true;
         for &x in q.as_slice() {
             finite &= x.is_finite();
