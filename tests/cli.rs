@@ -108,6 +108,11 @@ fn bad_cases() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'stat
             "planner.dt_s",
         ),
         (
+            "touch looser than the verifier's contacts",
+            Box::new(|s| s["planner"]["touch_tolerance_m"] = json!(1e-3)),
+            "planner.touch_tolerance_m",
+        ),
+        (
             "no transition graph wanted",
             Box::new(|s| s["planner"]["graphs"] = json!(0)),
             "planner.graphs",

@@ -113,7 +113,7 @@ impl Default for ForwardOptions {
         ForwardOptions {
             gap_omega_rad_s: 0.0,
             slip_gain_per_s: 0.0,
-            activation_gap_m: 1e-4,
+            activation_gap_m: crate::scenario::CONTACT_ACTIVATION_GAP_M,
             stick_velocity_m_s: 1e-5,
             mode_tolerance: 1e-9,
             check_pmatrix: true,

@@ -315,6 +315,11 @@ impl Default for PlannerSettings {
 /// How far the object may reach past the palm's line and still count as touching, m.
 pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
 
+/// The verifier's default contact activation gap, m: a body this close to
+/// the object is in contact. A whole-arm touch (`planner.touch_tolerance_m`)
+/// may not be looser, or the plan would load a contact the verifier sees open.
+pub const CONTACT_ACTIVATION_GAP_M: f64 = 1e-4;
+
 /// Largest `planner.stabilisation_omega · planner.dt_s`: the critically
 /// damped stabilisation integrated with semi-implicit Euler stays accurate
 /// (and far from its stability limit near 1) below it.
@@ -590,6 +595,16 @@ impl PlannerSettings {
             return Err(FieldError::new("planner.grasp_candidates", "must be at least 1"));
         }
         positive("planner.touch_tolerance_m", self.touch_tolerance_m)?;
+        if self.touch_tolerance_m > CONTACT_ACTIVATION_GAP_M {
+            return Err(FieldError::new(
+                "planner.touch_tolerance_m",
+                format!(
+                    "{} m exceeds the verifier's contact activation gap {CONTACT_ACTIVATION_GAP_M} m: the plan \
+                     would put force on a contact the verifier sees open",
+                    self.touch_tolerance_m
+                ),
+            ));
+        }
         if self.sample_every == 0 {
             return Err(FieldError::new("planner.sample_every", "must be at least 1"));
         }

@@ -68,7 +68,7 @@ impl Default for VerifySettings {
             angle_tolerance_deg: 0.5,
             substeps: 1,
             gap_omega_rad_s: 50.0,
-            activation_gap_m: 1e-4,
+            activation_gap_m: crate::scenario::CONTACT_ACTIVATION_GAP_M,
             stick_velocity_m_s: 1e-5,
             mode_tolerance: 1e-9,
             max_penetration_m: 1e-3,
