@@ -926,8 +926,11 @@ fn run_segment_with<J: JacobianRow>(
     // steered to zero along the segment's blend, rather than pulled shut at
     // the stabilisation's rate, which would jolt the hand; the others are
     // held closed by the stabilisation alone.
-    let start_gaps: Vec<f64> = kin_of(&mut ws.frames, &state)
+    // The start's kinematics serve the first step too (`ws.frames` holds its frames).
+    let mut start_kin = Some(kin_of(&mut ws.frames, &state));
+    let start_gaps: Vec<f64> = start_kin
         .iter()
+        .flatten()
         .map(|c| if c.gap > OPEN_GAP { c.gap } else { 0.0 })
         .collect();
     let duration = (k1 - k0) as f64 * dt;
@@ -947,7 +950,7 @@ fn run_segment_with<J: JacobianRow>(
     for k in k0..k1 {
         let t = k as f64 * dt;
         let fail = |failure| TimedFailure { t, failure };
-        let kin = kin_of(&mut ws.frames, &state);
+        let kin = start_kin.take().unwrap_or_else(|| kin_of(&mut ws.frames, &state));
         check_geometry_at(model, settings, &links, &kin, &ws.frames, &state.theta).map_err(fail)?;
         let next = traj.at_step(k + 1 - k0, k1 - k0);
         let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt);
