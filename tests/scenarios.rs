@@ -13,13 +13,6 @@ use wholearm::trajectory::NominalTrajectory;
 use wholearm_verify::scenario::Scenario;
 use wholearm_verify::{VerifySettings, verify_plan};
 
-/// What a scenario is expected to give.
-#[derive(Clone, Copy, PartialEq, Debug)]
-enum Expect {
-    /// Planned, and the plan passes verification.
-    Verified,
-}
-
 /// What the chosen plan must contain.
 #[derive(Clone, Copy, PartialEq, Debug)]
 enum Feature {
@@ -32,16 +25,17 @@ enum Feature {
     Sliding,
 }
 
-/// (file, expected outcome, feature of the chosen plan)
-const LIBRARY: &[(&str, Expect, Feature)] = &[
-    ("paper_2002.json", Expect::Verified, Feature::WholeArm),
-    ("lift_only.json", Expect::Verified, Feature::Any),
-    ("heavy_low_friction.json", Expect::Verified, Feature::WholeArm),
-    ("disk.json", Expect::Verified, Feature::Any),
-    ("spin_disk.json", Expect::Verified, Feature::Sliding),
-    ("three_links.json", Expect::Verified, Feature::Any),
-    ("three_fingers.json", Expect::Verified, Feature::Any),
-    ("turn_back.json", Expect::Verified, Feature::Any),
+/// Every scenario is planned and its plan passes verification:
+/// (file, feature of the chosen plan)
+const LIBRARY: &[(&str, Feature)] = &[
+    ("paper_2002.json", Feature::WholeArm),
+    ("lift_only.json", Feature::Any),
+    ("heavy_low_friction.json", Feature::WholeArm),
+    ("disk.json", Feature::Any),
+    ("spin_disk.json", Feature::Sliding),
+    ("three_links.json", Feature::Any),
+    ("three_fingers.json", Feature::Any),
+    ("turn_back.json", Feature::Any),
 ];
 
 fn load(file: &str) -> Scenario {
@@ -58,15 +52,15 @@ fn every_data_file_is_listed() {
         .filter(|n| n.ends_with(".json"))
         .collect();
     names.sort();
-    let mut listed: Vec<String> = LIBRARY.iter().map(|(n, _, _)| n.to_string()).collect();
-    assert!(LIBRARY.iter().filter(|(_, e, _)| *e == Expect::Verified).count() >= 6);
+    let mut listed: Vec<String> = LIBRARY.iter().map(|(n, _)| n.to_string()).collect();
+    assert!(LIBRARY.len() >= 6);
     listed.sort();
     assert_eq!(names, listed, "data/ and the scenario table differ");
 }
 
 #[test]
 fn library_scenarios_plan_and_verify() {
-    for &(file, expect, feature) in LIBRARY {
+    for &(file, feature) in LIBRARY {
         let scenario = load(file);
         assert!(!scenario.description.is_empty(), "{file}: no description");
         let model = Model::new(&scenario);
@@ -90,9 +84,7 @@ fn library_scenarios_plan_and_verify() {
             r.final_position_error_m,
             r.final_angle_error_deg
         );
-        match expect {
-            Expect::Verified => assert!(r.passed, "{file}: verification {:?}", r.failures),
-        }
+        assert!(r.passed, "{file}: verification {:?}", r.failures);
         let modes: Vec<Mode> = p
             .segments
             .iter()
