@@ -9,16 +9,16 @@ use std::time::Duration;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::DMatrix;
 use wholearm::bench::parse_lcp_set;
-use wholearm::initial_grasp::{GraspCandidate, initial_grasps};
-use wholearm::model::Model;
-use wholearm::planner;
-use wholearm::sequence::{SegmentSpec, build_plan, run_one, run_sequence};
-use wholearm::trajectory::NominalTrajectory;
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_planner::initial_grasp::{GraspCandidate, initial_grasps};
+use wholearm_planner::model::Model;
+use wholearm_planner::planner;
+use wholearm_planner::sequence::{SegmentSpec, build_plan, run_one, run_sequence};
+use wholearm_planner::trajectory::NominalTrajectory;
 use wholearm_verify::forward::{Forward, ForwardOptions, StateRef};
 use wholearm_verify::lemke::Lemke;
-use wholearm_verify::plan::Plan;
 use wholearm_verify::pmatrix::pmatrix_test;
-use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_verify::{VerifySettings, verify_plan};
 
 /// Where the shared LCP sets live, relative to the crate.

@@ -10,12 +10,12 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::model::Model;
-use wholearm::planner;
 use wholearm::render::{RenderOptions, render};
-use wholearm_verify::plan::Plan;
-use wholearm_verify::scenario::Scenario;
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::Scenario;
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner;
 use wholearm_verify::verifier::rollout;
 use wholearm_verify::{VerifySettings, verify_plan};
 

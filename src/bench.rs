@@ -14,14 +14,14 @@ use std::fmt;
 use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector};
+use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_verify::lemke::{LcpStatus, Lemke};
-use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_verify::{VerifySettings, verify_plan};
 
-use crate::initial_grasp::initial_grasps;
-use crate::model::Model;
-use crate::planner;
-use crate::sequence::{build_plan, run_sequence};
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner;
+use wholearm_planner::sequence::{build_plan, run_sequence};
 
 /// Timing target per problem: repeat a solve until this much time has passed
 /// (so that sub-microsecond solves are resolved by `Instant`).

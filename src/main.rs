@@ -8,13 +8,13 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
-use wholearm::initial_grasp::{GraspCandidate, GraspError, initial_grasps};
-use wholearm::model::Model;
-use wholearm::planner::{self, SearchReport};
-use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
-use wholearm_verify::plan::Plan;
-use wholearm_verify::reference::{ReferenceSettings, compare};
-use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_planner::initial_grasp::{GraspCandidate, GraspError, initial_grasps};
+use wholearm_planner::model::Model;
+use wholearm_planner::planner::{self, SearchReport};
+use wholearm_planner::sequence::{build_plan, parse_sequence, run_sequence};
+use wholearm_reference::{ReferenceSettings, compare};
 use wholearm_verify::{VerifySettings, rollout, verify_plan};
 
 /// Plan and verify whole-arm manipulation with switching contact modes.

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use wholearm_verify::plan::Plan;
+use wholearm_formats::plan::Plan;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_wholearm"))

@@ -1,12 +1,12 @@
 //! Forward/inverse consistency between the planner and the independent
 //! verifier, and sabotaged plans that the verifier must reject.
 
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::model::Model;
-use wholearm::planner::chosen_plan;
-use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
-use wholearm_verify::plan::Plan;
-use wholearm_verify::scenario::Scenario;
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::Scenario;
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner::chosen_plan;
+use wholearm_planner::sequence::{build_plan, parse_sequence, run_sequence};
 use wholearm_verify::{ForwardOptions, VerifySettings, forward_instant, verify_plan};
 
 /// A plan of the `lift_only` scenario for `sequence`, with the `rank`-th grasp.
@@ -200,7 +200,7 @@ fn sabotaged_paper_plans_fail_verification_with_reasons() {
     let scenario = Scenario::paper();
     let model = Model::new(&scenario);
     let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
-    let (report, chosen) = wholearm::planner::plan(&model, &scenario, &grasps, |_| {});
+    let (report, chosen) = wholearm_planner::planner::plan(&model, &scenario, &grasps, |_| {});
     let chosen = chosen.expect("the paper task is planned");
     let good = chosen_plan(&model, &scenario, &grasps, &report, &chosen).expect("the chosen sequence reruns");
     let settings = VerifySettings::default();

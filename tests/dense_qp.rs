@@ -5,10 +5,10 @@
 use nalgebra::{DMatrix, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use wholearm::contact_mode::{ContactKind, Mode, ModeContact};
-use wholearm::dense_qp::QpOutcome;
-use wholearm::inverse::{Failure, contact_forces, contact_forces_clarabel, force_qp};
-use wholearm_verify::scenario::LinkRef;
+use wholearm_formats::scenario::LinkRef;
+use wholearm_planner::contact_mode::{ContactKind, Mode, ModeContact};
+use wholearm_planner::dense_qp::QpOutcome;
+use wholearm_planner::inverse::{Failure, contact_forces, contact_forces_clarabel, force_qp};
 
 /// A random mode of 2–4 contacts on an ellipse-like object, its `G_Aμ`, a
 /// random wrench and `μ_r`.

@@ -6,10 +6,10 @@
 
 use proptest::prelude::*;
 use serde_json::{Value, json};
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::model::Model;
-use wholearm_verify::plan::Plan;
-use wholearm_verify::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
 
 /// Every path to a leaf or container in `v`.
 fn paths(v: &Value, prefix: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
@@ -108,7 +108,7 @@ fn plan_text() -> String {
     let row = json!([0.0, 0.0, 0.0, 0.0]);
     let state = json!({"object": [0.0, 0.3, 0.35], "object_velocity": [0.0, 0.0, 0.0],
         "joint_angles_rad": [1.0, 1.0, 1.0, 1.0], "joint_velocities_rad_s": [0.0, 0.0, 0.0, 0.0]});
-    let digest = wholearm_verify::plan::scenario_digest(&Scenario::paper());
+    let digest = wholearm_formats::plan::scenario_digest(&Scenario::paper());
     json!({
         "format": 1, "scenario": scenario, "scenario_digest": digest, "dt_s": 0.001, "initial_state": state,
         "tau": vec![row; 2000], "segments": [{"t0_s": 0.0, "t1_s": 2.0, "mode": "R1R2"}],

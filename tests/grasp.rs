@@ -3,12 +3,12 @@
 //! Also the mode enumeration of (22), (23) for the paper's hand.
 
 use nalgebra::Vector3;
-use wholearm::contact_mode::{Mode, allowed_modes};
-use wholearm::geometry::{contact_kinematics, contact_side};
-use wholearm::grasp::grasp_matrices;
-use wholearm::inverse::{Failure, contact_forces};
-use wholearm::model::Model;
-use wholearm_verify::scenario::{LinkRef, Scenario};
+use wholearm_formats::scenario::{LinkRef, Scenario};
+use wholearm_planner::contact_mode::{Mode, allowed_modes};
+use wholearm_planner::geometry::{contact_kinematics, contact_side};
+use wholearm_planner::grasp::grasp_matrices;
+use wholearm_planner::inverse::{Failure, contact_forces};
+use wholearm_planner::model::Model;
 
 const R: f64 = 0.1;
 const M: f64 = 2.0;

@@ -4,10 +4,10 @@
 
 use nalgebra::DVector;
 use proptest::prelude::*;
-use wholearm::dual::V2;
-use wholearm::geometry::{contact_kinematics, contact_side, edge_contact, point_ellipse_signed_distance};
-use wholearm::model::Model;
-use wholearm_verify::scenario::{LinkRef, Scenario};
+use wholearm_formats::scenario::{LinkRef, Scenario};
+use wholearm_planner::dual::V2;
+use wholearm_planner::geometry::{contact_kinematics, contact_side, edge_contact, point_ellipse_signed_distance};
+use wholearm_planner::model::Model;
 
 fn paper() -> (Scenario, Model) {
     let s = Scenario::paper();

@@ -7,14 +7,14 @@ use std::path::Path;
 use std::process::Command;
 
 use nalgebra::{DMatrix, DVector, Vector3};
-use wholearm::contact_mode::ContactKind;
-use wholearm::geometry::{contact_kinematics, contact_side};
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::model::Model;
-use wholearm::planner::{SearchReport, plan};
-use wholearm::sequence::run_sequence;
-use wholearm_verify::plan::Plan;
-use wholearm_verify::scenario::Scenario;
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::Scenario;
+use wholearm_planner::contact_mode::ContactKind;
+use wholearm_planner::geometry::{contact_kinematics, contact_side};
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner::{SearchReport, plan};
+use wholearm_planner::sequence::run_sequence;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_wholearm"))
@@ -192,7 +192,7 @@ fn every_planned_instant_satisfies_the_conditions() {
 #[test]
 fn frictionless_task_exits_1_with_a_failure_table_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let mut s: serde_json::Value = serde_json::from_str(wholearm_verify::scenario::PAPER_SCENARIO_JSON).unwrap();
+    let mut s: serde_json::Value = serde_json::from_str(wholearm_formats::scenario::PAPER_SCENARIO_JSON).unwrap();
     s["friction"] = serde_json::json!(0.0);
     let path = dir.path().join("mu0.json");
     std::fs::write(&path, s.to_string()).unwrap();
@@ -218,7 +218,7 @@ fn frictionless_task_exits_1_with_a_failure_table_and_writes_nothing() {
 #[test]
 fn tiny_budget_exits_1_with_the_furthest_time() {
     let dir = tempfile::tempdir().unwrap();
-    let mut s: serde_json::Value = serde_json::from_str(wholearm_verify::scenario::PAPER_SCENARIO_JSON).unwrap();
+    let mut s: serde_json::Value = serde_json::from_str(wholearm_formats::scenario::PAPER_SCENARIO_JSON).unwrap();
     s["planner"]["max_expansions"] = serde_json::json!(1);
     s["planner"]["max_draws"] = serde_json::json!(1);
     s["planner"]["grasp_candidates"] = serde_json::json!(1);

@@ -3,12 +3,12 @@
 //! on which contacts stay closed; the open-loop figures are reported and
 //! asserted only as far as they are reproducible (completion, contacts).
 
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::model::Model;
-use wholearm::planner::{chosen_plan, plan};
+use wholearm_formats::scenario::Scenario;
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner::{chosen_plan, plan};
+use wholearm_reference::{ReferenceSettings, compare};
 use wholearm_verify::VerifySettings;
-use wholearm_verify::reference::{ReferenceSettings, compare};
-use wholearm_verify::scenario::Scenario;
 
 #[test]
 fn paper_plan_tracked_in_rapier_reaches_the_goal_and_contacts_agree() {

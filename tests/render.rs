@@ -10,13 +10,13 @@ use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::model::Model;
-use wholearm::planner::{self, SearchReport};
 use wholearm::render::{RenderError, RenderOptions, RenderedFile, render};
-use wholearm::sequence::{build_plan, parse_sequence, run_sequence};
-use wholearm_verify::plan::Plan;
-use wholearm_verify::scenario::Scenario;
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::Scenario;
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner::{self, SearchReport};
+use wholearm_planner::sequence::{build_plan, parse_sequence, run_sequence};
 use wholearm_verify::verifier::{Trajectory, rollout};
 use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 

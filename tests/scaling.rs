@@ -5,11 +5,11 @@
 
 use std::time::Instant;
 
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::model::Model;
-use wholearm::planner;
-use wholearm::sequence::{build_plan, run_sequence};
-use wholearm_verify::scenario::{LinkRef, PAPER_SCENARIO_JSON, Scenario};
+use wholearm_formats::scenario::{LinkRef, PAPER_SCENARIO_JSON, Scenario};
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner;
+use wholearm_planner::sequence::{build_plan, run_sequence};
 use wholearm_verify::{VerifySettings, verify_plan};
 
 /// `(plan s, steps, verify ms, verified)` or why there is no plan.

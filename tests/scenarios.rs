@@ -3,14 +3,14 @@
 
 use std::path::Path;
 
-use wholearm::contact_mode::{Mode, allowed_modes};
-use wholearm::initial_grasp::initial_grasps;
-use wholearm::inverse::Failure;
-use wholearm::model::Model;
-use wholearm::planner::{chosen_plan, plan};
-use wholearm::sequence::{SegmentSpec, run_one};
-use wholearm::trajectory::NominalTrajectory;
-use wholearm_verify::scenario::Scenario;
+use wholearm_formats::scenario::Scenario;
+use wholearm_planner::contact_mode::{Mode, allowed_modes};
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::inverse::Failure;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner::{chosen_plan, plan};
+use wholearm_planner::sequence::{SegmentSpec, run_one};
+use wholearm_planner::trajectory::NominalTrajectory;
 use wholearm_verify::{VerifySettings, verify_plan};
 
 /// What the chosen plan must contain.

@@ -6,10 +6,10 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write;
 
-use wholearm_verify::plan::Plan;
+use wholearm_formats::plan::Plan;
 
 use super::svg::{esc, n, open};
-use crate::planner::SearchReport;
+use wholearm_planner::planner::SearchReport;
 
 /// A subgoal.
 struct Node {
@@ -100,7 +100,7 @@ impl Graph {
     fn from_segments(plan: &Plan) -> Graph {
         let contacts_of = |mode: &str| -> Vec<String> {
             let mut out = Vec::new();
-            let model = crate::model::Model::new(&plan.scenario);
+            let model = wholearm_planner::model::Model::new(&plan.scenario);
             for (f, l, _) in super::scene::parse_label(&model, mode) {
                 out.push(format!("{}.{}", f + 1, l + 1));
             }

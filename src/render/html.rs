@@ -12,14 +12,14 @@
 use std::fmt::Write;
 
 use serde_json::{Value, json};
-use wholearm_verify::plan::Plan;
+use wholearm_formats::plan::Plan;
 use wholearm_verify::verifier::{Trajectory, VerifyReport};
 
 use super::RenderOptions;
 use super::scene::{Frame, Scene, state_frame};
 use super::snapshots::{FORCE, FREE, ROLLING, SLIDING};
 use super::svg::{esc, inline};
-use crate::model::Model;
+use wholearm_planner::model::Model;
 
 fn r5(x: f64) -> f64 {
     if x.is_finite() { (x * 1e5).round() / 1e5 } else { 0.0 }

@@ -22,11 +22,11 @@ mod scene;
 mod snapshots;
 mod svg;
 
-use wholearm_verify::plan::Plan;
+use wholearm_formats::plan::Plan;
 use wholearm_verify::verifier::{Trajectory, VerifyReport};
 
-use crate::model::Model;
-use crate::planner::SearchReport;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner::SearchReport;
 
 pub use scene::{ContactDraw, Frame, LinkDraw, LinkKind};
 

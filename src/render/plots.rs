@@ -5,11 +5,11 @@
 use std::sync::Once;
 
 use plotters::prelude::*;
-use wholearm_verify::plan::Plan;
+use wholearm_formats::plan::Plan;
 use wholearm_verify::verifier::Trajectory;
 
 use super::RenderError;
-use crate::model::Model;
+use wholearm_planner::model::Model;
 
 /// DejaVu Sans (see `assets/DejaVuSans-LICENSE.txt`): plotters measures text
 /// with it; the SVG names the family and the viewer draws it.
@@ -73,7 +73,7 @@ fn series(label: impl Into<String>, color: RGBColor, dashed: bool, points: Vec<(
 fn rollout_samples<'a>(
     traj: &'a Trajectory,
     every_s: f64,
-) -> impl Iterator<Item = (f64, &'a wholearm_verify::plan::State)> + 'a {
+) -> impl Iterator<Item = (f64, &'a wholearm_formats::plan::State)> + 'a {
     let stride = ((every_s / traj.dt_s).round() as usize).max(1);
     let last = traj.states.len() - 1;
     traj.states
@@ -131,7 +131,7 @@ fn panels(model: &Model, plan: &Plan, rollouts: &[(&str, &Trajectory)]) -> Vec<P
     ang.push(series("φ, plan", PALETTE[0], false, plan_phi));
     for (r, (name, traj)) in rollouts.iter().enumerate() {
         let c = PALETTE[(2 + r) % PALETTE.len()];
-        let pts: Vec<(f64, &wholearm_verify::plan::State)> = rollout_samples(traj, sample_dt).collect();
+        let pts: Vec<(f64, &wholearm_formats::plan::State)> = rollout_samples(traj, sample_dt).collect();
         let (cx, cz) = (
             PALETTE[(2 + 2 * r) % PALETTE.len()],
             PALETTE[(3 + 2 * r) % PALETTE.len()],

@@ -1,10 +1,10 @@
 //! What is drawn at one instant: link segments, object pose, contacts and
 //! their forces, computed with the planner's [`Model`] from a state.
 
-use wholearm_verify::plan::{Plan, PlannedSample, State};
+use wholearm_formats::plan::{Plan, PlannedSample, State};
 
 use super::RenderOptions;
-use crate::model::Model;
+use wholearm_planner::model::Model;
 
 /// How a link is drawn: the paper draws a rolling contact's link thick and a
 /// sliding one's thin.

@@ -3,12 +3,12 @@
 
 use std::fmt::Write;
 
-use wholearm_verify::plan::Plan;
+use wholearm_formats::plan::Plan;
 
 use super::RenderOptions;
 use super::scene::{Frame, LinkKind, Scene, norm};
 use super::svg::{arrow, esc, n, open, time};
-use crate::model::Model;
+use wholearm_planner::model::Model;
 
 /// Colours and widths, shared with the HTML page.
 pub const ROLLING: (&str, f64) = ("#1f4e9a", 7.0);

@@ -43,12 +43,12 @@ use crate::contact::{
 };
 use crate::jet::Real;
 use crate::lemke::{LcpStatus, Lemke, SolvePath};
-use crate::plan::State;
 #[cfg(doc)]
 use crate::pmatrix::pmatrix_test;
 use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_certified, pmatrix_small_certified};
-use crate::scenario::Scenario;
 use crate::world::{ChainPose, Model, perp, sub};
+use wholearm_formats::plan::State;
+use wholearm_formats::scenario::Scenario;
 
 /// The mode a contact is in, as the LCP solution says.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -113,7 +113,7 @@ impl Default for ForwardOptions {
         ForwardOptions {
             gap_omega_rad_s: 0.0,
             slip_gain_per_s: 0.0,
-            activation_gap_m: crate::scenario::CONTACT_ACTIVATION_GAP_M,
+            activation_gap_m: wholearm_formats::scenario::CONTACT_ACTIVATION_GAP_M,
             stick_velocity_m_s: 1e-5,
             mode_tolerance: 1e-9,
             check_pmatrix: true,

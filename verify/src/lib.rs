@@ -1,9 +1,9 @@
 //! `wholearm-verify`: the independent physics referee of wholearm plans.
 //!
-//! It owns the file formats ([`scenario`], [`plan`]) so that the planner
-//! crate depends on it and never the reverse, and it computes its own
-//! geometry, dynamics and contact forces: it shares no kinematics, dynamics or
-//! contact code with the planner (DESIGN.md, "Independence rule").
+//! It reads the file formats of `wholearm-formats` (the only crate it shares
+//! with the planner) and computes its own geometry, dynamics, contact forces,
+//! LCP and P-matrix test: it shares no kinematics, dynamics, contact or
+//! condition code with the planner (DESIGN.md, "Independence rule").
 #![warn(missing_docs)]
 #![allow(non_snake_case)]
 
@@ -11,10 +11,7 @@ pub mod contact;
 pub mod forward;
 pub mod jet;
 pub mod lemke;
-pub mod plan;
 pub mod pmatrix;
-pub mod reference;
-pub mod scenario;
 pub mod verifier;
 pub mod world;
 

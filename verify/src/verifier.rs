@@ -23,9 +23,9 @@ use serde::Serialize;
 
 use crate::forward::{ContactMode, Forward, ForwardOptions, InstantResult, StateRef, TangentialHint};
 use crate::lemke::LcpStatus;
-use crate::plan::{Plan, State};
-use crate::scenario::Scenario;
 use crate::world::Model;
+use wholearm_formats::plan::{Plan, State};
+use wholearm_formats::scenario::Scenario;
 
 /// Settings of the verifier. Every field has a default (in brackets).
 #[derive(Debug, Clone, PartialEq)]
@@ -68,7 +68,7 @@ impl Default for VerifySettings {
             angle_tolerance_deg: 0.5,
             substeps: 1,
             gap_omega_rad_s: 50.0,
-            activation_gap_m: crate::scenario::CONTACT_ACTIVATION_GAP_M,
+            activation_gap_m: wholearm_formats::scenario::CONTACT_ACTIVATION_GAP_M,
             stick_velocity_m_s: 1e-5,
             mode_tolerance: 1e-9,
             max_penetration_m: 1e-3,

@@ -16,7 +16,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::jet::Real;
-use crate::scenario::Scenario;
+use wholearm_formats::scenario::Scenario;
 
 /// `v` turned by +90°.
 #[inline]

@@ -6,11 +6,11 @@
 mod common;
 
 use common::*;
+use wholearm_formats::plan::State;
+use wholearm_formats::scenario::Shape;
 use wholearm_verify::forward::{ContactMode, ForwardOptions, a_matrix, forward_instant};
 use wholearm_verify::lemke::LcpStatus;
-use wholearm_verify::plan::State;
 use wholearm_verify::pmatrix::pmatrix_test;
-use wholearm_verify::scenario::Shape;
 use wholearm_verify::verifier::{VerifySettings, rollout, verify_plan};
 
 #[test]
@@ -28,11 +28,7 @@ fn static_grasp_forces_match_hand_derivation() {
         );
     }
     for c in &r.contacts {
-        assert!(
-            (c.f_n - f_n).abs() < 1e-9 * f_n,
-            "f_N {} vs hand-derived {f_n}",
-            c.f_n
-        );
+        assert!((c.f_n - f_n).abs() < 1e-9 * f_n, "f_N {} vs hand-derived {f_n}", c.f_n);
         assert!(c.f_t.abs() < 1e-9, "f_T {}", c.f_t);
         assert!(c.gap_m.abs() < 1e-12);
     }
@@ -44,17 +40,9 @@ fn static_grasp_forces_match_hand_derivation() {
 fn static_grasp_held_at_rest_stays_put() {
     let (sc, state, tau, _) = disk_hold();
     let plan = constant_plan(&sc, &state, &tau);
-    let traj = rollout(
-        &sc,
-        &state,
-        &plan.tau,
-        plan.dt_s,
-        &VerifySettings::default(),
-    );
+    let traj = rollout(&sc, &state, &plan.tau, plan.dt_s, &VerifySettings::default());
     let last = traj.states.last().unwrap();
-    let drift = ((last.object[0] - state.object[0]).powi(2)
-        + (last.object[1] - state.object[1]).powi(2))
-    .sqrt();
+    let drift = ((last.object[0] - state.object[0]).powi(2) + (last.object[1] - state.object[1]).powi(2)).sqrt();
     let jd = last
         .joint_angles_rad
         .iter()
@@ -95,16 +83,11 @@ fn reversed_torques_separate_the_fingers() {
 }
 
 /// Both fingers pointing straight down, out of the way of anything on the palm.
-const FINGERS_DOWN: [f64; 4] = [
-    -std::f64::consts::FRAC_PI_2,
-    0.0,
-    -std::f64::consts::FRAC_PI_2,
-    0.0,
-];
+const FINGERS_DOWN: [f64; 4] = [-std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2, 0.0];
 
 /// A disk resting on the palm, fingers out of the way,
 /// gravity tilted 30° along +x; μ = 0.3 < tan 30°.
-fn disk_on_palm(inertia_factor: f64) -> (wholearm_verify::scenario::Scenario, State) {
+fn disk_on_palm(inertia_factor: f64) -> (wholearm_formats::scenario::Scenario, State) {
     let (r, m) = (0.05, 1.0);
     let g = 9.81;
     let sc = scenario(
@@ -180,16 +163,8 @@ fn pmatrix_test_on_known_cases() {
     // A = 1/m + r_x (r_x − μ σ r_z)/I < 0 for σ r_x r_z > 0 large enough.
     let (a, b, m) = (0.3, 0.01, 1.0);
     let inertia = m * (a * a + b * b) / 4.0;
-    let mut sc = scenario(
-        Shape::Ellipse {
-            semi_axes_m: [a, b],
-        },
-        m,
-        inertia,
-        [0.0, -9.81],
-        2.0,
-    );
-    sc.palm = wholearm_verify::scenario::Palm {
+    let mut sc = scenario(Shape::Ellipse { semi_axes_m: [a, b] }, m, inertia, [0.0, -9.81], 2.0);
+    sc.palm = wholearm_formats::scenario::Palm {
         from_m: [-1.0, 0.0],
         to_m: [1.0, 0.0],
     };
@@ -209,11 +184,7 @@ fn pmatrix_test_on_known_cases() {
     let rx = contacts[0].point_m[0];
     let rz = contacts[0].point_m[1] - h;
     let expect = 1.0 / m + rx * (rx - 2.0 * rz) / inertia;
-    assert!(
-        (A[(0, 0)] - expect).abs() < 1e-9,
-        "{} vs {expect}",
-        A[(0, 0)]
-    );
+    assert!((A[(0, 0)] - expect).abs() < 1e-9, "{} vs {expect}", A[(0, 0)]);
     assert!(expect < 0.0);
     let rep = pmatrix_test(&A);
     assert!(!rep.is_p && rep.min_minor < 0.0);
@@ -239,13 +210,7 @@ fn sabotaged_holding_torque_fails_verification() {
     );
     assert!(!report.passed);
     assert!(!report.reached);
-    assert!(
-        !report.failures.is_empty()
-            && report
-                .failures
-                .iter()
-                .any(|f| f.contains("goal not reached"))
-    );
+    assert!(!report.failures.is_empty() && report.failures.iter().any(|f| f.contains("goal not reached")));
     assert!(report.max_object_deviation_m > 0.002);
 }
 
@@ -265,11 +230,7 @@ fn sliding_disk_rollout_follows_coulomb_motion() {
     let ax = gx + 0.3 * gz;
     let last = traj.states.last().unwrap();
     let x = ax * 1e-6 * 200.0 * 201.0 / 2.0;
-    assert!(
-        (last.object[0] - x).abs() < 1e-9 * x,
-        "x {} vs {x}",
-        last.object[0]
-    );
+    assert!((last.object[0] - x).abs() < 1e-9 * x, "x {} vs {x}", last.object[0]);
     assert!(
         (last.object[1] - 0.05).abs() < 1e-6,
         "stays on the palm: z {}",

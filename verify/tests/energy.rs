@@ -2,8 +2,8 @@
 
 mod common;
 
-use wholearm_verify::plan::State;
-use wholearm_verify::scenario::Shape;
+use wholearm_formats::plan::State;
+use wholearm_formats::scenario::Shape;
 use wholearm_verify::verifier::{VerifySettings, rollout};
 use wholearm_verify::world::Model;
 
@@ -33,9 +33,7 @@ fn drift(dt: f64, duration: f64) -> f64 {
     let scale = 0.5 * 4.0 * 0.5 * 9.81 * 0.6; // ≈ the swing of potential energy
     traj.states
         .iter()
-        .map(|s| {
-            (model.hand_energy(&s.joint_angles_rad, &s.joint_velocities_rad_s) - e0).abs() / scale
-        })
+        .map(|s| (model.hand_energy(&s.joint_angles_rad, &s.joint_velocities_rad_s) - e0).abs() / scale)
         .fold(0.0, f64::max)
 }
 

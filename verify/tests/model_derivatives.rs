@@ -4,10 +4,8 @@
 mod common;
 
 use nalgebra::{DMatrix, DVector};
-use wholearm_verify::contact::{
-    ContactBody, ContactFrame, ContactScratch, Feature, contact_frame, gap,
-};
-use wholearm_verify::scenario::{Scenario, Shape};
+use wholearm_formats::scenario::{Scenario, Shape};
+use wholearm_verify::contact::{ContactBody, ContactFrame, ContactScratch, Feature, contact_frame, gap};
 use wholearm_verify::world::{ChainPose, Model};
 
 fn paper_like(radius: f64) -> Scenario {
@@ -98,18 +96,13 @@ fn gap_gradient_is_wrench_and_minus_hand_jacobian() {
         for (c, body, feature) in cases() {
             let fr = frame(&model, body, &c);
             assert_eq!(fr.feature, feature, "{body:?}: feature");
-            assert!(
-                fr.gap.abs() < 0.05,
-                "{body:?}: case near contact: gap {}",
-                fr.gap
-            );
+            assert!(fr.gap.abs() < 0.05, "{body:?}: case near contact: gap {}", fr.gap);
             let h = 1e-6;
             for i in 0..3 {
                 let (mut qp, mut qm) = (c.q, c.q);
                 qp[i] += h;
                 qm[i] -= h;
-                let fd =
-                    (gap(&model, body, &qp, &c.th) - gap(&model, body, &qm, &c.th)) / (2.0 * h);
+                let fd = (gap(&model, body, &qp, &c.th) - gap(&model, body, &qm, &c.th)) / (2.0 * h);
                 assert!(
                     (fd - fr.G_N[i]).abs() < 1e-8,
                     "{body:?} ∂d/∂q{i}: fd {fd} vs G_N {}",
@@ -137,22 +130,14 @@ fn gap_rate_and_curvature_term_match_finite_differences() {
     for (c, body, _) in cases() {
         let fr = frame(&model, body, &c);
         let at = |t: f64| {
-            let q = [
-                c.q[0] + t * c.qd[0],
-                c.q[1] + t * c.qd[1],
-                c.q[2] + t * c.qd[2],
-            ];
+            let q = [c.q[0] + t * c.qd[0], c.q[1] + t * c.qd[1], c.q[2] + t * c.qd[2]];
             let th: Vec<f64> = c.th.iter().zip(&c.thd).map(|(a, b)| a + t * b).collect();
             gap(&model, body, &q, &th)
         };
         let h = 1e-4;
         let d1 = (at(h) - at(-h)) / (2.0 * h);
         let d2 = (at(h) - 2.0 * at(0.0) + at(-h)) / (h * h);
-        assert!(
-            (d1 - fr.v_N).abs() < 1e-8,
-            "{body:?}: ḋ fd {d1} vs v_N {}",
-            fr.v_N
-        );
+        assert!((d1 - fr.v_N).abs() < 1e-8, "{body:?}: ḋ fd {d1} vs v_N {}", fr.v_N);
         assert!(
             (d2 - fr.b_N).abs() < 1e-5 * (1.0 + d2.abs()),
             "{body:?}: d̈ fd {d2} vs b_N {}",
@@ -174,10 +159,7 @@ fn carry_link(model: &Model, f: usize, k: usize, th0: &[f64], th: &[f64], p: [f6
     let r = [p[0] - p0[0], p[1] - p0[1]];
     let (s_, w_) = (r[0] * u0[0] + r[1] * u0[1], -r[0] * u0[1] + r[1] * u0[0]);
     let (p1, u1) = model.link_frame::<f64>(f, k, th);
-    [
-        p1[0] + s_ * u1[0] - w_ * u1[1],
-        p1[1] + s_ * u1[1] + w_ * u1[0],
-    ]
+    [p1[0] + s_ * u1[0] - w_ * u1[1], p1[1] + s_ * u1[1] + w_ * u1[0]]
 }
 
 #[test]
@@ -192,9 +174,7 @@ fn material_point_velocities_and_tangential_acceleration_match_finite_difference
         let fr = frame(&model, body, &c);
         let cfg = |t: f64| {
             let q = [0, 1, 2].map(|i| c.q[i] + t * c.qd[i] + 0.5 * t * t * qdd[i]);
-            let th: Vec<f64> = (0..4)
-                .map(|j| c.th[j] + t * c.thd[j] + 0.5 * t * t * thdd[j])
-                .collect();
+            let th: Vec<f64> = (0..4).map(|j| c.th[j] + t * c.thd[j] + 0.5 * t * t * thdd[j]).collect();
             (q, th)
         };
         let rel = |t: f64| {
@@ -205,12 +185,7 @@ fn material_point_velocities_and_tangential_acceleration_match_finite_difference
         };
         let h = 1e-4;
         let (p, z, m) = (rel(h), rel(0.0), rel(-h));
-        let vel = |i: usize| {
-            [
-                (p[i][0] - m[i][0]) / (2.0 * h),
-                (p[i][1] - m[i][1]) / (2.0 * h),
-            ]
-        };
+        let vel = |i: usize| [(p[i][0] - m[i][0]) / (2.0 * h), (p[i][1] - m[i][1]) / (2.0 * h)];
         let acc = |i: usize| {
             [
                 (p[i][0] - 2.0 * z[i][0] + m[i][0]) / (h * h),
@@ -243,11 +218,7 @@ fn mass_and_bias(model: &Model, th: &[f64], thd: &[f64]) -> (DMatrix<f64>, DVect
 #[test]
 fn hand_mass_matrix_is_spd_and_gives_kinetic_energy() {
     let model = Model::new(&paper_like(0.0));
-    for th in [
-        [1.75, -0.9, 1.3, 0.8],
-        [0.0, 0.0, 0.0, 0.0],
-        [3.0, 2.5, -1.0, -2.9],
-    ] {
+    for th in [[1.75, -0.9, 1.3, 0.8], [0.0, 0.0, 0.0, 0.0], [3.0, 2.5, -1.0, -2.9]] {
         let thd = [0.7, -1.1, 0.4, 2.0];
         let (m, _) = mass_and_bias(&model, &th, &thd);
         assert!((&m - m.transpose()).amax() < 1e-15);
@@ -256,10 +227,7 @@ fn hand_mass_matrix_is_spd_and_gives_kinetic_energy() {
         let v = DVector::from_row_slice(&thd);
         let ke = 0.5 * (v.transpose() * &m * &v)[0];
         let e = model.hand_energy(&th, &thd) - model.hand_energy(&th, &[0.0; 4]);
-        assert!(
-            (ke - e).abs() < 1e-13,
-            "½θ̇ᵀMaθ̇ = {ke}, energy difference {e}"
-        );
+        assert!((ke - e).abs() < 1e-13, "½θ̇ᵀMaθ̇ = {ke}, energy difference {e}");
     }
 }
 
@@ -277,15 +245,10 @@ fn coriolis_and_gravity_terms_match_the_lagrangian() {
         let (mut tp, mut tm) = (th, th);
         tp[k] += h;
         tm[k] -= h;
-        let dm =
-            (mass_and_bias(&model, &tp, &thd).0 - mass_and_bias(&model, &tm, &thd).0) / (2.0 * h);
+        let dm = (mass_and_bias(&model, &tp, &thd).0 - mass_and_bias(&model, &tm, &thd).0) / (2.0 * h);
         expect += &dm * &v * thd[k];
         expect[k] -= 0.5 * (v.transpose() * &dm * &v)[0];
-        expect[k] +=
-            (model.hand_energy(&tp, &[0.0; 4]) - model.hand_energy(&tm, &[0.0; 4])) / (2.0 * h);
+        expect[k] += (model.hand_energy(&tp, &[0.0; 4]) - model.hand_energy(&tm, &[0.0; 4])) / (2.0 * h);
     }
-    assert!(
-        (&ga - &expect).amax() < 1e-7,
-        "ga {ga} vs Lagrangian {expect}"
-    );
+    assert!((&ga - &expect).amax() < 1e-7, "ga {ga} vs Lagrangian {expect}");
 }

@@ -1,8 +1,8 @@
 //! Hand-built scenarios and plans shared by the verifier's tests.
 #![allow(dead_code)]
 
-use wholearm_verify::plan::{Cost, Plan, PlannedSample, Segment, State};
-use wholearm_verify::scenario::*;
+use wholearm_formats::plan::{Cost, Plan, PlannedSample, Segment, State};
+use wholearm_formats::scenario::*;
 
 pub fn link() -> Link {
     Link {
@@ -124,9 +124,9 @@ pub fn constant_plan(sc: &Scenario, state: &State, tau: &[f64]) -> Plan {
         contacts: vec![],
     };
     Plan {
-        format: wholearm_verify::plan::PLAN_FORMAT,
+        format: wholearm_formats::plan::PLAN_FORMAT,
         scenario: sc.clone(),
-        scenario_digest: wholearm_verify::plan::scenario_digest(sc),
+        scenario_digest: wholearm_formats::plan::scenario_digest(sc),
         dt_s: dt,
         initial_state: state.clone(),
         tau: vec![tau.to_vec(); steps],

@@ -10,7 +10,7 @@
 //! the object's is `Mo q̈ = G_Aμ f_A + go` (12).
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
-use wholearm_verify::scenario::{LinkRef, Scenario, Shape};
+use wholearm_formats::scenario::{LinkRef, Scenario, Shape};
 
 use crate::dual::{Dual, Real, V2};
 

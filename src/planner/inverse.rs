@@ -16,7 +16,7 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
 use nalgebra::{DMatrix, DVector, DVectorView, SMatrix, SVector, Vector3};
-use wholearm_verify::scenario::{LinkRef, PlannerSettings};
+use wholearm_formats::scenario::{LinkRef, PlannerSettings};
 
 use crate::contact_mode::{ContactKind, Mode, contact_token};
 use crate::dense_qp::{KMAX, QpOutcome, SmallQp};

@@ -16,7 +16,7 @@
 use std::f64::consts::PI;
 
 use nalgebra::{DMatrix, DVector};
-use wholearm_verify::scenario::{FieldError, LinkRef, Scenario};
+use wholearm_formats::scenario::{FieldError, LinkRef, Scenario};
 
 use crate::geometry::{contact_kinematics, contact_side, link_object_distance};
 use crate::inverse::{HandObjectState, check_geometry};

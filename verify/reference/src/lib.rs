@@ -16,7 +16,7 @@
 //!    joint angles (relative, from the link bodies' poses) and the contacts
 //!    (which bodies carry force, whether each slips).
 //! 3. [`lemke_rollout`]: the verifier's rollout with the same optional PD
-//!    tracking, built on the public [`crate::forward::Forward`] API.
+//!    tracking, built on the public [`wholearm_verify::forward::Forward`] API.
 //! 4. [`compare`]: both beside the plan, open loop and tracked
 //!    ([`ComparisonReport`]); [`sensitivity_sweep`] varies rapier's polygon
 //!    resolution, substeps and contact softness.
@@ -51,7 +51,7 @@ pub use tracking::{JointReference, Tracking};
 
 use serde::Serialize;
 
-use crate::plan::Plan;
+use wholearm_formats::plan::Plan;
 
 /// Settings of the rapier reference. Every field has a default (in brackets).
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -26,8 +26,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use wholearm_verify::plan::Plan;
-use wholearm_verify::scenario::{CostKind, LinkRef, Scenario};
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
 
 use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;

@@ -34,13 +34,14 @@
 //! from the Lemke state every 0.1 s ends each window 0.21 mm (rms) from it
 //! while sliding and 0.13 mm while rolling.
 
+#[path = "../../tests/common/mod.rs"]
 mod common;
 
 use common::{constant_plan, scenario};
+use wholearm_formats::plan::{Plan, State};
+use wholearm_formats::scenario::*;
+use wholearm_reference::{ReferenceSettings, rapier_rollout};
 use wholearm_verify::forward::{ContactMode, ForwardOptions, forward_instant};
-use wholearm_verify::plan::{Plan, State};
-use wholearm_verify::reference::{ReferenceSettings, rapier_rollout};
-use wholearm_verify::scenario::*;
 use wholearm_verify::verifier::{VerifySettings, rollout};
 
 const G: f64 = 9.81;

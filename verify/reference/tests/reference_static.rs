@@ -12,11 +12,12 @@
 //! 0.11°; with rapier's own 30 Hz / ζ 10 contacts and a 128-gon: 1.5e-3 m).
 //! With PD tracking rapier drifts 1.6e-5 m, bound 1e-4 m.
 
+#[path = "../../tests/common/mod.rs"]
 mod common;
 
 use common::{constant_plan, disk_hold};
-use wholearm_verify::plan::Plan;
-use wholearm_verify::reference::{ReferenceSettings, Tracking, lemke_rollout, rapier_rollout};
+use wholearm_formats::plan::Plan;
+use wholearm_reference::{ReferenceSettings, Tracking, lemke_rollout, rapier_rollout};
 use wholearm_verify::verifier::{VerifySettings, rollout};
 
 fn hold_plan() -> Plan {

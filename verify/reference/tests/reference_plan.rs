@@ -1,7 +1,7 @@
 //! A real plan replayed in rapier beside the verifier's Lemke rollout.
 //!
 //! Fixture `data/lift_only_plan.json`: written in this worktree by
-//! `cargo run --release -- plan data/lift_only.json --sequence 0:2:R1R2 --out verify/tests/data/lift_only_plan.json`
+//! `cargo run --release -- plan data/lift_only.json --sequence 0:2:R1R2 --out verify/reference/tests/data/lift_only_plan.json`
 //! (the paper's hand and ellipse lifted 0.10 m toward the palm in 2 s, one
 //! rolling segment R1R2; cost 96.57 N²m²s, friction margin 0.100: finger 1's
 //! contact rides at |f_T| = 0.9 μ f_N the whole time).
@@ -17,8 +17,8 @@
 //!   and the object is dropped. Asserted only: the rollout completes, both
 //!   contacts stay closed, the final error is below 1 cm.
 
-use wholearm_verify::plan::Plan;
-use wholearm_verify::reference::{ReferenceSettings, SweepAxes, compare, sensitivity_sweep};
+use wholearm_formats::plan::Plan;
+use wholearm_reference::{ReferenceSettings, SweepAxes, compare, sensitivity_sweep};
 use wholearm_verify::verifier::VerifySettings;
 
 fn plan() -> Plan {

@@ -22,8 +22,8 @@
 use parry2d_f64::math::{Pose, Vector};
 use parry2d_f64::query::{self, details::contact_support_map_support_map};
 use parry2d_f64::shape::{Capsule, ConvexPolygon, SupportMap};
+use wholearm_reference::ellipse_polygon;
 use wholearm_verify::contact::segment_gap;
-use wholearm_verify::reference::ellipse_polygon;
 use wholearm_verify::world::ObjectModel;
 
 const A: f64 = 0.185;

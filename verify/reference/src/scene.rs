@@ -22,8 +22,8 @@
 
 use rapier2d_f64::prelude::*;
 
-use crate::plan::State;
-use crate::scenario::{Scenario, Shape};
+use wholearm_formats::plan::State;
+use wholearm_formats::scenario::{Scenario, Shape};
 
 use super::ReferenceSettings;
 

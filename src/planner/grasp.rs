@@ -5,8 +5,8 @@
 //! mode's order, `f_N` then (rolling only) `f_T`. A sliding contact's
 //! tangential force is `f_T = −μ σ f_N` with `σ = sgn(v_T)` (9)–(11).
 
+use crate::pmatrix::{PMatrixReport, pmatrix_test};
 use nalgebra::{DMatrix, DVector};
-use wholearm_verify::pmatrix::{PMatrixReport, pmatrix_test};
 
 use crate::contact_mode::{ContactKind, Mode};
 use crate::geometry::{ContactKinematics, JacobianRow};

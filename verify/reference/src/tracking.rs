@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use crate::plan::Plan;
+use wholearm_formats::plan::Plan;
 
 /// PD gains of the tracked execution, the same for every joint.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -11,8 +11,8 @@ use std::fmt;
 
 use serde::Serialize;
 
-use crate::plan::{Plan, State};
-use crate::verifier::{ModeSpan, Trajectory, VerifySettings, rollout};
+use wholearm_formats::plan::{Plan, State};
+use wholearm_verify::verifier::{ModeSpan, Trajectory, VerifySettings, rollout};
 
 use super::lemke::lemke_rollout;
 use super::{ReferenceSettings, ReferenceTrajectory, Tracking, rapier_rollout};

@@ -6,10 +6,10 @@
 //! `0:0.6:R1R2,0.6:1.1:S1R2,1.1:2:R1R2`. Each segment moves the object
 //! rest-to-rest between the nominal trajectory's poses at `T0` and `T1`.
 
-use wholearm_verify::plan::{
+use wholearm_formats::plan::{
     Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedContact, PlannedSample, Segment, State, scenario_digest,
 };
-use wholearm_verify::scenario::{CostKind, LinkRef, Scenario};
+use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
 
 use crate::contact_mode::Mode;
 use crate::geometry::contact_side;

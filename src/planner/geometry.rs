@@ -14,7 +14,7 @@
 //! points at zero accelerations (see [`ContactKinematics::bias_t`]).
 
 use nalgebra::{DVector, Vector3};
-use wholearm_verify::scenario::LinkRef;
+use wholearm_formats::scenario::LinkRef;
 
 use crate::dual::{Dual, Real, V2};
 use crate::model::{Frames, Model};

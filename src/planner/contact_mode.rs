@@ -9,7 +9,7 @@
 
 use std::fmt;
 
-use wholearm_verify::scenario::LinkRef;
+use wholearm_formats::scenario::LinkRef;
 
 use crate::model::Model;
 

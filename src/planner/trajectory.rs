@@ -1,7 +1,7 @@
 //! The nominal object trajectory `q̃(t)` and the rest-to-rest segments
 //! between its samples (29), (30).
 
-use wholearm_verify::scenario::{Nominal, Task};
+use wholearm_formats::scenario::{Nominal, Task};
 
 /// Minimum-jerk blend `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` on `τ ∈ [0, 1]`, clamped.
 pub fn min_jerk(tau: f64) -> f64 {
