@@ -22,16 +22,14 @@ use wholearm_verify::pmatrix::pmatrix_test;
 use wholearm_verify::{VerifySettings, verify_plan};
 
 /// Where the shared LCP sets live, relative to the crate.
-const LCP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/bench");
+const LCP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bench");
 
 fn lemke(c: &mut Criterion) {
     let mut group = c.benchmark_group("lemke");
     for n in [4, 8, 16, 32] {
         let path = format!("{LCP_DIR}/lcp_neg_n{n}.txt");
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            eprintln!("skipping Lemke n = {n}: {path} not found");
-            continue;
-        };
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e} (the set ships in data/bench)"));
         let (_, problems) = parse_lcp_set(&text).expect("a well-formed LCP set");
         let mut solver = Lemke::new(n);
         let mut i = 0;

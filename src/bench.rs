@@ -6,7 +6,7 @@
 //! figures, which the CLI prints. The one thing read from the system is the
 //! peak resident set size (`VmHWM` of `/proc/self/status`, Linux only).
 //!
-//! LCP set format (`../shared/bench/lcp_*.txt`): first line `n count`, then
+//! LCP set format (`data/bench/lcp_*.txt`): first line `n count`, then
 //! per problem one line with `M` row by row (n² numbers) and one line with
 //! `q` (n numbers).
 

@@ -119,10 +119,9 @@ fn scaling_table() {
 #[ignore]
 fn bench_figures() {
     for n in [4, 8, 16, 32] {
-        let path = format!("{}/../shared/bench/lcp_neg_n{n}.txt", env!("CARGO_MANIFEST_DIR"));
-        if let Ok(text) = std::fs::read_to_string(&path) {
-            println!("{}", wholearm::bench::bench_lemke_text(&text).expect("well-formed"));
-        }
+        let path = format!("{}/data/bench/lcp_neg_n{n}.txt", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        println!("{}", wholearm::bench::bench_lemke_text(&text).expect("well-formed"));
     }
     println!("{}", wholearm::bench::bench_paper());
 }

@@ -761,11 +761,8 @@ fn read_bench_set(path: &str) -> Option<Vec<(DMatrix<f64>, DVector<f64>)>> {
 #[test]
 fn peer_benchmark_sets_n8_all_solved_and_checked() {
     for name in ["lcp_neg_n8.txt", "lcp_mixed_n8.txt"] {
-        let path = format!("{}/../../shared/bench/{name}", env!("CARGO_MANIFEST_DIR"));
-        let Some(set) = read_bench_set(&path) else {
-            eprintln!("skipping {name}: {path} not found");
-            continue;
-        };
+        let path = format!("{}/../data/bench/{name}", env!("CARGO_MANIFEST_DIR"));
+        let set = read_bench_set(&path).unwrap_or_else(|| panic!("{path}: the benchmark set ships in data/bench"));
         assert_eq!(set.len(), 200);
         let mut lemke = Lemke::new(8);
         let mut paths = [0usize; 5];

@@ -1,0 +1,82 @@
+//! Every `cargo run --release -- …` command in the README's `sh` blocks runs
+//! through the real binary, in order, in a fresh folder holding a copy of
+//! `data/` (as a fresh clone would), and exits 0. A README example that
+//! names a file the repository does not ship, a flag that no longer exists
+//! or a plan that no longer verifies fails here.
+
+use std::path::Path;
+use std::process::Command;
+
+/// The README's shell commands that run the binary, as argument lists, in
+/// order; `a && b` gives two, a trailing `# comment` is dropped.
+fn readme_binary_commands() -> Vec<Vec<String>> {
+    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).expect("README.md");
+    let mut in_sh = false;
+    let mut commands = Vec::new();
+    for line in readme.lines() {
+        let trimmed = line.trim();
+        if trimmed.starts_with("```") {
+            in_sh = !in_sh && trimmed == "```sh";
+            continue;
+        }
+        if !in_sh {
+            continue;
+        }
+        let code = trimmed.split(" #").next().unwrap_or("").trim();
+        for part in code.split("&&") {
+            if let Some(args) = part.trim().strip_prefix("cargo run --release --") {
+                commands.push(args.split_whitespace().map(str::to_owned).collect());
+            }
+        }
+    }
+    commands
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn readme_commands_run_on_a_fresh_checkout() {
+    let commands = readme_binary_commands();
+    // The two first commands (plan, verify) and the examples below them.
+    assert!(
+        commands.len() >= 6,
+        "found only {} README commands: {commands:?}",
+        commands.len()
+    );
+    assert_eq!(
+        commands[0].first().map(String::as_str),
+        Some("plan"),
+        "the README's first command plans"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    copy_dir(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("data"),
+        &dir.path().join("data"),
+    );
+    for args in &commands {
+        let out = Command::new(env!("CARGO_BIN_EXE_wholearm"))
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "README command `wholearm {}` exited {:?}\nstdout:\n{}\nstderr:\n{}",
+            args.join(" "),
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
