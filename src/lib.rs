@@ -1,6 +1,6 @@
 //! `wholearm`: the command line's library half — the renderer (SVG
 //! snapshots, transition graph, plotters plots, the self-contained viewer)
-//! and the speed figures of `wholearm bench`. It joins the planner
+//! the speed figures of `wholearm bench` and the sweeps of `wholearm sweep`. It joins the planner
 //! (`wholearm-planner`), the verifier (`wholearm-verify`) and the rapier
 //! reference (`wholearm-reference`); the binary `src/main.rs` adds the CLI
 //! (reading files, printing, exit codes). The libraries do no I/O.
@@ -9,3 +9,4 @@
 
 pub mod bench;
 pub mod render;
+pub mod sweep;

@@ -17,6 +17,8 @@ use wholearm_planner::sequence::{build_plan, parse_sequence, run_sequence};
 use wholearm_reference::{ReferenceSettings, compare};
 use wholearm_verify::{VerifySettings, rollout, verify_plan};
 
+mod sweep_cli;
+
 /// Plan and verify whole-arm manipulation with switching contact modes.
 #[derive(Parser)]
 #[command(name = "wholearm", version, about, long_about = None)]
@@ -105,6 +107,30 @@ enum Command {
         /// `lemke` followed by LCP set files, or nothing.
         args: Vec<String>,
     },
+    /// Plan and verify every point of a sweep over scenario fields (a grid
+    /// or seeded random samples) and write the table (results.csv,
+    /// results.parquet) and the feasibility/cost map (map.html, SVGs).
+    ///
+    /// Each point runs in its own child process with the sweep's time limit;
+    /// finished points are journaled in DIR/points.jsonl, so a rerun with the
+    /// same DIR skips them. Exit 0 when every point ran (whatever its
+    /// outcome), 2 on a bad sweep file.
+    Sweep {
+        /// The sweep file (JSON, see README "Sweeps").
+        sweep: PathBuf,
+        /// Results folder (created; reused to resume the same sweep).
+        #[arg(long, short = 'o', default_value = "sweep")]
+        out: PathBuf,
+        /// Points run at once [the number of cores].
+        #[arg(long, short = 'j')]
+        jobs: Option<usize>,
+        /// Print nothing but errors.
+        #[arg(long, short = 'q')]
+        quiet: bool,
+    },
+    /// Run one sweep point read from stdin (used by `sweep` for isolation).
+    #[command(hide = true)]
+    SweepPoint,
 }
 
 /// Print a line on stdout; a closed stdout (e.g. piped into `head`) is not
@@ -158,6 +184,13 @@ fn main() -> ExitCode {
         }
         Command::Render { plan, out } => cmd_render(&plan, &out, false).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
         Command::Bench { args } => cmd_bench(&args).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
+        Command::Sweep {
+            sweep,
+            out,
+            jobs,
+            quiet,
+        } => sweep_cli::cmd_sweep(&sweep, &out, jobs, quiet).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
+        Command::SweepPoint => sweep_cli::cmd_sweep_point().unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
     }
 }
 
@@ -265,7 +298,7 @@ fn load_scenario(path: Option<&Path>) -> Result<Scenario, BadInput> {
 }
 
 /// Write `text` to `path` atomically: a temporary file beside it, then rename.
-fn write_atomic(path: &Path, text: &str) -> Result<(), BadInput> {
+fn write_atomic(path: &Path, text: impl AsRef<[u8]>) -> Result<(), BadInput> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())

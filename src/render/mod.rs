@@ -20,7 +20,7 @@ mod html;
 mod plots;
 mod scene;
 mod snapshots;
-mod svg;
+pub(crate) mod svg;
 
 use wholearm_formats::plan::Plan;
 use wholearm_verify::verifier::{Trajectory, VerifyReport};
