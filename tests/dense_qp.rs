@@ -8,7 +8,8 @@ use rand_chacha::ChaCha8Rng;
 use wholearm_formats::scenario::LinkRef;
 use wholearm_planner::contact_mode::{ContactKind, Mode, ModeContact};
 use wholearm_planner::dense_qp::QpOutcome;
-use wholearm_planner::inverse::{Failure, contact_forces, contact_forces_clarabel, force_qp};
+use wholearm_planner::force_qp::{contact_forces, contact_forces_fast, force_qp};
+use wholearm_planner::inverse::Failure;
 
 /// A random mode of 2–4 contacts on an ellipse-like object, its `G_Aμ`, a
 /// random wrench and `μ_r`.
@@ -68,7 +69,7 @@ fn dense_qp_agrees_with_clarabel() {
         if mode.k() < 3 || g.clone().svd(false, false).singular_values.min() < 1e-6 {
             continue;
         }
-        let reference = contact_forces_clarabel(&mode, &g, &w, mu_r);
+        let reference = contact_forces(&mode, &g, &w, mu_r);
         let qp = force_qp(&mode, &g, &w, mu_r).expect("fits");
         match (qp.solve(), &reference) {
             (QpOutcome::Solved(f), Ok(r)) => {
@@ -89,11 +90,11 @@ fn dense_qp_agrees_with_clarabel() {
             (QpOutcome::Undecided, _) => undecided += 1,
             (mine, theirs) => panic!("case {case}: dense QP {mine:?}, clarabel {theirs:?}"),
         }
-        // The public entry point (dense solver with clarabel fallback) agrees too.
-        match (contact_forces(&mode, &g, &w, mu_r), reference) {
+        // The fast path (dense solver with clarabel fallback) agrees too.
+        match (contact_forces_fast(&mode, &g, &w, mu_r), reference) {
             (Ok(a), Ok(b)) => assert!((a - &b).amax() <= 1e-8 * (1.0 + b.amax()), "case {case}"),
             (Err(a), Err(b)) => assert_eq!(a, b, "case {case}"),
-            (a, b) => panic!("case {case}: contact_forces {a:?}, clarabel {b:?}"),
+            (a, b) => panic!("case {case}: contact_forces_fast {a:?}, clarabel {b:?}"),
         }
     }
     assert!(

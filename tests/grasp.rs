@@ -5,9 +5,10 @@
 use nalgebra::Vector3;
 use wholearm_formats::scenario::{LinkRef, Scenario};
 use wholearm_planner::contact_mode::{Mode, allowed_modes};
+use wholearm_planner::force_qp::contact_forces_fast;
 use wholearm_planner::geometry::{contact_kinematics, contact_side};
 use wholearm_planner::grasp::grasp_matrices;
-use wholearm_planner::inverse::{Failure, contact_forces};
+use wholearm_planner::inverse::Failure;
 use wholearm_planner::model::Model;
 
 const R: f64 = 0.1;
@@ -79,7 +80,7 @@ fn static_qp(beta: f64, mu_r: f64) -> Result<nalgebra::DVector<f64>, Failure> {
     }
     let g = grasp_matrices(&mode, &kin, &[0.0, 0.0], MU);
     let wrench = -model.object_gravity(); // Mo·0 − go
-    contact_forces(&mode, &g.G_Amu, &Vector3::from(wrench), mu_r)
+    contact_forces_fast(&mode, &g.G_Amu, &Vector3::from(wrench), mu_r)
 }
 
 #[test]

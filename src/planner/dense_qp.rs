@@ -1,5 +1,5 @@
 //! A small dense solver for the contact-force QP (32) of the inverse problem,
-//! for the hot loop of the planner; clarabel ([`crate::inverse::contact_forces_clarabel`])
+//! for the hot loop of the planner; clarabel ([`crate::force_qp::contact_forces`])
 //! stays the solver of record and is called whenever this one cannot give a
 //! certified answer.
 //!

@@ -49,22 +49,67 @@ impl GraspMatrices {
     }
 }
 
-/// Build the grasp matrices of `mode` from the contacts' kinematics `kin`
-/// (one per mode contact, same order) and the sliding signs `sigma`
-/// (`sgn(v_T)` per contact, ignored for rolling ones).
+/// The grasp matrices of `mode` from the contacts' kinematics `kin` (one
+/// per mode contact, same order) and the sliding signs `sigma` (`sgn(v_T)`
+/// per contact, ignored for rolling ones), column by column as the paper
+/// defines them: each contact's normal direction is constrained (16), a
+/// rolling contact's tangential one too (17), giving `G_A`, `J_A` of (18);
+/// the force components are `f_N`, `f_T` of a rolling contact and `f_N` of
+/// a sliding one, whose friction `f_T = −μ σ f_N` (9)–(11) folds into its
+/// column of `G_Aμ` (12) and row of `J_Aμ` (13).
 pub fn grasp_matrices<J: JacobianRow>(
     mode: &Mode,
     kin: &[ContactKinematics<J>],
     sigma: &[f64],
     mu: f64,
 ) -> GraspMatrices {
-    let mut g = GraspMatrices::empty();
-    grasp_matrices_into(&mut g, mode, kin, sigma, mu);
+    let k = mode.k();
+    let n = kin.first().map_or(0, |c| c.j_n.as_slice().len());
+    let row_of = |j: &J| DMatrix::from_row_slice(1, n, j.as_slice());
+    let mut g = GraspMatrices {
+        G_A: DMatrix::zeros(3, k),
+        G_Amu: DMatrix::zeros(3, k),
+        J_A: DMatrix::zeros(k, n),
+        J_Amu: DMatrix::zeros(k, n),
+        bias: DVector::zeros(k),
+        velocity: DVector::zeros(k),
+        gap: DVector::zeros(k),
+        is_normal: Vec::with_capacity(k),
+    };
+    let mut row = 0;
+    for (i, (c, kc)) in mode.contacts.iter().zip(kin).enumerate() {
+        let (j_n, j_t) = (row_of(&kc.j_n), row_of(&kc.j_t));
+        g.G_A.set_column(row, &kc.g_n);
+        g.J_A.set_row(row, &j_n.row(0));
+        (g.bias[row], g.velocity[row], g.gap[row]) = (kc.bias_n, kc.v_n, kc.gap);
+        g.is_normal.push(true);
+        match c.kind {
+            ContactKind::Rolling => {
+                g.G_Amu.set_column(row, &kc.g_n);
+                g.J_Amu.set_row(row, &j_n.row(0));
+                g.G_Amu.set_column(row + 1, &kc.g_t);
+                g.J_Amu.set_row(row + 1, &j_t.row(0));
+                row += 1;
+                g.G_A.set_column(row, &kc.g_t);
+                g.J_A.set_row(row, &j_t.row(0));
+                (g.bias[row], g.velocity[row]) = (kc.bias_t, kc.v_t);
+                g.is_normal.push(false);
+            }
+            ContactKind::Sliding => {
+                let u = -mu * sigma[i];
+                g.G_Amu.set_column(row, &(kc.g_n + kc.g_t * u));
+                g.J_Amu.set_row(row, &(j_n + j_t * u).row(0));
+            }
+        }
+        row += 1;
+    }
     g
 }
 
-/// [`grasp_matrices`] written into `g`, whose buffers are reused when their
-/// sizes already fit (as along a segment in one mode).
+/// Fast path of [`grasp_matrices`]: written into `g`, whose buffers are
+/// reused when their sizes already fit (as along a segment in one mode),
+/// entry by entry on the column-major storage. The same bits (test
+/// `fast_paths::grasp_matrices_into_matches_columns`).
 pub fn grasp_matrices_into<J: JacobianRow>(
     g: &mut GraspMatrices,
     mode: &Mode,
@@ -164,7 +209,7 @@ fn fill_grasp_matrices<J: JacobianRow>(
 }
 
 /// Margins of the conditions (22)–(28) at an instant.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ConditionMargins {
     /// Smallest over largest singular value of `J_A` (24).
     pub sigma_J_A: f64,
@@ -189,9 +234,24 @@ pub enum ConditionFailure {
     NotPMatrix(f64),
 }
 
-/// Relative smallest singular value `σ_min/σ_max` of the `r`-th rank test:
-/// the `want`-th largest singular value over the largest.
-fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
+/// The rank margin of (24)–(27): the `want`-th largest singular value of
+/// `m` over its largest (0 when `m` has fewer singular values or is zero),
+/// by nalgebra's SVD.
+pub fn relative_singular_value(m: &DMatrix<f64>, want: usize) -> f64 {
+    let mut s: Vec<f64> = m.singular_values().iter().copied().collect();
+    s.sort_by(|a, b| b.total_cmp(a));
+    if s.len() < want || s[0] <= 0.0 {
+        return 0.0;
+    }
+    s[want - 1] / s[0]
+}
+
+/// Fast path of [`relative_singular_value`]: a finite wide matrix whose
+/// `want` is its row count (`J_A`, `G_A` of the paper hand) by one-sided
+/// Jacobi on the stack ([`relative_sigma_jacobi`]), compiled for the paper
+/// hand's shapes; anything else by [`relative_singular_value`]. Agrees to
+/// round-off (test `fast_paths::jacobi_rank_margin_matches_svd`).
+pub fn relative_singular_value_fast(m: &DMatrix<f64>, want: usize) -> f64 {
     if want == m.nrows()
         && m.nrows() <= m.ncols()
         && m.nrows() <= JACOBI_ROWS
@@ -208,16 +268,19 @@ fn relative_sigma(m: &DMatrix<f64>, want: usize) -> f64 {
             (r, c) => relative_sigma_jacobi::<JACOBI_ROWS, JACOBI_COLS>(m, r, c),
         };
     }
-    let mut s: Vec<f64> = m.singular_values().iter().copied().collect();
-    s.sort_by(|a, b| b.total_cmp(a));
-    if s.len() < want || s[0] <= 0.0 {
-        return 0.0;
-    }
-    s[want - 1] / s[0]
+    relative_singular_value(m, want)
 }
 
+/// Largest row count of [`relative_sigma_jacobi`]'s stack buffer.
 const JACOBI_ROWS: usize = 16;
+/// Largest column count of [`relative_sigma_jacobi`]'s stack buffer.
 const JACOBI_COLS: usize = 32;
+/// Most sweeps of [`relative_sigma_jacobi`] (it converges quadratically;
+/// a 4-row matrix needs a handful).
+const JACOBI_MAX_SWEEPS: usize = 60;
+/// Two rows count as orthogonal in [`relative_sigma_jacobi`] when
+/// `|⟨u_p, u_q⟩| ≤ JACOBI_ORTHOGONAL · |u_p| |u_q|`.
+const JACOBI_ORTHOGONAL: f64 = 1e-15;
 
 /// `σ_min/σ_max` of the `r × c` matrix `m` with `r ≤ c ≤ C`, `r ≤ R` (its `r` singular
 /// values), by one-sided (Hestenes) Jacobi on its rows: rotate pairs of rows
@@ -232,7 +295,7 @@ fn relative_sigma_jacobi<const R: usize, const C: usize>(m: &DMatrix<f64>, r: us
             *x = m[(i, j)];
         }
     }
-    for _sweep in 0..60 {
+    for _sweep in 0..JACOBI_MAX_SWEEPS {
         let mut rotated = false;
         for p in 0..r {
             for q in p + 1..r {
@@ -242,7 +305,7 @@ fn relative_sigma_jacobi<const R: usize, const C: usize>(m: &DMatrix<f64>, r: us
                     beta += u[q][j] * u[q][j];
                     gamma += u[p][j] * u[q][j];
                 }
-                if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
+                if gamma == 0.0 || gamma.abs() <= JACOBI_ORTHOGONAL * (alpha * beta).sqrt() {
                     continue;
                 }
                 rotated = true;
@@ -277,29 +340,38 @@ fn same_bits(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
             .all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
-/// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of (21), k × k, with
-/// `M = diag(Mo, Ma)`; `Ma_inv` is `Ma(θ)⁻¹`.
-pub fn lcp_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMatrix<f64> {
-    let mut a = DMatrix::zeros(0, 0);
-    lcp_matrix_into(model, g, Ma_inv, &mut a);
-    a
+/// The matrix `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` of the contact LCP
+/// (21), k × k, with `M = diag(Mo, Ma)`:
+/// `A = G_Aᵀ Mo⁻¹ G_Aμ + J_A Ma⁻¹ J_Aμᵀ`; `Ma_inv` is `Ma(θ)⁻¹` (nθ × nθ).
+pub fn a_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMatrix<f64> {
+    let mo = model.object_mass_matrix();
+    let mo_inv = DMatrix::from_diagonal(&DVector::from_vec(vec![
+        1.0 / mo[(0, 0)],
+        1.0 / mo[(1, 1)],
+        1.0 / mo[(2, 2)],
+    ]));
+    g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose()
 }
 
-/// [`lcp_matrix`] written into `a` (resized to k × k if needed).
-pub fn lcp_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, a: &mut DMatrix<f64>) {
+/// Above this many rows and joints nalgebra multiplies by another method
+/// (matrixmultiply), whose sums [`a_matrix_into`] does not reproduce: it
+/// calls [`a_matrix`] then.
+const A_MATRIX_SMALL: usize = 5;
+
+/// Fast path of [`a_matrix`] (21), written into `a` (resized to k × k if
+/// needed): `(G_Aᵀ Mo⁻¹) G_Aμ + (J_A Ma⁻¹) J_Aμᵀ` on the column-major
+/// storage, each product summed over the inner index in order from its
+/// first term, exactly as nalgebra's small-matrix products are (`Mo⁻¹`'s
+/// zero off-diagonal terms included), so the entries are the same bits
+/// (test `fast_paths::a_matrix_into_matches_a_matrix`).
+pub fn a_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, a: &mut DMatrix<f64>) {
     let mo = model.object_mass_matrix();
     let d = [1.0 / mo[(0, 0)], 1.0 / mo[(1, 1)], 1.0 / mo[(2, 2)]];
     let (k, n) = g.J_A.shape();
-    if k > 5 && n > 5 {
-        // nalgebra multiplies matrices this large by another method (matrixmultiply).
-        let mo_inv = DMatrix::from_diagonal(&DVector::from_vec(d.to_vec()));
-        *a = g.G_A.transpose() * mo_inv * &g.G_Amu + &g.J_A * Ma_inv * g.J_Amu.transpose();
+    if k > A_MATRIX_SMALL && n > A_MATRIX_SMALL {
+        *a = a_matrix(model, g, Ma_inv);
         return;
     }
-    // `(G_Aᵀ Mo⁻¹) G_Aμ + (J_A Ma⁻¹) J_Aμᵀ`, each product summed over the inner
-    // index in order from its first term, exactly as nalgebra's small-matrix
-    // products are (so the entries are the same bits); `Mo⁻¹`'s zero
-    // off-diagonal terms included.
     let mo_inv = |i: usize, j: usize| if i == j { d[i] } else { 0.0 };
     if a.shape() != (k, k) {
         *a = DMatrix::zeros(k, k);
@@ -363,17 +435,17 @@ pub fn check_conditions(
     let k = mode.k();
     // With no sliding contact `J_Aμ = J_A` and `G_Aμ = G_A` bit for bit:
     // their tests are the same computation, done once.
-    let sigma_J_A = relative_sigma(&g.J_A, k);
+    let sigma_J_A = relative_singular_value_fast(&g.J_A, k);
     let sigma_J_Amu = if same_bits(&g.J_Amu, &g.J_A) {
         sigma_J_A
     } else {
-        relative_sigma(&g.J_Amu, k)
+        relative_singular_value_fast(&g.J_Amu, k)
     };
-    let sigma_G_A = relative_sigma(&g.G_A, 3);
+    let sigma_G_A = relative_singular_value_fast(&g.G_A, 3);
     let sigma_G_Amu = if same_bits(&g.G_Amu, &g.G_A) {
         sigma_G_A
     } else {
-        relative_sigma(&g.G_Amu, 3)
+        relative_singular_value_fast(&g.G_Amu, 3)
     };
     for (name, s) in [
         ("J_A", sigma_J_A),
@@ -386,7 +458,7 @@ pub fn check_conditions(
             return Err(ConditionFailure::Rank(name, s));
         }
     }
-    lcp_matrix_into(model, g, Ma_inv, a);
+    a_matrix_into(model, g, Ma_inv, a);
     let pmatrix = pmatrix_test(a);
     if !pmatrix.is_p {
         return Err(ConditionFailure::NotPMatrix(pmatrix.min_minor));

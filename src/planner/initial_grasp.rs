@@ -19,7 +19,8 @@ use nalgebra::{DMatrix, DVector};
 use wholearm_formats::scenario::{FieldError, LinkRef, Scenario};
 
 use crate::geometry::{contact_kinematics, contact_side, link_object_distance};
-use crate::inverse::{HandObjectState, check_geometry};
+use crate::geometry_check::check_geometry;
+use crate::inverse::HandObjectState;
 use crate::model::Model;
 
 /// Number of samples of the boundary parameter ψ per contact.

@@ -2,31 +2,39 @@
 //! mode, the joint accelerations (33), the contact forces (32) and the joint
 //! torques (13), instant by instant over a rest-to-rest segment.
 //!
+//! Two levels:
+//! - [`InverseInstant`] solves one instant: given the state, the desired
+//!   object acceleration `q̈`, the mode (with each contact's side of its link)
+//!   and the sliding directions, it returns `θ̈` (33), `f_A` (32) and `τ` (13)
+//!   with the margins of (22)–(28). It keeps its scratch between calls, so a
+//!   caller stepping along a trajectory (the segment runner here, or a
+//!   closed-loop controller) allocates little per instant.
+//! - [`run_segment`] runs a [`SegmentProblem`] — one mode over one segment —
+//!   in the stages [`kinematic_pass`], [`sliding_directions`] and
+//!   [`dynamic_pass`].
+//!
 //! Discretisation (shared with the verifier's semi-implicit Euler, so that a
 //! forward rollout with the same step reproduces the plan): at step `k` the
 //! state is `(q_k, q̇_k, θ_k, θ̇_k)`; the object's acceleration is chosen so
 //! that `q_{k+1} = q_k + dt (q̇_k + dt q̈_k)` lands on the segment's pose at
-//! `t_{k+1}`; the hand integrates `θ̇_{k+1} = θ̇_k + dt θ̈_k`,
-//! `θ_{k+1} = θ_k + dt θ̇_{k+1}`; the torque `τ_k` is held over the step.
+//! `t_{k+1}` ([`SegmentProblem::object_acceleration`]); the hand integrates
+//! `θ̇_{k+1} = θ̇_k + dt θ̈_k`, `θ_{k+1} = θ_k + dt θ̇_{k+1}` ([`integrate`]);
+//! the torque `τ_k` is held over the step.
 
 use std::fmt;
+use std::marker::PhantomData;
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
-};
 use nalgebra::{DMatrix, DVector, DVectorView, SMatrix, SVector, Vector3};
-use wholearm_formats::scenario::{LinkRef, PlannerSettings};
+use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings};
 
-use crate::contact_mode::{ContactKind, Mode, contact_token};
-use crate::dense_qp::{KMAX, QpOutcome, SmallQp};
-use crate::dual::V2;
-use crate::geometry::{
-    ContactKinematics, JacobianRow, StackRow, contact_kinematics_at, link_object_distance_at, palm_object_distance_at,
-    segment_distance,
+use crate::contact_mode::{ContactKind, Mode};
+use crate::force_qp::contact_forces_fast;
+use crate::geometry::{ContactKinematics, JacobianRow, StackRow, contact_kinematics_at};
+use crate::geometry_check::check_geometry_at;
+use crate::grasp::{
+    ConditionFailure, ConditionMargins, GraspMatrices, check_conditions, constraint_matrices_into, grasp_matrices_into,
 };
-use crate::grasp::{ConditionFailure, GraspMatrices, check_conditions, constraint_matrices_into, grasp_matrices_into};
-use crate::model::{Frames, Model};
+use crate::model::{Frames, Model, joint_torques_fast};
 use crate::trajectory::{RestToRest, min_jerk_derivatives};
 
 /// Object and hand state.
@@ -231,6 +239,24 @@ pub struct SegmentStats {
     pub max_gap: f64,
 }
 
+impl SegmentStats {
+    /// Nothing seen yet: the minima `+∞`, the maximum 0.
+    pub const EMPTY: SegmentStats = SegmentStats {
+        min_friction_margin: f64::INFINITY,
+        min_principal_minor: f64::INFINITY,
+        min_sigma: f64::INFINITY,
+        max_gap: 0.0,
+    };
+
+    /// Fold `other` into `self`.
+    pub fn merge(&mut self, other: &SegmentStats) {
+        self.min_friction_margin = self.min_friction_margin.min(other.min_friction_margin);
+        self.min_principal_minor = self.min_principal_minor.min(other.min_principal_minor);
+        self.min_sigma = self.min_sigma.min(other.min_sigma);
+        self.max_gap = self.max_gap.max(other.max_gap);
+    }
+}
+
 /// A feasible segment.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegmentOutcome {
@@ -255,231 +281,150 @@ const SLIP_REL: f64 = 1e-2;
 /// See [`SLIP_EPS`]; ten times below the verifier's default stick speed.
 const SLIP_EPS_MAX: f64 = 1e-6;
 /// A contact whose gap exceeds this at a segment's start is closed along the
-/// segment's blend, m (see [`run_segment`]).
+/// segment's blend, m (see [`GapSteering`]).
 const OPEN_GAP: f64 = 1e-9;
 /// Largest slip speed a sliding contact may inherit at a segment's start and
 /// still take its direction from the motion that follows, m/s: the
 /// verifier's default stick speed, below which a contact may stick or slide
 /// either way.
 const INHERITED_SLIP_MAX: f64 = 1e-5;
-/// Largest relative angle between jointed links (170°): beyond it the two
-/// links fold onto each other.
-pub const MAX_FOLD_RAD: f64 = 170.0 * std::f64::consts::PI / 180.0;
-/// A link not in contact that is found this little inside the object has
-/// just touched it (within a step): a new contact, not a penetration, m.
-pub const TOUCH_DEPTH: f64 = 1e-4;
-/// Penetration depth tolerated as round-off, m.
-const PENETRATION_TOL: f64 = 1e-9;
+/// Relative singular-value cut-off of the pseudo-inverse `J_A⁺` of (33).
+const PINV_TOL: f64 = 1e-12;
+/// Gram–Schmidt in [`min_norm_solve`] gives up (and the SVD decides) when a
+/// row of `J_A` keeps less than this fraction of its norm after removing
+/// its components along the earlier rows.
+const GRAM_SCHMIDT_DEPENDENCE: f64 = 1e-8;
 
-/// Check the geometry of a state: contacts on their links, no penetration of
-/// any other body, no new contact, joint limits.
-pub fn check_geometry(
-    model: &Model,
+/// The cost integrand `P` of (31) at one instant: `τᵀτ` (N²·m²) for
+/// [`CostKind::TauSquared`], `|τᵀθ̇|` (W) for [`CostKind::AbsPower`]; `tau`
+/// and `theta_dot` have length nθ. A segment's cost is `Σ P dt` over its steps
+/// ([`SegmentOutcome`]), a sequence's the sum over its segments.
+pub fn cost_integrand(kind: CostKind, tau: &[f64], theta_dot: &[f64]) -> f64 {
+    let n = tau.len();
+    let tau = DVectorView::from_slice(tau, n);
+    match kind {
+        CostKind::TauSquared => tau.norm_squared(),
+        CostKind::AbsPower => tau.dot(&DVectorView::from_slice(theta_dot, n)).abs(),
+    }
+}
+
+/// The right-hand side of (33) with the constraint stabilisation:
+/// `G_Aᵀ q̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ − a*`, `a* = −2ω v − ω² d + r` (length k; `v`,
+/// `d` the rows' velocities and gaps, `r` = `gap_reference`).
+fn stabilised_rhs(
     settings: &PlannerSettings,
-    contacts: &[LinkRef],
-    kin: &[ContactKinematics],
-    q: [f64; 3],
-    theta: &[f64],
-) -> Result<(), Failure> {
-    let zero = vec![0.0; theta.len()];
-    let fr = model.frames(q, [0.0; 3], theta, &zero);
-    check_geometry_at(model, settings, contacts, kin, &fr, theta)
+    g: &GraspMatrices,
+    gap_reference: &[f64],
+    q_ddot: [f64; 3],
+) -> DVector<f64> {
+    let w = settings.stabilisation_omega;
+    let target = &g.velocity * (-2.0 * w) - &g.gap * (w * w) + DVector::from_column_slice(gap_reference);
+    g.G_A.transpose() * Vector3::from(q_ddot) + &g.bias - target
 }
 
-/// [`check_geometry`] at the instant of `fr` (joint angles `theta`).
-pub fn check_geometry_at<J>(
-    model: &Model,
-    settings: &PlannerSettings,
-    contacts: &[LinkRef],
-    kin: &[ContactKinematics<J>],
-    fr: &Frames,
-    theta: &[f64],
-) -> Result<(), Failure> {
-    for kc in kin {
-        let len = model.link(kc.link).length;
-        if kc.s < settings.link_end_margin_m || kc.s > len - settings.link_end_margin_m {
-            return Err(Failure::ContactOffLink { link: kc.link, s: kc.s });
-        }
-    }
-    let (c, u) = (V2::new(fr.q[0].re, fr.q[1].re), fr.u.value());
-    let palm_gap = palm_object_distance_at(model, c, u);
-    if palm_gap < -PENETRATION_TOL {
-        return Err(Failure::Penetration {
-            a: Body::Object,
-            b: Body::Palm,
-            depth: -palm_gap,
-        });
-    }
-    // Every link's segment, from the frames.
-    let segment = |l: LinkRef| {
-        let j = model.joint_index(l);
-        (fr.p[j].value().re(), fr.tip[j].value().re())
-    };
-    for l in model.links() {
-        if let Some((lo, hi)) = model.link(l).limits {
-            let j = model.joint_index(l);
-            if theta[j] < lo || theta[j] > hi {
-                return Err(Failure::JointLimit { joint: j });
-            }
-        }
-        if !contacts.contains(&l) {
-            let d = link_object_distance_at(model, fr, l);
-            if d < -TOUCH_DEPTH {
-                return Err(Failure::Penetration {
-                    a: Body::Link(l),
-                    b: Body::Object,
-                    depth: -d,
-                });
-            }
-            if d <= 0.0 {
-                return Err(Failure::NewContact { link: l });
-            }
-        }
-        let (mut a0, a1) = segment(l);
-        if l.link == 0 {
-            // The first link is jointed to the palm at its base: test from just past it.
-            let trim = 1e-6;
-            a0 = [a0[0] + trim * (a1[0] - a0[0]), a0[1] + trim * (a1[1] - a0[1])];
-        }
-        let radius = model.link(l).radius;
-        if boxes_apart(a0, a1, model.palm[0], model.palm[1], radius) {
-            continue;
-        }
-        let d = segment_distance(a0, a1, model.palm[0], model.palm[1]) - radius;
-        if d <= 0.0 {
-            return Err(Failure::Penetration {
-                a: Body::Link(l),
-                b: Body::Palm,
-                depth: -d,
-            });
-        }
-    }
-    for (i, la) in model.links().enumerate() {
-        for lb in model.links().skip(i + 1) {
-            if la.finger == lb.finger && lb.link == la.link + 1 {
-                // Jointed neighbours may not fold onto each other.
-                if folded(theta[model.joint_index(lb)]) {
-                    return Err(Failure::Penetration {
-                        a: Body::Link(la),
-                        b: Body::Link(lb),
-                        depth: 0.0,
-                    });
-                }
-                continue;
-            }
-            let (a0, a1) = segment(la);
-            let (b0, b1) = segment(lb);
-            let (ra, rb) = (model.link(la).radius, model.link(lb).radius);
-            if boxes_apart(a0, a1, b0, b1, ra + rb) {
-                continue;
-            }
-            let d = segment_distance(a0, a1, b0, b1) - ra - rb;
-            if d <= 0.0 {
-                return Err(Failure::Penetration {
-                    a: Body::Link(la),
-                    b: Body::Link(lb),
-                    depth: -d,
-                });
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Whether the bounding boxes of segments `[a0, a1]` and `[b0, b1]` are
-/// clearly farther apart than `clearance`: then so are the segments (the box
-/// gap is a lower bound of their distance), and the computed
-/// [`segment_distance`] exceeds `clearance` too (the relative margin 1e-6
-/// and absolute 1e-12 m dwarf its round-off), so the exact test can be skipped
-/// without changing its outcome.
-fn boxes_apart(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2], clearance: f64) -> bool {
-    let gap = |i: usize| {
-        let (alo, ahi) = (a0[i].min(a1[i]), a0[i].max(a1[i]));
-        let (blo, bhi) = (b0[i].min(b1[i]), b0[i].max(b1[i]));
-        (blo - ahi).max(alo - bhi).max(0.0)
-    };
-    let (gx, gz) = (gap(0), gap(1));
-    let bound = clearance * (1.0 + 1e-6) + 1e-12;
-    gx * gx + gz * gz > bound * bound
-}
-
-/// Whether the relative joint angle `theta` folds two jointed links onto
-/// each other: `|atan2(sin θ, cos θ)| > MAX_FOLD_RAD`. An angle clearly
-/// inside `±MAX_FOLD_RAD` (by far more than the round-off of that
-/// expression) is decided without the trigonometry.
-fn folded(theta: f64) -> bool {
-    if theta.abs() < MAX_FOLD_RAD - 1e-9 {
-        return false;
-    }
-    theta.sin().atan2(theta.cos()).abs() > MAX_FOLD_RAD
+/// The null-space motion of (33) in redundant modes, `−c θ̇` (c =
+/// `nullspace_damping`; length nθ).
+fn nullspace_motion(settings: &PlannerSettings, theta_dot: &[f64]) -> DVector<f64> {
+    DVector::from_column_slice(theta_dot) * (-settings.nullspace_damping)
 }
 
 /// Joint accelerations (33): `θ̈ = J_A⁺ (G_Aᵀ q̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ − a*) + (I − J_A⁺J_A)(−c θ̇)`,
 /// where `a* = −2ω v − ω² d + r` stabilises gaps and velocities and the last
 /// term damps null-space joint motion in redundant modes (c =
-/// `nullspace_damping`). `g` holds the k constrained directions;
+/// `nullspace_damping`). `g` holds the k constrained directions (`G_A`,
+/// `J_A`, velocities, gaps, velocity products of (20));
 /// `gap_reference` (`r`, one per row) steers a gap to its reference instead
-/// of zero: `r = d̈_ref + 2ω ḋ_ref + ω² d_ref`. Returns `θ̈` (length nθ).
-fn joint_accelerations(
+/// of zero: `r = d̈_ref + 2ω ḋ_ref + ω² d_ref`. Returns `θ̈` (length nθ),
+/// computed with the SVD pseudo-inverse.
+pub fn joint_accelerations(
     settings: &PlannerSettings,
     g: &GraspMatrices,
     gap_reference: &[f64],
     q_ddot: [f64; 3],
     theta_dot: &[f64],
 ) -> Result<Vec<f64>, Failure> {
-    let w = settings.stabilisation_omega;
-    let damping = -settings.nullspace_damping;
-    let (k, n) = g.J_A.shape();
-    // θ̈ = v + J_A⁺ (rhs − J_A v) with v = −c θ̇, the same as (33); by
-    // Gram–Schmidt on the rows of J_A when they are clearly independent.
-    // On the stack; each sum is taken in the order nalgebra's products use.
-    if k <= MN_ROWS && n <= MN_COLS {
-        let mut v = [0.0; MN_COLS];
-        for (vj, &td) in v.iter_mut().zip(theta_dot) {
-            *vj = td * damping;
-        }
-        let mut r = [0.0; MN_ROWS];
-        for (i, ri) in r[..k].iter_mut().enumerate() {
-            let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + gap_reference[i];
-            let mut gq = g.G_A[(0, i)] * q_ddot[0];
-            gq += g.G_A[(1, i)] * q_ddot[1];
-            gq += g.G_A[(2, i)] * q_ddot[2];
-            let rhs = gq + g.bias[i] - target;
-            let mut jv = 0.0;
-            if n > 0 {
-                jv = g.J_A[(i, 0)] * v[0];
-                for (j, &vj) in v[..n].iter().enumerate().skip(1) {
-                    jv += g.J_A[(i, j)] * vj;
-                }
-            }
-            *ri = rhs - jv;
-        }
-        if let Some(x) = min_norm_solve(&g.J_A, &r[..k]) {
-            return Ok(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b).collect());
-        }
+    let rhs = stabilised_rhs(settings, g, gap_reference, q_ddot);
+    let v = nullspace_motion(settings, theta_dot);
+    pseudo_inverse_step(&g.J_A, &rhs, &v).ok_or(Failure::NonFinite {
+        stage: "pseudo-inverse",
+    })
+}
+
+/// Fast path of [`joint_accelerations`] (33), the one the planner runs:
+/// Gram–Schmidt on the rows of `J_A` on the stack when they are clearly
+/// independent ([`joint_accelerations_gram_schmidt`]), else the SVD with
+/// fixed-size matrices for the paper hand's sizes (3 × 4, 4 × 4; the same
+/// bits as the dynamic SVD), else [`joint_accelerations`]' SVD. Agrees with
+/// [`joint_accelerations`] to round-off (test
+/// `fast_paths::joint_accelerations_fast_matches_pseudo_inverse`).
+pub fn joint_accelerations_fast(
+    settings: &PlannerSettings,
+    g: &GraspMatrices,
+    gap_reference: &[f64],
+    q_ddot: [f64; 3],
+    theta_dot: &[f64],
+) -> Result<Vec<f64>, Failure> {
+    if let Some(x) = joint_accelerations_gram_schmidt(settings, g, gap_reference, q_ddot, theta_dot) {
+        return Ok(x);
     }
-    let (G_A, J_A) = (&g.G_A, &g.J_A);
-    let target = &g.velocity * (-2.0 * w) - &g.gap * (w * w) + DVector::from_column_slice(gap_reference);
-    let rhs = G_A.transpose() * Vector3::from(q_ddot) + &g.bias - target;
-    let v = DVector::from_column_slice(theta_dot) * damping;
-    let x = match (k, n) {
-        // The paper hand's sizes with fixed-size matrices (no allocation);
-        // nalgebra runs the same arithmetic for either (test
-        // `fixed_size_pseudo_inverse_step_matches_dynamic`).
-        (3, 4) => pseudo_inverse_step_3x4(J_A, &rhs, &v),
-        (4, 4) => pseudo_inverse_step_4x4(J_A, &rhs, &v),
-        _ => pseudo_inverse_step(J_A, &rhs, &v),
+    let rhs = stabilised_rhs(settings, g, gap_reference, q_ddot);
+    let v = nullspace_motion(settings, theta_dot);
+    let x = match g.J_A.shape() {
+        (3, 4) => pseudo_inverse_step_3x4(&g.J_A, &rhs, &v),
+        (4, 4) => pseudo_inverse_step_4x4(&g.J_A, &rhs, &v),
+        _ => pseudo_inverse_step(&g.J_A, &rhs, &v),
     };
     x.ok_or(Failure::NonFinite {
         stage: "pseudo-inverse",
     })
 }
 
+/// (33) as `θ̈ = v + J_A⁺ (rhs − J_A v)` with `v = −c θ̇` (the same
+/// solution), the least-norm step by [`min_norm_solve`]; on the stack, each
+/// sum taken in the order nalgebra's products use. `None` when the sizes
+/// exceed the stack buffers or a row of `J_A` is nearly dependent.
+fn joint_accelerations_gram_schmidt(
+    settings: &PlannerSettings,
+    g: &GraspMatrices,
+    gap_reference: &[f64],
+    q_ddot: [f64; 3],
+    theta_dot: &[f64],
+) -> Option<Vec<f64>> {
+    let w = settings.stabilisation_omega;
+    let damping = -settings.nullspace_damping;
+    let (k, n) = g.J_A.shape();
+    if k > MN_ROWS || n > MN_COLS {
+        return None;
+    }
+    let mut v = [0.0; MN_COLS];
+    for (vj, &td) in v.iter_mut().zip(theta_dot) {
+        *vj = td * damping;
+    }
+    let mut r = [0.0; MN_ROWS];
+    for (i, ri) in r[..k].iter_mut().enumerate() {
+        let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + gap_reference[i];
+        let mut gq = g.G_A[(0, i)] * q_ddot[0];
+        gq += g.G_A[(1, i)] * q_ddot[1];
+        gq += g.G_A[(2, i)] * q_ddot[2];
+        let rhs = gq + g.bias[i] - target;
+        let mut jv = 0.0;
+        if n > 0 {
+            jv = g.J_A[(i, 0)] * v[0];
+            for (j, &vj) in v[..n].iter().enumerate().skip(1) {
+                jv += g.J_A[(i, j)] * vj;
+            }
+        }
+        *ri = rhs - jv;
+    }
+    let x = min_norm_solve(&g.J_A, &r[..k])?;
+    Some(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b).collect())
+}
+
 /// `J⁺ rhs + (I − J⁺J) v` for a `k × n` matrix `J` by the SVD (`None` if
 /// the pseudo-inverse fails).
 fn pseudo_inverse_step(J: &DMatrix<f64>, rhs: &DVector<f64>, v: &DVector<f64>) -> Option<Vec<f64>> {
     let n = J.ncols();
-    let pinv = J.clone().svd(true, true).pseudo_inverse(1e-12).ok()?;
+    let pinv = J.clone().svd(true, true).pseudo_inverse(PINV_TOL).ok()?;
     let null = DMatrix::identity(n, n) - &pinv * J;
     Some((&pinv * rhs + null * v).iter().copied().collect())
 }
@@ -492,7 +437,7 @@ macro_rules! pseudo_inverse_step_fixed {
             let j = SMatrix::<f64, $k, $n>::from_fn(|r, c| J[(r, c)]);
             let rhs = SVector::<f64, $k>::from_fn(|r, _| rhs[r]);
             let v = SVector::<f64, $n>::from_fn(|r, _| v[r]);
-            let pinv = j.svd(true, true).pseudo_inverse(1e-12).ok()?;
+            let pinv = j.svd(true, true).pseudo_inverse(PINV_TOL).ok()?;
             let null = SMatrix::<f64, $n, $n>::identity() - pinv * j;
             Some((pinv * rhs + null * v).iter().copied().collect())
         }
@@ -501,15 +446,16 @@ macro_rules! pseudo_inverse_step_fixed {
 pseudo_inverse_step_fixed!(pseudo_inverse_step_3x4, 3, 4);
 pseudo_inverse_step_fixed!(pseudo_inverse_step_4x4, 4, 4);
 
-/// Largest sizes [`min_norm_solve`] handles on the stack.
+/// Largest number of rows [`min_norm_solve`] handles on the stack.
 const MN_ROWS: usize = 16;
+/// Largest number of columns [`min_norm_solve`] handles on the stack.
 const MN_COLS: usize = 32;
 
 /// The least-norm solution `x = J⁺ b` of `J x = b` for a `k × n` matrix `J`
 /// (`b` length k) of full row rank, by classical Gram–Schmidt applied twice
 /// to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`). `None` when a row is
-/// within a relative 1e-8 of the span of the earlier ones (then the caller
-/// uses the SVD), or the sizes exceed the stack buffers.
+/// within a relative [`GRAM_SCHMIDT_DEPENDENCE`] of the span of the earlier
+/// ones (then the caller uses the SVD), or the sizes exceed the stack buffers.
 fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
     let (k, n) = J.shape();
     if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {
@@ -550,7 +496,7 @@ fn min_norm_solve_in<const R: usize, const C: usize>(J: &DMatrix<f64>, b: &[f64]
             }
         }
         let norm = u[..n].iter().map(|x| x * x).sum::<f64>().sqrt();
-        if !(norm > 1e-8 * norm0) {
+        if !(norm > GRAM_SCHMIDT_DEPENDENCE * norm0) {
             return false;
         }
         l[i][i] = norm;
@@ -572,279 +518,8 @@ fn min_norm_solve_in<const R: usize, const C: usize>(J: &DMatrix<f64>, b: &[f64]
     x[..n].iter().all(|v| v.is_finite())
 }
 
-/// Contact forces by QP (32): `min ½ f_Aᵀ f_A` s.t. `G_Aμ f_A = Mo q̈ − go`
-/// (12) and the friction constraints (14): `f_N ≥ 0`, and for rolling
-/// contacts `|f_T| ≤ μ_r f_N`. `G_Aμ` is 3 × k, `wrench` the right-hand side
-/// `Mo q̈ − go`; returns `f_A` (length k).
-///
-/// Solved by the small dense active-set method of [`crate::dense_qp`]; when
-/// that cannot certify its answer (sizes beyond [`crate::dense_qp::KMAX`], a
-/// singular equality block, the iteration limit), by clarabel, the solver of
-/// record ([`contact_forces_clarabel`]). The two agree to 1e-8 on random
-/// instances, infeasible ones included (`tests/dense_qp.rs`).
-pub fn contact_forces(
-    mode: &Mode,
-    G_Amu: &DMatrix<f64>,
-    wrench: &Vector3<f64>,
-    mu_r: f64,
-) -> Result<DVector<f64>, Failure> {
-    let k = mode.k();
-    let rows: usize = 3 + mode
-        .contacts
-        .iter()
-        .map(|c| if c.kind == ContactKind::Rolling { 3 } else { 1 })
-        .sum::<usize>();
-    // Small problems (the paper hand's) in small buffers: the same arithmetic.
-    let dense = if k <= 4 && rows <= 9 {
-        force_qp_in::<4, 9, 9>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
-    } else if k <= 8 && rows <= 12 {
-        force_qp_in::<8, 12, 12>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
-    } else {
-        force_qp(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
-    };
-    match dense {
-        Some(Some(outcome)) => outcome,
-        _ => contact_forces_clarabel(mode, G_Amu, wrench, mu_r),
-    }
-}
-
-/// The dense solver's answer for [`contact_forces`]: `None` when it is
-/// undecided (then clarabel decides).
-fn dense_forces<const K: usize, const R: usize, const A: usize>(
-    mode: &Mode,
-    qp: &SmallQp<K, R, A>,
-    mu_r: f64,
-) -> Option<Result<DVector<f64>, Failure>> {
-    let k = mode.k();
-    match qp.solve() {
-        QpOutcome::Solved(f) => Some(Ok(DVector::from_column_slice(&f[..k]))),
-        QpOutcome::Infeasible => {
-            let f0 = qp.equality_least_norm()?;
-            let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r);
-            Some(Err(Failure::FrictionCone {
-                link: mode.contacts[worst_index(&violation)].link,
-            }))
-        }
-        QpOutcome::Undecided => None,
-    }
-}
-
-/// The QP (32) as a [`SmallQp`]: the three rows of (12) as equalities, then
-/// per contact `−f_N ≤ 0` and, rolling, `±f_T − μ_r f_N ≤ 0`. `None` if it
-/// does not fit.
-pub fn force_qp(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Option<SmallQp> {
-    force_qp_in(mode, G_Amu, wrench, mu_r)
-}
-
-/// [`force_qp`] with the capacities of `SmallQp<K, R, A>`.
-fn force_qp_in<const K: usize, const R: usize, const A: usize>(
-    mode: &Mode,
-    G_Amu: &DMatrix<f64>,
-    wrench: &Vector3<f64>,
-    mu_r: f64,
-) -> Option<SmallQp<K, R, A>> {
-    let k = mode.k();
-    if k > K || G_Amu.ncols() != k {
-        return None;
-    }
-    let mut qp = SmallQp::new(k);
-    let mut row = [0.0; KMAX];
-    for i in 0..3 {
-        for (c, r) in row[..k].iter_mut().enumerate() {
-            *r = G_Amu[(i, c)];
-        }
-        if !qp.equality(&row[..k], wrench[i]) {
-            return None;
-        }
-    }
-    let mut at = 0;
-    for c in &mode.contacts {
-        row.fill(0.0);
-        row[at] = -1.0;
-        let mut ok = qp.inequality(&row[..k]);
-        if c.kind == ContactKind::Rolling {
-            row[at] = -mu_r;
-            row[at + 1] = 1.0;
-            ok &= qp.inequality(&row[..k]);
-            row[at + 1] = -1.0;
-            ok &= qp.inequality(&row[..k]);
-            at += 2;
-        } else {
-            at += 1;
-        }
-        if !ok {
-            return None;
-        }
-    }
-    Some(qp)
-}
-
-fn worst_index(violation: &[f64]) -> usize {
-    violation
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .map(|(i, _)| i)
-        .unwrap_or(0)
-}
-
-/// [`contact_forces`] by clarabel alone, the solver of record of (32): the
-/// least-norm solution of the equality is taken when it already satisfies
-/// the cones (then it is the QP's optimum); otherwise clarabel's interior
-/// point, polished onto its active set.
-pub fn contact_forces_clarabel(
-    mode: &Mode,
-    G_Amu: &DMatrix<f64>,
-    wrench: &Vector3<f64>,
-    mu_r: f64,
-) -> Result<DVector<f64>, Failure> {
-    let k = mode.k();
-    let pinv = G_Amu.clone().pseudo_inverse(1e-12).map_err(|_| Failure::NonFinite {
-        stage: "force pseudo-inverse",
-    })?;
-    let f0 = pinv * wrench;
-    let violation = cone_violations(mode, &f0, mu_r);
-    let eq_residual = (G_Amu * &f0 - wrench).norm();
-    if eq_residual <= 1e-9 * (1.0 + wrench.norm()) && violation.iter().all(|&v| v <= 0.0) {
-        return Ok(f0);
-    }
-    // Inequalities A_in f ≤ 0.
-    let mut rows: Vec<Vec<f64>> = Vec::new();
-    let mut row = 0;
-    for c in &mode.contacts {
-        let mut r = vec![0.0; k];
-        r[row] = -1.0;
-        rows.push(r);
-        if c.kind == ContactKind::Rolling {
-            let mut up = vec![0.0; k];
-            up[row + 1] = 1.0;
-            up[row] = -mu_r;
-            let mut lo = vec![0.0; k];
-            lo[row + 1] = -1.0;
-            lo[row] = -mu_r;
-            rows.push(up);
-            rows.push(lo);
-            row += 2;
-        } else {
-            row += 1;
-        }
-    }
-    let mut all: Vec<Vec<f64>> = (0..3).map(|i| G_Amu.row(i).iter().copied().collect()).collect();
-    all.extend(rows.iter().cloned());
-    let a = CscMatrix::from(all.iter().map(|r| r.iter()));
-    let mut b = vec![wrench[0], wrench[1], wrench[2]];
-    b.extend(std::iter::repeat_n(0.0, rows.len()));
-    let p = CscMatrix::identity(k);
-    let cones: [SupportedConeT<f64>; 2] = [ZeroConeT(3), NonnegativeConeT(rows.len())];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .expect("valid clarabel settings");
-    let mut solver =
-        DefaultSolver::new(&p, &vec![0.0; k], &a, &b, &cones, settings).map_err(|e| Failure::QpFailed {
-            status: format!("{e:?}"),
-        })?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {
-            let x = DVector::from_vec(solver.solution.x.clone());
-            Ok(polish(G_Amu, wrench, &rows, x))
-        }
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(Failure::FrictionCone {
-            link: mode.contacts[worst_index(&violation)].link,
-        }),
-        s => Err(Failure::QpFailed {
-            status: format!("{s:?}"),
-        }),
-    }
-}
-
-/// Polish an interior-point solution of (32): take the inequality rows
-/// `rows` (`r·f ≤ 0`) that are active at `x` (within `1e-4·(1 + |x|∞)`:
-/// clarabel's default tolerances leave active rows only that close), and solve the equality
-/// problem `min ½|f|²` s.t. `G f = w`, `r·f = 0` (active) exactly by the
-/// least-norm solution. A row taken as active whose KKT multiplier comes out
-/// negative (`f = −Gᵀλ − Σ μᵢ rᵢ` with `μᵢ < 0`: only nearly active at `x`, and
-/// holding it at equality costs optimality) is released and the polish
-/// repeated. The polished point is kept only if it satisfies every
-/// constraint to round-off; otherwise `x` is returned as it is.
-fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], x: DVector<f64>) -> DVector<f64> {
-    let k = x.len();
-    let scale = 1.0 + x.amax();
-    let mut active: Vec<&Vec<f64>> = rows
-        .iter()
-        .filter(|r| r.iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() > -1e-4 * scale)
-        .collect();
-    loop {
-        let m = 3 + active.len();
-        let mut a = DMatrix::zeros(m, k);
-        let mut b = DVector::zeros(m);
-        for i in 0..3 {
-            a.set_row(i, &G.row(i));
-            b[i] = w[i];
-        }
-        for (j, r) in active.iter().enumerate() {
-            for c in 0..k {
-                a[(3 + j, c)] = r[c];
-            }
-        }
-        let Ok(f) = a.clone().svd(true, true).solve(&b, 1e-12) else {
-            return x;
-        };
-        // Multipliers: aᵀ [λ; μ] = −f in the least-squares sense.
-        let Ok(mult) = a.transpose().svd(true, true).solve(&(-&f), 1e-12) else {
-            return x;
-        };
-        let tol = 1e-9 * (1.0 + mult.amax());
-        let negative = (0..active.len())
-            .filter(|&j| mult[3 + j] < -tol)
-            .min_by(|&i, &j| mult[3 + i].total_cmp(&mult[3 + j]));
-        if let Some(j) = negative {
-            active.remove(j);
-            continue;
-        }
-        let eq_ok = (G * &f - w).norm() <= 1e-10 * (1.0 + w.norm());
-        let ineq_ok = rows
-            .iter()
-            .all(|r| r.iter().zip(f.iter()).map(|(a, b)| a * b).sum::<f64>() <= 1e-12 * scale);
-        return if eq_ok && ineq_ok && (&f - &x).amax() <= 1e-4 * scale {
-            f
-        } else {
-            x
-        };
-    }
-}
-
-/// Per contact of `mode`: how far `f` is outside its friction constraints
-/// (positive: violated), relative to `f_N`'s scale.
-fn cone_violations(mode: &Mode, f: &DVector<f64>, mu_r: f64) -> Vec<f64> {
-    let mut out = Vec::with_capacity(mode.contacts.len());
-    let mut row = 0;
-    for c in &mode.contacts {
-        let f_n = f[row];
-        let mut v = -f_n;
-        if c.kind == ContactKind::Rolling {
-            v = v.max(f[row + 1].abs() - mu_r * f_n);
-            row += 2;
-        } else {
-            row += 1;
-        }
-        out.push(v);
-    }
-    out
-}
-
-/// Everything the kinematic pass stores for one step.
-struct KinematicStep<J> {
-    t: f64,
-    state: HandObjectState,
-    q_ddot: [f64; 3],
-    theta_ddot: Vec<f64>,
-    kin: Vec<ContactKinematics<J>>,
-}
-
-/// Scratch reused from instant to instant along a segment (one mode, so
-/// every size stays the same): no allocation per instant for these.
+/// Scratch reused from instant to instant (one mode, so every size stays
+/// the same): no allocation per instant for these.
 struct Workspace {
     /// Link and object frames of the current instant.
     frames: Frames,
@@ -862,290 +537,544 @@ struct Workspace {
     a: DMatrix<f64>,
 }
 
+impl Workspace {
+    fn new() -> Self {
+        Workspace {
+            frames: Frames::default(),
+            g: GraspMatrices::empty(),
+            ma: DMatrix::zeros(0, 0),
+            ma_inv: DMatrix::zeros(0, 0),
+            coriolis: DMatrix::zeros(0, 0),
+            ga: DVector::zeros(0),
+            a: DMatrix::zeros(0, 0),
+        }
+    }
+}
+
+/// The dynamic half of one instant's inverse problem ([`InverseInstant::dynamics`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InstantDynamics {
+    /// Contact forces `f_A` of (32) (length k, ordered as in [`crate::grasp`]), N.
+    pub f_A: DVector<f64>,
+    /// Joint torques `τ` of (13) (length nθ), N·m.
+    pub tau: Vec<f64>,
+    /// Margins of the conditions (24)–(28) at the instant.
+    pub margins: ConditionMargins,
+}
+
+/// One instant's inverse problem solved whole ([`InverseInstant::solve`]).
+#[derive(Debug, Clone)]
+pub struct InstantSolution<J = DVector<f64>> {
+    /// The contacts' kinematics (15)–(20), one per mode contact.
+    pub kin: Vec<ContactKinematics<J>>,
+    /// Joint accelerations `θ̈` of (33) (length nθ), rad/s².
+    pub theta_ddot: Vec<f64>,
+    /// Forces, torques and margins.
+    pub dynamics: InstantDynamics,
+}
+
+/// The inverse problem at one instant (section 4.3) for a fixed contact
+/// mode: "given the object's motion `q̈, q̇, q` and the mode, find `τ`".
+///
+/// Built once per mode (`sides`: each mode contact's side of its link, ±1,
+/// in the mode's order) and called instant by instant; the scratch (frames,
+/// grasp matrices, `Ma`, `A`) is reused. The stages, callable one by one or
+/// together by [`InverseInstant::solve`]:
+/// 1. [`InverseInstant::contact_kinematics`]: frames and contact kinematics
+///    (15)–(20) at the state;
+/// 2. [`InverseInstant::check_geometry`]: the state's geometry
+///    ([`crate::geometry_check`]);
+/// 3. [`InverseInstant::joint_accelerations`]: `θ̈` (33) for the desired `q̈`;
+/// 4. [`InverseInstant::dynamics`]: conditions (22)–(28), forces (32) and
+///    torques (13), given the sliding directions `σ = sgn(v_T)` (19) of the
+///    sliding contacts.
+///
+/// `J` stores the Jacobian rows: [`StackRow`] (no allocation, nθ ≤
+/// [`StackRow::CAPACITY`]) or `DVector<f64>`; the numbers are the same.
+pub struct InverseInstant<'a, J: JacobianRow = DVector<f64>> {
+    model: &'a Model,
+    settings: &'a PlannerSettings,
+    mode: &'a Mode,
+    links: Vec<LinkRef>,
+    sides: &'a [f64],
+    ws: Workspace,
+    rows: PhantomData<J>,
+}
+
+impl<'a, J: JacobianRow> InverseInstant<'a, J> {
+    /// A solver for `mode` with contact sides `sides` (one per mode contact).
+    pub fn new(model: &'a Model, settings: &'a PlannerSettings, mode: &'a Mode, sides: &'a [f64]) -> Self {
+        InverseInstant {
+            model,
+            settings,
+            mode,
+            links: mode.links(),
+            sides,
+            ws: Workspace::new(),
+            rows: PhantomData,
+        }
+    }
+
+    /// Stage 1: the frames of `s` (kept for the stages that follow) and the
+    /// kinematics (15)–(20) of every mode contact, in the mode's order.
+    pub fn contact_kinematics(&mut self, s: &HandObjectState) -> Vec<ContactKinematics<J>> {
+        let (model, fr) = (self.model, &mut self.ws.frames);
+        model.update_frames(fr, s.q, s.q_dot, &s.theta, &s.theta_dot);
+        self.links
+            .iter()
+            .zip(self.sides)
+            .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot))
+            .collect()
+    }
+
+    /// Stage 2: the geometry check ([`check_geometry_at`]) of the state whose
+    /// kinematics `kin` the last [`InverseInstant::contact_kinematics`] call
+    /// gave (joint angles `theta`).
+    pub fn check_geometry(&self, kin: &[ContactKinematics<J>], theta: &[f64]) -> Result<(), Failure> {
+        check_geometry_at(self.model, self.settings, &self.links, kin, &self.ws.frames, theta)
+    }
+
+    /// Stage 3: the joint accelerations (33) ([`joint_accelerations_fast`])
+    /// that give the object the acceleration `q_ddot` with the contacts of
+    /// `kin` held (velocities `theta_dot`); `gap_reference` as in
+    /// [`joint_accelerations`] (length k; zeros hold every gap at zero).
+    pub fn joint_accelerations(
+        &mut self,
+        kin: &[ContactKinematics<J>],
+        q_ddot: [f64; 3],
+        theta_dot: &[f64],
+        gap_reference: &[f64],
+    ) -> Result<Vec<f64>, Failure> {
+        constraint_matrices_into(&mut self.ws.g, self.mode, kin);
+        let theta_ddot = joint_accelerations_fast(self.settings, &self.ws.g, gap_reference, q_ddot, theta_dot)?;
+        if theta_ddot.iter().any(|x| !x.is_finite()) {
+            return Err(Failure::NonFinite {
+                stage: "joint accelerations (33)",
+            });
+        }
+        Ok(theta_ddot)
+    }
+
+    /// Stage 4 at state `s` (contact kinematics `kin`, sliding directions
+    /// `sigma`, one per mode contact, ignored for rolling ones): the grasp
+    /// matrices, `Ma(θ)⁻¹`, the conditions (22)–(28) ([`check_conditions`]),
+    /// the contact forces (32) for the wrench (12) of `q_ddot`
+    /// ([`contact_forces_fast`]) and the torques (13) with `theta_ddot`
+    /// ([`joint_torques_fast`]).
+    pub fn dynamics(
+        &mut self,
+        s: &HandObjectState,
+        kin: &[ContactKinematics<J>],
+        sigma: &[f64],
+        q_ddot: [f64; 3],
+        theta_ddot: &[f64],
+    ) -> Result<InstantDynamics, Failure> {
+        let (model, settings, mode) = (self.model, self.settings, self.mode);
+        let ws = &mut self.ws;
+        grasp_matrices_into(&mut ws.g, mode, kin, sigma, model.mu);
+        model.update_frames(&mut ws.frames, s.q, s.q_dot, &s.theta, &s.theta_dot);
+        model.mass_matrix_into(&ws.frames, &mut ws.ma);
+        invert_mass_matrix(&ws.ma, &mut ws.ma_inv)?;
+        let margins = check_conditions(model, mode, &ws.g, &ws.ma_inv, settings.rank_tolerance, &mut ws.a)
+            .map_err(condition_failure)?;
+        let mu_r = settings.rolling_friction_margin * model.mu;
+        let f_A = contact_forces_fast(mode, &ws.g.G_Amu, &model.required_contact_wrench(q_ddot), mu_r)?;
+        model.bias_torques_into(&ws.frames, &s.theta_dot, &mut ws.coriolis, &mut ws.ga);
+        let tau = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &f_A, &ws.ga);
+        if tau.iter().any(|x| !x.is_finite()) {
+            return Err(Failure::NonFinite { stage: "torques (13)" });
+        }
+        Ok(InstantDynamics { f_A, tau, margins })
+    }
+
+    /// The whole instant: stages 1–4 at state `s` for the desired object
+    /// acceleration `q_ddot` and sliding directions `sigma`, every gap held
+    /// at zero.
+    pub fn solve(
+        &mut self,
+        s: &HandObjectState,
+        q_ddot: [f64; 3],
+        sigma: &[f64],
+    ) -> Result<InstantSolution<J>, Failure> {
+        let kin = self.contact_kinematics(s);
+        self.check_geometry(&kin, &s.theta)?;
+        let reference = vec![0.0; self.mode.k()];
+        let theta_ddot = self.joint_accelerations(&kin, q_ddot, &s.theta_dot, &reference)?;
+        let dynamics = self.dynamics(s, &kin, sigma, q_ddot, &theta_ddot)?;
+        Ok(InstantSolution {
+            kin,
+            theta_ddot,
+            dynamics,
+        })
+    }
+}
+
+/// `Ma⁻¹` into `ma_inv` (resized if needed).
+fn invert_mass_matrix(ma: &DMatrix<f64>, ma_inv: &mut DMatrix<f64>) -> Result<(), Failure> {
+    if ma_inv.shape() == ma.shape() {
+        ma_inv.copy_from(ma);
+    } else {
+        *ma_inv = ma.clone();
+    }
+    if !ma_inv.try_inverse_mut() {
+        return Err(Failure::NonFinite { stage: "Ma inverse" });
+    }
+    Ok(())
+}
+
+fn condition_failure(e: ConditionFailure) -> Failure {
+    match e {
+        ConditionFailure::Counts => Failure::Counts,
+        ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
+        ConditionFailure::NotPMatrix(min_minor) => Failure::NotPMatrix { min_minor },
+    }
+}
+
+/// The inverse problem over one segment in one mode: what [`run_segment`]
+/// is given.
+#[derive(Debug, Clone, Copy)]
+pub struct SegmentProblem<'a> {
+    /// The hand and the object.
+    pub model: &'a Model,
+    /// Planner settings: `dt_s`, stabilisation, tolerances.
+    pub settings: &'a PlannerSettings,
+    /// The contact mode held over the segment.
+    pub mode: &'a Mode,
+    /// Each mode contact's side of its link (±1), in the mode's order.
+    pub sides: &'a [f64],
+    /// The object's rest-to-rest motion (29), (30).
+    pub traj: &'a RestToRest,
+    /// First global step index (`t = k0·dt`).
+    pub k0: usize,
+    /// One past the last step index; the segment ends at `k1·dt`.
+    pub k1: usize,
+}
+
+impl SegmentProblem<'_> {
+    /// Time of global step `k`, s.
+    fn time(&self, k: usize) -> f64 {
+        k as f64 * self.settings.dt_s
+    }
+
+    /// The object's acceleration over global step `k` from `state`: the
+    /// `q̈` with which semi-implicit Euler lands on the segment's pose
+    /// ([`RestToRest::at_step`]) at step `k + 1`, so that the discrete motion
+    /// meets (29), (30) exactly.
+    pub fn object_acceleration(&self, k: usize, state: &HandObjectState) -> [f64; 3] {
+        let dt = self.settings.dt_s;
+        let next = self.traj.at_step(k + 1 - self.k0, self.k1 - self.k0);
+        std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt)
+    }
+}
+
+/// One semi-implicit Euler step of `dt` from `s` with the accelerations
+/// `q_ddot`, `theta_ddot`: velocities first, then positions with the new
+/// velocities.
+pub fn integrate(s: &HandObjectState, q_ddot: [f64; 3], theta_ddot: &[f64], dt: f64) -> HandObjectState {
+    let mut next = s.clone();
+    for ((v, x), a) in next.q_dot.iter_mut().zip(next.q.iter_mut()).zip(q_ddot) {
+        *v += dt * a;
+        *x += dt * *v;
+    }
+    for ((v, x), a) in next.theta_dot.iter_mut().zip(next.theta.iter_mut()).zip(theta_ddot) {
+        *v += dt * a;
+        *x += dt * *v;
+    }
+    next
+}
+
 /// Run the inverse problem over a segment in one mode.
 ///
-/// `sides` gives each mode contact's side of its link (±1). Steps `k0..k1`
-/// (global step indices, `t = k·dt`) are planned; `start` is the state at
-/// `k0·dt`. The object follows `traj`. Returns every step's torque and the
-/// state at `k1·dt`, or the first failure with its time.
-#[allow(clippy::too_many_arguments)]
-pub fn run_segment(
-    model: &Model,
-    settings: &PlannerSettings,
-    mode: &Mode,
-    sides: &[f64],
-    traj: &RestToRest,
-    k0: usize,
-    k1: usize,
-    start: &HandObjectState,
-) -> Result<SegmentOutcome, TimedFailure> {
+/// Steps `k0..k1` of `problem` are planned from `start`, the state at
+/// `k0·dt`. Returns every step's torque and the state at `k1·dt`, or the
+/// first failure with its time. Stages:
+/// 1. [`kinematic_pass`]: per step the contact kinematics (15)–(20), the
+///    geometry check, the object's acceleration, the joint accelerations
+///    (33) and the integration; then the end state's geometry;
+/// 2. [`sliding_directions`]: one sign `σ` of the sliding velocity (19) per
+///    sliding contact for the whole segment;
+/// 3. [`dynamic_pass`]: per step the conditions (22)–(28), the forces (32),
+///    the torques (13) and the cost (31).
+pub fn run_segment(problem: &SegmentProblem, start: &HandObjectState) -> Result<SegmentOutcome, TimedFailure> {
     // Jacobian rows on the stack when they fit (the same numbers either way).
-    if model.n_joints <= StackRow::CAPACITY {
-        run_segment_with::<StackRow>(model, settings, mode, sides, traj, k0, k1, start)
+    if problem.model.n_joints <= StackRow::CAPACITY {
+        run_segment_with::<StackRow>(problem, start)
     } else {
-        run_segment_with::<DVector<f64>>(model, settings, mode, sides, traj, k0, k1, start)
+        run_segment_with::<DVector<f64>>(problem, start)
     }
 }
 
 /// [`run_segment`] with the contacts' Jacobian rows stored as `J`.
-#[allow(clippy::too_many_arguments)]
 fn run_segment_with<J: JacobianRow>(
-    model: &Model,
-    settings: &PlannerSettings,
-    mode: &Mode,
-    sides: &[f64],
-    traj: &RestToRest,
-    k0: usize,
-    k1: usize,
+    problem: &SegmentProblem,
     start: &HandObjectState,
 ) -> Result<SegmentOutcome, TimedFailure> {
-    let dt = settings.dt_s;
-    let links = mode.links();
-    let mut state = start.clone();
-    let mut pass1: Vec<KinematicStep<J>> = Vec::with_capacity(k1 - k0);
-    let mut ws = Workspace {
-        frames: Frames::default(),
-        g: GraspMatrices::empty(),
-        ma: DMatrix::zeros(0, 0),
-        ma_inv: DMatrix::zeros(0, 0),
-        coriolis: DMatrix::zeros(0, 0),
-        ga: DVector::zeros(0),
-        a: DMatrix::zeros(0, 0),
-    };
-    // The frames of `s` into `fr`, then the contacts' kinematics from them.
-    let kin_of = |fr: &mut Frames, s: &HandObjectState| -> Vec<ContactKinematics<J>> {
-        model.update_frames(fr, s.q, s.q_dot, &s.theta, &s.theta_dot);
-        links
+    let mut solver = InverseInstant::<J>::new(problem.model, problem.settings, problem.mode, problem.sides);
+    let (steps, end) = kinematic_pass(problem, &mut solver, start)?;
+    let sigma = sliding_directions(problem, &steps)?;
+    dynamic_pass(problem, &mut solver, steps, end, &sigma)
+}
+
+/// Everything the kinematic pass stores for one step.
+struct KinematicStep<J> {
+    t: f64,
+    state: HandObjectState,
+    q_ddot: [f64; 3],
+    theta_ddot: Vec<f64>,
+    kin: Vec<ContactKinematics<J>>,
+}
+
+/// The gap references of a segment: a contact that starts the segment open
+/// by more than [`OPEN_GAP`] (one just made by a whole-arm touch, within
+/// `touch_tolerance_m`) has its gap steered to zero along the segment's
+/// blend, `d_ref(t) = d₀ (1 − s(τ))`, rather than pulled shut at the
+/// stabilisation's rate, which would jolt the hand; the others are held
+/// closed by the stabilisation alone (reference 0).
+struct GapSteering<'a> {
+    mode: &'a Mode,
+    /// Each contact's gap to close, m (0: held closed).
+    start_gaps: Vec<f64>,
+    /// Segment start time, s.
+    t0: f64,
+    /// Segment duration, s.
+    duration: f64,
+    /// Stabilisation rate ω, 1/s.
+    omega: f64,
+    /// Whether any contact has a gap to close.
+    any_open: bool,
+}
+
+impl<'a> GapSteering<'a> {
+    fn new<J>(problem: &SegmentProblem<'a>, start_kin: &[ContactKinematics<J>]) -> Self {
+        let start_gaps: Vec<f64> = start_kin
             .iter()
-            .zip(sides)
-            .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot))
-            .collect()
-    };
-    // A contact that starts the segment open by more than round-off (one
-    // just made by a whole-arm touch, within `touch_tolerance_m`) has its gap
-    // steered to zero along the segment's blend, rather than pulled shut at
-    // the stabilisation's rate, which would jolt the hand; the others are
-    // held closed by the stabilisation alone.
-    // The start's kinematics serve the first step too (`ws.frames` holds its frames).
-    let mut start_kin = Some(kin_of(&mut ws.frames, &state));
-    let start_gaps: Vec<f64> = start_kin
-        .iter()
-        .flatten()
-        .map(|c| if c.gap > OPEN_GAP { c.gap } else { 0.0 })
-        .collect();
-    let duration = (k1 - k0) as f64 * dt;
-    let omega = settings.stabilisation_omega;
-    let any_open = start_gaps.iter().any(|&d0| d0 != 0.0);
-    let mut reference = vec![0.0; mode.k()];
-    let fill_reference = |r: &mut [f64], t: f64| {
-        let (s, s1, s2) = min_jerk_derivatives((t - k0 as f64 * dt) / duration);
+            .map(|c| if c.gap > OPEN_GAP { c.gap } else { 0.0 })
+            .collect();
+        GapSteering {
+            mode: problem.mode,
+            any_open: start_gaps.iter().any(|&d0| d0 != 0.0),
+            start_gaps,
+            t0: problem.time(problem.k0),
+            duration: (problem.k1 - problem.k0) as f64 * problem.settings.dt_s,
+            omega: problem.settings.stabilisation_omega,
+        }
+    }
+
+    /// The references `r = d̈_ref + 2ω ḋ_ref + ω² d_ref` at time `t` into
+    /// `r` (one per constrained row; tangential rows stay 0). Nothing is
+    /// written when every contact starts closed.
+    fn fill(&self, r: &mut [f64], t: f64) {
+        if !self.any_open {
+            return;
+        }
+        let (duration, omega) = (self.duration, self.omega);
+        let (s, s1, s2) = min_jerk_derivatives((t - self.t0) / duration);
         let (d, dd, ddd) = (1.0 - s, -s1 / duration, -s2 / (duration * duration));
         let mut row = 0;
-        for (c, &d0) in mode.contacts.iter().zip(&start_gaps) {
+        for (c, &d0) in self.mode.contacts.iter().zip(&self.start_gaps) {
             r[row] = d0 * (ddd + 2.0 * omega * dd + omega * omega * d);
             row += if c.kind == ContactKind::Rolling { 2 } else { 1 };
         }
-    };
-    // Pass 1: kinematics, (33), integration, geometry.
-    for k in k0..k1 {
-        let t = k as f64 * dt;
+    }
+}
+
+/// Stage 1 of [`run_segment`]: per step `k0..k1` the contact kinematics,
+/// the geometry check, the object's acceleration
+/// ([`SegmentProblem::object_acceleration`]), the joint accelerations (33)
+/// with the gap references of [`GapSteering`] and the semi-implicit Euler
+/// step ([`integrate`]); then the end state's geometry. Returns the steps and
+/// the end state.
+fn kinematic_pass<J: JacobianRow>(
+    problem: &SegmentProblem,
+    solver: &mut InverseInstant<J>,
+    start: &HandObjectState,
+) -> Result<(Vec<KinematicStep<J>>, HandObjectState), TimedFailure> {
+    let dt = problem.settings.dt_s;
+    // The start's kinematics give the gap references and serve the first step.
+    let start_kin = solver.contact_kinematics(start);
+    let steering = GapSteering::new(problem, &start_kin);
+    let mut start_kin = Some(start_kin);
+    let mut reference = vec![0.0; problem.mode.k()];
+    let mut state = start.clone();
+    let mut steps = Vec::with_capacity(problem.k1 - problem.k0);
+    for k in problem.k0..problem.k1 {
+        let t = problem.time(k);
         let fail = |failure| TimedFailure { t, failure };
-        let kin = start_kin.take().unwrap_or_else(|| kin_of(&mut ws.frames, &state));
-        check_geometry_at(model, settings, &links, &kin, &ws.frames, &state.theta).map_err(fail)?;
-        let next = traj.at_step(k + 1 - k0, k1 - k0);
-        let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt);
-        constraint_matrices_into(&mut ws.g, mode, &kin);
-        if any_open {
-            fill_reference(&mut reference, t);
-        }
-        let theta_ddot = joint_accelerations(settings, &ws.g, &reference, q_ddot, &state.theta_dot).map_err(fail)?;
-        if theta_ddot.iter().any(|x| !x.is_finite()) {
-            return Err(fail(Failure::NonFinite {
-                stage: "joint accelerations (33)",
-            }));
-        }
-        let mut nxt = state.clone();
-        for ((v, x), a) in nxt.q_dot.iter_mut().zip(nxt.q.iter_mut()).zip(q_ddot) {
-            *v += dt * a;
-            *x += dt * *v;
-        }
-        for ((v, x), a) in nxt.theta_dot.iter_mut().zip(nxt.theta.iter_mut()).zip(&theta_ddot) {
-            *v += dt * a;
-            *x += dt * *v;
-        }
-        pass1.push(KinematicStep {
+        let kin = start_kin.take().unwrap_or_else(|| solver.contact_kinematics(&state));
+        solver.check_geometry(&kin, &state.theta).map_err(fail)?;
+        let q_ddot = problem.object_acceleration(k, &state);
+        steering.fill(&mut reference, t);
+        let theta_ddot = solver
+            .joint_accelerations(&kin, q_ddot, &state.theta_dot, &reference)
+            .map_err(fail)?;
+        let next = integrate(&state, q_ddot, &theta_ddot, dt);
+        steps.push(KinematicStep {
             t,
             state,
             q_ddot,
             theta_ddot,
             kin,
         });
-        state = nxt;
+        state = next;
     }
-    let t_end = k1 as f64 * dt;
-    let end_kin = kin_of(&mut ws.frames, &state);
-    check_geometry_at(model, settings, &links, &end_kin, &ws.frames, &state.theta)
-        .map_err(|failure| TimedFailure { t: t_end, failure })?;
+    let end_kin = solver.contact_kinematics(&state);
+    solver
+        .check_geometry(&end_kin, &state.theta)
+        .map_err(|failure| TimedFailure {
+            t: problem.time(problem.k1),
+            failure,
+        })?;
+    Ok((steps, state))
+}
 
-    // Sliding directions: the sign of v_T once it is clear of round-off and
-    // of the stabilisation's residual drift (a threshold relative to the
-    // segment's largest slip speed, capped well below the speed at which a
-    // forward simulation stops treating the contact as possibly sticking);
-    // the first steps, at rest, take the sign the motion then takes. One
-    // sign per contact for the whole segment (0 for rolling contacts).
-    let mut sigma = vec![0.0; links.len()];
-    for (i, c) in mode.contacts.iter().enumerate() {
-        if c.kind != ContactKind::Sliding {
-            continue;
+/// Stage 2 of [`run_segment`]: the sliding directions, one sign of `v_T`
+/// (19) per contact for the whole segment (0 for rolling contacts); see
+/// [`sliding_direction`].
+fn sliding_directions<J>(problem: &SegmentProblem, steps: &[KinematicStep<J>]) -> Result<Vec<f64>, TimedFailure> {
+    let t0 = problem.time(problem.k0);
+    let mut sigma = vec![0.0; problem.mode.contacts.len()];
+    for (i, c) in problem.mode.contacts.iter().enumerate() {
+        if c.kind == ContactKind::Sliding {
+            sigma[i] = sliding_direction(steps, i, c.link, t0)?;
         }
-        let peak = pass1.iter().fold(0.0f64, |m, s| m.max(s.kin[i].v_t.abs()));
-        let eps = (SLIP_REL * peak).clamp(SLIP_EPS, SLIP_EPS_MAX);
-        // A slip speed inherited at the start (the previous segment's
-        // stabilisation lag, up to a stick speed) decays before the motion
-        // takes over: the direction is the one the motion then takes.
-        let inherited = pass1.first().map_or(0.0, |s| s.kin[i].v_t.abs());
-        let eps_start = if inherited <= INHERITED_SLIP_MAX {
-            eps.max(inherited)
-        } else {
-            eps
-        };
-        let Some(first) = pass1.iter().position(|s| s.kin[i].v_t.abs() > eps_start) else {
-            return Err(TimedFailure {
-                t: k0 as f64 * dt,
-                failure: Failure::NoSlip { link: c.link },
-            });
-        };
-        let sign = pass1[first].kin[i].v_t.signum();
-        if let Some((_, step)) = pass1
-            .iter()
-            .enumerate()
-            .find(|(k, step)| step.kin[i].v_t * sign < -(if *k < first { eps_start } else { eps }))
-        {
-            return Err(TimedFailure {
-                t: step.t,
-                failure: Failure::SlidingReversal { link: c.link },
-            });
-        }
-        sigma[i] = sign;
     }
+    Ok(sigma)
+}
 
-    // Pass 2: conditions (22)–(28), forces (32), torques (13).
-    let mu_r = settings.rolling_friction_margin * model.mu;
-    let mo = model.object_mass_matrix();
-    let go = model.object_gravity();
-    let n = model.n_joints;
-    let mut steps = Vec::with_capacity(pass1.len());
-    let mut stats = SegmentStats {
-        min_friction_margin: f64::INFINITY,
-        min_principal_minor: f64::INFINITY,
-        min_sigma: f64::INFINITY,
-        max_gap: 0.0,
+/// The sliding direction of contact `i` (on `link`): the sign of `v_T` once
+/// it is clear of round-off and of the stabilisation's residual drift (a
+/// threshold relative to the segment's largest slip speed, capped well below
+/// the speed at which a forward simulation stops treating the contact as
+/// possibly sticking); the first steps, at rest, take the sign the motion
+/// then takes. A slip speed inherited at the start (the previous segment's
+/// stabilisation lag, up to a stick speed) decays before the motion takes
+/// over: the direction is the one the motion then takes.
+///
+/// Errors: [`Failure::NoSlip`] (at the segment's start `t0`) when the
+/// contact never slides, [`Failure::SlidingReversal`] at the step where the
+/// direction reverses.
+fn sliding_direction<J>(steps: &[KinematicStep<J>], i: usize, link: LinkRef, t0: f64) -> Result<f64, TimedFailure> {
+    let peak = steps.iter().fold(0.0f64, |m, s| m.max(s.kin[i].v_t.abs()));
+    let eps = (SLIP_REL * peak).clamp(SLIP_EPS, SLIP_EPS_MAX);
+    let inherited = steps.first().map_or(0.0, |s| s.kin[i].v_t.abs());
+    let eps_start = if inherited <= INHERITED_SLIP_MAX {
+        eps.max(inherited)
+    } else {
+        eps
     };
+    let Some(first) = steps.iter().position(|s| s.kin[i].v_t.abs() > eps_start) else {
+        return Err(TimedFailure {
+            t: t0,
+            failure: Failure::NoSlip { link },
+        });
+    };
+    let sign = steps[first].kin[i].v_t.signum();
+    if let Some((_, step)) = steps
+        .iter()
+        .enumerate()
+        .find(|(k, step)| step.kin[i].v_t * sign < -(if *k < first { eps_start } else { eps }))
+    {
+        return Err(TimedFailure {
+            t: step.t,
+            failure: Failure::SlidingReversal { link },
+        });
+    }
+    Ok(sign)
+}
+
+/// Stage 3 of [`run_segment`]: per step the dynamics of the instant
+/// ([`InverseInstant::dynamics`]: conditions (22)–(28), forces (32), torques
+/// (13)), the step's record with its contact forces, the segment's extremes
+/// and its costs (31) ([`cost_integrand`]).
+fn dynamic_pass<J: JacobianRow>(
+    problem: &SegmentProblem,
+    solver: &mut InverseInstant<J>,
+    kinematic_steps: Vec<KinematicStep<J>>,
+    end: HandObjectState,
+    sigma: &[f64],
+) -> Result<SegmentOutcome, TimedFailure> {
+    let dt = problem.settings.dt_s;
+    let mut steps = Vec::with_capacity(kinematic_steps.len());
+    let mut stats = SegmentStats::EMPTY;
     let (mut cost_sq, mut cost_pow) = (0.0, 0.0);
-    for step in pass1 {
+    for step in kinematic_steps {
         let fail = |failure| TimedFailure { t: step.t, failure };
-        let st = &step.state;
-        grasp_matrices_into(&mut ws.g, mode, &step.kin, &sigma, model.mu);
-        let g = &ws.g;
-        model.update_frames(&mut ws.frames, st.q, st.q_dot, &st.theta, &st.theta_dot);
-        model.mass_matrix_into(&ws.frames, &mut ws.ma);
-        if ws.ma_inv.shape() == ws.ma.shape() {
-            ws.ma_inv.copy_from(&ws.ma);
-        } else {
-            ws.ma_inv = ws.ma.clone();
-        }
-        if !ws.ma_inv.try_inverse_mut() {
-            return Err(fail(Failure::NonFinite { stage: "Ma inverse" }));
-        }
-        let margins =
-            check_conditions(model, mode, g, &ws.ma_inv, settings.rank_tolerance, &mut ws.a).map_err(|e| {
-                fail(match e {
-                    ConditionFailure::Counts => Failure::Counts,
-                    ConditionFailure::Rank(matrix, sigma) => Failure::Rank { matrix, sigma },
-                    ConditionFailure::NotPMatrix(min_minor) => Failure::NotPMatrix { min_minor },
-                })
-            })?;
-        let wrench = mo * Vector3::from(step.q_ddot) - go;
-        let f = contact_forces(mode, &g.G_Amu, &wrench, mu_r).map_err(fail)?;
-        model.bias_torques_into(&ws.frames, &st.theta_dot, &mut ws.coriolis, &mut ws.ga);
-        // τ = Ma θ̈ + J_Aμᵀ f + ga (13), each product summed in the order nalgebra's use.
-        let k = f.len();
-        let tau: Vec<f64> = (0..n)
-            .map(|i| {
-                let mut m_a = ws.ma[(i, 0)] * step.theta_ddot[0];
-                for j in 1..n {
-                    m_a += ws.ma[(i, j)] * step.theta_ddot[j];
-                }
-                let mut j_f = g.J_Amu[(0, i)] * f[0];
-                for r in 1..k {
-                    j_f += g.J_Amu[(r, i)] * f[r];
-                }
-                m_a + j_f + ws.ga[i]
-            })
-            .collect();
-        if tau.iter().any(|x| !x.is_finite()) {
-            return Err(fail(Failure::NonFinite { stage: "torques (13)" }));
-        }
-        // Record.
-        let mut contacts = Vec::with_capacity(mode.contacts.len());
-        let mut row = 0;
-        for ((c, kc), s) in mode.contacts.iter().zip(&step.kin).zip(&sigma) {
-            let f_n = f[row];
-            let f_t = match c.kind {
-                ContactKind::Rolling => {
-                    let f_t = f[row + 1];
-                    row += 2;
-                    if f_n > 0.0 {
-                        stats.min_friction_margin = stats.min_friction_margin.min(1.0 - f_t.abs() / (model.mu * f_n));
-                    }
-                    f_t
-                }
-                ContactKind::Sliding => {
-                    row += 1;
-                    -model.mu * s * f_n
-                }
-            };
-            stats.max_gap = stats.max_gap.max(kc.gap.abs());
-            contacts.push(ContactForce {
-                link: c.link,
-                kind: c.kind,
-                f_n,
-                f_t,
-                point: kc.point,
-            });
-        }
-        stats.min_principal_minor = stats.min_principal_minor.min(margins.pmatrix.min_minor);
-        stats.min_sigma = stats.min_sigma.min(
-            margins
-                .sigma_J_A
-                .min(margins.sigma_J_Amu)
-                .min(margins.sigma_G_A)
-                .min(margins.sigma_G_Amu),
-        );
-        let tau_v = DVectorView::from_slice(&tau, n);
-        cost_sq += tau_v.norm_squared() * dt;
-        cost_pow += tau_v.dot(&DVectorView::from_slice(&st.theta_dot, n)).abs() * dt;
+        let dynamics = solver
+            .dynamics(&step.state, &step.kin, sigma, step.q_ddot, &step.theta_ddot)
+            .map_err(fail)?;
+        let contacts = contact_records(problem, &step.kin, sigma, &dynamics.f_A, &mut stats);
+        note_margins(&mut stats, &dynamics.margins);
+        let theta_dot = &step.state.theta_dot;
+        cost_sq += cost_integrand(CostKind::TauSquared, &dynamics.tau, theta_dot) * dt;
+        cost_pow += cost_integrand(CostKind::AbsPower, &dynamics.tau, theta_dot) * dt;
         steps.push(StepRecord {
             t: step.t,
             state: step.state,
             q_ddot: step.q_ddot,
             theta_ddot: step.theta_ddot,
-            tau,
+            tau: dynamics.tau,
             contacts,
         });
     }
     Ok(SegmentOutcome {
         steps,
-        end: state,
+        end,
         cost_tau_squared: cost_sq,
         cost_abs_power: cost_pow,
         stats,
     })
 }
 
-/// Label of a contact, for messages: `R1`, `S2.1`, …
-pub fn contact_label(model: &Model, c: &ContactForce) -> String {
-    contact_token(model, c.link, c.kind)
+/// The contact forces of one step as records (a sliding contact's `f_T =
+/// −μ σ f_N`), noting each contact's friction margin and gap in `stats`.
+fn contact_records<J>(
+    problem: &SegmentProblem,
+    kin: &[ContactKinematics<J>],
+    sigma: &[f64],
+    f: &DVector<f64>,
+    stats: &mut SegmentStats,
+) -> Vec<ContactForce> {
+    let mu = problem.model.mu;
+    let mut contacts = Vec::with_capacity(problem.mode.contacts.len());
+    let mut row = 0;
+    for ((c, kc), s) in problem.mode.contacts.iter().zip(kin).zip(sigma) {
+        let f_n = f[row];
+        let f_t = match c.kind {
+            ContactKind::Rolling => {
+                let f_t = f[row + 1];
+                row += 2;
+                if f_n > 0.0 {
+                    stats.min_friction_margin = stats.min_friction_margin.min(1.0 - f_t.abs() / (mu * f_n));
+                }
+                f_t
+            }
+            ContactKind::Sliding => {
+                row += 1;
+                -mu * s * f_n
+            }
+        };
+        stats.max_gap = stats.max_gap.max(kc.gap.abs());
+        contacts.push(ContactForce {
+            link: c.link,
+            kind: c.kind,
+            f_n,
+            f_t,
+            point: kc.point,
+        });
+    }
+    contacts
+}
+
+/// Note an instant's condition margins (24)–(28) in `stats`.
+fn note_margins(stats: &mut SegmentStats, margins: &ConditionMargins) {
+    stats.min_principal_minor = stats.min_principal_minor.min(margins.pmatrix.min_minor);
+    stats.min_sigma = stats.min_sigma.min(
+        margins
+            .sigma_J_A
+            .min(margins.sigma_J_Amu)
+            .min(margins.sigma_G_A)
+            .min(margins.sigma_G_Amu),
+    );
 }
 
 #[cfg(test)]

@@ -19,7 +19,9 @@
 pub mod contact_mode;
 pub mod dense_qp;
 pub mod dual;
+pub mod force_qp;
 pub mod geometry;
+pub mod geometry_check;
 pub mod grasp;
 pub mod initial_grasp;
 pub mod inverse;

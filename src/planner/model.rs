@@ -241,17 +241,38 @@ impl Model {
         fr.u = V2::unit(fr.q[2]);
     }
 
-    /// Hand inertia matrix `Ma(θ)` (nθ × nθ, symmetric positive definite):
-    /// `Σ_links m J_cᵀ J_c + I J_ωᵀ J_ω`.
+    /// Hand inertia matrix `Ma(θ)` of (13) (nθ × nθ, symmetric positive
+    /// definite): `Σ_links m J_cᵀ J_c + I J_ωᵀ J_ω`, with `J_c` (2 × nθ) the
+    /// Jacobian of the link's centre of mass ([`Model::point_jacobian`]) and
+    /// `J_ω` (1 × nθ) ones on the joints of the link's chain.
     pub fn mass_matrix(&self, theta: &[f64]) -> DMatrix<f64> {
-        let zero = vec![0.0; theta.len()];
-        let mut m = DMatrix::zeros(0, 0);
-        self.mass_matrix_into(&self.frames([0.0; 3], [0.0; 3], theta, &zero), &mut m);
+        let n = self.n_joints;
+        let mut m = DMatrix::zeros(n, n);
+        for l in self.links() {
+            let link = self.link(l);
+            let J_c = jacobian_matrix(&self.point_jacobian(l, self.link_com(l, theta), theta), |x| x);
+            let J_w = self.angular_jacobian(l);
+            m += J_c.transpose() * &J_c * link.mass + J_w.transpose() * &J_w * link.inertia;
+        }
         m
     }
 
-    /// [`Model::mass_matrix`] at the instant of `fr`, written into `m`
-    /// (resized to nθ × nθ if needed).
+    /// The angular Jacobian `J_ω = ∂α_k/∂θ` of link `l` (1 × nθ): ones on
+    /// the joints of its chain.
+    fn angular_jacobian(&self, l: LinkRef) -> DMatrix<f64> {
+        let first = self.fingers[l.finger].offset;
+        let k = self.joint_index(l);
+        DMatrix::from_fn(
+            1,
+            self.n_joints,
+            |_, j| if (first..=k).contains(&j) { 1.0 } else { 0.0 },
+        )
+    }
+
+    /// Fast path of [`Model::mass_matrix`] at the instant of `fr`, written
+    /// into `m` (resized to nθ × nθ if needed): the entries summed link by
+    /// link from the frames' joint points, no Jacobian formed. Agrees to
+    /// round-off (test `fast_paths::mass_matrix_into_matches_jacobian_sum`).
     pub fn mass_matrix_into(&self, fr: &Frames, m: &mut DMatrix<f64>) {
         let n = self.n_joints;
         if m.shape() == (n, n) {
@@ -276,14 +297,24 @@ impl Model {
 
     /// Coriolis matrix `C(θ, θ̇) = Σ m J_cᵀ J̇_c` (nθ × nθ), so that the
     /// velocity-product torque is `C θ̇` and `Ṁa − 2C` is skew-symmetric.
+    /// `J̇_c` is the dual part of `J_c` evaluated at `θ + θ̇ε`.
     pub fn coriolis_matrix(&self, theta: &[f64], theta_dot: &[f64]) -> DMatrix<f64> {
-        let mut c = DMatrix::zeros(0, 0);
-        self.coriolis_matrix_into(&self.frames([0.0; 3], [0.0; 3], theta, theta_dot), &mut c);
+        let n = self.n_joints;
+        let moving: Vec<Dual> = theta.iter().zip(theta_dot).map(|(&x, &v)| Dual::new(x, v)).collect();
+        let mut c = DMatrix::zeros(n, n);
+        for l in self.links() {
+            let cols = self.point_jacobian(l, self.link_com(l, &moving), &moving);
+            let J_c = jacobian_matrix(&cols, |x| x.re);
+            let J_c_dot = jacobian_matrix(&cols, |x| x.du);
+            c += J_c.transpose() * J_c_dot * self.link(l).mass;
+        }
         c
     }
 
-    /// [`Model::coriolis_matrix`] at the instant of `fr`, written into `c`
-    /// (resized to nθ × nθ if needed).
+    /// Fast path of [`Model::coriolis_matrix`] at the instant of `fr`
+    /// (whose dual parts carry `θ̇`), written into `c` (resized to nθ × nθ if
+    /// needed). Agrees to round-off (test
+    /// `fast_paths::bias_torques_into_matches_jacobian_sum`).
     pub fn coriolis_matrix_into(&self, fr: &Frames, c: &mut DMatrix<f64>) {
         let n = self.n_joints;
         if c.shape() == (n, n) {
@@ -307,22 +338,21 @@ impl Model {
     }
 
     /// `ga(θ, θ̇)` of (13): velocity-product and gravity torques,
-    /// `Σ m J_cᵀ (J̇_c θ̇ − g)`; length nθ.
+    /// `Σ m J_cᵀ (J̇_c θ̇ − g) = C θ̇ − Σ m J_cᵀ g`; length nθ, N·m.
     pub fn bias_torques(&self, theta: &[f64], theta_dot: &[f64]) -> DVector<f64> {
-        let mut ga = DVector::zeros(0);
-        let mut c = DMatrix::zeros(0, 0);
-        self.bias_torques_into(
-            &self.frames([0.0; 3], [0.0; 3], theta, theta_dot),
-            theta_dot,
-            &mut c,
-            &mut ga,
-        );
+        let mut ga = self.coriolis_matrix(theta, theta_dot) * DVector::from_column_slice(theta_dot);
+        let g = nalgebra::Vector2::from(self.gravity);
+        for l in self.links() {
+            let J_c = jacobian_matrix(&self.point_jacobian(l, self.link_com(l, theta), theta), |x| x);
+            ga -= J_c.transpose() * g * self.link(l).mass;
+        }
         ga
     }
 
-    /// [`Model::bias_torques`] at the instant of `fr` (whose `θ̇` is
-    /// `theta_dot`), written into `ga` (resized to nθ if needed); `c` is
-    /// scratch for the Coriolis matrix.
+    /// Fast path of [`Model::bias_torques`] at the instant of `fr` (whose
+    /// `θ̇` is `theta_dot`), written into `ga` (resized to nθ if needed); `c`
+    /// is scratch for the Coriolis matrix. Agrees to round-off (test
+    /// `fast_paths::bias_torques_into_matches_jacobian_sum`).
     pub fn bias_torques_into(&self, fr: &Frames, theta_dot: &[f64], c: &mut DMatrix<f64>, ga: &mut DVector<f64>) {
         let n = self.n_joints;
         self.coriolis_matrix_into(fr, c);
@@ -384,6 +414,13 @@ impl Model {
         )
     }
 
+    /// The object's equation of motion (12) solved for the contact wrench:
+    /// the `G_Aμ f_A = Mo q̈ − go` the contacts must apply to give the object
+    /// the acceleration `q_ddot` (m/s², m/s², rad/s²); N, N, N·m.
+    pub fn required_contact_wrench(&self, q_ddot: [f64; 3]) -> Vector3<f64> {
+        self.object_mass_matrix() * Vector3::from(q_ddot) - self.object_gravity()
+    }
+
     /// The object's boundary point farthest along unit direction `d`
     /// (support point), at pose `q = (x, z, φ)`.
     pub fn object_support<T: Real>(&self, q: [T; 3], d: V2<T>) -> V2<T> {
@@ -400,6 +437,52 @@ impl Model {
         let h = (du * du * (a * a) + dv * dv * (b * b)).sqrt();
         c + u.scale(du * (a * a) / h) + v.scale(dv * (b * b) / h)
     }
+}
+
+/// The `2 × nθ` matrix of the Jacobian columns `cols` (as from
+/// [`Model::point_jacobian`]), each entry mapped by `part`.
+fn jacobian_matrix<T: Real>(cols: &[V2<T>], part: impl Fn(T) -> f64) -> DMatrix<f64> {
+    DMatrix::from_fn(2, cols.len(), |r, j| part(if r == 0 { cols[j].x } else { cols[j].z }))
+}
+
+/// The hand's equation of motion (13) solved for the torques:
+/// `τ = Ma θ̈ + J_Aμᵀ f_A + ga` (length nθ, N·m), with `ma` = `Ma(θ)`
+/// (nθ × nθ), `theta_ddot` (nθ), `J_Amu` (k × nθ), `f_A` (k), `ga` (nθ).
+pub fn joint_torques(
+    ma: &DMatrix<f64>,
+    theta_ddot: &[f64],
+    J_Amu: &DMatrix<f64>,
+    f_A: &DVector<f64>,
+    ga: &DVector<f64>,
+) -> DVector<f64> {
+    ma * DVector::from_column_slice(theta_ddot) + J_Amu.transpose() * f_A + ga
+}
+
+/// Fast path of [`joint_torques`] (13): each product summed in the order
+/// nalgebra's products use, without the temporaries; the same bits (test
+/// `fast_paths::joint_torques_fast_matches_equation`). `k ≥ 1`, `nθ ≥ 1`.
+pub fn joint_torques_fast(
+    ma: &DMatrix<f64>,
+    theta_ddot: &[f64],
+    J_Amu: &DMatrix<f64>,
+    f_A: &DVector<f64>,
+    ga: &DVector<f64>,
+) -> Vec<f64> {
+    let n = theta_ddot.len();
+    let k = f_A.len();
+    (0..n)
+        .map(|i| {
+            let mut m_a = ma[(i, 0)] * theta_ddot[0];
+            for j in 1..n {
+                m_a += ma[(i, j)] * theta_ddot[j];
+            }
+            let mut j_f = J_Amu[(0, i)] * f_A[0];
+            for r in 1..k {
+                j_f += J_Amu[(r, i)] * f_A[r];
+            }
+            m_a + j_f + ga[i]
+        })
+        .collect()
 }
 
 /// The frames of every link and of the object at one instant `(q, q̇, θ, θ̇)`,

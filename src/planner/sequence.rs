@@ -14,7 +14,9 @@ use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
 use crate::contact_mode::Mode;
 use crate::geometry::contact_side;
 use crate::initial_grasp::GraspCandidate;
-use crate::inverse::{HandObjectState, SegmentOutcome, SegmentStats, StepRecord, TimedFailure, run_segment};
+use crate::inverse::{
+    Failure, HandObjectState, SegmentOutcome, SegmentProblem, SegmentStats, StepRecord, TimedFailure, run_segment,
+};
 use crate::model::Model;
 use crate::trajectory::{NominalTrajectory, RestToRest};
 
@@ -131,16 +133,16 @@ pub fn run_one(
         .iter()
         .map(|&l| contact_side(model, l, start.q, &start.theta))
         .collect();
-    run_segment(
+    let problem = SegmentProblem {
         model,
-        &scenario.planner,
-        &spec.mode,
-        &sides,
-        &traj,
-        spec.k0,
-        spec.k1,
-        start,
-    )
+        settings: &scenario.planner,
+        mode: &spec.mode,
+        sides: &sides,
+        traj: &traj,
+        k0: spec.k0,
+        k1: spec.k1,
+    };
+    run_segment(&problem, start)
 }
 
 /// Run `segments` in order from the initial grasp.
@@ -158,12 +160,7 @@ pub fn run_sequence(
         end: state.clone(),
         cost_tau_squared: 0.0,
         cost_abs_power: 0.0,
-        stats: SegmentStats {
-            min_friction_margin: f64::INFINITY,
-            min_principal_minor: f64::INFINITY,
-            min_sigma: f64::INFINITY,
-            max_gap: 0.0,
-        },
+        stats: SegmentStats::EMPTY,
     };
     let mut contacts: Vec<LinkRef> = grasp.links.clone();
     for (i, spec) in segments.iter().enumerate() {
@@ -176,7 +173,7 @@ pub fn run_sequence(
         if let Some(missing) = contacts.iter().find(|l| !links.contains(l)) {
             return Err(fail(TimedFailure {
                 t: spec.k0 as f64 * scenario.planner.dt_s,
-                failure: crate::inverse::Failure::NewContact { link: *missing },
+                failure: Failure::NewContact { link: *missing },
             }));
         }
         contacts = links;
@@ -184,19 +181,11 @@ pub fn run_sequence(
         state = out.end.clone();
         run.cost_tau_squared += out.cost_tau_squared;
         run.cost_abs_power += out.cost_abs_power;
-        merge_stats(&mut run.stats, &out.stats);
+        run.stats.merge(&out.stats);
         run.steps.extend(out.steps);
     }
     run.end = state;
     Ok(run)
-}
-
-/// Fold `b` into `a`.
-pub fn merge_stats(a: &mut SegmentStats, b: &SegmentStats) {
-    a.min_friction_margin = a.min_friction_margin.min(b.min_friction_margin);
-    a.min_principal_minor = a.min_principal_minor.min(b.min_principal_minor);
-    a.min_sigma = a.min_sigma.min(b.min_sigma);
-    a.max_gap = a.max_gap.max(b.max_gap);
 }
 
 fn to_state(s: &HandObjectState) -> State {
