@@ -30,3 +30,6 @@ pub mod planner;
 pub mod pmatrix;
 pub mod sequence;
 pub mod trajectory;
+
+#[cfg(test)]
+mod fast_paths;
