@@ -32,6 +32,27 @@
 pub const KMAX: usize = 16;
 /// Largest number of constraint rows `me + mi`.
 pub const RMAX: usize = 40;
+/// Steps allowed per constraint row (plus two) before the solve gives up.
+const ITERATIONS_PER_ROW: usize = 8;
+/// An inequality counts as violated below `−FEASIBILITY_TOL · (1 + |f|∞)`
+/// (relative to its row's norm).
+const FEASIBILITY_TOL: f64 = 1e-12;
+/// Entries of the projected row at most this take no part in the partial
+/// step (their multipliers do not move).
+const MULTIPLIER_STEP_TOL: f64 = 1e-14;
+/// A projected row of squared norm at most `NULL_STEP_TOL · |row|²` is
+/// dependent on the active rows: no full step.
+const NULL_STEP_TOL: f64 = 1e-20;
+/// The Gram matrix's Cholesky pivot must exceed `GRAM_PIVOT_TOL · |row|²`.
+const GRAM_PIVOT_TOL: f64 = 1e-24;
+/// Certificate: multipliers at least `−CERT_MULTIPLIER_TOL · (1 + |u|∞)`.
+const CERT_MULTIPLIER_TOL: f64 = 1e-9;
+/// Certificate: equality residual at most `CERT_EQ_TOL · (1 + |w|)`.
+const CERT_EQ_TOL: f64 = 1e-10;
+/// Certificate: inequalities met to `CERT_INEQ_TOL · (1 + |f|∞)` (per unit row norm, at least 1).
+const CERT_INEQ_TOL: f64 = 1e-12;
+/// Certificate: the polished point within `CERT_MOVE_TOL · (1 + |f|∞)` of the iterate.
+const CERT_MOVE_TOL: f64 = 1e-6;
 
 /// What [`SmallQp::solve`] found.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -157,7 +178,7 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
                 }
                 if r == c {
                     let norm2: f64 = self.a[act[r]][..self.k].iter().map(|x| x * x).sum();
-                    if !(s > 1e-24 * norm2) {
+                    if !(s > GRAM_PIVOT_TOL * norm2) {
                         chol.rows = r;
                         return false;
                     }
@@ -212,25 +233,18 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
         self.least_norm(&act, &mut Cholesky::new(), &mut f).then(|| widen(&f))
     }
 
-    /// Solve the QP (see the module doc).
+    /// Solve the QP (see the module doc): start from the least-norm point of
+    /// the equalities ([`SmallQp::start`]), add the most violated inequality
+    /// ([`SmallQp::most_violated`], [`SmallQp::add_constraint`]) until none
+    /// is, then polish and certify ([`SmallQp::certify`]).
     pub fn solve(&self) -> QpOutcome {
         let k = self.k;
         if k > K || self.me > k || self.me > A {
             return QpOutcome::Undecided;
         }
-        let mut act = [0usize; A];
-        let mut na = self.me;
-        for (i, a) in act[..na].iter_mut().enumerate() {
-            *a = i;
-        }
-        let mut u = [0.0; R];
-        let mut f = [0.0; K];
-        // The Cholesky factor of the active rows' Gram matrix, kept in step
-        // with `act` (rows past a dropped constraint are recomputed).
-        let mut chol = Cholesky::new();
-        if !self.least_norm(&act[..na], &mut chol, &mut f) {
+        let Some(mut set) = self.start() else {
             return QpOutcome::Undecided;
-        }
+        };
         let norms: [f64; R] = std::array::from_fn(|i| {
             if i < self.m {
                 self.a[i][..k].iter().map(|x| x * x).sum::<f64>().sqrt()
@@ -238,104 +252,154 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
                 0.0
             }
         });
-        let mut is_active = [false; R];
-        is_active[..na].fill(true);
-        let limit = 8 * (self.m + 2);
-        let mut iters = 0;
-        loop {
-            // Most violated inequality (relative to its row's norm).
-            let scale = 1.0 + f[..k].iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-            let mut p = usize::MAX;
-            let mut worst = -1e-12 * scale;
-            for i in self.me..self.m {
-                if is_active[i] || norms[i] == 0.0 {
-                    continue;
-                }
-                let s = self.dot(i, &f) / norms[i];
-                if s < worst {
-                    worst = s;
-                    p = i;
-                }
-            }
-            if p == usize::MAX {
-                break;
-            }
-            let mut u_p = 0.0;
-            loop {
-                iters += 1;
-                if iters > limit {
-                    return QpOutcome::Undecided;
-                }
-                let (mut r, mut z) = ([0.0; A], [0.0; K]);
-                let ap: [f64; K] = self.a[p];
-                if !self.project(&act[..na], &mut chol, &ap, &mut r, &mut z) {
-                    return QpOutcome::Undecided;
-                }
-                // Partial step: the first active inequality whose multiplier reaches 0.
-                let mut t1 = f64::INFINITY;
-                let mut l = usize::MAX;
-                for a in 0..na {
-                    let i = act[a];
-                    if i >= self.me && r[a] > 1e-14 {
-                        let t = u[i] / r[a];
-                        if t < t1 {
-                            t1 = t;
-                            l = a;
-                        }
-                    }
-                }
-                let zz: f64 = z[..k].iter().map(|x| x * x).sum();
-                let s_p = self.dot(p, &f);
-                let t2 = if zz > 1e-20 * norms[p] * norms[p] {
-                    -s_p / zz
-                } else {
-                    f64::INFINITY
-                };
-                let t = t1.min(t2);
-                if t == f64::INFINITY {
-                    return QpOutcome::Infeasible;
-                }
-                if t2.is_finite() {
-                    for (fc, zc) in f[..k].iter_mut().zip(&z[..k]) {
-                        *fc += t * zc;
-                    }
-                }
-                for a in 0..na {
-                    let i = act[a];
-                    if i >= self.me {
-                        u[i] -= t * r[a];
-                    }
-                }
-                u_p += t;
-                if t2 <= t1 {
-                    // (Active rows are distinct, so `na < m ≤ R` here.)
-                    if na == KMAX || na == A {
-                        return QpOutcome::Undecided;
-                    }
-                    act[na] = p;
-                    na += 1;
-                    is_active[p] = true;
-                    u[p] = u_p;
-                    break;
-                }
-                // Drop constraint l.
-                let dropped = act[l];
-                is_active[dropped] = false;
-                u[dropped] = 0.0;
-                for a in l..na - 1 {
-                    act[a] = act[a + 1];
-                }
-                na -= 1;
-                chol.rows = chol.rows.min(l);
+        let limit = ITERATIONS_PER_ROW * (self.m + 2);
+        while let Some(p) = self.most_violated(&set, &norms) {
+            match self.add_constraint(&mut set, p, &norms, limit) {
+                Ok(()) => {}
+                Err(Blocked::Infeasible) => return QpOutcome::Infeasible,
+                Err(Blocked::Undecided) => return QpOutcome::Undecided,
             }
         }
-        // Polish on the active set and certify.
+        self.certify(&mut set, &norms)
+    }
+
+    /// The active set of the equalities alone and their least-norm point
+    /// (`None` if `E Eᵀ` is singular).
+    fn start(&self) -> Option<ActiveSet<K, R, A>> {
+        let mut set = ActiveSet {
+            act: [0; A],
+            na: self.me,
+            u: [0.0; R],
+            f: [0.0; K],
+            chol: Cholesky::new(),
+            is_active: [false; R],
+            iters: 0,
+        };
+        for (i, a) in set.act[..set.na].iter_mut().enumerate() {
+            *a = i;
+        }
+        if !self.least_norm(&set.act[..set.na], &mut set.chol, &mut set.f) {
+            return None;
+        }
+        set.is_active[..set.na].fill(true);
+        Some(set)
+    }
+
+    /// The most violated inactive inequality at the current point, relative
+    /// to its row's norm, if any is violated by more than
+    /// [`FEASIBILITY_TOL`]` · (1 + |f|∞)`.
+    fn most_violated(&self, set: &ActiveSet<K, R, A>, norms: &[f64; R]) -> Option<usize> {
+        let f = &set.f;
+        let scale = 1.0 + f[..self.k].iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let mut p = None;
+        let mut worst = -FEASIBILITY_TOL * scale;
+        for i in self.me..self.m {
+            if set.is_active[i] || norms[i] == 0.0 {
+                continue;
+            }
+            let s = self.dot(i, f) / norms[i];
+            if s < worst {
+                worst = s;
+                p = Some(i);
+            }
+        }
+        p
+    }
+
+    /// Make inequality `p` active: full steps along the projection of its
+    /// row onto the null space of the active rows, or partial steps that
+    /// drop the first active inequality whose multiplier reaches zero, until
+    /// `p` holds at equality. [`Blocked::Infeasible`] when no step exists,
+    /// [`Blocked::Undecided`] on the iteration `limit`, a singular Gram
+    /// matrix or a full active set.
+    fn add_constraint(
+        &self,
+        set: &mut ActiveSet<K, R, A>,
+        p: usize,
+        norms: &[f64; R],
+        limit: usize,
+    ) -> Result<(), Blocked> {
+        let k = self.k;
+        let mut u_p = 0.0;
+        loop {
+            set.iters += 1;
+            if set.iters > limit {
+                return Err(Blocked::Undecided);
+            }
+            let (mut r, mut z) = ([0.0; A], [0.0; K]);
+            let ap: [f64; K] = self.a[p];
+            if !self.project(&set.act[..set.na], &mut set.chol, &ap, &mut r, &mut z) {
+                return Err(Blocked::Undecided);
+            }
+            // Partial step: the first active inequality whose multiplier reaches 0.
+            let mut t1 = f64::INFINITY;
+            let mut l = usize::MAX;
+            for a in 0..set.na {
+                let i = set.act[a];
+                if i >= self.me && r[a] > MULTIPLIER_STEP_TOL {
+                    let t = set.u[i] / r[a];
+                    if t < t1 {
+                        t1 = t;
+                        l = a;
+                    }
+                }
+            }
+            // Full step: along z, to where p holds at equality.
+            let zz: f64 = z[..k].iter().map(|x| x * x).sum();
+            let s_p = self.dot(p, &set.f);
+            let t2 = if zz > NULL_STEP_TOL * norms[p] * norms[p] {
+                -s_p / zz
+            } else {
+                f64::INFINITY
+            };
+            let t = t1.min(t2);
+            if t == f64::INFINITY {
+                return Err(Blocked::Infeasible);
+            }
+            if t2.is_finite() {
+                for (fc, zc) in set.f[..k].iter_mut().zip(&z[..k]) {
+                    *fc += t * zc;
+                }
+            }
+            for a in 0..set.na {
+                let i = set.act[a];
+                if i >= self.me {
+                    set.u[i] -= t * r[a];
+                }
+            }
+            u_p += t;
+            if t2 <= t1 {
+                // (Active rows are distinct, so `na < m ≤ R` here.)
+                if set.na == KMAX || set.na == A {
+                    return Err(Blocked::Undecided);
+                }
+                set.act[set.na] = p;
+                set.na += 1;
+                set.is_active[p] = true;
+                set.u[p] = u_p;
+                return Ok(());
+            }
+            set.drop_row(l);
+        }
+    }
+
+    /// Polish: the least-norm point on the final active set, kept if the
+    /// multipliers are nonnegative (to [`CERT_MULTIPLIER_TOL`]), the
+    /// equalities hold to [`CERT_EQ_TOL`], the inequalities to
+    /// [`CERT_INEQ_TOL`] and it lies within [`CERT_MOVE_TOL`] of the
+    /// iteration's point; else [`QpOutcome::Undecided`].
+    fn certify(&self, set: &mut ActiveSet<K, R, A>, norms: &[f64; R]) -> QpOutcome {
+        let k = self.k;
+        let (act, na, u, f) = (&set.act, set.na, &set.u, &set.f);
         let mut g = [0.0; K];
-        if !self.least_norm(&act[..na], &mut chol, &mut g) {
+        if !self.least_norm(&act[..na], &mut set.chol, &mut g) {
             return QpOutcome::Undecided;
         }
         let u_scale = u.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-        if act[self.me..na].iter().any(|&i| u[i] < -1e-9 * (1.0 + u_scale)) {
+        if act[self.me..na]
+            .iter()
+            .any(|&i| u[i] < -CERT_MULTIPLIER_TOL * (1.0 + u_scale))
+        {
             return QpOutcome::Undecided;
         }
         let scale = 1.0 + g[..k].iter().fold(0.0_f64, |m, x| m.max(x.abs()));
@@ -344,13 +408,59 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
             .map(|i| (self.dot(i, &g) - self.b[i]).powi(2))
             .sum::<f64>()
             .sqrt();
-        let ineq_ok = (self.me..self.m).all(|i| self.dot(i, &g) >= -1e-12 * scale * norms[i].max(1.0));
-        let close = f[..k].iter().zip(&g[..k]).all(|(a, b)| (a - b).abs() <= 1e-6 * scale);
-        if eq <= 1e-10 * (1.0 + wn) && ineq_ok && close && g[..k].iter().all(|x| x.is_finite()) {
+        let ineq_ok = (self.me..self.m).all(|i| self.dot(i, &g) >= -CERT_INEQ_TOL * scale * norms[i].max(1.0));
+        let close = f[..k]
+            .iter()
+            .zip(&g[..k])
+            .all(|(a, b)| (a - b).abs() <= CERT_MOVE_TOL * scale);
+        if eq <= CERT_EQ_TOL * (1.0 + wn) && ineq_ok && close && g[..k].iter().all(|x| x.is_finite()) {
             QpOutcome::Solved(widen(&g))
         } else {
             QpOutcome::Undecided
         }
+    }
+}
+
+/// Why [`SmallQp::add_constraint`] could not make a constraint active.
+enum Blocked {
+    /// No step exists: the QP is infeasible.
+    Infeasible,
+    /// Give up: ask another solver.
+    Undecided,
+}
+
+/// The iterate of [`SmallQp::solve`]: the active rows (equalities first),
+/// their multipliers, the point and the Cholesky factor of the active rows'
+/// Gram matrix, kept in step with `act` (rows past a dropped constraint are
+/// recomputed).
+struct ActiveSet<const K: usize, const R: usize, const A: usize> {
+    /// Indices of the active rows, `act[..na]`.
+    act: [usize; A],
+    /// Number of active rows.
+    na: usize,
+    /// Multiplier of each row (0 when inactive).
+    u: [f64; R],
+    /// The current point (first `k` entries).
+    f: [f64; K],
+    /// Cholesky factor of the active rows' Gram matrix.
+    chol: Cholesky<A>,
+    /// Whether each row is active.
+    is_active: [bool; R],
+    /// Steps taken so far.
+    iters: usize,
+}
+
+impl<const K: usize, const R: usize, const A: usize> ActiveSet<K, R, A> {
+    /// Drop the `l`-th active row.
+    fn drop_row(&mut self, l: usize) {
+        let dropped = self.act[l];
+        self.is_active[dropped] = false;
+        self.u[dropped] = 0.0;
+        for a in l..self.na - 1 {
+            self.act[a] = self.act[a + 1];
+        }
+        self.na -= 1;
+        self.chol.rows = self.chol.rows.min(l);
     }
 }
 

@@ -449,10 +449,3 @@ fn segments_cross(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) -> boo
     let d4 = orient(a0, a1, b1);
     ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
 }
-
-/// The segment of link `l`: `(p_k, p_{k+1})`.
-pub fn link_segment(model: &Model, l: LinkRef, theta: &[f64]) -> ([f64; 2], [f64; 2]) {
-    let (p, e) = model.link_frame(l, theta);
-    let p1 = p + e.scale(model.link(l).length);
-    (p.re(), p1.re())
-}

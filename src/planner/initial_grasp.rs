@@ -32,6 +32,11 @@ pub const GRIP_BUDGET: f64 = 3.0;
 const JOINT_SAMPLES: usize = 12;
 /// Most combinations of per-finger placements the search evaluates.
 const COMBINATION_BUDGET: usize = 40_000;
+/// Largest contact gap of a searched placement, m (its construction
+/// touches exactly, up to round-off).
+const SEARCH_GAP_TOL: f64 = 1e-9;
+/// Largest contact gap of a grasp given by `task.initial_joint_angles_deg`, m.
+const GIVEN_GAP_TOL: f64 = 1e-6;
 
 /// Why no initial grasp was found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -334,7 +339,14 @@ fn static_forces_bisection(G: &DMatrix<f64>, w: &DVector<f64>, mu: f64, f_max: f
 
 /// Search the initial-grasp family of `scenario` at its start pose; the
 /// candidates that pass every check, best friction margin first (at most
-/// `limit` of them, spread over the family).
+/// `limit` of them, spread over the family). With
+/// `task.initial_joint_angles_deg` given, that grasp alone, checked.
+///
+/// Stages: the contact links checked for the search
+/// ([`check_search_contacts`]); the fingers without a contact parked
+/// ([`park_finger`]); each contact finger's placements
+/// ([`finger_placements`]); every combination evaluated
+/// ([`evaluate_combinations`]); the passing ones ranked and spread.
 pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Result<Vec<GraspCandidate>, GraspError> {
     let settings = &scenario.planner;
     let q = scenario.task.start.to_q();
@@ -344,6 +356,62 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
         let theta: Vec<f64> = angles.iter().map(|a| a.to_radians()).collect();
         return given_grasp(model, scenario, &links, theta).map(|c| vec![c]);
     }
+    check_search_contacts(&links)?;
+    let mut base = vec![0.0; model.n_joints];
+    for f in 0..model.fingers.len() {
+        if !links.iter().any(|l| l.finger == f) {
+            park_finger(model, f, &mut base);
+        }
+    }
+    let mut per_finger = links
+        .iter()
+        .map(|&l| finger_placements(model, settings.link_end_margin_m, l, q))
+        .collect::<Result<Vec<_>, _>>()?;
+    // Keep the product of the per-finger lists within the budget by
+    // taking evenly spaced members of each list (deterministic).
+    let cap = (COMBINATION_BUDGET as f64)
+        .powf(1.0 / per_finger.len() as f64)
+        .floor()
+        .max(1.0) as usize;
+    for cands in &mut per_finger {
+        if cands.len() > cap {
+            *cands = evenly_spaced(cands, cap);
+        }
+    }
+    let (mut found, touching) = evaluate_combinations(model, scenario, &links, &base, &per_finger);
+    let required = 1.0 - settings.rolling_friction_margin;
+    if found.is_empty() {
+        if touching == 0 {
+            return Err(GraspError::Input(FieldError::new(
+                "task.initial_contacts",
+                format!(
+                    "no placement of the contact links touches the object without penetration (searched {} placements)",
+                    per_finger.iter().map(|c| c.len()).product::<usize>()
+                ),
+            )));
+        }
+        return Err(GraspError::NoEquilibrium {
+            placements: touching,
+            required,
+        });
+    }
+    found.sort_by(|a, b| b.friction_margin.total_cmp(&a.friction_margin));
+    if found.len() > limit && limit > 0 {
+        // Keep the best, then spread the rest over the ranking.
+        found = evenly_spaced(&found, limit);
+    }
+    Ok(found)
+}
+
+/// `count` members of `v` at evenly spaced positions, the first included.
+fn evenly_spaced<T: Clone>(v: &[T], count: usize) -> Vec<T> {
+    let stride = v.len() as f64 / count as f64;
+    (0..count).map(|i| v[(i as f64 * stride) as usize].clone()).collect()
+}
+
+/// The contact links the search handles: one per finger, none on a first
+/// link.
+fn check_search_contacts(links: &[LinkRef]) -> Result<(), GraspError> {
     for w in links.windows(2) {
         if w[0].finger == w[1].finger {
             return Err(FieldError::new(
@@ -362,71 +430,73 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
             ),
         ).into());
     }
-    let mut base = vec![0.0; model.n_joints];
-    for f in 0..model.fingers.len() {
-        if !links.iter().any(|l| l.finger == f) {
-            park_finger(model, f, &mut base);
-        }
-    }
-    // Per-finger candidates, pre-filtered on that finger's own links.
-    let mut per_finger: Vec<Vec<(Vec<f64>, f64)>> = Vec::new();
-    for &l in &links {
-        let cands: Vec<(Vec<f64>, f64)> = finger_candidates(model, settings.link_end_margin_m, l, q)
-            .into_iter()
-            .filter(|(th, _)| {
-                let finger = &model.fingers[l.finger];
-                (0..finger.links.len()).filter(|&j| j != l.link).all(|j| {
-                    link_object_distance(
-                        model,
-                        LinkRef {
-                            finger: l.finger,
-                            link: j,
-                        },
-                        q,
-                        th,
-                    ) > 0.0
-                })
+    Ok(())
+}
+
+/// The placements of contact link `l`'s finger ([`finger_candidates`])
+/// whose other links stay off the object; an error if there is none.
+fn finger_placements(
+    model: &Model,
+    link_end_margin: f64,
+    l: LinkRef,
+    q: [f64; 3],
+) -> Result<Vec<(Vec<f64>, f64)>, GraspError> {
+    let finger = &model.fingers[l.finger];
+    let cands: Vec<(Vec<f64>, f64)> = finger_candidates(model, link_end_margin, l, q)
+        .into_iter()
+        .filter(|(th, _)| {
+            (0..finger.links.len()).filter(|&j| j != l.link).all(|j| {
+                link_object_distance(
+                    model,
+                    LinkRef {
+                        finger: l.finger,
+                        link: j,
+                    },
+                    q,
+                    th,
+                ) > 0.0
             })
-            .collect();
-        if cands.is_empty() {
-            return Err(FieldError::new(
-                "task.initial_contacts",
-                format!(
-                    "finger {} link {} cannot touch the object at the start pose without another link entering it",
-                    l.finger, l.link
-                ),
-            )
-            .into());
-        }
-        per_finger.push(cands);
+        })
+        .collect();
+    if cands.is_empty() {
+        return Err(FieldError::new(
+            "task.initial_contacts",
+            format!(
+                "finger {} link {} cannot touch the object at the start pose without another link entering it",
+                l.finger, l.link
+            ),
+        )
+        .into());
     }
-    // Keep the product of the per-finger lists within the pair budget by
-    // taking evenly spaced members of each list (deterministic).
-    let cap = (COMBINATION_BUDGET as f64)
-        .powf(1.0 / per_finger.len() as f64)
-        .floor()
-        .max(1.0) as usize;
-    for cands in &mut per_finger {
-        if cands.len() > cap {
-            let stride = cands.len() as f64 / cap as f64;
-            *cands = (0..cap).map(|i| cands[(i as f64 * stride) as usize].clone()).collect();
-        }
-    }
+    Ok(cands)
+}
+
+/// Every combination of one placement per contact finger over the parked
+/// hand `base`, evaluated ([`evaluate`]): the candidates with the required
+/// friction margin, and how many combinations touched without penetration.
+fn evaluate_combinations(
+    model: &Model,
+    scenario: &Scenario,
+    links: &[LinkRef],
+    base: &[f64],
+    per_finger: &[Vec<(Vec<f64>, f64)>],
+) -> (Vec<GraspCandidate>, usize) {
+    let required = 1.0 - scenario.planner.rolling_friction_margin;
     let mut found = Vec::new();
     let mut touching = 0;
     let mut idx = vec![0usize; links.len()];
     'outer: loop {
-        let mut theta = base.clone();
+        let mut theta = base.to_vec();
         for (i, &l) in links.iter().enumerate() {
             let (th, _) = &per_finger[i][idx[i]];
             let off = model.fingers[l.finger].offset;
             let n = model.fingers[l.finger].links.len();
             theta[off..off + n].copy_from_slice(&th[off..off + n]);
         }
-        match evaluate(model, scenario, &links, theta, 1e-9) {
+        match evaluate(model, scenario, links, theta, SEARCH_GAP_TOL) {
             Ok(c) => {
                 touching += 1;
-                if c.friction_margin >= 1.0 - settings.rolling_friction_margin {
+                if c.friction_margin >= required {
                     found.push(c);
                 }
             }
@@ -443,30 +513,7 @@ pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Resul
         }
         break;
     }
-    if found.is_empty() {
-        if touching == 0 {
-            return Err(GraspError::Input(FieldError::new(
-                "task.initial_contacts",
-                format!(
-                    "no placement of the contact links touches the object without penetration (searched {} placements)",
-                    per_finger.iter().map(|c| c.len()).product::<usize>()
-                ),
-            )));
-        }
-        return Err(GraspError::NoEquilibrium {
-            placements: touching,
-            required: 1.0 - settings.rolling_friction_margin,
-        });
-    }
-    found.sort_by(|a, b| b.friction_margin.total_cmp(&a.friction_margin));
-    if found.len() > limit && limit > 0 {
-        // Keep the best, then spread the rest over the ranking.
-        let stride = found.len() as f64 / limit as f64;
-        found = (0..limit)
-            .map(|i| found[(i as f64 * stride) as usize].clone())
-            .collect();
-    }
-    Ok(found)
+    (found, touching)
 }
 
 /// Check one candidate — gaps within `gap_tol`, geometry, static forces
@@ -512,7 +559,7 @@ fn evaluate(
     })
 }
 
-/// The scenario's fixed initial joint angles, checked (gaps to 1e-6 m).
+/// The scenario's fixed initial joint angles, checked (gaps to [`GIVEN_GAP_TOL`]).
 fn given_grasp(
     model: &Model,
     scenario: &Scenario,
@@ -521,7 +568,7 @@ fn given_grasp(
 ) -> Result<GraspCandidate, GraspError> {
     let field = "task.initial_joint_angles_deg";
     let required = 1.0 - scenario.planner.rolling_friction_margin;
-    let c = evaluate(model, scenario, links, theta, 1e-6).map_err(|e| match e {
+    let c = evaluate(model, scenario, links, theta, GIVEN_GAP_TOL).map_err(|e| match e {
         EvalError::Geometry(r) => GraspError::Input(FieldError::new(field, r)),
         EvalError::Equilibrium => GraspError::NoEquilibrium {
             placements: 1,

@@ -27,7 +27,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use wholearm_formats::plan::Plan;
-use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
+use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings, Scenario};
 
 use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;
@@ -221,6 +221,10 @@ fn try_mode(
 
 /// One initial grasp's transition graph, with local node ids (0 = root).
 struct Tree {
+    /// Rank of its initial grasp.
+    grasp: usize,
+    /// Time step, s.
+    dt: f64,
     nodes: Vec<GraphNode>,
     edges: Vec<GraphEdge>,
     sequences: Vec<FoundSequence>,
@@ -311,7 +315,12 @@ fn merge_tree(report: &mut SearchReport, complete: &mut Vec<(usize, Vec<SegmentS
 }
 
 /// Grow the transition graph of initial grasp `g` (rank in the family)
-/// until it holds `itmax` complete sequences or `max_expansions` is spent.
+/// until it holds `itmax` complete sequences or `max_expansions` is spent:
+/// pick the open subgoal to expand ([`pick_open`]), draw a segment end
+/// ([`draw_segment_end`]), run every allowed mode over it in parallel
+/// ([`try_mode`]), and add a subgoal per mode that reaches the end
+/// ([`Tree::add_subgoal`]); draw again, up to `max_draws` times, while none
+/// does.
 fn grow_tree(
     model: &Model,
     scenario: &Scenario,
@@ -326,16 +335,7 @@ fn grow_tree(
     let max_steps = ((settings.segment_max_s / dt).round() as usize).max(min_steps);
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
     rng.set_stream(g as u64);
-    let mut tree = Tree {
-        nodes: Vec::new(),
-        edges: Vec::new(),
-        sequences: Vec::new(),
-        complete: Vec::new(),
-        failures: BTreeMap::new(),
-        segment_tries: 0,
-        expansions: 0,
-        furthest_time_s: 0.0,
-    };
+    let mut tree = Tree::new(g, dt);
     let mut nodes: Vec<Node> = vec![Node {
         k: 0,
         state: grasp.state(scenario.task.start.to_q()),
@@ -348,26 +348,11 @@ fn grow_tree(
     tree.nodes.push(graph_node(g, &nodes[0], 0, None, "start", dt));
     let mut open: Vec<usize> = vec![0];
     while tree.complete.len() < settings.itmax && tree.expansions < settings.max_expansions && !open.is_empty() {
-        // Latest time first; ties: lower cost, then older.
-        let pick = (0..open.len())
-            .max_by(|&a, &b| {
-                let (na, nb) = (&nodes[open[a]], &nodes[open[b]]);
-                na.k.cmp(&nb.k)
-                    .then(nb.cost.total_cmp(&na.cost))
-                    .then(open[b].cmp(&open[a]))
-            })
-            .expect("open is not empty");
-        let n = open.swap_remove(pick);
+        let n = open.swap_remove(pick_open(&nodes, &open));
         tree.expansions += 1;
         let modes = allowed_modes(model, &nodes[n].contacts);
         for _ in 0..settings.max_draws {
-            let k = nodes[n].k;
-            let remaining = k_goal - k;
-            let k1 = if remaining <= min_steps || rng.random_bool(settings.goal_bias) {
-                k_goal
-            } else {
-                k + rng.random_range(min_steps..=max_steps.min(remaining))
-            };
+            let k1 = draw_segment_end(&mut rng, nodes[n].k, k_goal, min_steps, max_steps, settings.goal_bias);
             let node = &nodes[n];
             let tries: Vec<Try> = modes
                 .par_iter()
@@ -377,52 +362,16 @@ fn grow_tree(
             let mut any = false;
             for t in tries {
                 match t {
-                    Try::Failed(fs) => {
-                        for f in fs {
-                            *tree.failures.entry(f.failure.cause()).or_insert(0) += 1;
-                            tree.furthest_time_s = tree.furthest_time_s.max(f.t);
-                        }
-                    }
+                    Try::Failed(fs) => tree.count_failures(fs),
                     Try::Reached(spec, out, new_link) => {
                         any = true;
-                        let parent = &nodes[n];
-                        let mut contacts = spec.mode.links();
-                        if let Some(l) = new_link {
-                            contacts.push(l);
-                            contacts.sort();
-                        }
-                        let seg_cost = segment_cost(settings.cost, &out);
-                        let child = Node {
-                            k: spec.k1,
-                            state: out.end.clone(),
-                            contacts,
-                            cost: parent.cost + seg_cost,
-                            depth: parent.depth + 1,
-                            segment: Some(spec.clone()),
-                            parent: Some(n),
+                        let reached = Reached {
+                            parent: n,
+                            spec,
+                            out,
+                            new_link,
                         };
-                        let c = nodes.len();
-                        tree.furthest_time_s = tree.furthest_time_s.max(child.k as f64 * dt);
-                        let label = spec.mode.label(model);
-                        tree.nodes.push(graph_node(g, &child, c, Some(n), &label, dt));
-                        tree.edges.push(GraphEdge {
-                            from: n,
-                            to: c,
-                            mode: label,
-                            order: child.depth,
-                            cost: seg_cost,
-                            new_contact: new_link.is_some(),
-                        });
-                        let at_goal = child.k == k_goal;
-                        nodes.push(child);
-                        if at_goal {
-                            if tree.complete.len() < settings.itmax {
-                                let path = path_to(&nodes, c);
-                                tree.sequences.push(found_sequence(&nodes, &path, g, model, dt));
-                                tree.complete
-                                    .push(path.iter().filter_map(|&i| nodes[i].segment.clone()).collect());
-                            }
-                        } else {
+                        if let Some(c) = tree.add_subgoal(model, settings, &mut nodes, reached, k_goal) {
                             open.push(c);
                         }
                     }
@@ -434,6 +383,132 @@ fn grow_tree(
         }
     }
     tree
+}
+
+/// Position in `open` of the subgoal to expand next: latest time first;
+/// ties: lower cost, then older.
+fn pick_open(nodes: &[Node], open: &[usize]) -> usize {
+    (0..open.len())
+        .max_by(|&a, &b| {
+            let (na, nb) = (&nodes[open[a]], &nodes[open[b]]);
+            na.k.cmp(&nb.k)
+                .then(nb.cost.total_cmp(&na.cost))
+                .then(open[b].cmp(&open[a]))
+        })
+        .expect("open is not empty")
+}
+
+/// The end step of a segment from step `k`: the goal `k_goal` when at most
+/// `min_steps` remain or with probability `goal_bias`, else `k` plus a length
+/// uniform in `[min_steps, min(max_steps, remaining)]`.
+fn draw_segment_end(
+    rng: &mut ChaCha8Rng,
+    k: usize,
+    k_goal: usize,
+    min_steps: usize,
+    max_steps: usize,
+    goal_bias: f64,
+) -> usize {
+    let remaining = k_goal - k;
+    if remaining <= min_steps || rng.random_bool(goal_bias) {
+        k_goal
+    } else {
+        k + rng.random_range(min_steps..=max_steps.min(remaining))
+    }
+}
+
+/// A mode that reached the end of its segment from subgoal `parent`.
+struct Reached {
+    parent: usize,
+    spec: SegmentSpec,
+    out: Box<SegmentOutcome>,
+    new_link: Option<LinkRef>,
+}
+
+impl Tree {
+    fn new(grasp: usize, dt: f64) -> Self {
+        Tree {
+            grasp,
+            dt,
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            sequences: Vec::new(),
+            complete: Vec::new(),
+            failures: BTreeMap::new(),
+            segment_tries: 0,
+            expansions: 0,
+            furthest_time_s: 0.0,
+        }
+    }
+
+    /// Count each failure under its cause and note how far it got.
+    fn count_failures(&mut self, failures: Vec<TimedFailure>) {
+        for f in failures {
+            *self.failures.entry(f.failure.cause()).or_insert(0) += 1;
+            self.furthest_time_s = self.furthest_time_s.max(f.t);
+        }
+    }
+
+    /// The subgoal a mode reached, as a node (its contacts those of the
+    /// mode, plus a new whole-arm contact), a graph node and an edge; at the
+    /// goal a complete sequence (while fewer than `itmax`). Returns the new
+    /// node's index when it is open (not at the goal).
+    fn add_subgoal(
+        &mut self,
+        model: &Model,
+        settings: &PlannerSettings,
+        nodes: &mut Vec<Node>,
+        reached: Reached,
+        k_goal: usize,
+    ) -> Option<usize> {
+        let Reached {
+            parent: n,
+            spec,
+            out,
+            new_link,
+        } = reached;
+        let (g, dt) = (self.grasp, self.dt);
+        let parent = &nodes[n];
+        let mut contacts = spec.mode.links();
+        if let Some(l) = new_link {
+            contacts.push(l);
+            contacts.sort();
+        }
+        let seg_cost = segment_cost(settings.cost, &out);
+        let child = Node {
+            k: spec.k1,
+            state: out.end.clone(),
+            contacts,
+            cost: parent.cost + seg_cost,
+            depth: parent.depth + 1,
+            segment: Some(spec.clone()),
+            parent: Some(n),
+        };
+        let c = nodes.len();
+        self.furthest_time_s = self.furthest_time_s.max(child.k as f64 * dt);
+        let label = spec.mode.label(model);
+        self.nodes.push(graph_node(g, &child, c, Some(n), &label, dt));
+        self.edges.push(GraphEdge {
+            from: n,
+            to: c,
+            mode: label,
+            order: child.depth,
+            cost: seg_cost,
+            new_contact: new_link.is_some(),
+        });
+        let at_goal = child.k == k_goal;
+        nodes.push(child);
+        if !at_goal {
+            return Some(c);
+        }
+        if self.complete.len() < settings.itmax {
+            let path = path_to(nodes, c);
+            self.sequences.push(found_sequence(nodes, &path, g, model, dt));
+            self.complete
+                .push(path.iter().filter_map(|&i| nodes[i].segment.clone()).collect());
+        }
+        None
+    }
 }
 
 /// The plan file of a chosen sequence: the sequence is run again from its
