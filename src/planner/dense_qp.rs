@@ -234,9 +234,9 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
     }
 
     /// Solve the QP (see the module doc): start from the least-norm point of
-    /// the equalities ([`SmallQp::start`]), add the most violated inequality
-    /// ([`SmallQp::most_violated`], [`SmallQp::add_constraint`]) until none
-    /// is, then polish and certify ([`SmallQp::certify`]).
+    /// the equalities (`SmallQp::start`), add the most violated inequality
+    /// (`SmallQp::most_violated`, `SmallQp::add_constraint`) until none
+    /// is, then polish and certify (`SmallQp::certify`).
     pub fn solve(&self) -> QpOutcome {
         let k = self.k;
         if k > K || self.me > k || self.me > A {
@@ -421,7 +421,7 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
     }
 }
 
-/// Why [`SmallQp::add_constraint`] could not make a constraint active.
+/// Why `SmallQp::add_constraint` could not make a constraint active.
 enum Blocked {
     /// No step exists: the QP is infeasible.
     Infeasible,

@@ -10,13 +10,13 @@ use crate::contact_mode::{Mode, allowed_modes};
 use crate::dense_qp::{QpOutcome, SmallQp};
 use crate::dual::{Dual, V2};
 use crate::geometry::{
-    ContactKinematics, JacobianRow, StackRow, contact_kinematics, contact_kinematics_at, contact_side, edge_contact,
-    edge_contact_at, link_object_distance, link_object_distance_at, palm_object_distance, palm_object_distance_at,
-    point_object_distance, point_object_distance_at,
+    ContactKinematics, JacobianRow, StackRow, contact_kinematics, contact_kinematics_at, contact_side,
+    contact_velocity, edge_contact, edge_contact_at, link_object_distance, link_object_distance_at,
+    palm_object_distance, palm_object_distance_at, point_object_distance, point_object_distance_at,
 };
 use crate::grasp::{
-    GraspMatrices, a_matrix, a_matrix_into, constraint_matrices_into, grasp_matrices, grasp_matrices_into,
-    relative_singular_value, relative_singular_value_fast,
+    GraspMatrices, a_matrix, a_matrix_into, acceleration_constraint_residual, constraint_matrices_into, grasp_matrices,
+    grasp_matrices_into, relative_singular_value, relative_singular_value_fast,
 };
 use crate::inverse::{joint_accelerations, joint_accelerations_fast};
 use crate::model::{Model, joint_torques, joint_torques_fast};
@@ -192,14 +192,12 @@ proptest! {
         let readable = joint_accelerations(settings, &g, r, q_ddot, &s.theta_dot).expect("solves");
         let fast = joint_accelerations_fast(settings, &g, r, q_ddot, &s.theta_dot).expect("solves");
         prop_assert!(rel_diff(&readable, &fast) <= 1e-10, "{:?} vs {:?}", readable, fast);
-        // J_A θ̈ = G_Aᵀ q̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ − a*, row by row.
+        // (20) with the stabilisation: G_Aᵀq̈ − J_Aθ̈ + Ġ_Aᵀq̇ − J̇_Aθ̇ = a*, row by row.
         let w = settings.stabilisation_omega;
-        let theta_ddot = DVector::from_column_slice(&readable);
-        let lhs = &g.J_A * &theta_ddot;
+        let residual = acceleration_constraint_residual(&g, q_ddot, &readable);
         for i in 0..k {
             let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + r[i];
-            let rhs = (0..3).map(|c| g.G_A[(c, i)] * q_ddot[c]).sum::<f64>() + g.bias[i] - target;
-            prop_assert!((lhs[i] - rhs).abs() <= 1e-10 * (1.0 + rhs.abs()), "row {}: {} vs {}", i, lhs[i], rhs);
+            prop_assert!((residual[i] - target).abs() <= 1e-10 * (1.0 + target.abs()), "row {}: {} vs {}", i, residual[i], target);
         }
     }
 
@@ -265,6 +263,14 @@ proptest! {
             bits(&[pose.gap, pose.s, pose.v_n, pose.v_t, pose.bias_n, pose.bias_t]),
             bits(&[stack.gap, stack.s, stack.v_n, stack.v_t, stack.bias_n, stack.bias_t])
         );
+        // (15) and the normal velocity product of (20) by the generic
+        // relative velocity, in f64 and in dual numbers seeded along the motion.
+        let (gap, v_n, v_t) = contact_velocity(&m, l, side, s.q, &s.theta, s.q_dot, &s.theta_dot);
+        prop_assert_eq!(bits(&[gap, v_n, v_t]), bits(&[pose.gap, pose.v_n, pose.v_t]));
+        let q_d: [Dual; 3] = std::array::from_fn(|i| Dual::new(s.q[i], s.q_dot[i]));
+        let theta_d: Vec<Dual> = s.theta.iter().zip(&s.theta_dot).map(|(&x, &v)| Dual::new(x, v)).collect();
+        let (_, v_n_d, _) = contact_velocity(&m, l, side, q_d, &theta_d, s.q_dot, &s.theta_dot);
+        prop_assert_eq!(bits(&[v_n_d.re, v_n_d.du]), bits(&[pose.v_n, pose.bias_n]));
         let (c, u) = (V2::new(fr.q[0].re, fr.q[1].re), fr.u.value());
         prop_assert_eq!(link_object_distance(&m, l, s.q, &s.theta).to_bits(), link_object_distance_at(&m, &fr, l).to_bits());
         prop_assert_eq!(palm_object_distance(&m, s.q).to_bits(), palm_object_distance_at(&m, c, u).to_bits());

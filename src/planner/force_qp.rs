@@ -160,7 +160,7 @@ fn worst_index(violation: &[f64]) -> usize {
 /// Solved by clarabel, the solver of record: the least-norm solution of the
 /// equality is taken when it already satisfies the cones (then it is the
 /// QP's optimum); otherwise clarabel's interior point, polished onto its
-/// active set ([`polish`]). Infeasible: [`Failure::FrictionCone`] at the
+/// active set (`polish`). Infeasible: [`Failure::FrictionCone`] at the
 /// contact whose cone the least-norm force violates most.
 pub fn contact_forces(
     mode: &Mode,

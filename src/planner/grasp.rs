@@ -208,6 +208,14 @@ fn fill_grasp_matrices<J: JacobianRow>(
     }
 }
 
+/// The residual of the acceleration-level contact constraint (20),
+/// `G_Aᵀ q̈ − J_A θ̈ + Ġ_Aᵀq̇ − J̇_Aθ̇` (length k; zero when `θ̈` keeps the
+/// contacts of `g` closed and rolling ones rolling), for the object
+/// acceleration `q_ddot` and joint accelerations `theta_ddot` (length nθ).
+pub fn acceleration_constraint_residual(g: &GraspMatrices, q_ddot: [f64; 3], theta_ddot: &[f64]) -> DVector<f64> {
+    g.G_A.transpose() * nalgebra::Vector3::from(q_ddot) - &g.J_A * DVector::from_column_slice(theta_ddot) + &g.bias
+}
+
 /// Margins of the conditions (22)–(28) at an instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ConditionMargins {
@@ -248,7 +256,7 @@ pub fn relative_singular_value(m: &DMatrix<f64>, want: usize) -> f64 {
 
 /// Fast path of [`relative_singular_value`]: a finite wide matrix whose
 /// `want` is its row count (`J_A`, `G_A` of the paper hand) by one-sided
-/// Jacobi on the stack ([`relative_sigma_jacobi`]), compiled for the paper
+/// Jacobi on the stack (`relative_sigma_jacobi`), compiled for the paper
 /// hand's shapes; anything else by [`relative_singular_value`]. Agrees to
 /// round-off (test `fast_paths::jacobi_rank_margin_matches_svd`).
 pub fn relative_singular_value_fast(m: &DMatrix<f64>, want: usize) -> f64 {
@@ -271,14 +279,14 @@ pub fn relative_singular_value_fast(m: &DMatrix<f64>, want: usize) -> f64 {
     relative_singular_value(m, want)
 }
 
-/// Largest row count of [`relative_sigma_jacobi`]'s stack buffer.
+/// Largest row count of `relative_sigma_jacobi`'s stack buffer.
 const JACOBI_ROWS: usize = 16;
-/// Largest column count of [`relative_sigma_jacobi`]'s stack buffer.
+/// Largest column count of `relative_sigma_jacobi`'s stack buffer.
 const JACOBI_COLS: usize = 32;
-/// Most sweeps of [`relative_sigma_jacobi`] (it converges quadratically;
+/// Most sweeps of `relative_sigma_jacobi` (it converges quadratically;
 /// a 4-row matrix needs a handful).
 const JACOBI_MAX_SWEEPS: usize = 60;
-/// Two rows count as orthogonal in [`relative_sigma_jacobi`] when
+/// Two rows count as orthogonal in `relative_sigma_jacobi` when
 /// `|⟨u_p, u_q⟩| ≤ JACOBI_ORTHOGONAL · |u_p| |u_q|`.
 const JACOBI_ORTHOGONAL: f64 = 1e-15;
 
@@ -358,6 +366,9 @@ pub fn a_matrix(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>) -> DMat
 /// calls [`a_matrix`] then.
 const A_MATRIX_SMALL: usize = 5;
 
+/// Joints of the row `J_A Ma⁻¹` that [`a_matrix_into`] holds on the stack.
+const A_MATRIX_STACK: usize = 16;
+
 /// Fast path of [`a_matrix`] (21), written into `a` (resized to k × k if
 /// needed): `(G_Aᵀ Mo⁻¹) G_Aμ + (J_A Ma⁻¹) J_Aμᵀ` on the column-major
 /// storage, each product summed over the inner index in order from its
@@ -382,7 +393,7 @@ pub fn a_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, a:
     let (J_A, J_Amu, Mi) = (g.J_A.as_slice(), g.J_Amu.as_slice(), Ma_inv.as_slice());
     let out = a.as_mut_slice();
     let mut x = [0.0; 3];
-    let (mut z_stack, mut z_heap) = ([0.0; 16], Vec::new());
+    let (mut z_stack, mut z_heap) = ([0.0; A_MATRIX_STACK], Vec::new());
     let z: &mut [f64] = if n <= z_stack.len() {
         &mut z_stack[..n]
     } else {

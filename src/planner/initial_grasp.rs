@@ -343,10 +343,10 @@ fn static_forces_bisection(G: &DMatrix<f64>, w: &DVector<f64>, mu: f64, f_max: f
 /// `task.initial_joint_angles_deg` given, that grasp alone, checked.
 ///
 /// Stages: the contact links checked for the search
-/// ([`check_search_contacts`]); the fingers without a contact parked
-/// ([`park_finger`]); each contact finger's placements
-/// ([`finger_placements`]); every combination evaluated
-/// ([`evaluate_combinations`]); the passing ones ranked and spread.
+/// (`check_search_contacts`); the fingers without a contact parked
+/// (`park_finger`); each contact finger's placements
+/// (`finger_placements`); every combination evaluated
+/// (`evaluate_combinations`); the passing ones ranked and spread.
 pub fn initial_grasps(model: &Model, scenario: &Scenario, limit: usize) -> Result<Vec<GraspCandidate>, GraspError> {
     let settings = &scenario.planner;
     let q = scenario.task.start.to_q();

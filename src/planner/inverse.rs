@@ -10,8 +10,8 @@
 //!   caller stepping along a trajectory (the segment runner here, or a
 //!   closed-loop controller) allocates little per instant.
 //! - [`run_segment`] runs a [`SegmentProblem`] — one mode over one segment —
-//!   in the stages [`kinematic_pass`], [`sliding_directions`] and
-//!   [`dynamic_pass`].
+//!   in the stages `kinematic_pass`, `sliding_directions` and
+//!   `dynamic_pass`.
 //!
 //! Discretisation (shared with the verifier's semi-implicit Euler, so that a
 //! forward rollout with the same step reproduces the plan): at step `k` the
@@ -352,7 +352,7 @@ pub fn joint_accelerations(
 
 /// Fast path of [`joint_accelerations`] (33), the one the planner runs:
 /// Gram–Schmidt on the rows of `J_A` on the stack when they are clearly
-/// independent ([`joint_accelerations_gram_schmidt`]), else the SVD with
+/// independent (`joint_accelerations_gram_schmidt`), else the SVD with
 /// fixed-size matrices for the paper hand's sizes (3 × 4, 4 × 4; the same
 /// bits as the dynamic SVD), else [`joint_accelerations`]' SVD. Agrees with
 /// [`joint_accelerations`] to round-off (test
@@ -788,12 +788,12 @@ pub fn integrate(s: &HandObjectState, q_ddot: [f64; 3], theta_ddot: &[f64], dt: 
 /// Steps `k0..k1` of `problem` are planned from `start`, the state at
 /// `k0·dt`. Returns every step's torque and the state at `k1·dt`, or the
 /// first failure with its time. Stages:
-/// 1. [`kinematic_pass`]: per step the contact kinematics (15)–(20), the
+/// 1. `kinematic_pass`: per step the contact kinematics (15)–(20), the
 ///    geometry check, the object's acceleration, the joint accelerations
 ///    (33) and the integration; then the end state's geometry;
-/// 2. [`sliding_directions`]: one sign `σ` of the sliding velocity (19) per
+/// 2. `sliding_directions`: one sign `σ` of the sliding velocity (19) per
 ///    sliding contact for the whole segment;
-/// 3. [`dynamic_pass`]: per step the conditions (22)–(28), the forces (32),
+/// 3. `dynamic_pass`: per step the conditions (22)–(28), the forces (32),
 ///    the torques (13) and the cost (31).
 pub fn run_segment(problem: &SegmentProblem, start: &HandObjectState) -> Result<SegmentOutcome, TimedFailure> {
     // Jacobian rows on the stack when they fit (the same numbers either way).
