@@ -317,12 +317,18 @@ pub fn point_ellipse_signed_distance(a: f64, b: f64, u: f64, v: f64) -> f64 {
     if inside { -dist } else { dist }
 }
 
+/// Most bisection steps of [`bisect_root`] (a cap: the loop ends as soon as
+/// the midpoint no longer moves).
+const ELLIPSE_BISECTION_STEPS: usize = 200;
+
+/// The root of Eberly's `G(s)` on its bracket (see
+/// [`point_ellipse_signed_distance`]).
 fn bisect_root(r0: f64, z0: f64, z1: f64, g: f64) -> f64 {
     let n0 = r0 * z0;
     let mut s0 = z1 - 1.0;
     let mut s1 = if g < 0.0 { 0.0 } else { (n0 * n0 + z1 * z1).sqrt() - 1.0 };
     let mut s = 0.0;
-    for _ in 0..200 {
+    for _ in 0..ELLIPSE_BISECTION_STEPS {
         s = 0.5 * (s0 + s1);
         if s == s0 || s == s1 {
             break;

@@ -37,6 +37,20 @@ const COMBINATION_BUDGET: usize = 40_000;
 const SEARCH_GAP_TOL: f64 = 1e-9;
 /// Largest contact gap of a grasp given by `task.initial_joint_angles_deg`, m.
 const GIVEN_GAP_TOL: f64 = 1e-6;
+/// Relative singular-value cut-off of the static grasp's `G` (its rank and
+/// least-norm solution).
+const STATIC_RANK_TOL: f64 = 1e-12;
+/// The least-norm static force must balance gravity to this relative residual.
+const STATIC_BALANCE_TOL: f64 = 1e-8;
+/// A null-direction component below this leaves its `f_N` unchanged.
+const NULL_DIRECTION_ZERO: f64 = 1e-14;
+/// Golden-section steps on the null-space parameter (the interval shrinks
+/// by 0.618 per step: far below round-off after 200).
+const GOLDEN_SECTION_STEPS: usize = 200;
+/// Bisection on the friction ratio `ρ` stops at this interval width.
+const RHO_BISECTION_TOL: f64 = 1e-4;
+/// Gravity floor of the grip budget (zero gravity still allows a grip), m/s².
+const MIN_GRAVITY_M_S2: f64 = 1e-9;
 
 /// Why no initial grasp was found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -184,8 +198,8 @@ fn park_finger(model: &Model, finger: usize, theta: &mut [f64]) {
 /// the least-norm solution is used. Returns the forces and `ρ`.
 pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f64) -> Option<(DVector<f64>, f64)> {
     let svd = G.clone().svd(true, true);
-    let f0 = svd.solve(wrench, 1e-12).ok()?;
-    if (G * &f0 - wrench).norm() > 1e-8 * (1.0 + wrench.norm()) {
+    let f0 = svd.solve(wrench, STATIC_RANK_TOL).ok()?;
+    if (G * &f0 - wrench).norm() > STATIC_BALANCE_TOL * (1.0 + wrench.norm()) {
         return None;
     }
     let nc = G.ncols() / 2;
@@ -203,7 +217,7 @@ pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f6
     let rank = svd
         .singular_values
         .iter()
-        .filter(|&&s| s > 1e-12 * svd.singular_values.max())
+        .filter(|&&s| s > STATIC_RANK_TOL * svd.singular_values.max())
         .count();
     let nullity = G.ncols() - rank;
     if f0.norm() > f_max {
@@ -225,7 +239,7 @@ pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f6
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     for i in 0..nc {
         let (c, d) = (f0[2 * i], z[2 * i]);
-        if d.abs() < 1e-14 {
+        if d.abs() < NULL_DIRECTION_ZERO {
             if c <= 0.0 {
                 return None;
             }
@@ -245,7 +259,7 @@ pub fn static_forces(G: &DMatrix<f64>, wrench: &DVector<f64>, mu: f64, f_max: f6
     let f_at = |l: f64| &f0 + &z * l;
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut a, mut b) = (lo, hi);
-    for _ in 0..200 {
+    for _ in 0..GOLDEN_SECTION_STEPS {
         let x1 = b - g * (b - a);
         let x2 = a + g * (b - a);
         if rho(&f_at(x1)) <= rho(&f_at(x2)) {
@@ -309,11 +323,11 @@ fn feasible_static_force(G: &DMatrix<f64>, w: &DVector<f64>, mu: f64, rho: f64, 
 }
 
 /// [`static_forces`] for null spaces of dimension ≥ 2: bisection on `ρ`
-/// (to 1e-4) over SOCP feasibility problems.
+/// (to [`RHO_BISECTION_TOL`]) over SOCP feasibility problems.
 fn static_forces_bisection(G: &DMatrix<f64>, w: &DVector<f64>, mu: f64, f_max: f64) -> Option<(DVector<f64>, f64)> {
     let mut best = feasible_static_force(G, w, mu, 1.0, f_max)?;
     let (mut lo, mut hi) = (0.0, 1.0);
-    while hi - lo > 1e-4 {
+    while hi - lo > RHO_BISECTION_TOL {
         let mid = 0.5 * (lo + hi);
         match feasible_static_force(G, w, mu, mid, f_max) {
             Some(f) => {
@@ -586,7 +600,7 @@ fn given_grasp(
 
 /// The grip budget in N: [`GRIP_BUDGET`] times the object's weight.
 pub fn grip_limit(model: &Model) -> f64 {
-    GRIP_BUDGET * model.object.mass * (model.gravity[0].hypot(model.gravity[1])).max(1e-9)
+    GRIP_BUDGET * model.object.mass * (model.gravity[0].hypot(model.gravity[1])).max(MIN_GRAVITY_M_S2)
 }
 
 impl GraspCandidate {

@@ -20,6 +20,10 @@ use crate::inverse::{
 use crate::model::Model;
 use crate::trajectory::{NominalTrajectory, RestToRest};
 
+/// A sequence time counts as a whole number of steps when within this many
+/// steps of one.
+const WHOLE_STEP_TOL: f64 = 1e-6;
+
 /// One segment of a sequence, in whole steps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegmentSpec {
@@ -45,7 +49,7 @@ pub fn parse_sequence(spec: &str, scenario: &Scenario, model: &Model) -> Result<
             return Err(format!("segment {}: {what} {t} must be a finite time >= 0", i + 1));
         }
         let k = t / dt;
-        if (k - k.round()).abs() > 1e-6 {
+        if (k - k.round()).abs() > WHOLE_STEP_TOL {
             return Err(format!(
                 "segment {}: {what} {t} s is not a whole number of steps of {dt} s",
                 i + 1
