@@ -291,6 +291,22 @@ proptest! {
         prop_assert_eq!(v.re(), [v_f.x.re, v_f.z.re]);
     }
 
+    /// (29), (30): the discrete schedule of a rest-to-rest segment is the
+    /// continuous blend at the step times, stretched so that the end pose
+    /// is reached one step early (to round-off: 1e-14 relative).
+    #[test]
+    fn discrete_rest_to_rest_is_the_blend_at_step_times(
+        q0 in prop::array::uniform3(-1.0f64..1.0), q1 in prop::array::uniform3(-1.0f64..1.0),
+        n in 2usize..400, j in 0usize..400, t0 in 0.0f64..2.0, len in 0.05f64..1.0,
+    ) {
+        use crate::trajectory::RestToRest;
+        let seg = RestToRest { t0, t1: t0 + len, q0, q1 };
+        let j = j % (n + 1);
+        let t = t0 + len * (j.min(n - 1) as f64 / (n - 1) as f64);
+        let (a, b) = (seg.at_step(j, n), seg.at(t));
+        prop_assert!(rel_diff(&a, &b) <= 1e-14, "{:?} vs {:?}", a, b);
+    }
+
     /// The dense QP of (32) in the smallest stack buffers that fit gives the
     /// same bits as in the largest (the capacities only size the buffers).
     #[test]
