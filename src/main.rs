@@ -99,6 +99,16 @@ enum Command {
         #[arg(long, default_value = "render")]
         out: PathBuf,
     },
+    /// Export a plan for another simulator: `--mjcf DIR` writes a MuJoCo
+    /// model of the scenario (`scene.xml`, with the initial state as keyframe
+    /// `initial`) and the plan's torques (`controls.csv`) into DIR.
+    Export {
+        /// The plan file.
+        plan: PathBuf,
+        /// Output folder for the MuJoCo model (created if missing).
+        #[arg(long, value_name = "DIR")]
+        mjcf: PathBuf,
+    },
     /// Print speed figures: with no argument those of the paper workload;
     /// `bench lemke FILE...` solves LCP sets (first line `n count`, then per
     /// problem a line with M row by row and a line with q) and prints the
@@ -183,6 +193,7 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|BadInput(msg)| bad_input(&msg))
         }
         Command::Render { plan, out } => cmd_render(&plan, &out, false).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
+        Command::Export { plan, mjcf } => cmd_export(&plan, &mjcf).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
         Command::Bench { args } => cmd_bench(&args).unwrap_or_else(|BadInput(msg)| bad_input(&msg)),
         Command::Sweep {
             sweep,
@@ -339,6 +350,22 @@ fn cmd_render(plan_path: &Path, dir: &Path, quiet: bool) -> Result<ExitCode, Bad
             files.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Write the MuJoCo model of `plan_path` into `dir`.
+fn cmd_export(plan_path: &Path, dir: &Path) -> Result<ExitCode, BadInput> {
+    let plan = read_plan(plan_path)?;
+    let files = wholearm::mjcf::mjcf_files(&plan, &Default::default()).map_err(|e| BadInput(e.to_string()))?;
+    std::fs::create_dir_all(dir).map_err(|e| BadInput(format!("{}: cannot create: {e}", dir.display())))?;
+    for f in &files {
+        write_atomic(&dir.join(&f.name), &f.contents)?;
+    }
+    out!(
+        "exported {} into {}: scene.xml, controls.csv",
+        plan_path.display(),
+        dir.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -531,7 +558,7 @@ fn cmd_plan(
                 serde_json::Value::Null,
             );
             let text = serde_json::to_string_pretty(&plan).expect("plans serialise");
-            write_atomic(out, &text)?;
+            write_atomic(out, &(text + "\n"))?;
             if !quiet {
                 let labels: Vec<String> = plan.segments.iter().map(|s| s.mode.clone()).collect();
                 out!("sequence: {}", labels.join(" -> "));
