@@ -57,9 +57,9 @@ fn input_error(py: Python<'_>, e: &FieldError, context: Option<&str>) -> PyErr {
 }
 
 fn plan_error(py: Python<'_>, e: PlanError) -> PyErr {
-    match e {
-        PlanError::Input(f) => input_error(py, &f, None),
-        PlanError::Infeasible(msg) => InfeasibleError::new_err(msg),
+    match &e {
+        PlanError::Input(f) => input_error(py, f, None),
+        PlanError::Infeasible(_) => InfeasibleError::new_err(e.to_string()),
     }
 }
 
@@ -94,6 +94,9 @@ fn json_loads<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyAny>> {
 fn json_dumps(value: &Bound<'_, PyAny>) -> PyResult<String> {
     value.py().import("json")?.call_method1("dumps", (value,))?.extract()
 }
+
+/// Two numpy matrices (angles and velocities).
+type MatrixPair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
 
 fn matrix<'py>(py: Python<'py>, rows: usize, cols: usize, data: Vec<f64>) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_vec((rows, cols), data)
@@ -400,11 +403,7 @@ impl Plan {
     /// piecewise cubic Hermite curve through the samples, as the rapier
     /// comparison uses), at the times `t` (s, shape (T,)): angles (rad) and
     /// velocities (rad/s), each shape (T, joints).
-    fn joint_reference<'py>(
-        &self,
-        py: Python<'py>,
-        t: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    fn joint_reference<'py>(&self, py: Python<'py>, t: PyReadonlyArray1<'py, f64>) -> PyResult<MatrixPair<'py>> {
         let times = t.as_slice()?.to_vec();
         let reference = JointReference::new(&self.inner);
         let n = self.n_joints();
