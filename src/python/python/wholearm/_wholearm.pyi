@@ -8,6 +8,7 @@ Units: SI; poses ``(x m, z m, φ rad)`` in the scenario's plane.
 """
 
 from os import PathLike
+from pathlib import Path
 from typing import Any, Optional, Sequence, Union
 
 import numpy as np
@@ -211,7 +212,7 @@ def rollout(
     """The verifier's rollout, open loop or with joint PD tracking
     (defaults kp = 20 N·m/rad, kd = 1 N·m·s/rad). GIL released."""
 
-def render(plan: Plan, dir: _Path) -> list[str]:
+def render(plan: Plan, dir: _Path) -> list[Path]:
     """Render into ``dir`` as ``wholearm render`` does; returns the paths."""
 
 def mjcf(
