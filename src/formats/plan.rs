@@ -210,8 +210,9 @@ impl Plan {
                     format!("has {} torques, the hand has {n} joints", row.len()),
                 ));
             }
-            for (j, x) in row.iter().enumerate() {
-                finite(&format!("tau[{k}][{j}]"), *x)?;
+            // The field's name is formatted only for a value that fails.
+            if let Some(j) = row.iter().position(|x| !x.is_finite()) {
+                finite(&format!("tau[{k}][{j}]"), row[j])?;
             }
         }
         Ok(())

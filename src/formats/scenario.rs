@@ -613,7 +613,14 @@ impl PlannerSettings {
 }
 
 /// Parse JSON into `T`, naming the failing field by its path.
+///
+/// The document is parsed without path tracking first; only when that fails
+/// is it parsed again with it, for the path (the same deserialisation, so the
+/// same outcome: a valid file costs one untracked parse).
 pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, FieldError> {
+    if let Ok(v) = T::deserialize(&mut serde_json::Deserializer::from_str(text)) {
+        return Ok(v);
+    }
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
