@@ -271,7 +271,7 @@ fn sabotaged_paper_plans_fail_verification_with_reasons() {
         let r = verify_plan(&p, &settings);
         assert!(!r.passed, "{what}: passed verification");
         assert!(
-            r.failures.iter().any(|f| f.contains(reason)),
+            r.failures.iter().any(|f| f.to_string().contains(reason)),
             "{what}: reasons {:?}",
             r.failures
         );

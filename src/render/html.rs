@@ -168,7 +168,7 @@ fn verify_table(v: &VerifyReport) -> String {
         let _ = writeln!(s, "<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(&val));
     }
     for f in &v.failures {
-        let _ = writeln!(s, "<tr><th>failure</th><td>{}</td></tr>", esc(f));
+        let _ = writeln!(s, "<tr><th>failure</th><td>{}</td></tr>", esc(&f.to_string()));
     }
     s.push_str("</table>\n");
     s

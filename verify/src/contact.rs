@@ -386,12 +386,21 @@ pub fn contact_frame_rotated(
             out.J_T.fill(0.0);
         }
     }
-    let gq = |col: &[f64; 3]| col[0] * qd[0] + col[1] * qd[1] + col[2] * qd[2];
-    let jt = |row: &[f64]| row.iter().zip(theta_dot).map(|(a, b)| a * b).sum::<f64>();
-    out.v_N = gq(&out.G_N) - jt(&out.J_N);
-    out.v_T = gq(&out.G_T) - jt(&out.J_T);
+    out.v_N = relative_velocity(&out.G_N, &out.J_N, qd, theta_dot);
+    out.v_T = relative_velocity(&out.G_T, &out.J_T, qd, theta_dot);
     out.b_N = g.d.dd;
     out.b_T = dot(t, bias);
+}
+
+/// Relative velocity of a contact along one direction of its frame (15):
+/// `v = Gᵀ q̇ − J θ̇` (object minus link, m/s), with `G` the wrench column
+/// (3) and `J` the hand Jacobian row (`nθ`) of that direction. Stacked over
+/// the contacts of a mode it gives (18) (`= 0` for the directions the mode
+/// holds) and (19) (the sliding velocities).
+pub fn relative_velocity(G: &[f64; 3], J: &[f64], qd: &[f64; 3], theta_dot: &[f64]) -> f64 {
+    let object = G[0] * qd[0] + G[1] * qd[1] + G[2] * qd[2];
+    let hand = J.iter().zip(theta_dot).map(|(a, b)| a * b).sum::<f64>();
+    object - hand
 }
 
 /// Every body the object can touch, in label order: links by (finger,

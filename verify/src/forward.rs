@@ -2,37 +2,46 @@
 //! contact LCP, solved with Lemke's method, and the paper's `A` (21) for the
 //! realised contact mode.
 //!
-//! Stages of [`Forward::instant`] (a recipe, in order):
-//! 1. `assemble_dynamics`: `M = diag(Mo, Ma(θ))` and the free generalised
-//!    force `F₀ = [go; τ − ga(θ, θ̇)]` of (12), (13); `ẍ₀ = M⁻¹ F₀`.
+//! Stages of [`Forward::instant`] (a recipe, in order; each is one function
+//! of [`Forward`], named here):
+//! 1. `solve_free_motion`: `M = diag(Mo, Ma(θ))` and the free generalised
+//!    force `F₀ = [go; τ − ga(θ, θ̇)]` of (12), (13) (`assemble_dynamics`),
+//!    the block Cholesky factor of `M` and `ẍ₀ = M⁻¹ F₀`. Readable version:
+//!    [`Model::equations_of_motion`].
 //! 2. `detect_contacts`: every link and the palm whose gap is at most the
-//!    activation gap becomes a contact, with its frame ([`crate::contact`]).
+//!    activation gap becomes a contact, with its frame ([`crate::contact`]:
+//!    `G`, `J`, the relative velocities (15) and the velocity-product terms
+//!    `b` of (20)).
 //! 3. `classify`: a contact whose relative tangential velocity is at most
 //!    [`ForwardOptions::stick_velocity_m_s`] (or that the caller forces) is a
 //!    *stick candidate*, with unknowns `f_N, f_T⁺, f_T⁻, λ`; any other is
 //!    *sliding* with `f_T = −μ f_N sgn(v_T)` (9)–(11) and the single unknown
-//!    `f_N`.
-//! 4. `build_lcp`: with `W_N = [G_N; −J_Nᵀ]`, `W_T = [G_T; −J_Tᵀ]` and
-//!    `ẍ = ẍ₀ + M⁻¹ Σ W f`, the relative accelerations `a_N = W_Nᵀẍ + b_N`,
-//!    `a_T = W_Tᵀẍ + b_T` (20) give the LCP `w = 𝕄 z + 𝕢`, `z ≥ 0, w ≥ 0,
-//!    zᵀw = 0`, rows per stick candidate
+//!    `f_N` ([`LcpKind`]).
+//! 4. `contact_columns`, `delassus_into`, `build_lcp`: with
+//!    `W_N = [G_N; −J_Nᵀ]`, `W_T = [G_T; −J_Tᵀ]`, `Y = M⁻¹ W`, the Delassus
+//!    matrix `D = Wᵀ Y` and `ẍ = ẍ₀ + M⁻¹ Σ W f`, the relative accelerations
+//!    `a_N = W_Nᵀẍ + b_N`, `a_T = W_Tᵀẍ + b_T` (20) give the LCP
+//!    `w = 𝕄 z + 𝕢`, `z ≥ 0, w ≥ 0, zᵀw = 0`, rows per stick candidate
 //!    `w_N = a_N + s_N`, `w_T⁺ = λ + a_T + s_T`, `w_T⁻ = λ − a_T − s_T`,
 //!    `w_λ = μ f_N − f_T⁺ − f_T⁻`, and per sliding contact `w_N = a_N + s_N`,
 //!    with the stabilisation `s_N = 2ω v_N + ω² d` (Baumgarte) and
-//!    `s_T = β v_T`, both zero when switched off.
-//! 5. `solve`: [`Lemke::solve`]; with [`Forward::set_warm_start`] (the
+//!    `s_T = β v_T`, both zero when switched off. Readable version:
+//!    [`contact_lcp`].
+//! 5. `solve_lcp`: [`Lemke::solve`]; with [`Forward::set_warm_start`] (the
 //!    rollout) first [`Lemke::solve_warm_in_place`] from the support of the
 //!    previous instant's solution.
-//! 6. `extract`: forces, accelerations and each contact's mode: separated
-//!    (`f_N ≈ 0`), sliding (`λ > 0`: sliding starts in the direction the
-//!    LCP picks; or already sliding), otherwise rolling.
-//! 7. `realised_a`: the paper's `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` (21)
-//!    over the non-separated contacts (rolling: `N` and `T` rows/columns;
-//!    sliding: the `N` row and the column `W_N − μ sgn(v_T) W_T`), tested by
-//!    [`pmatrix_certified`] (for `k ≤ 6`: every principal minor by Schur
-//!    complements, certified, with the exhaustive LU test deciding any
-//!    doubtful case; the same decision as [`pmatrix_test`]), else
-//!    [`pmatrix_test`].
+//! 6. `extract_forces`, `accelerations_into`, `relative_accelerations`,
+//!    `contact_results_into`: forces, accelerations and each contact's
+//!    mode: separated (`f_N ≈ 0`), sliding (`λ > 0`: sliding starts in the
+//!    direction the LCP picks; or already sliding), otherwise rolling.
+//! 7. `realised_pmatrix`: the paper's `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ`
+//!    (21) over the non-separated contacts (rolling: `N` and `T` rows/columns;
+//!    sliding: the `N` row and the column `W_N − μ sgn(v_T) W_T`) from `D`
+//!    ([`a_matrix_from_delassus`]; readable version [`a_matrix`] of
+//!    [`mode_matrices`]), tested by [`pmatrix_certified`] (for `k ≤ 6`: every
+//!    principal minor by Schur complements, certified, with the exhaustive
+//!    LU test deciding any doubtful case; the same decision as
+//!    [`pmatrix_test`]), else [`pmatrix_test`].
 
 use std::fmt::Write;
 
@@ -85,6 +94,36 @@ impl ContactMode {
     }
 }
 
+/// Default of [`ForwardOptions::stick_velocity_m_s`] and
+/// [`crate::VerifySettings::stick_velocity_m_s`]: a contact whose relative
+/// tangential speed is at most this is a stick candidate, m/s.
+pub const STICK_VELOCITY_M_S: f64 = 1e-5;
+
+/// Default of [`ForwardOptions::mode_tolerance`] and
+/// [`crate::VerifySettings::mode_tolerance`] (relative).
+pub const MODE_TOLERANCE: f64 = 1e-9;
+
+/// Margin of the cheap contact pre-filter of stage 2 (`detect_contacts`),
+/// m: a body whose gap (or a lower bound of it) exceeds the activation gap
+/// by more than this is no contact, and no frame is computed for it. Far
+/// larger than any gap a step can close; it also bounds how far from the
+/// object a link's candidate contact point can lie (`surely_open`).
+pub const PREFILTER_MARGIN_M: f64 = 0.05;
+
+/// Margin of the plain-gap rejection of predicted contacts, m: a body whose
+/// plain gap plus predicted closing exceeds the activation gap by more than
+/// this is rejected without its full frame. Far above round-off: the
+/// frame's gap and normal velocity agree with the plain ones to round-off,
+/// so the frame's own test would reject it as well.
+pub const PLAIN_GAP_MARGIN_M: f64 = 1e-9;
+
+/// Relative slack on the speed bound of `surely_open` (rounding of the bound).
+const SPEED_BOUND_SLACK: f64 = 1e-6;
+
+/// Absolute slack of `surely_open` beyond [`PLAIN_GAP_MARGIN_M`], m
+/// (rounding of its lower bounds of the gap).
+const SURELY_OPEN_SLACK_M: f64 = 1e-12;
+
 /// Options of the forward LCP. Defaults ([`Default`]) are those of an exact
 /// instant: no stabilisation.
 #[derive(Debug, Clone, PartialEq)]
@@ -114,8 +153,8 @@ impl Default for ForwardOptions {
             gap_omega_rad_s: 0.0,
             slip_gain_per_s: 0.0,
             activation_gap_m: wholearm_formats::scenario::CONTACT_ACTIVATION_GAP_M,
-            stick_velocity_m_s: 1e-5,
-            mode_tolerance: 1e-9,
+            stick_velocity_m_s: STICK_VELOCITY_M_S,
+            mode_tolerance: MODE_TOLERANCE,
             check_pmatrix: true,
         }
     }
@@ -172,7 +211,7 @@ pub struct InstantResult {
     pub mode: String,
     /// Delassus matrix `D = Wᵀ M⁻¹ W` of the contacts (`2nc × 2nc`; rows and
     /// columns `N, T` per contact in the order of `contacts`), for
-    /// [`a_matrix`] with other modes.
+    /// [`a_matrix_from_delassus`] with other modes.
     pub delassus: DMatrix<f64>,
 }
 
@@ -248,10 +287,59 @@ fn push_number(s: &mut String, v: usize) {
     }
 }
 
+/// How a contact enters the LCP: a stick candidate (unknowns `f_N, f_T⁺,
+/// f_T⁻, λ`) or sliding with `sgn(v_T) = σ` (unknown `f_N`,
+/// `f_T = −μ σ f_N`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
+pub enum LcpKind {
+    /// A stick candidate: `f_N, f_T⁺, f_T⁻, λ`.
     Stick,
+    /// Sliding with `σ = sgn(v_T)` (`+1` or `−1`): `f_N`.
     Slide(i8),
+}
+
+impl LcpKind {
+    /// Number of LCP variables of the contact.
+    fn n_vars(self) -> usize {
+        match self {
+            LcpKind::Stick => 4,
+            LcpKind::Slide(_) => 1,
+        }
+    }
+
+    /// The generalised-force effect of variable `v` of contact `cj` as a
+    /// combination of Delassus columns (`2cj`: `f_N`, `2cj + 1`: `f_T`):
+    /// `(terms, count)`. Stick: `f_N → N`, `f_T⁺ → +T`, `f_T⁻ → −T`, `λ` no
+    /// column; sliding: `f_N → N − μσ T`.
+    fn force_columns(self, cj: usize, v: usize, mu: f64) -> ([(usize, f64); 2], usize) {
+        match (self, v) {
+            (LcpKind::Stick, 0) => ([(2 * cj, 1.0), (0, 0.0)], 1),
+            (LcpKind::Stick, 1) => ([(2 * cj + 1, 1.0), (0, 0.0)], 1),
+            (LcpKind::Stick, 2) => ([(2 * cj + 1, -1.0), (0, 0.0)], 1),
+            (LcpKind::Stick, _) => ([(0, 0.0), (0, 0.0)], 0),
+            (LcpKind::Slide(sg), _) => ([(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)], 2),
+        }
+    }
+}
+
+/// The stabilisation terms of a contact's LCP rows: `s_N = 2ω v_N + ω² d`
+/// (critically damped gap, Baumgarte) and `s_T = β v_T` (slip velocity), in
+/// m/s²; both zero with the default options.
+fn stabilisation(opts: &ForwardOptions, fr: &ContactFrame) -> (f64, f64) {
+    let sN = opts.gap_omega_rad_s * (2.0 * fr.v_N + opts.gap_omega_rad_s * fr.gap);
+    let sT = opts.slip_gain_per_s * fr.v_T;
+    (sN, sT)
+}
+
+/// `xᵀ y` over the object rows `0..3` and the rows `a..e`, in row order:
+/// for two columns of `W` or `Y = M⁻¹ W` that are zero elsewhere (the exact
+/// zeros left out).
+fn dot_object_and_rows(x: &[f64], y: &[f64], a: usize, e: usize) -> f64 {
+    let mut s = x[..3].iter().zip(&y[..3]).map(|(u, v)| u * v).sum::<f64>();
+    for i in a..e {
+        s += x[i] * y[i];
+    }
+    s
 }
 
 /// Reusable workspace of the forward dynamics for one model.
@@ -261,7 +349,7 @@ pub struct Forward {
     pub model: Model,
     bodies: Vec<ContactBody>,
     frames: Vec<ContactFrame>,
-    active: Vec<(usize, Kind)>,
+    active: Vec<(usize, LcpKind)>,
     poses: Vec<ChainPose>,
     scratch: ContactScratch,
     M: DMatrix<f64>,
@@ -300,7 +388,7 @@ pub struct Forward {
     /// Per body: its kind and the support of its LCP variables (bit `v` set
     /// when variable `v` of its block was positive) in the last solved
     /// instant, `None` if it was no contact then or that LCP failed.
-    history: Vec<Option<(Kind, u8)>>,
+    history: Vec<Option<(LcpKind, u8)>>,
     /// The support guess of the warm start (length of the LCP).
     guess: Vec<bool>,
     /// Per body: whether it was a contact at the last instant (its frame is
@@ -407,7 +495,7 @@ impl Forward {
         self.guess.clear();
         let mut any = false;
         for &(i, kind) in &self.active {
-            let nv = if kind == Kind::Stick { 4 } else { 1 };
+            let nv = kind.n_vars();
             let bits = match self.history[i] {
                 Some((k, bits)) if k == kind => bits,
                 _ => 0,
@@ -426,7 +514,7 @@ impl Forward {
             return;
         }
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
-            let nv = if kind == Kind::Stick { 4 } else { 1 };
+            let nv = kind.n_vars();
             let r0 = self.var0[ci];
             let bits = (0..nv).fold(0u8, |b, v| if self.z[r0 + v] > 0.0 { b | (1 << v) } else { b });
             self.history[i] = Some((kind, bits));
@@ -437,6 +525,30 @@ impl Forward {
     /// `hints` passed to [`Forward::instant`] are indexed like this list.
     pub fn bodies(&self) -> &[ContactBody] {
         &self.bodies
+    }
+
+    /// The last instant's mass matrix `M = diag(Mo, Ma(θ))` (12), (13)
+    /// (`n × n`, `n = 3 + nθ`).
+    pub fn mass_matrix(&self) -> &DMatrix<f64> {
+        &self.M
+    }
+
+    /// The last instant's free acceleration `ẍ₀ = M⁻¹ F₀` (`n`): the motion
+    /// without contact forces.
+    pub fn free_acceleration(&self) -> &[f64] {
+        &self.x0
+    }
+
+    /// The last instant's contacts: their frames and how they entered the
+    /// LCP, in the order of [`InstantResult::contacts`].
+    pub fn contacts(&self) -> impl Iterator<Item = (&ContactFrame, LcpKind)> {
+        self.active.iter().map(|&(i, kind)| (&self.frames[i], kind))
+    }
+
+    /// The last instant's contact LCP `(𝕄, 𝕢)` (`m × m`, `m`; see
+    /// [`contact_lcp`]).
+    pub fn lcp(&self) -> (&DMatrix<f64>, &DVector<f64>) {
+        (&self.lcp_m, &self.lcp_q)
     }
 
     /// The forward LCP at state `s` under joint torques `tau` (`nθ`, N·m),
@@ -459,7 +571,8 @@ impl Forward {
 
     /// [`Forward::instant`] into `out`, reusing its storage (the rollout's
     /// loop allocates nothing once the sizes settle). Every field of `out` is
-    /// overwritten.
+    /// overwritten. The body is the recipe of the module doc, one stage
+    /// function per step.
     pub fn instant_into(
         &mut self,
         s: StateRef<'_>,
@@ -469,32 +582,87 @@ impl Forward {
         predict_s: Option<f64>,
         out: &mut InstantResult,
     ) {
-        let n = self.model.n_dof();
-        let nj = self.model.n_joints;
-        // 1. Dynamics: M ẍ = F₀ + Σ W f.
+        // 1. Dynamics (12), (13): M, F₀ and ẍ₀ = M⁻¹ F₀.
+        if !self.solve_free_motion(s, tau) {
+            self.history.fill(None);
+            Self::failed_into(LcpStatus::NonFinite, self.model.n_joints, out);
+            return;
+        }
+        // 2. Contacts and their frames (15), (20).
+        self.detect_contacts(s, opts, predict_s);
+        // 3. Stick candidates and sliding contacts.
+        self.classify(opts, hints);
+        // 4. W, Y = M⁻¹ W, the Delassus matrix and the contact LCP.
+        self.contact_columns();
+        self.delassus_into(&mut out.delassus);
+        self.build_lcp(opts, &out.delassus);
+        // 5. Lemke.
+        let (status, path) = self.solve_lcp();
+        // 6. Forces, accelerations, modes.
+        self.extract_forces();
+        self.accelerations_into(out);
+        self.relative_accelerations(&out.delassus);
+        self.contact_results_into(opts, &mut out.contacts);
+        // 7. A (21) of the realised mode and its P-matrix test (28).
+        out.pmatrix = realised_pmatrix(opts, &out.contacts, &out.delassus, self.model.mu);
+        mode_label_into(&self.model, &out.contacts, &mut out.mode);
+        out.status = status;
+        out.path = path;
+        out.lcp_size = self.lcp_q.len();
+    }
+
+    fn failed_into(status: LcpStatus, nj: usize, out: &mut InstantResult) {
+        out.object_acceleration = [f64::NAN; 3];
+        out.joint_accelerations.clear();
+        out.joint_accelerations.resize(nj, f64::NAN);
+        out.contacts.clear();
+        out.status = status;
+        out.path = SolvePath::None;
+        out.lcp_size = 0;
+        out.pmatrix = None;
+        out.mode.clear();
+        out.mode.push('-');
+        out.delassus = DMatrix::zeros(0, 0);
+    }
+
+    /// Stage 1: `M`, `F₀` ([`Forward::assemble_dynamics`]), the block
+    /// Cholesky factor of `M` into `self.chol` and the free acceleration
+    /// `ẍ₀ = M⁻¹ F₀` (`n = 3 + nθ`) into `self.x0`. False when `M` is not
+    /// positive definite (or NaN). The readable version:
+    /// [`Model::equations_of_motion`] and a dense Cholesky solve.
+    fn solve_free_motion(&mut self, s: StateRef<'_>, tau: &[f64]) -> bool {
         self.assemble_dynamics(s, tau);
         if !cholesky(&self.M, &self.block_lo, &self.block_hi, &mut self.chol) {
-            self.history.fill(None);
-            Self::failed_into(LcpStatus::NonFinite, nj, out);
-            return;
+            return false;
         }
         self.x0.copy_from_slice(self.bias.as_slice());
         chol_solve(&self.chol, &self.block_lo, &self.block_hi, &mut self.x0);
-        // 2. Contacts.
-        self.detect_contacts(s, opts, predict_s);
-        // 3. Classification.
+        true
+    }
+
+    /// Stage 3: each contact a stick candidate (a [`TangentialHint::Stick`]
+    /// or `|v_T| ≤` [`ForwardOptions::stick_velocity_m_s`]) or sliding in the
+    /// direction of `v_T`.
+    fn classify(&mut self, opts: &ForwardOptions, hints: &[TangentialHint]) {
         for (i, kind) in self.active.iter_mut() {
             let fr = &self.frames[*i];
             let hint = hints.get(*i).copied().unwrap_or(TangentialHint::Auto);
             *kind = if hint == TangentialHint::Stick || fr.v_T.abs() <= opts.stick_velocity_m_s {
-                Kind::Stick
+                LcpKind::Stick
             } else {
-                Kind::Slide(if fr.v_T > 0.0 { 1 } else { -1 })
+                LcpKind::Slide(if fr.v_T > 0.0 { 1 } else { -1 })
             };
         }
-        // 4. LCP. Columns W_N, W_T and Y = M⁻¹ W for each contact.
-        let nc = self.active.len();
-        let nw = 2 * nc;
+    }
+
+    /// Stage 4a: the columns `W_N = [G_N; −J_Nᵀ]`, `W_T = [G_T; −J_Tᵀ]` of
+    /// each contact (`n` each, `2nc` of them) into `self.w_cols`, the rows of
+    /// its finger into `self.hand_rows`, and `Y = M⁻¹ W` into `self.y_cols`
+    /// (only the rows where a column can be nonzero are solved).
+    fn contact_columns(&mut self) {
+        let n = self.model.n_dof();
+        let nj = self.model.n_joints;
+        let nw = 2 * self.active.len();
         // Every entry is written below: no clearing.
         self.w_cols.resize(n * nw, 0.0);
         self.y_cols.resize(n * nw, 0.0);
@@ -522,21 +690,19 @@ impl Forward {
             let (yn, yt) = y.split_at_mut(n);
             chol_solve_part2(&self.chol, &self.block_lo, &self.block_hi, yn, yt, a, e);
         }
-        // Dot products over the rows where both vectors can be nonzero (the
-        // object rows, then `a..e`), in row order: the exact zeros left out.
-        let dotp = |x: &[f64], y: &[f64], a: usize, e: usize| {
-            let mut s = x[..3].iter().zip(&y[..3]).map(|(u, v)| u * v).sum::<f64>();
-            for i in a..e {
-                s += x[i] * y[i];
-            }
-            s
-        };
-        // Delassus: rows a_N,a_T per contact, cols f_N,f_T per contact.
-        if out.delassus.shape() != (nw, nw) {
-            out.delassus = DMatrix::zeros(nw, nw);
+    }
+
+    /// Stage 4b: the Delassus matrix `D = Wᵀ M⁻¹ W = Wᵀ Y` (`2nc × 2nc`;
+    /// rows `a_N, a_T`, columns `f_N, f_T` per contact) into `delassus` and
+    /// the free relative accelerations `Wᵀ ẍ₀` into `self.a_free`.
+    fn delassus_into(&mut self, delassus: &mut DMatrix<f64>) {
+        let n = self.model.n_dof();
+        let nw = 2 * self.active.len();
+        if delassus.shape() != (nw, nw) {
+            *delassus = DMatrix::zeros(nw, nw);
         }
         // (`nw.max(1)`: no contact, no columns.)
-        let dm = out.delassus.as_mut_slice();
+        let dm = delassus.as_mut_slice();
         for (c, (dcol, y)) in dm
             .chunks_exact_mut(nw.max(1))
             .zip(self.y_cols.chunks_exact(n))
@@ -545,25 +711,29 @@ impl Forward {
             let (ca, ce) = self.hand_rows[c / 2];
             for (r, (dv, w)) in dcol.iter_mut().zip(self.w_cols.chunks_exact(n)).enumerate() {
                 let (ra, re) = self.hand_rows[r / 2];
-                *dv = dotp(w, y, ca.max(ra), ce.min(re));
+                *dv = dot_object_and_rows(w, y, ca.max(ra), ce.min(re));
             }
         }
-        let D = &out.delassus;
         self.a_free.clear();
         for r in 0..nw {
             let (a, e) = self.hand_rows[r / 2];
-            self.a_free.push(dotp(&self.w_cols[r * n..(r + 1) * n], &self.x0, a, e));
+            self.a_free
+                .push(dot_object_and_rows(&self.w_cols[r * n..(r + 1) * n], &self.x0, a, e));
         }
-        let a_free = &self.a_free;
+    }
+
+    /// Stage 4c: the contact LCP `w = 𝕄 z + 𝕢` of the module doc into
+    /// `self.lcp_m`, `self.lcp_q`, with the first variable of each contact in
+    /// `self.var0`, the same entries as the readable [`contact_lcp`].
+    fn build_lcp(&mut self, opts: &ForwardOptions, D: &DMatrix<f64>) {
+        let nw = 2 * self.active.len();
         let mu = self.model.mu;
-        // Variable layout.
         self.var0.clear();
         let mut m = 0;
         for (_, kind) in &self.active {
             self.var0.push(m);
-            m += if *kind == Kind::Stick { 4 } else { 1 };
+            m += kind.n_vars();
         }
-        let var0 = &self.var0;
         if self.lcp_m.nrows() != m {
             self.lcp_m = DMatrix::zeros(m, m);
             self.lcp_q = DVector::zeros(m);
@@ -571,31 +741,19 @@ impl Forward {
             self.lcp_m.as_mut_slice().fill(0.0);
             self.lcp_q.as_mut_slice().fill(0.0);
         }
-        let L = &mut self.lcp_m;
+        let (var0, a_free) = (&self.var0, &self.a_free);
         let lq = &mut self.lcp_q;
-        // Generalised-force effect of each variable on (a_N, a_T) of contact ci:
-        // coefficient of variable into D-columns: f_N → col N (+ −μσ col T if sliding), f_T± → ±col T.
-        let col = |cj: usize, kind: Kind, which: usize| -> ([(usize, f64); 2], usize) {
-            match (kind, which) {
-                (Kind::Stick, 0) => ([(2 * cj, 1.0), (0, 0.0)], 1),
-                (Kind::Stick, 1) => ([(2 * cj + 1, 1.0), (0, 0.0)], 1),
-                (Kind::Stick, 2) => ([(2 * cj + 1, -1.0), (0, 0.0)], 1),
-                (Kind::Stick, _) => ([(0, 0.0), (0, 0.0)], 0),
-                (Kind::Slide(sg), _) => ([(2 * cj, 1.0), (2 * cj + 1, -mu * sg as f64)], 2),
-            }
-        };
         // Column-major storage of 𝕄 (m × m) and D (nw × nw): the same sums as
         // indexing them, without the bounds checks per entry.
-        let (Ls, Ds) = (L.as_mut_slice(), D.as_slice());
+        let (Ls, Ds) = (self.lcp_m.as_mut_slice(), D.as_slice());
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
             let fr = &self.frames[i];
-            let sN = opts.gap_omega_rad_s * (2.0 * fr.v_N + opts.gap_omega_rad_s * fr.gap);
-            let sT = opts.slip_gain_per_s * fr.v_T;
+            let (sN, sT) = stabilisation(opts, fr);
             let r0 = var0[ci];
             let rowN = 2 * ci;
             let rowT = 2 * ci + 1;
             lq[r0] = a_free[rowN] + fr.b_N + sN;
-            let stick = kind == Kind::Stick;
+            let stick = kind == LcpKind::Stick;
             if stick {
                 lq[r0 + 1] = a_free[rowT] + fr.b_T + sT;
                 lq[r0 + 2] = -(a_free[rowT] + fr.b_T + sT);
@@ -606,10 +764,11 @@ impl Forward {
                 Ls[(r0 + 2) * m + r0 + 3] = -1.0;
             }
             for (cj, &(_, kj)) in self.active.iter().enumerate() {
-                let nv = if kj == Kind::Stick { 3 } else { 1 };
+                // The force variables of contact cj (λ has no force column).
+                let nv = if kj == LcpKind::Stick { 3 } else { 1 };
                 for v in 0..nv {
                     let c = var0[cj] + v;
-                    let (terms, nt) = col(cj, kj, v);
+                    let (terms, nt) = kj.force_columns(cj, v, mu);
                     let lc = &mut Ls[c * m..(c + 1) * m];
                     for &(dc, k) in &terms[..nt] {
                         let dcol = &Ds[dc * nw..(dc + 1) * nw];
@@ -622,7 +781,13 @@ impl Forward {
                 }
             }
         }
-        // 5. Solve.
+    }
+
+    /// Stage 5: Lemke on the contact LCP (warm-started from the previous
+    /// instant's support when [`Forward::set_warm_start`] is on); the
+    /// solution, clamped at 0 (zeros when it is not finite), into `self.z`.
+    fn solve_lcp(&mut self) -> (LcpStatus, SolvePath) {
+        let m = self.lcp_q.len();
         self.z.clear();
         let (status, path) = if m == 0 {
             (LcpStatus::Solved, SolvePath::Trivial)
@@ -644,68 +809,92 @@ impl Forward {
         if self.warm_start {
             self.record_history(status == LcpStatus::Solved);
         }
-        let (z, var0, a_free) = (&self.z, &self.var0, &self.a_free);
-        // 6. Extract forces (f_N, f_T per contact) and accelerations.
-        let f = &mut self.f;
+        (status, path)
+    }
+
+    /// Stage 6a: the forces `(f_N, f_T)` per contact from `z` into `self.f`:
+    /// stick candidates `f_T = f_T⁺ − f_T⁻`, sliding `f_T = −μ σ f_N` (9)–(11).
+    fn extract_forces(&mut self) {
+        let mu = self.model.mu;
+        let (z, var0, f) = (&self.z, &self.var0, &mut self.f);
         f.clear();
         for (ci, &(_, kind)) in self.active.iter().enumerate() {
             let r0 = var0[ci];
             f.push(z[r0]);
             f.push(match kind {
-                Kind::Stick => z[r0 + 1] - z[r0 + 2],
-                Kind::Slide(sg) => -mu * sg as f64 * z[r0],
+                LcpKind::Stick => z[r0 + 1] - z[r0 + 2],
+                LcpKind::Slide(sg) => -mu * sg as f64 * z[r0],
             });
         }
-        let mut xdd = [0.0; 3];
-        let joint_accelerations = &mut out.joint_accelerations;
-        joint_accelerations.clear();
-        joint_accelerations.resize(nj, 0.0);
+    }
+
+    /// Stage 6b: `ẍ = ẍ₀ + Y f` into `out.object_acceleration` and
+    /// `out.joint_accelerations`.
+    fn accelerations_into(&mut self, out: &mut InstantResult) {
+        let n = self.model.n_dof();
         // Σ_c Y[:, c] f_c, column by column (for each row the same sum in
         // the same order as row by row).
         let acc = &mut self.acc;
         acc.clear();
         acc.resize(n, 0.0);
-        for (y, fc) in self.y_cols.chunks_exact(n).zip(f.iter()) {
+        for (y, fc) in self.y_cols.chunks_exact(n).zip(self.f.iter()) {
             for (a, yr) in acc.iter_mut().zip(y) {
                 *a += yr * fc;
             }
         }
+        let joint_accelerations = &mut out.joint_accelerations;
+        joint_accelerations.clear();
+        joint_accelerations.resize(self.model.n_joints, 0.0);
         for r in 0..n {
             let v = self.x0[r] + acc[r];
             if r < 3 {
-                xdd[r] = v;
+                out.object_acceleration[r] = v;
             } else {
                 joint_accelerations[r - 3] = v;
             }
         }
+    }
+
+    /// Stage 6c: the relative accelerations `Wᵀ ẍ = Wᵀ ẍ₀ + D f` (without
+    /// the velocity-product terms `b`) into `self.a_rel`.
+    fn relative_accelerations(&mut self, D: &DMatrix<f64>) {
+        let nw = 2 * self.active.len();
         let a_rel = &mut self.a_rel;
         // D f column by column (per row the same sum in the same order).
         a_rel.clear();
         a_rel.resize(nw, 0.0);
-        for (dc, fc) in D.as_slice().chunks_exact(nw.max(1)).zip(f.iter()) {
+        for (dc, fc) in D.as_slice().chunks_exact(nw.max(1)).zip(self.f.iter()) {
             for (a, d) in a_rel.iter_mut().zip(dc) {
                 *a += d * fc;
             }
         }
-        for (a, af) in a_rel.iter_mut().zip(a_free) {
+        for (a, af) in a_rel.iter_mut().zip(&self.a_free) {
             *a += af;
         }
+    }
+
+    /// Stage 6d: one [`ContactResult`] per contact, with its mode decided
+    /// from the LCP solution: separated when `f_N ≤ tol·(1 + max f_N)`,
+    /// sliding when it was sliding or `λ > tol·(1 + max |a|)` (in the
+    /// direction of the active `f_T±`), else rolling.
+    fn contact_results_into(&self, opts: &ForwardOptions, contacts: &mut Vec<ContactResult>) {
+        let (z, f, a_rel) = (&self.z, &self.f, &self.a_rel);
+        let nc = self.active.len();
         let f_max = (0..nc).map(|ci| f[2 * ci]).fold(0.0f64, f64::max);
         let a_max = a_rel.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let f_tol = opts.mode_tolerance * (1.0 + f_max);
         let l_tol = opts.mode_tolerance * (1.0 + a_max);
-        let contacts = &mut out.contacts;
         contacts.clear();
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
             let fr = &self.frames[i];
-            let r0 = var0[ci];
+            let r0 = self.var0[ci];
             let mode = if f[2 * ci] <= f_tol {
                 ContactMode::Separated
             } else {
                 match kind {
-                    Kind::Slide(sg) if sg > 0 => ContactMode::SlidingPositive,
-                    Kind::Slide(_) => ContactMode::SlidingNegative,
-                    Kind::Stick if z[r0 + 3] > l_tol => {
+                    LcpKind::Slide(sg) if sg > 0 => ContactMode::SlidingPositive,
+                    LcpKind::Slide(_) => ContactMode::SlidingNegative,
+                    LcpKind::Stick if z[r0 + 3] > l_tol => {
                         // f_T⁻ active: friction along −T, the object slips along +T.
                         if z[r0 + 2] > z[r0 + 1] {
                             ContactMode::SlidingPositive
@@ -713,7 +902,7 @@ impl Forward {
                             ContactMode::SlidingNegative
                         }
                     }
-                    Kind::Stick => ContactMode::Rolling,
+                    LcpKind::Stick => ContactMode::Rolling,
                 }
             };
             let (finger, link) = match fr.body {
@@ -735,33 +924,6 @@ impl Forward {
                 a_t: a_rel[2 * ci + 1] + fr.b_T,
             });
         }
-        // 7. A (21) of the realised mode.
-        out.pmatrix = if !opts.check_pmatrix {
-            None
-        } else if 2 * contacts.len() <= AUTO_EXHAUSTIVE_MAX_N {
-            a_matrix_small(contacts, D, mu)
-        } else {
-            a_matrix(contacts, D, mu).map(|A| pmatrix_certified(&A))
-        };
-        mode_label_into(&self.model, &out.contacts, &mut out.mode);
-        out.object_acceleration = xdd;
-        out.status = status;
-        out.path = path;
-        out.lcp_size = m;
-    }
-
-    fn failed_into(status: LcpStatus, nj: usize, out: &mut InstantResult) {
-        out.object_acceleration = [f64::NAN; 3];
-        out.joint_accelerations.clear();
-        out.joint_accelerations.resize(nj, f64::NAN);
-        out.contacts.clear();
-        out.status = status;
-        out.path = SolvePath::None;
-        out.lcp_size = 0;
-        out.pmatrix = None;
-        out.mode.clear();
-        out.mode.push('-');
-        out.delassus = DMatrix::zeros(0, 0);
     }
 
     /// Stage 1: `M` and `F₀ = [go; τ − ga]` into `self.M`, `self.bias`.
@@ -798,15 +960,14 @@ impl Forward {
             let body = self.bodies[i];
             // A contact of the last instant: its frame straight away. The
             // plain-gap tests below only reject bodies whose gap (or
-            // predicted gap) exceeds the activation gap by at least 1e-9,
-            // which the frame's test then rejects as well (the frame's gap
-            // and normal velocity agree with the plain ones to round-off).
+            // predicted gap) exceeds the activation gap by at least
+            // PLAIN_GAP_MARGIN_M, which the frame's test then rejects as well.
             if self.was_active[i] {
                 self.frame_test(i, body, s, opts, predict_s, rot);
                 continue;
             }
             // Cheap pre-filter: anything farther than a generous bound is out.
-            let bound = opts.activation_gap_m + 0.05;
+            let bound = opts.activation_gap_m + PREFILTER_MARGIN_M;
             let (start, u, length, radius) = match body {
                 ContactBody::Link { finger, link } => {
                     let pose = &self.poses[finger];
@@ -842,7 +1003,7 @@ impl Forward {
                 // (with a margin far above round-off); borderline cases get the
                 // exact frame below.
                 let ahead = predict_s.map_or(0.0, |h| (self.normal_velocity(body, s, &g) * h).min(0.0));
-                if d + ahead > opts.activation_gap_m + 1e-9 {
+                if d + ahead > opts.activation_gap_m + PLAIN_GAP_MARGIN_M {
                     continue;
                 }
             }
@@ -880,7 +1041,7 @@ impl Forward {
         let fr = &self.frames[i];
         let ahead = predict_s.map_or(0.0, |h| (fr.v_N * h).min(0.0));
         if fr.gap + ahead <= opts.activation_gap_m {
-            self.active.push((i, Kind::Stick));
+            self.active.push((i, LcpKind::Stick));
         }
     }
 }
@@ -890,7 +1051,7 @@ impl Forward {
     /// `radius`; `e` = centre minus the segment's point nearest to it) is
     /// certainly rejected by the plain-gap tests of
     /// [`Forward::detect_contacts`]: its gap `d` and predicted gap `d + h v_N`
-    /// exceed the activation gap by more than 1e-9. Two lower bounds of the
+    /// exceed the activation gap by more than [`PLAIN_GAP_MARGIN_M`]. Two lower bounds of the
     /// gap by separating axes (the ellipse lies within `h(n)` of its centre
     /// along any unit `n`): the direction from the centre to the nearest
     /// segment point (a lower bound of the distance to the segment, whichever
@@ -935,17 +1096,19 @@ impl Forward {
                 if let ContactBody::Link { finger, link } = body {
                     let pose = &self.poses[finger];
                     let off = self.model.fingers[finger].offset;
-                    let reach = r + opts.activation_gap_m + 0.05;
+                    let reach = r + opts.activation_gap_m + PREFILTER_MARGIN_M;
                     for j in 0..=link {
                         let pj = pose.joints[j];
                         let cj = ((s.q[0] - pj[0]).powi(2) + (s.q[1] - pj[1]).powi(2)).sqrt();
                         v += (reach + cj) * s.theta_dot[off + j].abs();
                     }
                 }
-                h.abs() * v * (1.0 + 1e-6)
+                h.abs() * v * (1.0 + SPEED_BOUND_SLACK)
             }
         };
-        lb.is_finite() && ahead.is_finite() && lb - ahead > opts.activation_gap_m + 1e-9 + 1e-12
+        lb.is_finite()
+            && ahead.is_finite()
+            && lb - ahead > opts.activation_gap_m + PLAIN_GAP_MARGIN_M + SURELY_OPEN_SLACK_M
     }
 
     /// Relative normal velocity `G_Nᵀ q̇ − J_N θ̇` (15) of `body` from its
@@ -1057,30 +1220,110 @@ fn chol_solve_part2(l: &[f64], lo: &[usize], hi: &[usize], b1: &mut [f64], b2: &
     }
 }
 
-/// The paper's `A` (21) for the modes in `contacts` (separated ones are left
-/// out; rolling: `N`, `T` rows and columns; sliding `±`: the `N` row and the
-/// column `W_N ∓ μ W_T`), from the Delassus matrix `D = Wᵀ M⁻¹ W`
-/// (`2nc × 2nc`, [`InstantResult::delassus`]) of the same contacts. Size
-/// `k = 2 nR + nS`. `None` when no contact is closed.
-pub fn a_matrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<DMatrix<f64>> {
-    // (row index into D, column combination)
-    let mut rows: Vec<usize> = Vec::new();
-    let mut cols: Vec<[(usize, f64); 2]> = Vec::new();
-    for (ci, c) in contacts.iter().enumerate() {
-        match c.mode {
+/// Stage 7: the P-matrix test (28) of `A` (21) for the realised modes of
+/// `contacts` ([`a_matrix_from_delassus`]): on stack storage with
+/// [`pmatrix_small_certified`] for `A` up to [`AUTO_EXHAUSTIVE_MAX_N`], else
+/// [`pmatrix_certified`]. `None` when not asked for or no contact is closed.
+fn realised_pmatrix(
+    opts: &ForwardOptions,
+    contacts: &[ContactResult],
+    D: &DMatrix<f64>,
+    mu: f64,
+) -> Option<PMatrixReport> {
+    if !opts.check_pmatrix {
+        None
+    } else if 2 * contacts.len() <= AUTO_EXHAUSTIVE_MAX_N {
+        a_matrix_small_pmatrix(contacts, D, mu)
+    } else {
+        a_matrix_from_delassus(contacts, D, mu).map(|A| pmatrix_certified(&A))
+    }
+}
+
+/// The matrices of a contact mode (18) and their friction-weighted forms
+/// (12), (13), with `k = 2 nR + nS` columns (2D: the paper's `U` direction
+/// does not exist, the object has 3 DOF): per closed contact, in the order
+/// given, a rolling one contributes its `N` and `T` columns, a sliding one
+/// its `N` column; separated contacts none. (The paper groups the columns
+/// by kind, `[NS, NR, TR]`; that is a permutation `P A Pᵀ` of the same
+/// `A`, with the same principal minors.)
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModeMatrices {
+    /// `G_A` (`3 × k`): the wrench columns `G_N`, `G_T`.
+    pub G_A: DMatrix<f64>,
+    /// `J_A` (`k × nθ`): the rows `J_N`, `J_T`, so that `G_Aᵀ q̇ − J_A θ̇ = 0`
+    /// (18) while the mode holds.
+    pub J_A: DMatrix<f64>,
+    /// `G_Aμ` (`3 × k`): as `G_A`, with a sliding contact's column
+    /// `G_N − μ σ G_T` (`σ = sgn v_T`, [`ContactMode::sign`]).
+    pub G_Amu: DMatrix<f64>,
+    /// `J_Aμ` (`k × nθ`): as `J_A`, with a sliding row `J_N − μ σ J_T`.
+    pub J_Amu: DMatrix<f64>,
+}
+
+/// [`ModeMatrices`] of the contacts with frames `frames` (their kinematics
+/// at one state, [`crate::contact::contact_frame`]) in modes `modes` (one
+/// per frame), friction `mu`. `None` when no contact is closed.
+pub fn mode_matrices<'a>(
+    frames: impl IntoIterator<Item = &'a ContactFrame>,
+    modes: &[ContactMode],
+    mu: f64,
+) -> Option<ModeMatrices> {
+    /// One column of the mode: `(G, J)` plain and friction-weighted.
+    type Column = (([f64; 3], Vec<f64>), ([f64; 3], Vec<f64>));
+    let mut cols: Vec<Column> = Vec::new();
+    for (fr, &mode) in frames.into_iter().zip(modes) {
+        match mode {
             ContactMode::Separated => {}
             ContactMode::Rolling => {
-                rows.push(2 * ci);
-                rows.push(2 * ci + 1);
-                cols.push([(2 * ci, 1.0), (2 * ci + 1, 0.0)]);
-                cols.push([(2 * ci + 1, 1.0), (2 * ci, 0.0)]);
+                cols.push(((fr.G_N, fr.J_N.clone()), (fr.G_N, fr.J_N.clone())));
+                cols.push(((fr.G_T, fr.J_T.clone()), (fr.G_T, fr.J_T.clone())));
             }
-            m => {
-                rows.push(2 * ci);
-                cols.push([(2 * ci, 1.0), (2 * ci + 1, -mu * m.sign())]);
+            sliding => {
+                let k = -mu * sliding.sign();
+                let g_mu = [0, 1, 2].map(|r| fr.G_N[r] + k * fr.G_T[r]);
+                let j_mu = fr.J_N.iter().zip(&fr.J_T).map(|(n, t)| n + k * t).collect();
+                cols.push(((fr.G_N, fr.J_N.clone()), (g_mu, j_mu)));
             }
         }
     }
+    let k = cols.len();
+    let nj = cols.first()?.0.1.len();
+    Some(ModeMatrices {
+        G_A: DMatrix::from_fn(3, k, |r, c| cols[c].0.0[r]),
+        J_A: DMatrix::from_fn(k, nj, |r, c| cols[r].0.1[c]),
+        G_Amu: DMatrix::from_fn(3, k, |r, c| cols[c].1.0[r]),
+        J_Amu: DMatrix::from_fn(k, nj, |r, c| cols[r].1.1[c]),
+    })
+}
+
+/// The paper's `A = [G_Aᵀ, −J_A] M⁻¹ [G_Aμᵀ, −J_Aμ]ᵀ` (21), as written:
+/// `M = diag(Mo, Ma)` (`n × n`, `n = 3 + nθ`, [`Model::equations_of_motion`])
+/// and the mode's matrices; `k × k`. `None` if `M` is not positive definite.
+/// The verifier's step computes the same entries from the Delassus matrix
+/// ([`a_matrix_from_delassus`], [`Forward`] stage 7).
+pub fn a_matrix(M: &DMatrix<f64>, mode: &ModeMatrices) -> Option<DMatrix<f64>> {
+    let stack = |G: &DMatrix<f64>, J: &DMatrix<f64>| {
+        let mut W = DMatrix::zeros(G.nrows() + J.ncols(), G.ncols());
+        W.rows_mut(0, G.nrows()).copy_from(G);
+        W.rows_mut(G.nrows(), J.ncols()).copy_from(&(-J.transpose()));
+        W
+    };
+    // W_A = [G_Aᵀ, −J_A]ᵀ and W_Aμ = [G_Aμᵀ, −J_Aμ]ᵀ, both n × k.
+    let W_A = stack(&mode.G_A, &mode.J_A);
+    let W_Amu = stack(&mode.G_Amu, &mode.J_Amu);
+    let Minv_W_Amu = M.clone().cholesky()?.solve(&W_Amu);
+    Some(W_A.transpose() * Minv_W_Amu)
+}
+
+/// The paper's `A` (21) for the modes in `contacts` from the Delassus matrix
+/// `D = Wᵀ M⁻¹ W` (`2nc × 2nc`, [`InstantResult::delassus`]) of the same
+/// contacts: rows and columns as in [`ModeMatrices`] (rolling: `N`, `T`;
+/// sliding `±`: the `N` row and the column `W_N ∓ μ W_T`). Size
+/// `k = 2 nR + nS`; the same matrix as [`a_matrix`] (test
+/// `a_matrix_from_delassus_matches_equation_21`). `None` when no contact is
+/// closed.
+pub fn a_matrix_from_delassus(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<DMatrix<f64>> {
+    let (rows, cols): (Vec<usize>, Vec<[(usize, f64); 2]>) = a_matrix_layout(contacts, mu).unzip();
     if rows.is_empty() {
         return None;
     }
@@ -1090,29 +1333,34 @@ pub fn a_matrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option
     }))
 }
 
-/// [`pmatrix_certified`] of [`a_matrix`] on stack storage, for `A` of size
-/// at most `AUTO_EXHAUSTIVE_MAX_N` (the same entries).
-fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<PMatrixReport> {
+/// The rows and columns of `A` of [`a_matrix_from_delassus`], in order: per
+/// index of `A`, the row of `D` and the combination of (at most two) columns
+/// of `D` (rolling contact `ci`: `(2ci, N)`, `(2ci + 1, T)`; sliding: `(2ci,
+/// N − μσ T)`; separated: none).
+fn a_matrix_layout(contacts: &[ContactResult], mu: f64) -> impl Iterator<Item = (usize, [(usize, f64); 2])> + '_ {
+    contacts.iter().enumerate().flat_map(move |(ci, c)| {
+        let (n, t) = (2 * ci, 2 * ci + 1);
+        let entries = match c.mode {
+            ContactMode::Separated => [None, None],
+            ContactMode::Rolling => [Some((n, [(n, 1.0), (t, 0.0)])), Some((t, [(t, 1.0), (n, 0.0)]))],
+            m => [Some((n, [(n, 1.0), (t, -mu * m.sign())])), None],
+        };
+        entries.into_iter().flatten()
+    })
+}
+
+/// [`pmatrix_certified`] of [`a_matrix_from_delassus`] on stack storage, for
+/// `A` of size at most `AUTO_EXHAUSTIVE_MAX_N` (the same entries, the same
+/// report: test `small_pmatrix_path_matches_certified`).
+fn a_matrix_small_pmatrix(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Option<PMatrixReport> {
     const N: usize = AUTO_EXHAUSTIVE_MAX_N;
     let mut rows = [0usize; N];
     let mut cols = [[(0usize, 0.0f64); 2]; N];
     let mut k = 0;
-    for (ci, c) in contacts.iter().enumerate() {
-        match c.mode {
-            ContactMode::Separated => {}
-            ContactMode::Rolling => {
-                rows[k] = 2 * ci;
-                rows[k + 1] = 2 * ci + 1;
-                cols[k] = [(2 * ci, 1.0), (2 * ci + 1, 0.0)];
-                cols[k + 1] = [(2 * ci + 1, 1.0), (2 * ci, 0.0)];
-                k += 2;
-            }
-            m => {
-                rows[k] = 2 * ci;
-                cols[k] = [(2 * ci, 1.0), (2 * ci + 1, -mu * m.sign())];
-                k += 1;
-            }
-        }
+    for (row, col) in a_matrix_layout(contacts, mu) {
+        rows[k] = row;
+        cols[k] = col;
+        k += 1;
     }
     if k == 0 {
         return None;
@@ -1124,6 +1372,52 @@ fn a_matrix_small(contacts: &[ContactResult], D: &DMatrix<f64>, mu: f64) -> Opti
         }
     }
     Some(pmatrix_small_certified(&a[..k * k], k))
+}
+
+/// The contact LCP `w = 𝕄 z + 𝕢` of stage 4 of the module doc, as matrices:
+/// with the forces `f = B z` (per stick candidate `f_N = z₀`,
+/// `f_T = z₁ − z₂`; per sliding contact `f_N = z₀`, `f_T = −μσ z₀`), the
+/// relative accelerations `a = a₀ + D f` and the row selection `C` (stick:
+/// `a_N, a_T, −a_T, 0`; sliding: `a_N`),
+/// `𝕄 = C D B + K`, `𝕢 = C a₀`, where `K` holds the friction-cone rows
+/// (`w_T± = λ ± a_T`, `w_λ = μ f_N − f_T⁺ − f_T⁻`).
+///
+/// `D`: the Delassus matrix (`2nc × 2nc`); `a0`: per contact
+/// `(a_N, a_T)` at `f = 0` including the velocity-product terms `b` and the
+/// stabilisation `s` (`2nc`); `kinds`: per contact. Sizes `m × m`, `m`
+/// (`m = Σ 4 per stick candidate, 1 per sliding contact`). The verifier's
+/// step fills the same entries in place ([`Forward::lcp`]; test
+/// `contact_lcp_matches_the_step`).
+pub fn contact_lcp(D: &DMatrix<f64>, a0: &[f64], kinds: &[LcpKind], mu: f64) -> (DMatrix<f64>, DVector<f64>) {
+    let nw = 2 * kinds.len();
+    let m: usize = kinds.iter().map(|k| k.n_vars()).sum();
+    let mut B = DMatrix::zeros(nw, m);
+    let mut C = DMatrix::zeros(m, nw);
+    let mut K = DMatrix::zeros(m, m);
+    let mut r0 = 0;
+    for (ci, kind) in kinds.iter().enumerate() {
+        let (n, t) = (2 * ci, 2 * ci + 1);
+        B[(n, r0)] = 1.0;
+        C[(r0, n)] = 1.0;
+        match *kind {
+            LcpKind::Stick => {
+                B[(t, r0 + 1)] = 1.0;
+                B[(t, r0 + 2)] = -1.0;
+                C[(r0 + 1, t)] = 1.0;
+                C[(r0 + 2, t)] = -1.0;
+                // w_T± = λ ± a_T; w_λ = μ f_N − f_T⁺ − f_T⁻.
+                K[(r0 + 1, r0 + 3)] = 1.0;
+                K[(r0 + 2, r0 + 3)] = 1.0;
+                K[(r0 + 3, r0)] = mu;
+                K[(r0 + 3, r0 + 1)] = -1.0;
+                K[(r0 + 3, r0 + 2)] = -1.0;
+            }
+            LcpKind::Slide(sg) => B[(t, r0)] = -mu * sg as f64,
+        }
+        r0 += kind.n_vars();
+    }
+    let a0 = DVector::from_column_slice(a0);
+    (&C * D * &B + K, &C * a0)
 }
 
 /// One forward instant without integration (the forward/inverse consistency

@@ -86,8 +86,9 @@ pub const EXTRA_COVERING_VECTORS: usize = 4;
 /// compiled for that size (see the module doc, "Speed").
 pub const SIZED_MAX_N: usize = 12;
 
-/// How one solve ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How one solve ended (serialised in snake case, e.g. `pivot_limit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum LcpStatus {
     /// A solution was found and passed [`check_solution`] against the
     /// original problem.
@@ -104,9 +105,8 @@ pub enum LcpStatus {
     NonFinite,
     /// Lemke terminated (the artificial variable left the basis) but the
     /// candidate failed [`check_solution`] even after a polish on its
-    /// complementary basis: the pivoting lost too much accuracy. Not listed in
-    /// the original API; added so that such a candidate is never reported as
-    /// `Solved` nor mislabelled as a ray.
+    /// complementary basis: the pivoting lost too much accuracy. Such a
+    /// candidate is never reported as `Solved` nor mislabelled as a ray.
     Inaccurate,
 }
 
@@ -165,9 +165,9 @@ pub struct LcpResidual {
     pub complementarity: f64,
     /// The relative tolerance, [`CHECK_TOL`].
     pub tolerance: f64,
-    /// `‖z‖∞`. Added to the original API: the scale of `min_z`.
+    /// `‖z‖∞`, the scale of `min_z`.
     pub z_scale: f64,
-    /// `maxₖ rₖ`, the largest row scale. Added to the original API.
+    /// `maxₖ rₖ`, the largest row scale.
     pub w_scale: f64,
 }
 

@@ -16,4 +16,6 @@ pub mod verifier;
 pub mod world;
 
 pub use forward::{ForwardOptions, InstantResult, forward_instant};
-pub use verifier::{ModeSpan, Trajectory, VerifyReport, VerifySettings, rollout, rollout_with_feedback, verify_plan};
+pub use verifier::{
+    ModeSpan, Trajectory, VerifyFailure, VerifyReport, VerifySettings, rollout, rollout_with_feedback, verify_plan,
+};

@@ -72,7 +72,7 @@ pub enum PMatrixMethod {
 }
 
 /// Outcome of a P-matrix test of an n×n matrix.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PMatrixReport {
     /// Every principal minor positive in the sense of [`PMATRIX_TOL`].
     pub is_p: bool,
@@ -84,7 +84,7 @@ pub struct PMatrixReport {
     pub method: PMatrixMethod,
     /// Smallest principal minor of `A / max|aᵢⱼ|` computed — the scale-free
     /// margin compared with [`PMATRIX_TOL`] (same edge cases and early stop
-    /// as `min_minor`). Added to the original API.
+    /// as `min_minor`).
     pub min_scaled_minor: f64,
 }
 
@@ -435,7 +435,7 @@ fn schur_minors_small(a: &[f64], n: usize, out: &mut MinorTable) -> bool {
 fn exhaustive_report(scaled: &[f64], s: f64) -> PMatrixReport {
     let mut min_minor = f64::INFINITY;
     let mut min_scaled_minor = f64::INFINITY;
-    // s^|α| for every order (n ≤ EXHAUSTIVE_MAX_N), by `powi` as before.
+    // s^|α| for every order (n ≤ EXHAUSTIVE_MAX_N), by `powi`.
     let mut power = [1.0; EXHAUSTIVE_MAX_N + 1];
     let n = scaled.len().trailing_zeros() as usize;
     for (k, p) in power.iter_mut().enumerate().take(n + 1) {

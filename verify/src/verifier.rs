@@ -21,7 +21,10 @@
 
 use serde::Serialize;
 
-use crate::forward::{ContactMode, Forward, ForwardOptions, InstantResult, StateRef, TangentialHint};
+use crate::contact::ContactBody;
+use crate::forward::{
+    ContactMode, Forward, ForwardOptions, InstantResult, MODE_TOLERANCE, STICK_VELOCITY_M_S, StateRef, TangentialHint,
+};
 use crate::lemke::LcpStatus;
 use crate::world::Model;
 use wholearm_formats::plan::{Plan, State};
@@ -69,8 +72,8 @@ impl Default for VerifySettings {
             substeps: 1,
             gap_omega_rad_s: 50.0,
             activation_gap_m: wholearm_formats::scenario::CONTACT_ACTIVATION_GAP_M,
-            stick_velocity_m_s: 1e-5,
-            mode_tolerance: 1e-9,
+            stick_velocity_m_s: STICK_VELOCITY_M_S,
+            mode_tolerance: MODE_TOLERANCE,
             max_penetration_m: 1e-3,
             trajectory_tolerance_m: 0.005,
             trajectory_tolerance_deg: 2.0,
@@ -165,8 +168,10 @@ pub struct VerifyReport {
     pub substeps: usize,
     /// Every check passed.
     pub passed: bool,
-    /// Why it failed, one human-readable line per failed check.
-    pub failures: Vec<String>,
+    /// Why it failed, one entry per failed check (in JSON: objects with
+    /// `kind`, the variant's fields and a human-readable `message`).
+    #[serde(serialize_with = "failures_with_messages")]
+    pub failures: Vec<VerifyFailure>,
 }
 
 /// Roll out the torques `tau` (one row of `nθ` per step of `dt_s`) from
@@ -199,126 +204,150 @@ pub fn rollout_with_feedback(
     settings: &VerifySettings,
     feedback: &mut TorqueFeedback<'_>,
 ) -> Trajectory {
-    let model = Model::new(scenario);
-    let nj = model.n_joints;
-    let mut fw = Forward::new(model);
+    let mut fw = Forward::new(Model::new(scenario));
     fw.set_warm_start(true);
     let substeps = settings.substeps.max(1);
     let h = dt_s / substeps as f64;
-    let opts = ForwardOptions {
-        gap_omega_rad_s: settings.gap_omega_rad_s,
-        slip_gain_per_s: 1.0 / h,
-        activation_gap_m: settings.activation_gap_m,
-        stick_velocity_m_s: settings.stick_velocity_m_s,
-        mode_tolerance: settings.mode_tolerance,
-        check_pmatrix: settings.check_pmatrix,
-    };
-    let mut traj = Trajectory {
-        dt_s,
-        states: Vec::with_capacity(tau.len() + 1),
-        modes: Vec::new(),
-        lcp_failures: 0,
-        first_lcp_failure: None,
-        pmatrix_failures: 0,
-        first_pmatrix_failure: None,
-        min_principal_minor: f64::INFINITY,
-        min_scaled_principal_minor: f64::INFINITY,
-        max_penetration_m: 0.0,
-        max_closed_gap_m: 0.0,
-        non_finite_at_s: None,
-        substeps: 0,
-    };
-    let (mut q, mut qd) = (initial.object, initial.object_velocity);
-    let mut th = initial.joint_angles_rad.clone();
-    let mut thd = initial.joint_velocities_rad_s.clone();
+    let opts = rollout_options(settings, h);
+    let mut traj = Trajectory::start(dt_s, initial, tau.len());
+    let mut x = initial.clone();
     let mut hints = vec![TangentialHint::Auto; fw.bodies().len()];
     let mut raw_modes: Vec<(usize, String)> = Vec::new(); // (substep index of start, label)
-    traj.states.push(initial.clone());
-    let mut torque = vec![0.0; nj];
+    let mut torque = vec![0.0; fw.model.n_joints];
     let mut res = InstantResult::empty();
     'steps: for (k, row) in tau.iter().enumerate() {
         for sub in 0..substeps {
             let t = (k * substeps + sub) as f64 * h;
             torque.copy_from_slice(row);
-            feedback(t, &th, &thd, &mut torque);
-            hints.fill(TangentialHint::Auto);
-            let state = StateRef {
-                q: &q,
-                qd: &qd,
-                theta: &th,
-                theta_dot: &thd,
-            };
-            fw.instant_into(state, &torque, &opts, &hints, Some(h), &mut res);
-            // A sliding contact whose slip would reverse within h: re-solve as a stick candidate.
-            let mut resolve = false;
-            for c in &res.contacts {
-                let sg = c.mode.sign();
-                if sg != 0.0 && c.v_t.abs() > opts.stick_velocity_m_s && sg * (c.v_t + h * c.a_t) < 0.0 {
-                    let body = fw.bodies().iter().position(|b| match *b {
-                        crate::contact::ContactBody::Link { finger, link } => {
-                            c.finger == Some(finger) && c.link == Some(link)
-                        }
-                        crate::contact::ContactBody::Palm => c.finger.is_none(),
-                    });
-                    if let Some(i) = body {
-                        hints[i] = TangentialHint::Stick;
-                        resolve = true;
-                    }
-                }
-            }
-            if resolve {
-                fw.instant_into(state, &torque, &opts, &hints, Some(h), &mut res);
-            }
-            // Checks.
-            if res.status != LcpStatus::Solved {
-                traj.lcp_failures += 1;
-                traj.first_lcp_failure.get_or_insert((t, res.status));
-            }
-            if let Some(p) = &res.pmatrix {
-                traj.min_principal_minor = traj.min_principal_minor.min(p.min_minor);
-                traj.min_scaled_principal_minor = traj.min_scaled_principal_minor.min(p.min_scaled_minor);
-                if !p.is_p {
-                    traj.pmatrix_failures += 1;
-                    traj.first_pmatrix_failure.get_or_insert_with(|| (t, res.mode.clone()));
-                }
-            }
-            for c in &res.contacts {
-                traj.max_penetration_m = traj.max_penetration_m.max(-c.gap_m);
-                if c.mode != ContactMode::Separated {
-                    traj.max_closed_gap_m = traj.max_closed_gap_m.max(c.gap_m);
-                }
-            }
+            feedback(t, &x.joint_angles_rad, &x.joint_velocities_rad_s, &mut torque);
+            solve_substep(&mut fw, &x, &torque, &opts, h, &mut hints, &mut res);
+            traj.observe(t, &res);
             if raw_modes.last().is_none_or(|(_, m)| *m != res.mode) {
                 raw_modes.push((k * substeps + sub, res.mode.clone()));
             }
-            // Semi-implicit Euler.
-            let a = res.object_acceleration;
-            let mut finite = a.iter().all(|v| v.is_finite());
-            for i in 0..3 {
-                qd[i] += h * a[i];
-                q[i] += h * qd[i];
-            }
-            for j in 0..nj {
-                let aj = res.joint_accelerations[j];
-                finite &= aj.is_finite();
-                thd[j] += h * aj;
-                th[j] += h * thd[j];
-            }
+            let finite = integrate(&mut x, &res, h);
             traj.substeps += 1;
             if !finite {
                 traj.non_finite_at_s = Some(t);
                 break 'steps;
             }
         }
-        traj.states.push(State {
-            object: q,
-            object_velocity: qd,
-            joint_angles_rad: th.clone(),
-            joint_velocities_rad_s: thd.clone(),
-        });
+        traj.states.push(x.clone());
     }
     traj.modes = merge_spans(&raw_modes, traj.substeps, h, settings.min_span_steps * substeps);
     traj
+}
+
+/// The forward options of a rollout with substep `h`: the settings'
+/// stabilisation and tolerances, slip-velocity gain `1/h`.
+fn rollout_options(settings: &VerifySettings, h: f64) -> ForwardOptions {
+    ForwardOptions {
+        gap_omega_rad_s: settings.gap_omega_rad_s,
+        slip_gain_per_s: 1.0 / h,
+        activation_gap_m: settings.activation_gap_m,
+        stick_velocity_m_s: settings.stick_velocity_m_s,
+        mode_tolerance: settings.mode_tolerance,
+        check_pmatrix: settings.check_pmatrix,
+    }
+}
+
+/// One substep's contact LCP at state `x` under `torque` into `res`, with
+/// predictive activation over `h`; a sliding contact whose slip would
+/// reverse within `h` is re-solved as a stick candidate (`hints`, one per
+/// body of [`Forward::bodies`], is scratch).
+fn solve_substep(
+    fw: &mut Forward,
+    x: &State,
+    torque: &[f64],
+    opts: &ForwardOptions,
+    h: f64,
+    hints: &mut [TangentialHint],
+    res: &mut InstantResult,
+) {
+    hints.fill(TangentialHint::Auto);
+    let state = StateRef::of(x);
+    fw.instant_into(state, torque, opts, hints, Some(h), res);
+    let mut resolve = false;
+    for c in &res.contacts {
+        let sg = c.mode.sign();
+        if sg != 0.0 && c.v_t.abs() > opts.stick_velocity_m_s && sg * (c.v_t + h * c.a_t) < 0.0 {
+            let body = fw.bodies().iter().position(|b| match *b {
+                ContactBody::Link { finger, link } => c.finger == Some(finger) && c.link == Some(link),
+                ContactBody::Palm => c.finger.is_none(),
+            });
+            if let Some(i) = body {
+                hints[i] = TangentialHint::Stick;
+                resolve = true;
+            }
+        }
+    }
+    if resolve {
+        fw.instant_into(state, torque, opts, hints, Some(h), res);
+    }
+}
+
+/// Semi-implicit Euler over `h` with the accelerations of `res`:
+/// `v += a h; x += v h`. False if an acceleration was not finite.
+fn integrate(x: &mut State, res: &InstantResult, h: f64) -> bool {
+    let a = res.object_acceleration;
+    let mut finite = a.iter().all(|v| v.is_finite());
+    for (i, ai) in a.iter().enumerate() {
+        x.object_velocity[i] += h * ai;
+        x.object[i] += h * x.object_velocity[i];
+    }
+    let (th, thd) = (&mut x.joint_angles_rad, &mut x.joint_velocities_rad_s);
+    for (j, &aj) in res.joint_accelerations.iter().enumerate().take(th.len()) {
+        finite &= aj.is_finite();
+        thd[j] += h * aj;
+        th[j] += h * thd[j];
+    }
+    finite
+}
+
+impl Trajectory {
+    /// A trajectory holding only `initial`, room for `steps` more states.
+    fn start(dt_s: f64, initial: &State, steps: usize) -> Self {
+        let mut states = Vec::with_capacity(steps + 1);
+        states.push(initial.clone());
+        Trajectory {
+            dt_s,
+            states,
+            modes: Vec::new(),
+            lcp_failures: 0,
+            first_lcp_failure: None,
+            pmatrix_failures: 0,
+            first_pmatrix_failure: None,
+            min_principal_minor: f64::INFINITY,
+            min_scaled_principal_minor: f64::INFINITY,
+            max_penetration_m: 0.0,
+            max_closed_gap_m: 0.0,
+            non_finite_at_s: None,
+            substeps: 0,
+        }
+    }
+
+    /// Record the checks of the substep at `t` (LCP status, the P-matrix
+    /// test of `A` (21), penetration and closed gaps).
+    fn observe(&mut self, t: f64, res: &InstantResult) {
+        if res.status != LcpStatus::Solved {
+            self.lcp_failures += 1;
+            self.first_lcp_failure.get_or_insert((t, res.status));
+        }
+        if let Some(p) = &res.pmatrix {
+            self.min_principal_minor = self.min_principal_minor.min(p.min_minor);
+            self.min_scaled_principal_minor = self.min_scaled_principal_minor.min(p.min_scaled_minor);
+            if !p.is_p {
+                self.pmatrix_failures += 1;
+                self.first_pmatrix_failure.get_or_insert_with(|| (t, res.mode.clone()));
+            }
+        }
+        for c in &res.contacts {
+            self.max_penetration_m = self.max_penetration_m.max(-c.gap_m);
+            if c.mode != ContactMode::Separated {
+                self.max_closed_gap_m = self.max_closed_gap_m.max(c.gap_m);
+            }
+        }
+    }
 }
 
 /// Raw mode changes `(substep, label)` to spans; spans shorter than
@@ -352,72 +381,248 @@ fn merge_spans(raw: &[(usize, String)], total: usize, h: f64, min_len: usize) ->
         .collect()
 }
 
+/// Why a plan failed verification: one variant per check of
+/// [`verify_plan`], with the measured values and the limits. `Display`
+/// gives one human-readable line; in the JSON report each failure is an
+/// object with its `kind` (the variant in snake case), its fields and that
+/// line as `message`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum VerifyFailure {
+    /// The state became non-finite at `t_s` (s); the rollout stopped there.
+    NonFinite {
+        /// Time of the substep, s.
+        t_s: f64,
+    },
+    /// The object's final pose is not within tolerance of the goal (or the
+    /// rollout did not complete).
+    GoalNotReached {
+        /// Distance of the final position from the goal, m.
+        position_error_m: f64,
+        /// [`VerifySettings::position_tolerance_m`], m.
+        position_tolerance_m: f64,
+        /// Final angle error (wrapped to ±180), degrees.
+        angle_error_deg: f64,
+        /// [`VerifySettings::angle_tolerance_deg`], degrees.
+        angle_tolerance_deg: f64,
+    },
+    /// The object left the planned trajectory.
+    LeftPlannedTrajectory {
+        /// Largest position deviation from the planned samples, m.
+        deviation_m: f64,
+        /// Largest angle deviation, degrees.
+        deviation_deg: f64,
+        /// [`VerifySettings::trajectory_tolerance_m`], m.
+        tolerance_m: f64,
+        /// [`VerifySettings::trajectory_tolerance_deg`], degrees.
+        tolerance_deg: f64,
+    },
+    /// `A` (21) of the realised mode was not a P-matrix (28) at some substeps.
+    NotPMatrix {
+        /// Number of such substeps.
+        substeps: usize,
+        /// Time of the first, s.
+        first_t_s: f64,
+        /// Mode label at the first.
+        first_mode: String,
+    },
+    /// Some contact LCPs were not solved.
+    LcpNotSolved {
+        /// Number of such substeps.
+        substeps: usize,
+        /// Time of the first, s.
+        first_t_s: f64,
+        /// Status of the first.
+        first_status: LcpStatus,
+    },
+    /// The largest penetration exceeds [`VerifySettings::max_penetration_m`].
+    Penetration {
+        /// Largest penetration seen, m.
+        penetration_m: f64,
+        /// The limit, m.
+        tolerance_m: f64,
+    },
+}
+
+impl std::fmt::Display for VerifyFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            VerifyFailure::NonFinite { t_s } => write!(f, "the state became non-finite at t = {t_s:.4} s"),
+            VerifyFailure::GoalNotReached {
+                position_error_m,
+                position_tolerance_m,
+                angle_error_deg,
+                angle_tolerance_deg,
+            } => write!(
+                f,
+                "goal not reached: final position error {position_error_m:.5} m (tolerance {position_tolerance_m} m), \
+                 angle error {angle_error_deg:.3}° (tolerance {angle_tolerance_deg}°)"
+            ),
+            VerifyFailure::LeftPlannedTrajectory {
+                deviation_m,
+                deviation_deg,
+                tolerance_m,
+                tolerance_deg,
+            } => write!(
+                f,
+                "the object leaves the planned trajectory: largest deviation {deviation_m:.5} m, {deviation_deg:.3}° \
+                 (tolerance {tolerance_m} m, {tolerance_deg}°)"
+            ),
+            VerifyFailure::NotPMatrix {
+                substeps,
+                first_t_s,
+                first_mode,
+            } => write!(
+                f,
+                "A (21) was not a P-matrix at {substeps} substeps, first at t = {first_t_s:.4} s in mode {first_mode}"
+            ),
+            VerifyFailure::LcpNotSolved {
+                substeps,
+                first_t_s,
+                first_status,
+            } => write!(
+                f,
+                "{substeps} contact LCPs were not solved, first at t = {first_t_s:.4} s ({first_status:?})"
+            ),
+            VerifyFailure::Penetration {
+                penetration_m,
+                tolerance_m,
+            } => write!(f, "penetration {penetration_m:.5} m exceeds {tolerance_m} m"),
+        }
+    }
+}
+
+/// Serialise the failures as objects with their `message` (the `Display`
+/// line) beside the variant's fields.
+fn failures_with_messages<S: serde::Serializer>(failures: &[VerifyFailure], s: S) -> Result<S::Ok, S::Error> {
+    #[derive(Serialize)]
+    struct Described<'a> {
+        #[serde(flatten)]
+        failure: &'a VerifyFailure,
+        message: String,
+    }
+    s.collect_seq(failures.iter().map(|failure| Described {
+        failure,
+        message: failure.to_string(),
+    }))
+}
+
+/// How far a rollout strayed from the planned samples.
+#[derive(Debug, Clone, Copy, Default)]
+struct Deviation {
+    /// Largest object position distance, m.
+    position_m: f64,
+    /// Largest object angle difference, degrees.
+    angle_deg: f64,
+    /// Largest joint angle difference, rad.
+    joint_rad: f64,
+}
+
+/// The largest differences between the rollout's states `traj.states` (one
+/// per plan step `dt_s`) and the planned samples `(t_s, state)`.
+fn deviation_from_plan<'a>(
+    samples: impl IntoIterator<Item = (f64, &'a State)>,
+    dt_s: f64,
+    traj: &Trajectory,
+) -> Deviation {
+    let mut dev = Deviation::default();
+    for (t_s, planned) in samples {
+        let k = (t_s / dt_s).round() as usize;
+        let Some(r) = traj.states.get(k) else {
+            continue;
+        };
+        let (p, o) = (&planned.object, &r.object);
+        dev.position_m = dev
+            .position_m
+            .max(((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2)).sqrt());
+        dev.angle_deg = dev.angle_deg.max(wrap_deg((o[2] - p[2]).to_degrees()).abs());
+        for (a, b) in r.joint_angles_rad.iter().zip(&planned.joint_angles_rad) {
+            dev.joint_rad = dev.joint_rad.max((a - b).abs());
+        }
+    }
+    dev
+}
+
+/// The final pose's errors from the goal: position (m) and angle (degrees,
+/// wrapped to ±180).
+fn goal_errors(scenario: &Scenario, last: &State) -> (f64, f64) {
+    let goal = scenario.task.goal;
+    let pos_err = ((last.object[0] - goal.x_m).powi(2) + (last.object[1] - goal.z_m).powi(2)).sqrt();
+    let ang_err = wrap_deg((last.object[2] - goal.angle_deg.to_radians()).to_degrees());
+    (pos_err, ang_err)
+}
+
+/// Every failed check, in the order of [`verify_plan`]'s doc.
+fn failed_checks(
+    traj: &Trajectory,
+    reached: bool,
+    goal_errors: (f64, f64),
+    dev: &Deviation,
+    settings: &VerifySettings,
+) -> Vec<VerifyFailure> {
+    let mut failures = Vec::new();
+    if let Some(t_s) = traj.non_finite_at_s {
+        failures.push(VerifyFailure::NonFinite { t_s });
+    }
+    if !reached {
+        failures.push(VerifyFailure::GoalNotReached {
+            position_error_m: goal_errors.0,
+            position_tolerance_m: settings.position_tolerance_m,
+            angle_error_deg: goal_errors.1,
+            angle_tolerance_deg: settings.angle_tolerance_deg,
+        });
+    }
+    if dev.position_m > settings.trajectory_tolerance_m || dev.angle_deg > settings.trajectory_tolerance_deg {
+        failures.push(VerifyFailure::LeftPlannedTrajectory {
+            deviation_m: dev.position_m,
+            deviation_deg: dev.angle_deg,
+            tolerance_m: settings.trajectory_tolerance_m,
+            tolerance_deg: settings.trajectory_tolerance_deg,
+        });
+    }
+    if traj.pmatrix_failures > 0 {
+        let (first_t_s, first_mode) = traj.first_pmatrix_failure.clone().unwrap_or_default();
+        failures.push(VerifyFailure::NotPMatrix {
+            substeps: traj.pmatrix_failures,
+            first_t_s,
+            first_mode,
+        });
+    }
+    if traj.lcp_failures > 0 {
+        let (first_t_s, first_status) = traj.first_lcp_failure.unwrap_or((0.0, LcpStatus::Solved));
+        failures.push(VerifyFailure::LcpNotSolved {
+            substeps: traj.lcp_failures,
+            first_t_s,
+            first_status,
+        });
+    }
+    if traj.max_penetration_m > settings.max_penetration_m {
+        failures.push(VerifyFailure::Penetration {
+            penetration_m: traj.max_penetration_m,
+            tolerance_m: settings.max_penetration_m,
+        });
+    }
+    failures
+}
+
 /// Verify a plan: roll out its torques from its initial state and judge.
 /// Precondition: `plan` validated ([`Plan::validate`]).
 ///
-/// Checks (each failing one adds a line to [`VerifyReport::failures`]): the
-/// final pose within tolerance of the goal, `A` (21) a P-matrix at every
-/// substep, no LCP failure, penetration within
-/// [`VerifySettings::max_penetration_m`], a finite state throughout.
+/// Checks (each failing one adds a [`VerifyFailure`] to
+/// [`VerifyReport::failures`]): a finite state throughout, the final pose
+/// within tolerance of the goal, the object on the planned trajectory, `A`
+/// (21) a P-matrix at every substep, no LCP failure, penetration within
+/// [`VerifySettings::max_penetration_m`].
 pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
     let scenario = &plan.scenario;
     let traj = rollout(scenario, &plan.initial_state, &plan.tau, plan.dt_s, settings);
     let last = traj.states.last().expect("the initial state is always recorded");
-    let goal = scenario.task.goal;
-    let pos_err = ((last.object[0] - goal.x_m).powi(2) + (last.object[1] - goal.z_m).powi(2)).sqrt();
-    let ang_err = wrap_deg((last.object[2] - goal.angle_deg.to_radians()).to_degrees());
+    let (pos_err, ang_err) = goal_errors(scenario, last);
     let complete = traj.non_finite_at_s.is_none() && traj.states.len() == plan.tau.len() + 1;
     let reached = complete && pos_err <= settings.position_tolerance_m && ang_err.abs() <= settings.angle_tolerance_deg;
-    // Deviation from the planned samples.
-    let (mut dev_p, mut dev_a, mut dev_j) = (0.0f64, 0.0f64, 0.0f64);
-    for s in &plan.states {
-        let k = (s.t_s / plan.dt_s).round() as usize;
-        let Some(r) = traj.states.get(k) else {
-            continue;
-        };
-        dev_p =
-            dev_p.max(((r.object[0] - s.state.object[0]).powi(2) + (r.object[1] - s.state.object[1]).powi(2)).sqrt());
-        dev_a = dev_a.max(wrap_deg((r.object[2] - s.state.object[2]).to_degrees()).abs());
-        for (a, b) in r.joint_angles_rad.iter().zip(&s.state.joint_angles_rad) {
-            dev_j = dev_j.max((a - b).abs());
-        }
-    }
-    let mut failures = Vec::new();
-    if let Some(t) = traj.non_finite_at_s {
-        failures.push(format!("the state became non-finite at t = {t:.4} s"));
-    }
-    if !reached {
-        failures.push(format!(
-            "goal not reached: final position error {pos_err:.5} m (tolerance {} m), angle error {ang_err:.3}° (tolerance {}°)",
-            settings.position_tolerance_m, settings.angle_tolerance_deg
-        ));
-    }
-    if dev_p > settings.trajectory_tolerance_m || dev_a > settings.trajectory_tolerance_deg {
-        failures.push(format!(
-            "the object leaves the planned trajectory: largest deviation {dev_p:.5} m, {dev_a:.3}° (tolerance {} m, {}°)",
-            settings.trajectory_tolerance_m, settings.trajectory_tolerance_deg
-        ));
-    }
-    if traj.pmatrix_failures > 0 {
-        let (t, m) = traj.first_pmatrix_failure.clone().unwrap_or_default();
-        failures.push(format!(
-            "A (21) was not a P-matrix at {} substeps, first at t = {t:.4} s in mode {m}",
-            traj.pmatrix_failures
-        ));
-    }
-    if traj.lcp_failures > 0 {
-        let (t, st) = traj.first_lcp_failure.unwrap_or((0.0, LcpStatus::Solved));
-        failures.push(format!(
-            "{} contact LCPs were not solved, first at t = {t:.4} s ({st:?})",
-            traj.lcp_failures
-        ));
-    }
-    if traj.max_penetration_m > settings.max_penetration_m {
-        failures.push(format!(
-            "penetration {:.5} m exceeds {} m",
-            traj.max_penetration_m, settings.max_penetration_m
-        ));
-    }
+    let samples = plan.states.iter().map(|s| (s.t_s, &s.state));
+    let dev = deviation_from_plan(samples, plan.dt_s, &traj);
+    let failures = failed_checks(&traj, reached, (pos_err, ang_err), &dev, settings);
     let final_speed = (last.object_velocity[0].powi(2) + last.object_velocity[1].powi(2)).sqrt();
     VerifyReport {
         reached,
@@ -441,9 +646,9 @@ pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
                 mode: s.mode.clone(),
             })
             .collect(),
-        max_object_deviation_m: dev_p,
-        max_object_angle_deviation_deg: dev_a,
-        max_joint_deviation_rad: dev_j,
+        max_object_deviation_m: dev.position_m,
+        max_object_angle_deviation_deg: dev.angle_deg,
+        max_joint_deviation_rad: dev.joint_rad,
         steps: traj.states.len() - 1,
         substeps: settings.substeps.max(1),
         passed: failures.is_empty(),

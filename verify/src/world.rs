@@ -371,6 +371,29 @@ impl Model {
         e
     }
 
+    /// The equations of motion (12), (13) without contact forces, as
+    /// matrices: `M = diag(Mo, Ma(θ))` (`n × n`, `n = 3 + nθ`) and the free
+    /// generalised force `F₀ = [go; τ − ga(θ, θ̇)]` (`n`), so that
+    /// `M ẍ = F₀ + Σ_c W_c f_c` with `W = [G; −Jᵀ]`. `theta`, `theta_dot`,
+    /// `tau`: `nθ` each (rad, rad/s, N·m). The verifier's step assembles the
+    /// same entries in place (`Forward` stage 1).
+    pub fn equations_of_motion(&self, theta: &[f64], theta_dot: &[f64], tau: &[f64]) -> (DMatrix<f64>, DVector<f64>) {
+        let n = self.n_dof();
+        let mut M = DMatrix::zeros(n, n);
+        let mut F0 = DVector::zeros(n);
+        let (mo, go) = (self.object_mass(), self.object_gravity());
+        for r in 0..3 {
+            M[(r, r)] = mo[r];
+            F0[r] = go[r];
+        }
+        // Ma and ga into the hand block; then F₀ = τ − ga there.
+        self.hand_dynamics(theta, theta_dot, &mut M, &mut F0, 3);
+        for j in 0..self.n_joints {
+            F0[3 + j] = tau[j] - F0[3 + j];
+        }
+        (M, F0)
+    }
+
     /// Object mass matrix `Mo = diag(m, m, I)` (12).
     pub fn object_mass(&self) -> [f64; 3] {
         [self.object.mass, self.object.mass, self.object.inertia]

@@ -8,10 +8,10 @@ mod common;
 use common::*;
 use wholearm_formats::plan::State;
 use wholearm_formats::scenario::Shape;
-use wholearm_verify::forward::{ContactMode, ForwardOptions, a_matrix, forward_instant};
+use wholearm_verify::forward::{ContactMode, ForwardOptions, a_matrix_from_delassus, forward_instant};
 use wholearm_verify::lemke::LcpStatus;
 use wholearm_verify::pmatrix::pmatrix_test;
-use wholearm_verify::verifier::{VerifySettings, rollout, verify_plan};
+use wholearm_verify::verifier::{VerifyFailure, VerifySettings, rollout, verify_plan};
 
 #[test]
 fn static_grasp_forces_match_hand_derivation() {
@@ -154,7 +154,7 @@ fn pmatrix_test_on_known_cases() {
     // Rolling grasp: A = Wᵀ M⁻¹ W with W of full column rank is SPD, hence P.
     let (sc, state, tau, _) = disk_hold();
     let r = forward_instant(&sc, &state, &tau, &ForwardOptions::default());
-    let A = a_matrix(&r.contacts, &r.delassus, sc.friction).unwrap();
+    let A = a_matrix_from_delassus(&r.contacts, &r.delassus, sc.friction).unwrap();
     assert_eq!(A.nrows(), 4);
     assert!((&A - A.transpose()).amax() < 1e-12);
     assert!(A.clone().cholesky().is_some());
@@ -180,7 +180,7 @@ fn pmatrix_test_on_known_cases() {
     let mut contacts = r.contacts.clone();
     assert_eq!(contacts.len(), 1);
     contacts[0].mode = ContactMode::SlidingPositive;
-    let A = a_matrix(&contacts, &r.delassus, sc.friction).unwrap();
+    let A = a_matrix_from_delassus(&contacts, &r.delassus, sc.friction).unwrap();
     let rx = contacts[0].point_m[0];
     let rz = contacts[0].point_m[1] - h;
     let expect = 1.0 / m + rx * (rx - 2.0 * rz) / inertia;
@@ -210,7 +210,20 @@ fn sabotaged_holding_torque_fails_verification() {
     );
     assert!(!report.passed);
     assert!(!report.reached);
-    assert!(!report.failures.is_empty() && report.failures.iter().any(|f| f.contains("goal not reached")));
+    assert!(
+        report
+            .failures
+            .iter()
+            .any(|f| matches!(f, VerifyFailure::GoalNotReached { .. }))
+    );
+    assert!(
+        report
+            .failures
+            .iter()
+            .any(|f| f.to_string().starts_with("goal not reached")),
+        "the failure's line: {:?}",
+        report.failures
+    );
     assert!(report.max_object_deviation_m > 0.002);
 }
 

@@ -71,7 +71,8 @@ pub struct ReferenceSettings {
     /// Damping ratio of rapier's soft contact constraint [5] (rapier's default: 10).
     pub contact_damping_ratio: f64,
     /// A contact slips when its relative tangential velocity exceeds this, m/s [1e-3].
-    /// rapier's sticking contacts creep, so this is larger than the verifier's 1e-5.
+    /// rapier's sticking contacts creep, so this is larger than the verifier's
+    /// [`wholearm_verify::forward::STICK_VELOCITY_M_S`].
     pub slip_velocity_m_s: f64,
     /// Gains of the tracked execution in [`compare`] [`Tracking::default`].
     pub tracking: Tracking,

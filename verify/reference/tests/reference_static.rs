@@ -8,8 +8,8 @@
 //! exact static equilibrium), bound 1e-6 m. rapier's soft contacts settle
 //! 2.4e-5 m into the links and the open-loop hand, force-controlled, drifts to
 //! a new equilibrium: 2.1e-5 m (largest over the second) and 0.004° after 1 s,
-//! bound 2e-4 m and 0.05° (with the 256-gon the disk used to be: 2.3e-4 m and
-//! 0.11°; with rapier's own 30 Hz / ζ 10 contacts and a 128-gon: 1.5e-3 m).
+//! bound 2e-4 m and 0.05° (with the disk as a 256-gon: 2.3e-4 m and 0.11°;
+//! with rapier's own 30 Hz / ζ 10 contacts and a 128-gon: 1.5e-3 m).
 //! With PD tracking rapier drifts 1.6e-5 m, bound 1e-4 m.
 
 #[path = "../../tests/common/mod.rs"]
