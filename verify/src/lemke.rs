@@ -938,7 +938,10 @@ impl Lemke {
         sized!(self.generic, q.len(), Self::run_sized(self, M, q, shift, warm, s_M0))
     }
 
-    /// [`Lemke::run`] for `n = N` (`N = 0`: any `n`).
+    /// [`Lemke::run`] for `n = N` (`N = 0`: any `n`): normalise, set up the
+    /// (possibly warm) start tableau, the first pivot (`z₀` enters), then
+    /// complementary pivots until `z₀` leaves, a ray, the pivot limit or a
+    /// non-finite column.
     fn run_sized<const N: usize>(
         &mut self,
         M: &DMatrix<f64>,
@@ -949,9 +952,6 @@ impl Lemke {
     ) -> (RunEnd, usize) {
         let n = if N == 0 { q.len() } else { N };
         self.checked = None;
-        let stride = n + 2;
-        let rhs = n + 1;
-        let z0 = 2 * n;
         // Normalise: M' = (M + shift I)/s_M, q' = q/s_q.
         let data = &M.as_slice()[..n * n];
         let mut s_M = s_M0;
@@ -962,12 +962,47 @@ impl Lemke {
             s_M = 1.0;
         }
         let s_q = amax(q.as_slice());
-        let (inv_M, inv_q) = (1.0 / s_M, 1.0 / s_q);
+        let mut pivots = self.start_tableau::<N>(n, M, q, shift, warm, (1.0 / s_M, 1.0 / s_q));
+        // Lexicographic reference: the variables basic at the start, in row
+        // order (the identity of the possibly transformed problem).
+        for r in 0..n {
+            self.lexref[r] = self.basic[r];
+        }
+        let Some(r) = self.first_pivot_row::<N>(n) else {
+            // Only after a warm start: the start basis is feasible.
+            return (self.extract::<N>(n, s_q / s_M, RunEnd::Terminated), pivots);
+        };
+        let limit = pivots + self.pivot_limit.unwrap_or(50 * n + 100);
+        let leaving = self.pivot::<N>(n, r, n);
+        pivots += 1;
+        let end = self.complementary_pivots::<N>(n, leaving, limit, &mut pivots);
+        (self.extract::<N>(n, s_q / s_M, end), pivots)
+    }
+
+    /// The start tableau `x_B + T x_N = b` of [`Lemke::run_sized`] with
+    /// `x_B = w`, `x_N = (z, z₀)`: `w − M' z − d z₀ = q'`, i.e.
+    /// `T = [−M', −d]`, `b = q'` (`inv = (1/s_M, 1/s_q)`); with a warm start
+    /// (`warm = Some(k)`) `z_α` brought in for `w_α`, `α = self.idx[..k]`
+    /// (largest available pivot first; a pivot at or below [`PIVOT_TOL`]
+    /// falls back to the cold start) and the covering column set to ones.
+    /// Returns the pivots made.
+    #[inline(always)]
+    fn start_tableau<const N: usize>(
+        &mut self,
+        n: usize,
+        M: &DMatrix<f64>,
+        q: &DVector<f64>,
+        shift: f64,
+        warm: Option<usize>,
+        inv: (f64, f64),
+    ) -> usize {
+        let n = if N == 0 { n } else { N };
+        let (stride, rhs, z0) = (n + 2, n + 1, 2 * n);
+        let data = &M.as_slice()[..n * n];
+        let (inv_M, inv_q) = inv;
         let mut pivots = 0;
         let mut warm = warm;
         'fill: loop {
-            // Tableau x_B + T x_N = b with x_B = w, x_N = (z, z₀):
-            // w − M' z − d z₀ = q'  ⇒  T = [−M', −d], b = q'.
             for (i, row) in self.tab[..n * stride].chunks_exact_mut(stride).enumerate() {
                 for (j, x) in row[..n].iter_mut().enumerate() {
                     *x = -data[j * n + i] * inv_M;
@@ -1015,16 +1050,18 @@ impl Lemke {
                     self.tab[r * stride + n] = -1.0;
                 }
             }
-            break;
+            return pivots;
         }
-        // Lexicographic reference: the variables basic at the start, in row
-        // order (the identity of the possibly transformed problem).
-        for r in 0..n {
-            self.lexref[r] = self.basic[r];
-        }
+    }
 
-        // First pivot: z₀ enters, the row of min bᵢ/dᵢ leaves; among ties the
-        // largest row keeps the tableau lexicographically positive.
+    /// The row of the first pivot (`z₀` enters): the row of min `bᵢ/dᵢ`,
+    /// among ties the largest (it keeps the tableau lexicographically
+    /// positive); `None` when every ratio is `≥ 0` (the start basis is
+    /// feasible).
+    #[inline(always)]
+    fn first_pivot_row<const N: usize>(&mut self, n: usize) -> Option<usize> {
+        let n = if N == 0 { n } else { N };
+        let (stride, rhs) = (n + 2, n + 1);
         let mut best = f64::INFINITY;
         {
             let (tab, ratio) = (&self.tab[..n * stride], &mut self.ratio[..n]);
@@ -1034,8 +1071,7 @@ impl Lemke {
             }
         }
         if best >= 0.0 {
-            // Only after a warm start: the start basis is feasible.
-            return (self.extract::<N>(n, s_q / s_M, RunEnd::Terminated), pivots);
+            return None;
         }
         let band = TIE_TOL * best.abs().max(1.0);
         let mut r = 0;
@@ -1044,30 +1080,43 @@ impl Lemke {
                 r = i;
             }
         }
-        let limit = pivots + self.pivot_limit.unwrap_or(50 * n + 100);
-        let mut leaving = self.pivot::<N>(n, r, n);
-        pivots += 1;
-        let end = loop {
+        Some(r)
+    }
+
+    /// Complementary pivoting from the basis after the first pivot (`leaving`
+    /// left it): the complement of the variable that left enters, the
+    /// lexicographic ratio test picks the row, until `z₀` leaves
+    /// (`Terminated`), a ray, `limit` pivots in all or a non-finite column.
+    #[inline(always)]
+    fn complementary_pivots<const N: usize>(
+        &mut self,
+        n: usize,
+        mut leaving: usize,
+        limit: usize,
+        pivots: &mut usize,
+    ) -> RunEnd {
+        let n = if N == 0 { n } else { N };
+        let z0 = 2 * n;
+        loop {
             let entering = if leaving < n { leaving + n } else { leaving - n };
-            if pivots >= limit {
-                break RunEnd::PivotLimit;
+            if *pivots >= limit {
+                return RunEnd::PivotLimit;
             }
             let c = self.col_of[entering];
             let r = match self.ratio_test::<N>(n, c) {
                 Ok(Some(r)) => r,
                 Ok(None) => {
                     self.ray_entering = entering;
-                    break RunEnd::Ray;
+                    return RunEnd::Ray;
                 }
-                Err(()) => break RunEnd::NonFinite,
+                Err(()) => return RunEnd::NonFinite,
             };
             leaving = self.pivot::<N>(n, r, c);
-            pivots += 1;
+            *pivots += 1;
             if leaving == z0 {
-                break RunEnd::Terminated;
+                return RunEnd::Terminated;
             }
-        };
-        (self.extract::<N>(n, s_q / s_M, end), pivots)
+        }
     }
 
     /// Read `z = z' · back` off the tableau into `self.z` (clamped at 0);

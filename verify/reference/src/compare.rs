@@ -317,37 +317,83 @@ fn execution(
         .iter()
         .map(|s| (s.t0_s, s.t1_s, s.mode.as_str()))
         .collect();
-    let planned = steps_from_spans(&seg, n, dt, &lpf);
-    let lemke_c = steps_from_spans(&mode_spans(&lemke.modes), n, dt, &lpf);
-    let mut bodies: Vec<BodyId> = Vec::new();
-    let mut add = |b: BodyId| {
-        if !bodies.contains(&b) {
-            bodies.push(b);
-        }
+    let steps = ContactSteps {
+        planned: steps_from_spans(&seg, n, dt, &lpf),
+        lemke: steps_from_spans(&mode_spans(&lemke.modes), n, dt, &lpf),
+        rapier,
     };
-    for step in planned.iter().chain(&lemke_c) {
-        for (b, _) in step {
-            add(*b);
-        }
+    let contacts: Vec<BodyAgreement> = steps
+        .bodies()
+        .into_iter()
+        .map(|b| steps.agreement(b, settings.stays_closed_fraction, &mut ls, &mut rs))
+        .collect();
+    let stays_closed_agree = contacts.iter().all(|c| c.lemke_stays_closed == c.rapier_stays_closed);
+    let (max_p, max_a) = largest_rapier_vs_lemke(lemke, rapier);
+    let last_r = rapier.object(rapier.steps.len() - 1);
+    let last_l = lemke.states.as_slice().object(lemke.states.len() - 1);
+    ExecutionComparison {
+        tracking,
+        rapier: rs,
+        lemke: ls,
+        final_rapier_vs_lemke_position_m: pos_dist(&last_r, &last_l),
+        final_rapier_vs_lemke_angle_deg: ang_deg(last_r[2], last_l[2]),
+        max_rapier_vs_lemke_position_m: max_p,
+        max_rapier_vs_lemke_angle_deg: max_a,
+        contacts,
+        stays_closed_agree,
+        series: deviation_series(plan, lemke, rapier),
     }
-    for st in &rapier.steps {
-        for c in &st.contacts {
-            add(c.finger.zip(c.link));
+}
+
+/// Per plan step, the closed contacts (body and `'R'`/`'S'`) of the plan
+/// and of the verifier's rollout, and rapier's trajectory.
+struct ContactSteps<'a> {
+    planned: Vec<Vec<(BodyId, char)>>,
+    lemke: Vec<Vec<(BodyId, char)>>,
+    rapier: &'a ReferenceTrajectory,
+}
+
+impl ContactSteps<'_> {
+    /// Every body in contact at some step in any of the three, fingers and
+    /// links in order, the palm last.
+    fn bodies(&self) -> Vec<BodyId> {
+        let mut bodies: Vec<BodyId> = Vec::new();
+        let mut add = |b: BodyId| {
+            if !bodies.contains(&b) {
+                bodies.push(b);
+            }
+        };
+        for step in self.planned.iter().chain(&self.lemke) {
+            for (b, _) in step {
+                add(*b);
+            }
         }
+        for st in &self.rapier.steps {
+            for c in &st.contacts {
+                add(c.finger.zip(c.link));
+            }
+        }
+        bodies.sort_by_key(|b| b.map_or((usize::MAX, 0), |x| x));
+        bodies
     }
-    bodies.sort_by_key(|b| b.map_or((usize::MAX, 0), |x| x));
-    let frac = settings.stays_closed_fraction;
-    let mut contacts = Vec::new();
-    for &b in &bodies {
+
+    /// How plan, verifier and rapier agree on body `b`'s contact over the
+    /// steps (`frac`: [`ReferenceSettings::stays_closed_fraction`]); adds its
+    /// slip where the plan rolls and its lost or gained contact to the
+    /// summaries `ls` (verifier) and `rs` (rapier).
+    fn agreement(&self, b: BodyId, frac: f64, ls: &mut SimulatorSummary, rs: &mut SimulatorSummary) -> BodyAgreement {
+        let n = self.planned.len();
         let (mut np, mut nl, mut nr, mut agree) = (0usize, 0usize, 0usize, 0usize);
         let (mut l_lost, mut l_gain, mut r_lost, mut r_gain) = (0usize, 0usize, 0usize, 0usize);
         let mut max_ratio = 0.0f64;
-        for (k, planned_k) in planned.iter().enumerate() {
+        for (k, planned_k) in self.planned.iter().enumerate() {
             let p = planned_k.iter().find(|(x, _)| *x == b).map(|x| x.1);
-            let l = lemke_c
+            let l = self
+                .lemke
                 .get(k)
                 .and_then(|s| s.iter().find(|(x, _)| *x == b).map(|x| x.1));
-            let r = rapier
+            let r = self
+                .rapier
                 .steps
                 .get(k + 1)
                 .and_then(|s| s.contacts.iter().find(|c| c.finger.zip(c.link) == b));
@@ -374,19 +420,17 @@ fn execution(
         }
         let nf = n.max(1) as f64;
         let limit = (1.0 - frac) * nf;
-        if l_lost as f64 > limit {
-            ls.contacts_lost.push(body_name(b));
+        for (count, list) in [
+            (l_lost, &mut ls.contacts_lost),
+            (l_gain, &mut ls.contacts_gained),
+            (r_lost, &mut rs.contacts_lost),
+            (r_gain, &mut rs.contacts_gained),
+        ] {
+            if count as f64 > limit {
+                list.push(body_name(b));
+            }
         }
-        if l_gain as f64 > limit {
-            ls.contacts_gained.push(body_name(b));
-        }
-        if r_lost as f64 > limit {
-            rs.contacts_lost.push(body_name(b));
-        }
-        if r_gain as f64 > limit {
-            rs.contacts_gained.push(body_name(b));
-        }
-        contacts.push(BodyAgreement {
+        BodyAgreement {
             body: body_name(b),
             planned_closed_fraction: np as f64 / nf,
             lemke_closed_fraction: nl as f64 / nf,
@@ -396,11 +440,13 @@ fn execution(
             lemke_stays_closed: nl as f64 >= frac * nf,
             rapier_stays_closed: nr as f64 >= frac * nf,
             rapier_max_friction_ratio: max_ratio,
-        });
+        }
     }
-    let stays_closed_agree = contacts.iter().all(|c| c.lemke_stays_closed == c.rapier_stays_closed);
+}
 
-    // Rapier vs Lemke over every step; the series at the plan's samples.
+/// The largest object position (m) and angle (degrees) differences between
+/// rapier and the verifier over the steps both reached.
+fn largest_rapier_vs_lemke(lemke: &Trajectory, rapier: &ReferenceTrajectory) -> (f64, f64) {
     let steps = lemke.states.len().min(rapier.steps.len());
     let (mut max_p, mut max_a) = (0.0f64, 0.0f64);
     for k in 0..steps {
@@ -408,13 +454,17 @@ fn execution(
         max_p = max_p.max(pos_dist(&a, &b));
         max_a = max_a.max(ang_deg(a[2], b[2]).abs());
     }
-    let last_r = rapier.object(rapier.steps.len() - 1);
-    let last_l = lemke.states.as_slice().object(lemke.states.len() - 1);
-    let series = plan
-        .states
+    (max_p, max_a)
+}
+
+/// Rapier, verifier and plan against each other at the plan's samples
+/// (those both simulators reached).
+fn deviation_series(plan: &Plan, lemke: &Trajectory, rapier: &ReferenceTrajectory) -> Vec<DeviationSample> {
+    let steps = lemke.states.len().min(rapier.steps.len());
+    plan.states
         .iter()
         .filter_map(|p| {
-            let k = (p.t_s / dt).round() as usize;
+            let k = (p.t_s / plan.dt_s).round() as usize;
             if k >= steps {
                 return None;
             }
@@ -429,19 +479,7 @@ fn execution(
                 lemke_vs_plan_angle_deg: ang_deg(l[2], o[2]),
             })
         })
-        .collect();
-    ExecutionComparison {
-        tracking,
-        rapier: rs,
-        lemke: ls,
-        final_rapier_vs_lemke_position_m: pos_dist(&last_r, &last_l),
-        final_rapier_vs_lemke_angle_deg: ang_deg(last_r[2], last_l[2]),
-        max_rapier_vs_lemke_position_m: max_p,
-        max_rapier_vs_lemke_angle_deg: max_a,
-        contacts,
-        stays_closed_agree,
-        series,
-    }
+        .collect()
 }
 
 impl fmt::Display for ExecutionComparison {

@@ -139,112 +139,9 @@ impl Scene {
             ),
             Some(palm),
         );
-
-        // The links, placed at the initial configuration.
-        let mut links: Vec<LinkBody> = Vec::new();
-        let mut parent = Vec::new();
-        let mut joint = 0;
-        for (f, finger) in scenario.fingers.iter().enumerate() {
-            let mut p = finger.base_m;
-            let mut alpha = 0.0;
-            let mut omega = 0.0;
-            let mut v_joint = [0.0, 0.0];
-            for (k, link) in finger.links.iter().enumerate() {
-                let theta0 = initial.joint_angles_rad[joint];
-                alpha += theta0;
-                omega += initial.joint_velocities_rad_s[joint];
-                let u = [alpha.cos(), alpha.sin()];
-                let half = 0.5 * link.length_m;
-                let c = [p[0] + half * u[0], p[1] + half * u[1]];
-                let v_c = [v_joint[0] - omega * half * u[1], v_joint[1] + omega * half * u[0]];
-                let body = world.insert_body(
-                    RigidBodyBuilder::dynamic()
-                        .pose(Pose::new(v(c), alpha))
-                        .linvel(v(v_c))
-                        .angvel(omega)
-                        .additional_mass_properties(MassProperties::new(Vector::ZERO, link.mass_kg, link.inertia_kg_m2))
-                        .can_sleep(false),
-                );
-                let shape = if link.radius_m > 0.0 {
-                    ColliderBuilder::capsule_x(half, link.radius_m)
-                } else {
-                    ColliderBuilder::segment(Vector::new(-half, 0.0), Vector::new(half, 0.0))
-                };
-                let collider = world.insert_collider(material(shape, mu, hand_groups), Some(body));
-                // Joint: parent frame at the joint, turned by the initial joint angle.
-                let (parent_body, anchor) = if k == 0 {
-                    (palm, finger.base_m)
-                } else {
-                    (links[joint - 1].body, [0.5 * finger.links[k - 1].length_m, 0.0])
-                };
-                let data = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
-                    .local_frame1(Pose::new(v(anchor), theta0))
-                    .local_frame2(Pose::new(Vector::new(-half, 0.0), 0.0))
-                    .contacts_enabled(false)
-                    .build();
-                world
-                    .insert_multibody_joint(parent_body, body, data)
-                    .expect("a chain from the palm is a valid multibody");
-                parent.push(if k == 0 { None } else { Some(joint - 1) });
-                links.push(LinkBody {
-                    finger: f,
-                    link: k,
-                    body,
-                    collider,
-                });
-                let tip_arm = [-omega * link.length_m * u[1], omega * link.length_m * u[0]];
-                v_joint = [v_joint[0] + tip_arm[0], v_joint[1] + tip_arm[1]];
-                p = [p[0] + link.length_m * u[0], p[1] + link.length_m * u[1]];
-                joint += 1;
-            }
-        }
-        // Multibody: no default joint damping (rapier adds 0.1 N·m·s/rad per
-        // angular DOF), joint velocities from the initial state.
-        if let Some(first) = links.first() {
-            let (mb, _) = world
-                .multibody_joints
-                .get_mut(MultibodyJointHandle(first.body.0))
-                .expect("the first link is a multibody link");
-            mb.damping_mut().fill(0.0);
-            let ids: Vec<usize> = links
-                .iter()
-                .map(|l| {
-                    let (mb, id) = world
-                        .multibody_joints
-                        .get(MultibodyJointHandle(l.body.0))
-                        .expect("every link is a multibody link");
-                    mb.link(id).expect("link id").assembly_id()
-                })
-                .collect();
-            let (mb, _) = world
-                .multibody_joints
-                .get_mut(MultibodyJointHandle(first.body.0))
-                .expect("the first link is a multibody link");
-            let mut vel = mb.generalized_velocity_mut();
-            for (j, id) in ids.into_iter().enumerate() {
-                vel[id] = initial.joint_velocities_rad_s[j];
-            }
-        }
-
-        // The object.
-        let q = initial.object;
-        let qd = initial.object_velocity;
-        let object = world.insert_body(
-            RigidBodyBuilder::dynamic()
-                .pose(Pose::new(Vector::new(q[0], q[1]), q[2]))
-                .linvel(Vector::new(qd[0], qd[1]))
-                .angvel(qd[2])
-                .additional_mass_properties(MassProperties::new(
-                    Vector::ZERO,
-                    scenario.object.mass_kg,
-                    scenario.object.inertia_kg_m2,
-                ))
-                .can_sleep(false),
-        );
-        let object_collider = world.insert_collider(
-            material(object_shape(&scenario.object.shape, settings), mu, object_groups),
-            Some(object),
-        );
+        let (links, parent) = insert_fingers(&mut world, scenario, initial, palm, hand_groups);
+        set_joint_velocities(&mut world, &links, initial);
+        let (object, object_collider) = insert_object(&mut world, scenario, initial, settings, object_groups);
         Scene {
             world,
             object,
@@ -413,4 +310,137 @@ fn wrap(a: f64) -> f64 {
     } else {
         w
     }
+}
+
+/// The fingers' links as dynamic bodies at `initial`'s configuration and
+/// velocities, each joined to its parent (the palm body `palm` or the
+/// previous link) by a revolute multibody joint. Returns the links in joint
+/// order and each joint's parent link (`None`: the palm).
+fn insert_fingers(
+    world: &mut PhysicsWorld,
+    scenario: &Scenario,
+    initial: &State,
+    palm: RigidBodyHandle,
+    hand_groups: InteractionGroups,
+) -> (Vec<LinkBody>, Vec<Option<usize>>) {
+    let mu = scenario.friction;
+    let mut links: Vec<LinkBody> = Vec::new();
+    let mut parent = Vec::new();
+    let mut joint = 0;
+    for (f, finger) in scenario.fingers.iter().enumerate() {
+        let mut p = finger.base_m;
+        let mut alpha = 0.0;
+        let mut omega = 0.0;
+        let mut v_joint = [0.0, 0.0];
+        for (k, link) in finger.links.iter().enumerate() {
+            let theta0 = initial.joint_angles_rad[joint];
+            alpha += theta0;
+            omega += initial.joint_velocities_rad_s[joint];
+            let u = [alpha.cos(), alpha.sin()];
+            let half = 0.5 * link.length_m;
+            let c = [p[0] + half * u[0], p[1] + half * u[1]];
+            let v_c = [v_joint[0] - omega * half * u[1], v_joint[1] + omega * half * u[0]];
+            let body = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(Pose::new(v(c), alpha))
+                    .linvel(v(v_c))
+                    .angvel(omega)
+                    .additional_mass_properties(MassProperties::new(Vector::ZERO, link.mass_kg, link.inertia_kg_m2))
+                    .can_sleep(false),
+            );
+            let shape = if link.radius_m > 0.0 {
+                ColliderBuilder::capsule_x(half, link.radius_m)
+            } else {
+                ColliderBuilder::segment(Vector::new(-half, 0.0), Vector::new(half, 0.0))
+            };
+            let collider = world.insert_collider(material(shape, mu, hand_groups), Some(body));
+            // Joint: parent frame at the joint, turned by the initial joint angle.
+            let (parent_body, anchor) = if k == 0 {
+                (palm, finger.base_m)
+            } else {
+                (links[joint - 1].body, [0.5 * finger.links[k - 1].length_m, 0.0])
+            };
+            let data = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(Pose::new(v(anchor), theta0))
+                .local_frame2(Pose::new(Vector::new(-half, 0.0), 0.0))
+                .contacts_enabled(false)
+                .build();
+            world
+                .insert_multibody_joint(parent_body, body, data)
+                .expect("a chain from the palm is a valid multibody");
+            parent.push(if k == 0 { None } else { Some(joint - 1) });
+            links.push(LinkBody {
+                finger: f,
+                link: k,
+                body,
+                collider,
+            });
+            let tip_arm = [-omega * link.length_m * u[1], omega * link.length_m * u[0]];
+            v_joint = [v_joint[0] + tip_arm[0], v_joint[1] + tip_arm[1]];
+            p = [p[0] + link.length_m * u[0], p[1] + link.length_m * u[1]];
+            joint += 1;
+        }
+    }
+    (links, parent)
+}
+
+/// The multibody's joint velocities from `initial`, without rapier's default
+/// joint damping (0.1 N·m·s/rad per angular DOF).
+fn set_joint_velocities(world: &mut PhysicsWorld, links: &[LinkBody], initial: &State) {
+    if let Some(first) = links.first() {
+        let (mb, _) = world
+            .multibody_joints
+            .get_mut(MultibodyJointHandle(first.body.0))
+            .expect("the first link is a multibody link");
+        mb.damping_mut().fill(0.0);
+        let ids: Vec<usize> = links
+            .iter()
+            .map(|l| {
+                let (mb, id) = world
+                    .multibody_joints
+                    .get(MultibodyJointHandle(l.body.0))
+                    .expect("every link is a multibody link");
+                mb.link(id).expect("link id").assembly_id()
+            })
+            .collect();
+        let (mb, _) = world
+            .multibody_joints
+            .get_mut(MultibodyJointHandle(first.body.0))
+            .expect("the first link is a multibody link");
+        let mut vel = mb.generalized_velocity_mut();
+        for (j, id) in ids.into_iter().enumerate() {
+            vel[id] = initial.joint_velocities_rad_s[j];
+        }
+    }
+}
+
+/// The object as a dynamic body at `initial`'s pose and velocity, with its
+/// collider (see [`object_shape`]): `(body, collider)`.
+fn insert_object(
+    world: &mut PhysicsWorld,
+    scenario: &Scenario,
+    initial: &State,
+    settings: &ReferenceSettings,
+    object_groups: InteractionGroups,
+) -> (RigidBodyHandle, ColliderHandle) {
+    let mu = scenario.friction;
+    let q = initial.object;
+    let qd = initial.object_velocity;
+    let object = world.insert_body(
+        RigidBodyBuilder::dynamic()
+            .pose(Pose::new(Vector::new(q[0], q[1]), q[2]))
+            .linvel(Vector::new(qd[0], qd[1]))
+            .angvel(qd[2])
+            .additional_mass_properties(MassProperties::new(
+                Vector::ZERO,
+                scenario.object.mass_kg,
+                scenario.object.inertia_kg_m2,
+            ))
+            .can_sleep(false),
+    );
+    let object_collider = world.insert_collider(
+        material(object_shape(&scenario.object.shape, settings), mu, object_groups),
+        Some(object),
+    );
+    (object, object_collider)
 }
