@@ -403,6 +403,14 @@ pub fn relative_velocity(G: &[f64; 3], J: &[f64], qd: &[f64; 3], theta_dot: &[f6
     object - hand
 }
 
+/// Relative acceleration of a contact along one direction of its frame, the
+/// left side of (20) for that row: `a = Gᵀ q̈ − J θ̈ + b` (m/s²), with `b`
+/// the velocity-product term (`ContactFrame::b_N` or `b_T`). A maintained
+/// contact has `a_N = 0`, a rolling one also `a_T = 0`.
+pub fn relative_acceleration(G: &[f64; 3], J: &[f64], qdd: &[f64; 3], theta_ddot: &[f64], b: f64) -> f64 {
+    relative_velocity(G, J, qdd, theta_ddot) + b
+}
+
 /// Every body the object can touch, in label order: links by (finger,
 /// link), then the palm.
 pub fn all_bodies(model: &Model) -> Vec<ContactBody> {

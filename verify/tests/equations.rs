@@ -2,7 +2,8 @@
 //! verifier's step runs: (12), (13) [`Model::equations_of_motion`] against
 //! stage 1 of [`Forward`], the contact LCP [`contact_lcp`] against stage 4,
 //! and (21) [`a_matrix`] against [`a_matrix_from_delassus`] and the
-//! stack-storage P-matrix test (28) of stage 7. States: the two-finger disk
+//! stack-storage P-matrix test (28) of stage 7; and the step's result
+//! against (12), (13) and (20) themselves. States: the two-finger disk
 //! grasp with random velocities and torques (the contacts stay at the same
 //! points; their modes vary), with random modes imposed for (21).
 
@@ -14,6 +15,7 @@ use nalgebra::DMatrix;
 use proptest::prelude::*;
 use wholearm_formats::plan::State;
 use wholearm_formats::scenario::Scenario;
+use wholearm_verify::contact::relative_acceleration;
 use wholearm_verify::forward::{
     ContactMode, Forward, ForwardOptions, LcpKind, StateRef, a_matrix, a_matrix_from_delassus, contact_lcp,
     mode_matrices,
@@ -157,5 +159,41 @@ proptest! {
         let r = fw.instant(StateRef::of(&state), &tau, &ForwardOptions::default(), &[], None);
         let expect = a_matrix_from_delassus(&r.contacts, &r.delassus, sc.friction).map(|A| pmatrix_certified(&A));
         prop_assert_eq!(r.pmatrix, expect);
+    }
+
+    #[test]
+    fn accelerations_satisfy_equations_of_motion_and_20(
+        qd in prop::array::uniform3(-0.3f64..0.3),
+        thd in prop::array::uniform4(-2.0f64..2.0),
+        k in 0.0f64..2.0,
+    ) {
+        // M ẍ = F₀ + Σ_c (W_N f_N + W_T f_T) (12), (13), W = [G; −Jᵀ], and
+        // each contact's reported a_N, a_T is (20)'s Gᵀq̈ − Jθ̈ + b.
+        let (sc, state, tau) = perturbed(qd, thd, k);
+        let model = Model::new(&sc);
+        let (M, F0) = model.equations_of_motion(&state.joint_angles_rad, &state.joint_velocities_rad_s, &tau);
+        let mut fw = Forward::new(model);
+        let r = fw.instant(StateRef::of(&state), &tau, &ForwardOptions::default(), &[], None);
+        let xdd: Vec<f64> = r.object_acceleration.iter().chain(&r.joint_accelerations).copied().collect();
+        let mut residual = &M * nalgebra::DVector::from_column_slice(&xdd) - &F0;
+        let mut scale = F0.amax();
+        for ((fr, _), c) in fw.contacts().zip(&r.contacts) {
+            for (G, J, f) in [(&fr.G_N, &fr.J_N, c.f_n), (&fr.G_T, &fr.J_T, c.f_t)] {
+                for i in 0..3 {
+                    residual[i] -= G[i] * f;
+                }
+                for (j, Jj) in J.iter().enumerate() {
+                    residual[3 + j] += Jj * f;
+                }
+                scale = scale.max(f.abs());
+            }
+            let qdd = &r.object_acceleration;
+            let a_n = relative_acceleration(&fr.G_N, &fr.J_N, qdd, &r.joint_accelerations, fr.b_N);
+            let a_t = relative_acceleration(&fr.G_T, &fr.J_T, qdd, &r.joint_accelerations, fr.b_T);
+            let a_scale = 1.0 + a_n.abs().max(a_t.abs());
+            prop_assert!((a_n - c.a_n).abs() <= 1e-11 * a_scale, "a_N {} vs {}", a_n, c.a_n);
+            prop_assert!((a_t - c.a_t).abs() <= 1e-11 * a_scale, "a_T {} vs {}", a_t, c.a_t);
+        }
+        prop_assert!(residual.amax() <= 1e-11 * (1.0 + scale), "residual {:e}", residual.amax());
     }
 }
