@@ -11,14 +11,14 @@
 
 mod common;
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use wholearm_formats::plan::State;
 use wholearm_formats::scenario::Scenario;
 use wholearm_verify::contact::relative_acceleration;
 use wholearm_verify::forward::{
-    ContactMode, Forward, ForwardOptions, LcpKind, StateRef, a_matrix, a_matrix_from_delassus, contact_lcp,
-    mode_matrices,
+    ContactMode, Forward, ForwardOptions, InstantResult, LcpKind, StateRef, a_matrix, a_matrix_from_delassus,
+    contact_lcp, mode_matrices,
 };
 use wholearm_verify::pmatrix::pmatrix_certified;
 use wholearm_verify::world::Model;
@@ -40,6 +40,25 @@ fn perturbed(qd: [f64; 3], thd: [f64; 4], k: f64) -> (Scenario, State, Vec<f64>)
     state.object_velocity = qd;
     state.joint_velocities_rad_s = thd.to_vec();
     (sc, state, tau.iter().map(|t| k * t).collect())
+}
+
+/// One forward instant of the perturbed grasp: the scenario, the workspace
+/// after it, its result, and `M`, `F₀` of (12), (13) at its state.
+struct Instant {
+    sc: Scenario,
+    fw: Forward,
+    r: InstantResult,
+    M: DMatrix<f64>,
+    F0: DVector<f64>,
+}
+
+fn instant(qd: [f64; 3], thd: [f64; 4], k: f64, opts: &ForwardOptions) -> Instant {
+    let (sc, state, tau) = perturbed(qd, thd, k);
+    let model = Model::new(&sc);
+    let (M, F0) = model.equations_of_motion(&state.joint_angles_rad, &state.joint_velocities_rad_s, &tau);
+    let mut fw = Forward::new(model);
+    let r = fw.instant(StateRef::of(&state), &tau, opts, &[], None);
+    Instant { sc, fw, r, M, F0 }
 }
 
 fn options(stabilised: bool) -> ForwardOptions {
@@ -72,11 +91,7 @@ proptest! {
         thd in prop::array::uniform4(-2.0f64..2.0),
         k in 0.0f64..2.0,
     ) {
-        let (sc, state, tau) = perturbed(qd, thd, k);
-        let model = Model::new(&sc);
-        let (M, F0) = model.equations_of_motion(&state.joint_angles_rad, &state.joint_velocities_rad_s, &tau);
-        let mut fw = Forward::new(model);
-        fw.instant(StateRef::of(&state), &tau, &ForwardOptions::default(), &[], None);
+        let Instant { fw, M, F0, .. } = instant(qd, thd, k, &ForwardOptions::default());
         prop_assert_eq!(fw.mass_matrix(), &M);
         let x0 = M.clone().cholesky().unwrap().solve(&F0);
         let fast = DMatrix::from_column_slice(x0.len(), 1, fw.free_acceleration());
@@ -90,10 +105,8 @@ proptest! {
         k in 0.0f64..2.0,
         stabilised in any::<bool>(),
     ) {
-        let (sc, state, tau) = perturbed(qd, thd, k);
         let opts = options(stabilised);
-        let mut fw = Forward::new(Model::new(&sc));
-        let r = fw.instant(StateRef::of(&state), &tau, &opts, &[], None);
+        let Instant { sc, fw, r, .. } = instant(qd, thd, k, &opts);
         prop_assert_eq!(r.contacts.len(), 2);
         // a₀ = Wᵀ ẍ₀ + b + s per contact, from the frames.
         let x0 = fw.free_acceleration().to_vec();
@@ -127,11 +140,7 @@ proptest! {
         k in 0.0f64..2.0,
         modes in prop::array::uniform2(0u8..4),
     ) {
-        let (sc, state, tau) = perturbed(qd, thd, k);
-        let model = Model::new(&sc);
-        let (M, _) = model.equations_of_motion(&state.joint_angles_rad, &state.joint_velocities_rad_s, &tau);
-        let mut fw = Forward::new(model);
-        let r = fw.instant(StateRef::of(&state), &tau, &ForwardOptions::default(), &[], None);
+        let Instant { sc, fw, r, M, .. } = instant(qd, thd, k, &ForwardOptions::default());
         let mut contacts = r.contacts.clone();
         for (c, m) in contacts.iter_mut().zip(modes) {
             c.mode = mode_of(m);
@@ -154,9 +163,7 @@ proptest! {
     ) {
         // Stage 7 tests A of the realised mode on stack storage; the same
         // report as the DMatrix path on the same entries.
-        let (sc, state, tau) = perturbed(qd, thd, k);
-        let mut fw = Forward::new(Model::new(&sc));
-        let r = fw.instant(StateRef::of(&state), &tau, &ForwardOptions::default(), &[], None);
+        let Instant { sc, r, .. } = instant(qd, thd, k, &ForwardOptions::default());
         let expect = a_matrix_from_delassus(&r.contacts, &r.delassus, sc.friction).map(|A| pmatrix_certified(&A));
         prop_assert_eq!(r.pmatrix, expect);
     }
@@ -169,13 +176,9 @@ proptest! {
     ) {
         // M ẍ = F₀ + Σ_c (W_N f_N + W_T f_T) (12), (13), W = [G; −Jᵀ], and
         // each contact's reported a_N, a_T is (20)'s Gᵀq̈ − Jθ̈ + b.
-        let (sc, state, tau) = perturbed(qd, thd, k);
-        let model = Model::new(&sc);
-        let (M, F0) = model.equations_of_motion(&state.joint_angles_rad, &state.joint_velocities_rad_s, &tau);
-        let mut fw = Forward::new(model);
-        let r = fw.instant(StateRef::of(&state), &tau, &ForwardOptions::default(), &[], None);
+        let Instant { fw, r, M, F0, .. } = instant(qd, thd, k, &ForwardOptions::default());
         let xdd: Vec<f64> = r.object_acceleration.iter().chain(&r.joint_accelerations).copied().collect();
-        let mut residual = &M * nalgebra::DVector::from_column_slice(&xdd) - &F0;
+        let mut residual = &M * DVector::from_column_slice(&xdd) - &F0;
         let mut scale = F0.amax();
         for ((fr, _), c) in fw.contacts().zip(&r.contacts) {
             for (G, J, f) in [(&fr.G_N, &fr.J_N, c.f_n), (&fr.G_T, &fr.J_T, c.f_t)] {
