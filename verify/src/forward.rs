@@ -528,7 +528,9 @@ impl Forward {
     }
 
     /// The last instant's mass matrix `M = diag(Mo, Ma(θ))` (12), (13)
-    /// (`n × n`, `n = 3 + nθ`).
+    /// (`n × n`, `n = 3 + nθ`). This and the accessors below describe the
+    /// last instant that got past stage 1 (whose status is not
+    /// [`LcpStatus::NonFinite`] from a singular `M`).
     pub fn mass_matrix(&self) -> &DMatrix<f64> {
         &self.M
     }
