@@ -28,6 +28,8 @@ use wholearm_reference::{JointReference, Tracking, lemke_rollout};
 use wholearm_verify::VerifySettings;
 use wholearm_verify::verifier::Trajectory;
 
+mod sweep;
+
 create_exception!(
     _wholearm,
     InputError,
@@ -68,7 +70,7 @@ fn read_text(path: &PathBuf) -> PyResult<String> {
 }
 
 /// Write `text` to `path` atomically: a temporary file beside it, then rename.
-fn write_atomic(path: &std::path::Path, text: &str) -> PyResult<()> {
+fn write_atomic(path: &std::path::Path, text: impl AsRef<[u8]>) -> PyResult<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -264,7 +266,7 @@ impl Plan {
     /// Write the plan file, byte for byte what `wholearm plan` writes
     /// (atomically: a temporary file, then a rename).
     fn save(&self, path: PathBuf) -> PyResult<()> {
-        write_atomic(&path, &self.json())
+        write_atomic(&path, self.json())
     }
 
     /// The plan file's text (pretty JSON and a final newline).
@@ -773,6 +775,10 @@ fn _wholearm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mjcf_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(mjcf_offset_error, m)?)?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_points, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_run_points, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_failed_row, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_write, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -14,6 +14,9 @@ Quick start::
     print(wholearm.verify(p).reached)        # True
     p.torques.shape                          # (2000, 4): steps x joints, N m
 
+Sweeps: :func:`sweep` runs a sweep file locally or on a Ray cluster and
+writes the table and maps ``wholearm sweep`` writes.
+
 MuJoCo: :func:`mjcf` gives the scene as MJCF, :mod:`wholearm.replay` runs
 it in the ``mujoco`` package (open loop or with joint PD tracking) and
 compares with the verifier's rollout.
@@ -36,6 +39,7 @@ from ._wholearm import (
     rollout,
     verify,
 )
+from .sweep import SweepResult, sweep
 
 
 def export_mjcf(plan, dir, **settings):
@@ -70,5 +74,7 @@ __all__ = [
     "plan",
     "render",
     "rollout",
+    "sweep",
+    "SweepResult",
     "verify",
 ]

@@ -234,3 +234,21 @@ def mjcf_offset_error(a: float, b: float, r: float) -> float:
 
 def paper_scenario_json() -> str:
     """The built-in paper scenario's JSON text."""
+
+def sweep_points(path: _Path) -> tuple[str, list[str], list[str], bool, float]:
+    """The sweep file at ``path``: (digest, axis paths, points as JSON,
+    verify, point_time_limit_s). Raises ``InputError`` naming the field of a
+    bad file. Used by :func:`wholearm.sweep`."""
+
+def sweep_run_points(points: list[str], verify: bool) -> list[str]:
+    """Plan (and verify) each point given as JSON, in order, with the GIL
+    released; each table row as JSON."""
+
+def sweep_failed_row(point: str, status: str, message: str) -> str:
+    """The row (JSON) of a point that did not finish; ``status`` is
+    ``"panicked"`` or ``"timed_out"``."""
+
+def sweep_write(path: _Path, rows: list[str], out: _Path) -> list[str]:
+    """Write the result files of the sweep at ``path`` from ``rows`` (JSON,
+    any order) into the folder ``out``, as ``wholearm sweep`` does; returns
+    the paths."""
