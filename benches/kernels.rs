@@ -14,7 +14,7 @@ use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_planner::initial_grasp::{GraspCandidate, initial_grasps};
 use wholearm_planner::model::Model;
 use wholearm_planner::planner;
-use wholearm_planner::sequence::{SegmentSpec, build_plan, run_one, run_sequence};
+use wholearm_planner::sequence::{SegmentSpec, run_one};
 use wholearm_planner::trajectory::NominalTrajectory;
 use wholearm_verify::forward::{Forward, ForwardOptions, StateRef};
 use wholearm_verify::lemke::Lemke;
@@ -78,17 +78,7 @@ fn paper() -> Paper {
     let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).expect("a grasp");
     let (report, chosen) = planner::plan(&model, &scenario, &grasps, |_| {});
     let chosen = chosen.expect("the paper task plans");
-    let run = run_sequence(&model, &scenario, &grasps[chosen.grasp], &chosen.segments).expect("reruns");
-    let search = serde_json::to_value(&report).expect("serialises");
-    let plan = build_plan(
-        &model,
-        &scenario,
-        &grasps[chosen.grasp],
-        grasps.len(),
-        &run,
-        "bench".into(),
-        search,
-    );
+    let plan = planner::chosen_plan(&model, &scenario, &grasps, &report, &chosen).expect("reruns");
     Paper {
         scenario,
         model,

@@ -14,14 +14,10 @@ use std::fmt;
 use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector};
-use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
+use wholearm_formats::scenario::Scenario;
+use wholearm_planner::pipeline::{PlanFailure, PlanRequest, plan_scenario};
 use wholearm_verify::lemke::{LcpStatus, Lemke};
 use wholearm_verify::{VerifySettings, verify_plan};
-
-use wholearm_planner::initial_grasp::initial_grasps;
-use wholearm_planner::model::Model;
-use wholearm_planner::planner;
-use wholearm_planner::sequence::{build_plan, run_sequence};
 
 /// Timing target per problem: repeat a solve until this much time has passed
 /// (so that sub-microsecond solves are resolved by `Instant`).
@@ -161,7 +157,8 @@ pub struct PaperFigures {
     pub segments_per_s: f64,
     /// Segment tries of the search.
     pub segment_tries: usize,
-    /// Inverse-problem instants per second, measured on the chosen sequence.
+    /// Inverse-problem instants per second, measured on running the chosen
+    /// sequence into its plan.
     pub inverse_instants_per_s: f64,
     /// Wall time of `verify_plan` on the plan, s.
     pub verify_s: f64,
@@ -211,71 +208,56 @@ fn peak_kib() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// Run the paper workload on the built-in scenario and time its stages.
+impl PaperFigures {
+    /// Figures of a run that stopped at `error`, with the peak memory.
+    fn stopped(error: String) -> PaperFigures {
+        PaperFigures {
+            plan_s: 0.0,
+            segments_per_s: 0.0,
+            segment_tries: 0,
+            inverse_instants_per_s: 0.0,
+            verify_s: 0.0,
+            verify_us_per_step: 0.0,
+            steps: 0,
+            verified: false,
+            peak_kib: peak_kib(),
+            error: Some(error),
+        }
+    }
+}
+
+/// Run the paper workload on the built-in scenario (the pipeline of
+/// `wholearm plan`, then `verify_plan`) and time its stages.
 pub fn bench_paper() -> PaperFigures {
-    let mut fig = PaperFigures {
-        plan_s: 0.0,
-        segments_per_s: 0.0,
-        segment_tries: 0,
-        inverse_instants_per_s: 0.0,
-        verify_s: 0.0,
-        verify_us_per_step: 0.0,
-        steps: 0,
-        verified: false,
-        peak_kib: None,
-        error: None,
+    let scenario = Scenario::paper();
+    let planned = match plan_scenario(&scenario, PlanRequest::Search, |_| {}) {
+        Ok(planned) => planned,
+        Err(PlanFailure::NoSequence(report)) => {
+            let mut fig = PaperFigures::stopped("no complete sequence found".into());
+            fig.segment_tries = report.segment_tries;
+            return fig;
+        }
+        Err(e) => return PaperFigures::stopped(e.to_string()),
     };
-    let scenario = Scenario::from_json(PAPER_SCENARIO_JSON).expect("the built-in scenario is valid");
-    let model = Model::new(&scenario);
+    let times = planned.times;
+    let search = planned
+        .plan
+        .search
+        .as_ref()
+        .expect("a searched plan holds its search report");
     let started = Instant::now();
-    let grasps = match initial_grasps(&model, &scenario, scenario.planner.grasp_candidates) {
-        Ok(g) => g,
-        Err(e) => {
-            fig.error = Some(format!("initial grasp: {e}"));
-            fig.peak_kib = peak_kib();
-            return fig;
-        }
-    };
-    let search_started = Instant::now();
-    let (report, chosen) = planner::plan(&model, &scenario, &grasps, |_| {});
-    let search_s = search_started.elapsed().as_secs_f64();
-    fig.segment_tries = report.segment_tries;
-    fig.segments_per_s = report.segment_tries as f64 / search_s;
-    let Some(chosen) = chosen else {
-        fig.plan_s = started.elapsed().as_secs_f64();
-        fig.error = Some("no complete sequence found".into());
-        fig.peak_kib = peak_kib();
-        return fig;
-    };
-    let grasp = &grasps[chosen.grasp];
-    let rerun = Instant::now();
-    let run = match run_sequence(&model, &scenario, grasp, &chosen.segments) {
-        Ok(run) => run,
-        Err(f) => {
-            fig.error = Some(format!("the chosen sequence does not rerun: {}", f.failure));
-            fig.peak_kib = peak_kib();
-            return fig;
-        }
-    };
-    let rerun_s = rerun.elapsed().as_secs_f64();
-    let search = serde_json::to_value(&report).expect("reports serialise");
-    let plan = build_plan(
-        &model,
-        &scenario,
-        grasp,
-        grasps.len(),
-        &run,
-        "wholearm bench".into(),
-        search,
-    );
-    fig.plan_s = started.elapsed().as_secs_f64();
-    fig.inverse_instants_per_s = run.steps.len() as f64 / rerun_s;
-    let v = Instant::now();
-    let verdict = verify_plan(&plan, &VerifySettings::default());
-    fig.verify_s = v.elapsed().as_secs_f64();
-    fig.steps = verdict.steps;
-    fig.verified = verdict.passed;
-    fig.verify_us_per_step = fig.verify_s * 1e6 / verdict.steps.max(1) as f64;
-    fig.peak_kib = peak_kib();
-    fig
+    let verdict = verify_plan(&planned.plan, &VerifySettings::default());
+    let verify_s = started.elapsed().as_secs_f64();
+    PaperFigures {
+        plan_s: times.grasps_s + times.search_s + times.run_s,
+        segments_per_s: search.segment_tries as f64 / times.search_s,
+        segment_tries: search.segment_tries,
+        inverse_instants_per_s: planned.run.steps.len() as f64 / times.run_s,
+        verify_s,
+        verify_us_per_step: verify_s * 1e6 / verdict.steps.max(1) as f64,
+        steps: verdict.steps,
+        verified: verdict.passed,
+        peak_kib: peak_kib(),
+        error: None,
+    }
 }

@@ -371,7 +371,7 @@ fn bad_plan_files_exit_2_naming_the_field() {
     let dir = tempfile::tempdir().unwrap();
     let good = lift_plan(dir.path());
     #[allow(clippy::type_complexity)]
-    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    let mut cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
         (
             "torque row too short",
             Box::new(|p| {
@@ -425,6 +425,7 @@ fn bad_plan_files_exit_2_naming_the_field() {
             "scenario_digest",
         ),
     ];
+    cases.extend(bad_states_and_segments());
     for (what, breaker, field) in cases {
         let mut p = good.clone();
         breaker(&mut p);
@@ -442,4 +443,115 @@ fn bad_plan_files_exit_2_naming_the_field() {
         let o = run(args, dir.path());
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
     }
+}
+
+/// Plan files whose planned states, segments, cost or search block are
+/// inconsistent: (what is wrong, how to break the plan, the field named).
+#[allow(clippy::type_complexity)]
+fn bad_states_and_segments() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'static str)> {
+    use serde_json::json;
+    vec![
+        (
+            "a planned state with 2 joint angles",
+            Box::new(|p| p["states"][5]["state"]["joint_angles_rad"] = json!([0.1, 0.2])),
+            "states[5].state.joint_angles_rad",
+        ),
+        (
+            "a planned object pose with 2 entries",
+            Box::new(|p| p["states"][3]["state"]["object"] = json!([0.0, 0.3])),
+            "states[3].state.object",
+        ),
+        (
+            "a planned state off the dt grid",
+            Box::new(|p| p["states"][2]["t_s"] = json!(0.0205)),
+            "states[2].t_s",
+        ),
+        (
+            "planned states out of order",
+            Box::new(|p| p["states"][2]["t_s"] = json!(0.0)),
+            "states[2].t_s",
+        ),
+        (
+            "a planned state after the end",
+            Box::new(|p| {
+                let last = p["states"].as_array().unwrap().len() - 1;
+                assert_eq!(last, 200);
+                p["states"][last]["t_s"] = json!(2.5);
+            }),
+            "states[200].t_s",
+        ),
+        ("no planned states", Box::new(|p| p["states"] = json!([])), "states"),
+        (
+            "a contact on a link the hand lacks",
+            Box::new(|p| p["states"][1]["contacts"][0]["link"] = json!(7)),
+            "states[1].contacts[0].link",
+        ),
+        (
+            "a contact neither rolling nor sliding",
+            Box::new(|p| p["states"][1]["contacts"][0]["mode"] = json!("X")),
+            "states[1].contacts[0].mode",
+        ),
+        (
+            "a segment that ends early",
+            Box::new(|p| p["segments"][0]["t1_s"] = json!(1.5)),
+            "segments[0].t1_s",
+        ),
+        (
+            "a segment that starts late",
+            Box::new(|p| p["segments"][0]["t0_s"] = json!(0.5)),
+            "segments[0].t0_s",
+        ),
+        (
+            "a malformed mode label",
+            Box::new(|p| p["segments"][0]["mode"] = json!("R1X")),
+            "segments[0].mode",
+        ),
+        (
+            "a mode naming a finger the hand lacks",
+            Box::new(|p| p["segments"][0]["mode"] = json!("R1R3")),
+            "segments[0].mode",
+        ),
+        (
+            "the two steps disagree",
+            Box::new(|p| p["dt_s"] = json!(0.002)),
+            "dt_s: 0.002 s differs from scenario.planner.dt_s",
+        ),
+        (
+            "an unknown cost kind",
+            Box::new(|p| p["cost"]["kind"] = json!("joules")),
+            "cost.kind",
+        ),
+        (
+            "a cost kind other than the scenario's",
+            Box::new(|p| p["cost"]["kind"] = json!("abs_power")),
+            "cost.kind",
+        ),
+        (
+            "a search block that is not a search report",
+            Box::new(|p| p["search"] = json!({"graph": 3})),
+            "search",
+        ),
+    ]
+}
+
+#[test]
+fn render_of_a_plan_with_a_short_state_exits_2_naming_the_field_and_writes_nothing() {
+    // Once `render` panicked (exit 101) on this plan while `verify` accepted it.
+    let dir = tempfile::tempdir().unwrap();
+    let mut plan = lift_plan(dir.path());
+    plan["states"][5]["state"]["joint_angles_rad"] = serde_json::json!([0.1, 0.2]);
+    std::fs::write(dir.path().join("short.json"), plan.to_string()).unwrap();
+    for args in [
+        &["render", "short.json", "--out", "pictures"][..],
+        &["verify", "short.json"],
+    ] {
+        let o = run(args, dir.path());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("states[5].state.joint_angles_rad"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+    assert!(!dir.path().join("pictures").exists(), "render wrote into its folder");
 }

@@ -5,27 +5,23 @@ use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::Scenario;
 use wholearm_planner::initial_grasp::initial_grasps;
 use wholearm_planner::model::Model;
+use wholearm_planner::pipeline::{PlanRequest, plan_scenario};
 use wholearm_planner::planner::chosen_plan;
-use wholearm_planner::sequence::{build_plan, parse_sequence, run_sequence};
 use wholearm_verify::{ForwardOptions, VerifySettings, forward_instant, verify_plan};
 
 /// A plan of the `lift_only` scenario for `sequence`, with the `rank`-th grasp.
 fn plan(sequence: &str, rank: usize) -> Plan {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/lift_only.json")).unwrap();
-    let scenario = Scenario::from_json(&text).unwrap();
-    let model = Model::new(&scenario);
-    let segments = parse_sequence(sequence, &scenario, &model).unwrap();
-    let grasps = initial_grasps(&model, &scenario, 64).unwrap();
-    let run = run_sequence(&model, &scenario, &grasps[rank], &segments).expect("the test sequence is feasible");
-    build_plan(
-        &model,
-        &scenario,
-        &grasps[rank],
-        grasps.len(),
-        &run,
-        "test".into(),
-        serde_json::Value::Null,
-    )
+    let mut scenario = Scenario::from_json(&text).unwrap();
+    // The grasp ranks below are of a family of 64 candidates.
+    scenario.planner.grasp_candidates = 64;
+    let request = PlanRequest::Sequence {
+        spec: sequence,
+        grasp: rank,
+    };
+    plan_scenario(&scenario, request, |_| {})
+        .expect("the test sequence is feasible")
+        .plan
 }
 
 fn rel(a: f64, b: f64, scale: f64) -> f64 {

@@ -108,11 +108,15 @@ fn plan_text() -> String {
     let row = json!([0.0, 0.0, 0.0, 0.0]);
     let state = json!({"object": [0.0, 0.3, 0.35], "object_velocity": [0.0, 0.0, 0.0],
         "joint_angles_rad": [1.0, 1.0, 1.0, 1.0], "joint_velocities_rad_s": [0.0, 0.0, 0.0, 0.0]});
+    let sample = |t_s: f64| {
+        json!({"t_s": t_s, "state": state, "object_acceleration": [0.0, 0.0, 0.0],
+            "joint_accelerations_rad_s2": [0.0, 0.0, 0.0, 0.0], "contacts": []})
+    };
     let digest = wholearm_formats::plan::scenario_digest(&Scenario::paper());
     json!({
         "format": 1, "scenario": scenario, "scenario_digest": digest, "dt_s": 0.001, "initial_state": state,
         "tau": vec![row; 2000], "segments": [{"t0_s": 0.0, "t1_s": 2.0, "mode": "R1R2"}],
-        "states": [], "cost": {"kind": "tau_squared", "value": 0.0}, "seed": 1, "generator": "test"
+        "states": [sample(0.0), sample(2.0)], "cost": {"kind": "tau_squared", "value": 0.0}, "seed": 1, "generator": "test"
     })
     .to_string()
 }

@@ -129,18 +129,27 @@ fn paper_hand_two_contacts_allow_exactly_rr_rs_sr() {
     let s = Scenario::paper();
     let m = Model::new(&s);
     let two = [LinkRef { finger: 0, link: 1 }, LinkRef { finger: 1, link: 1 }];
-    let labels: Vec<String> = allowed_modes(&m, &two).iter().map(|x| x.label(&m)).collect();
+    let labels: Vec<String> = allowed_modes(&m, &two)
+        .iter()
+        .map(|x| x.label(&m).to_string())
+        .collect();
     assert_eq!(labels, ["R1R2", "R1S2", "S1R2"]);
     let three = [
         LinkRef { finger: 0, link: 0 },
         LinkRef { finger: 0, link: 1 },
         LinkRef { finger: 1, link: 1 },
     ];
-    let labels: Vec<String> = allowed_modes(&m, &three).iter().map(|x| x.label(&m)).collect();
+    let labels: Vec<String> = allowed_modes(&m, &three)
+        .iter()
+        .map(|x| x.label(&m).to_string())
+        .collect();
     // One rolling + two sliding (2SR) three ways, or three sliding (3S).
     assert_eq!(labels, ["R1.1S1S2", "S1.1R1S2", "S1.1S1R2", "S1.1S1S2"]);
     let four: Vec<LinkRef> = m.links().collect();
-    let labels: Vec<String> = allowed_modes(&m, &four).iter().map(|x| x.label(&m)).collect();
+    let labels: Vec<String> = allowed_modes(&m, &four)
+        .iter()
+        .map(|x| x.label(&m).to_string())
+        .collect();
     assert_eq!(labels, ["S1.1S1S2.1S2"]);
 }
 

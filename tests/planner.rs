@@ -38,10 +38,13 @@ fn same_seed_same_plan_bytes_whatever_the_threads() {
     let b = plan_with_threads(dir.path(), "b.json", "2");
     assert!(a == b, "the plan depends on the thread count");
     let p = Plan::from_json(std::str::from_utf8(&a).unwrap()).unwrap();
-    let report: SearchReport = serde_json::from_value(p.search.clone()).expect("the search report parses");
-    // Round trip of the graph and the rest of the report.
-    let again = serde_json::to_value(&report).unwrap();
-    assert_eq!(again, p.search);
+    let report: SearchReport = p.search.clone().expect("the plan holds its search report");
+    // Round trip: the typed plan, search report included, writes the file's bytes again.
+    let again = serde_json::to_string_pretty(&p).unwrap() + "\n";
+    assert!(
+        again.as_bytes() == a.as_slice(),
+        "the plan does not keep its bytes through the formats"
+    );
     let chosen = report.chosen.expect("a sequence was chosen");
     assert_eq!(
         report.sequences[chosen].modes,

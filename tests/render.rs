@@ -13,10 +13,8 @@ use std::time::{Duration, Instant};
 use wholearm::render::{RenderError, RenderOptions, RenderedFile, render};
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::Scenario;
-use wholearm_planner::initial_grasp::initial_grasps;
 use wholearm_planner::model::Model;
-use wholearm_planner::planner::{self, SearchReport};
-use wholearm_planner::sequence::{build_plan, parse_sequence, run_sequence};
+use wholearm_planner::pipeline::{PlanRequest, plan_scenario};
 use wholearm_verify::verifier::{Trajectory, rollout};
 use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 
@@ -27,15 +25,9 @@ use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 fn paper() -> &'static (Plan, VerifyReport, Trajectory) {
     static PAPER: OnceLock<(Plan, VerifyReport, Trajectory)> = OnceLock::new();
     PAPER.get_or_init(|| {
-        let scenario = Scenario::paper();
-        let model = Model::new(&scenario);
-        let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).expect("grasps");
-        let (report, chosen) = planner::plan(&model, &scenario, &grasps, |_| {});
-        let chosen = chosen.expect("the paper task is solved");
-        let grasp = &grasps[chosen.grasp];
-        let run = run_sequence(&model, &scenario, grasp, &chosen.segments).expect("reruns");
-        let search = serde_json::to_value(&report).unwrap();
-        let plan = build_plan(&model, &scenario, grasp, grasps.len(), &run, "test".into(), search);
+        let plan = plan_scenario(&Scenario::paper(), PlanRequest::Search, |_| {})
+            .expect("the paper task is solved")
+            .plan;
         let settings = VerifySettings::default();
         let verify = verify_plan(&plan, &settings);
         let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
@@ -49,21 +41,13 @@ fn paper() -> &'static (Plan, VerifyReport, Trajectory) {
 fn sequence_plan() -> &'static Plan {
     static PLAN: OnceLock<Plan> = OnceLock::new();
     PLAN.get_or_init(|| {
-        let scenario = Scenario::paper();
-        let model = Model::new(&scenario);
-        let segments = parse_sequence("0:0.599:S1R2,0.599:1.201:R1R2,1.201:2:R1R2", &scenario, &model).unwrap();
-        let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).expect("grasps");
-        let grasp = &grasps[8];
-        let run = run_sequence(&model, &scenario, grasp, &segments).expect("the sequence runs");
-        build_plan(
-            &model,
-            &scenario,
-            grasp,
-            grasps.len(),
-            &run,
-            "test".into(),
-            serde_json::Value::Null,
-        )
+        let request = PlanRequest::Sequence {
+            spec: "0:0.599:S1R2,0.599:1.201:R1R2,1.201:2:R1R2",
+            grasp: 8,
+        };
+        plan_scenario(&Scenario::paper(), request, |_| {})
+            .expect("the sequence runs")
+            .plan
     })
 }
 
@@ -430,7 +414,7 @@ fn forces_are_drawn_to_the_stated_scale() {
 #[test]
 fn graph_has_one_node_per_subgoal() {
     let (plan, _, _) = paper();
-    let search: SearchReport = serde_json::from_value(plan.search.clone()).unwrap();
+    let search = plan.search.as_ref().expect("the plan holds its search report");
     let files = paper_files();
     let root = parse_xml(file(files, "graph.svg")).unwrap();
     assert_eq!(root.count_class("graph-node"), search.graph.nodes.len());
@@ -447,7 +431,7 @@ fn graph_has_one_node_per_subgoal() {
     // Labels carry the node's time and mode; edges their switching order.
     for (el, node) in nodes.iter().zip(&search.graph.nodes) {
         assert_eq!(el.num("data-t-s"), node.t_s);
-        assert_eq!(el.attr("data-mode"), Some(node.mode.as_str()));
+        assert_eq!(el.attr("data-mode"), Some(node.mode.to_string().as_str()));
     }
     let mut edges = Vec::new();
     root.find_class("graph-edge", &mut edges);
@@ -468,7 +452,7 @@ fn graph_has_one_node_per_subgoal() {
 #[test]
 fn plan_without_search_gets_its_segments_as_graph() {
     let plan = sequence_plan();
-    assert!(plan.search.is_null());
+    assert!(plan.search.is_none());
     let files = render(plan, None, &[], &RenderOptions::default()).unwrap();
     let root = parse_xml(file(&files, "graph.svg")).unwrap();
     assert_eq!(root.count_class("graph-node"), plan.segments.len() + 1);

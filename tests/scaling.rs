@@ -6,37 +6,22 @@
 use std::time::Instant;
 
 use wholearm_formats::scenario::{LinkRef, PAPER_SCENARIO_JSON, Scenario};
-use wholearm_planner::initial_grasp::initial_grasps;
-use wholearm_planner::model::Model;
-use wholearm_planner::planner;
-use wholearm_planner::sequence::{build_plan, run_sequence};
+use wholearm_planner::pipeline::{PlanFailure, PlanRequest, plan_scenario};
 use wholearm_verify::{VerifySettings, verify_plan};
 
 /// `(plan s, steps, verify ms, verified)` or why there is no plan.
 fn run(scenario: &Scenario) -> Result<(f64, usize, f64, bool, usize), String> {
     scenario.validate().map_err(|e| format!("invalid: {e}"))?;
-    let model = Model::new(scenario);
     let t = Instant::now();
-    let grasps = initial_grasps(&model, scenario, scenario.planner.grasp_candidates)
-        .map_err(|e| format!("no initial grasp: {e}"))?;
-    let (report, chosen) = planner::plan(&model, scenario, &grasps, |_| {});
-    let chosen = chosen.ok_or_else(|| {
-        format!(
+    let planned = plan_scenario(scenario, PlanRequest::Search, |_| {}).map_err(|e| match e {
+        PlanFailure::NoSequence(report) => format!(
             "no plan ({} tries, furthest {:.3} s)",
             report.segment_tries, report.furthest_time_s
-        )
+        ),
+        e => e.to_string(),
     })?;
-    let g = &grasps[chosen.grasp];
-    let run = run_sequence(&model, scenario, g, &chosen.segments).map_err(|f| f.failure.to_string())?;
-    let plan = build_plan(
-        &model,
-        scenario,
-        g,
-        grasps.len(),
-        &run,
-        "scaling".into(),
-        serde_json::Value::Null,
-    );
+    let plan = planned.plan;
+    let segment_tries = plan.search.as_ref().map_or(0, |r| r.segment_tries);
     let plan_s = t.elapsed().as_secs_f64();
     let v = Instant::now();
     let verdict = verify_plan(&plan, &VerifySettings::default());
@@ -45,7 +30,7 @@ fn run(scenario: &Scenario) -> Result<(f64, usize, f64, bool, usize), String> {
         verdict.steps,
         v.elapsed().as_secs_f64() * 1e3,
         verdict.passed,
-        report.segment_tries,
+        segment_tries,
     ))
 }
 

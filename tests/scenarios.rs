@@ -75,7 +75,7 @@ fn library_scenarios_plan_and_verify() {
             "{file}: {} in {:.2} s, cost {:.2}; verify {}: final error {:.2e} m, {:.2e} deg",
             p.segments
                 .iter()
-                .map(|s| s.mode.as_str())
+                .map(|s| s.mode.to_string())
                 .collect::<Vec<_>>()
                 .join(" -> "),
             started.elapsed().as_secs_f64(),
@@ -88,7 +88,7 @@ fn library_scenarios_plan_and_verify() {
         let modes: Vec<Mode> = p
             .segments
             .iter()
-            .map(|s| Mode::parse(&s.mode, &model).unwrap())
+            .map(|s| Mode::from_label(&s.mode, &model).unwrap())
             .collect();
         match feature {
             Feature::Any => {}

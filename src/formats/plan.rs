@@ -6,7 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::{FieldError, Scenario, finite, parse_json, positive};
+use crate::mode::{ContactKind, ModeLabel};
+use crate::scenario::{CostKind, FieldError, Scenario, finite, parse_json, positive};
+use crate::search::SearchReport;
 
 /// The version of the plan format this crate reads and writes.
 pub const PLAN_FORMAT: u32 = 1;
@@ -43,10 +45,11 @@ pub struct Plan {
     /// The initial grasp and its margins, when the planner searched for it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_grasp: Option<InitialGraspReport>,
-    /// Extra, planner-specific outputs (the search graph, other sequences,
-    /// failure counts); the verifier ignores them.
-    #[serde(default, skip_serializing_if = "serde_json::Value::is_null")]
-    pub search: serde_json::Value,
+    /// What the planner's search produced (the transition graph, the other
+    /// sequences, the failure table); absent for `plan --sequence`. The
+    /// verifier ignores it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search: Option<SearchReport>,
 }
 
 /// A full state of object and hand.
@@ -71,8 +74,8 @@ pub struct Segment {
     pub t0_s: f64,
     /// End, s.
     pub t1_s: f64,
-    /// The mode label, e.g. `R1R2` or `S1R2` (see the README for the syntax).
-    pub mode: String,
+    /// The mode, e.g. `R1R2` or `S1R2` (syntax: [`crate::mode`]).
+    pub mode: ModeLabel,
 }
 
 /// A planned state at a time, with the planned contact forces.
@@ -100,7 +103,7 @@ pub struct PlannedContact {
     /// Link index, 0-based.
     pub link: usize,
     /// `"R"` rolling or `"S"` sliding.
-    pub mode: String,
+    pub mode: ContactKind,
     /// Normal force on the object, N.
     pub f_n: f64,
     /// Tangential force on the object along `T`, N.
@@ -114,7 +117,7 @@ pub struct PlannedContact {
 #[serde(deny_unknown_fields)]
 pub struct Cost {
     /// Integrand `P`: `tau_squared` (τᵀτ) or `abs_power` (|τᵀθ̇|).
-    pub kind: String,
+    pub kind: CostKind,
     /// `Σ P·dt` over the plan.
     pub value: f64,
 }
@@ -147,17 +150,46 @@ pub fn scenario_digest(scenario: &Scenario) -> String {
     format!("{h:016x}")
 }
 
+/// Relative tolerance of "a time on the dt grid": `|t/dt − round(t/dt)|`
+/// may not exceed it (plan times are written as `k·dt`, exact to round-off).
+pub const GRID_TOLERANCE: f64 = 1e-6;
+
 impl Plan {
-    /// Parse a plan and check it against its embedded scenario: shapes of
-    /// every array, finite numbers, a torque row per step.
+    /// Parse a plan and check it against its embedded scenario ([`Plan::validate`]).
     pub fn from_json(text: &str) -> Result<Self, FieldError> {
         let plan: Plan = parse_json(text)?;
         plan.validate()?;
         Ok(plan)
     }
 
-    /// Check the plan's consistency with its scenario.
+    /// Check the plan's consistency with its scenario: the format, the
+    /// scenario and its digest, `dt_s` (equal to the scenario's), the initial
+    /// state, a torque row per step, the segments (contiguous on the dt grid
+    /// from 0 to the duration, modes that fit the hand), the planned states
+    /// (sizes, times in order on the grid from 0 to the duration, contacts on
+    /// existing links), the cost's kind, the initial grasp and the search
+    /// report. Errors name the JSON path of the first problem found.
     pub fn validate(&self) -> Result<(), FieldError> {
+        self.validate_header()?;
+        let n = self.scenario.n_joints();
+        validate_state("initial_state", &self.initial_state, n)?;
+        self.validate_tau(n)?;
+        self.validate_segments()?;
+        self.validate_states(n)?;
+        self.validate_extras(n)
+    }
+
+    /// The steps of the task: `round(duration / dt_s)`.
+    pub fn n_steps(&self) -> usize {
+        (self.scenario.task.duration_s / self.dt_s).round() as usize
+    }
+
+    /// Links per finger of the plan's hand.
+    pub fn links_per_finger(&self) -> Vec<usize> {
+        self.scenario.fingers.iter().map(|f| f.links.len()).collect()
+    }
+
+    fn validate_header(&self) -> Result<(), FieldError> {
         if self.format != PLAN_FORMAT {
             return Err(FieldError::new(
                 "format",
@@ -177,26 +209,20 @@ impl Plan {
             ));
         }
         positive("dt_s", self.dt_s)?;
-        let n = self.scenario.n_joints();
-        let s = &self.initial_state;
-        for (i, v) in s.object.iter().chain(&s.object_velocity).enumerate() {
-            finite(&format!("initial_state.object[{i}]"), *v)?;
+        if self.dt_s != self.scenario.planner.dt_s {
+            return Err(FieldError::new(
+                "dt_s",
+                format!(
+                    "{} s differs from scenario.planner.dt_s = {} s (the step is stored twice and must agree)",
+                    self.dt_s, self.scenario.planner.dt_s
+                ),
+            ));
         }
-        for (name, v) in [
-            ("initial_state.joint_angles_rad", &s.joint_angles_rad),
-            ("initial_state.joint_velocities_rad_s", &s.joint_velocities_rad_s),
-        ] {
-            if v.len() != n {
-                return Err(FieldError::new(
-                    name,
-                    format!("has {} values, the hand has {n} joints", v.len()),
-                ));
-            }
-            for (j, x) in v.iter().enumerate() {
-                finite(&format!("{name}[{j}]"), *x)?;
-            }
-        }
-        let steps = (self.scenario.task.duration_s / self.dt_s).round() as usize;
+        Ok(())
+    }
+
+    fn validate_tau(&self, n: usize) -> Result<(), FieldError> {
+        let steps = self.n_steps();
         if self.tau.len() != steps {
             return Err(FieldError::new(
                 "tau",
@@ -204,16 +230,198 @@ impl Plan {
             ));
         }
         for (k, row) in self.tau.iter().enumerate() {
-            if row.len() != n {
-                return Err(FieldError::new(
-                    format!("tau[{k}]"),
-                    format!("has {} torques, the hand has {n} joints", row.len()),
-                ));
-            }
-            for (j, x) in row.iter().enumerate() {
-                finite(&format!("tau[{k}][{j}]"), *x)?;
-            }
+            finite_values(&format!("tau[{k}]"), row, n, "torques")?;
         }
         Ok(())
     }
+
+    /// Step index of time `t` (field `field`), which must lie on the dt grid
+    /// inside `[0, duration]`.
+    fn grid_step(&self, field: &str, t: f64) -> Result<usize, FieldError> {
+        finite(field, t)?;
+        let k = t / self.dt_s;
+        if (k - k.round()).abs() > GRID_TOLERANCE * k.abs().max(1.0) {
+            return Err(FieldError::new(
+                field,
+                format!("{t} s is not a whole number of steps of dt_s = {} s", self.dt_s),
+            ));
+        }
+        if k.round() < 0.0 || k.round() as usize > self.n_steps() {
+            return Err(FieldError::new(
+                field,
+                format!("{t} s lies outside the task [0, {} s]", self.scenario.task.duration_s),
+            ));
+        }
+        Ok(k.round() as usize)
+    }
+
+    fn validate_segments(&self) -> Result<(), FieldError> {
+        if self.segments.is_empty() {
+            return Err(FieldError::new("segments", "at least one segment is needed"));
+        }
+        let lpf = self.links_per_finger();
+        let mut expected = 0;
+        for (i, s) in self.segments.iter().enumerate() {
+            let f = format!("segments[{i}]");
+            let k0 = self.grid_step(&format!("{f}.t0_s"), s.t0_s)?;
+            let k1 = self.grid_step(&format!("{f}.t1_s"), s.t1_s)?;
+            if k0 != expected {
+                return Err(FieldError::new(
+                    format!("{f}.t0_s"),
+                    format!(
+                        "starts at {} s, expected {} s (segments are contiguous from 0)",
+                        s.t0_s,
+                        expected as f64 * self.dt_s
+                    ),
+                ));
+            }
+            if k1 <= k0 {
+                return Err(FieldError::new(format!("{f}.t1_s"), "must be after t0_s"));
+            }
+            s.mode
+                .check(&lpf)
+                .map_err(|e| FieldError::new(format!("{f}.mode"), e.to_string()))?;
+            expected = k1;
+        }
+        if expected != self.n_steps() {
+            return Err(FieldError::new(
+                format!("segments[{}].t1_s", self.segments.len() - 1),
+                format!(
+                    "the segments end at {} s, the task lasts {} s",
+                    expected as f64 * self.dt_s,
+                    self.scenario.task.duration_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_states(&self, n: usize) -> Result<(), FieldError> {
+        let (Some(first), Some(last)) = (self.states.first(), self.states.last()) else {
+            return Err(FieldError::new(
+                "states",
+                "at least the states at t = 0 and at the end are needed",
+            ));
+        };
+        let mut previous: Option<usize> = None;
+        for (i, s) in self.states.iter().enumerate() {
+            let f = format!("states[{i}]");
+            let k = self.grid_step(&format!("{f}.t_s"), s.t_s)?;
+            if previous.is_some_and(|p| k <= p) {
+                return Err(FieldError::new(
+                    format!("{f}.t_s"),
+                    "must be later than the previous state's",
+                ));
+            }
+            previous = Some(k);
+            self.validate_sample(&f, s, n)?;
+        }
+        if self.grid_step("states[0].t_s", first.t_s)? != 0 {
+            return Err(FieldError::new(
+                "states[0].t_s",
+                "the first planned state must be at t = 0",
+            ));
+        }
+        if previous != Some(self.n_steps()) {
+            return Err(FieldError::new(
+                format!("states[{}].t_s", self.states.len() - 1),
+                format!(
+                    "the last planned state is at {} s, the task ends at {} s",
+                    last.t_s, self.scenario.task.duration_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_sample(&self, f: &str, s: &PlannedSample, n: usize) -> Result<(), FieldError> {
+        validate_state(&format!("{f}.state"), &s.state, n)?;
+        finite_values(&format!("{f}.object_acceleration"), &s.object_acceleration, 3, "values")?;
+        finite_values(
+            &format!("{f}.joint_accelerations_rad_s2"),
+            &s.joint_accelerations_rad_s2,
+            n,
+            "values",
+        )?;
+        for (c, contact) in s.contacts.iter().enumerate() {
+            let cf = format!("{f}.contacts[{c}]");
+            let Some(finger) = self.scenario.fingers.get(contact.finger) else {
+                return Err(FieldError::new(
+                    format!("{cf}.finger"),
+                    format!(
+                        "no finger {} (the hand has {})",
+                        contact.finger,
+                        self.scenario.fingers.len()
+                    ),
+                ));
+            };
+            if contact.link >= finger.links.len() {
+                return Err(FieldError::new(
+                    format!("{cf}.link"),
+                    format!("finger {} has no link {}", contact.finger, contact.link),
+                ));
+            }
+            finite(&format!("{cf}.f_n"), contact.f_n)?;
+            finite(&format!("{cf}.f_t"), contact.f_t)?;
+            finite_values(&format!("{cf}.point_m"), &contact.point_m, 2, "values")?;
+        }
+        Ok(())
+    }
+
+    fn validate_extras(&self, n: usize) -> Result<(), FieldError> {
+        if self.cost.kind != self.scenario.planner.cost {
+            return Err(FieldError::new(
+                "cost.kind",
+                format!(
+                    "is {}, the scenario's planner.cost is {}",
+                    self.cost.kind.name(),
+                    self.scenario.planner.cost.name()
+                ),
+            ));
+        }
+        finite("cost.value", self.cost.value)?;
+        if let Some(g) = &self.initial_grasp {
+            finite_values("initial_grasp.joint_angles_deg", &g.joint_angles_deg, n, "angles")?;
+            let contacts = self.scenario.task.initial_contacts.len();
+            finite_values(
+                "initial_grasp.contact_positions_m",
+                &g.contact_positions_m,
+                contacts,
+                "positions",
+            )?;
+        }
+        if let Some(search) = &self.search {
+            search.validate(&self.links_per_finger())?;
+        }
+        Ok(())
+    }
+}
+
+/// `v` has `n` finite entries (`what` names them in the message).
+fn finite_values(field: &str, v: &[f64], n: usize, what: &str) -> Result<(), FieldError> {
+    if v.len() != n {
+        return Err(FieldError::new(field, format!("has {} {what}, expected {n}", v.len())));
+    }
+    for (j, x) in v.iter().enumerate() {
+        finite(&format!("{field}[{j}]"), *x)?;
+    }
+    Ok(())
+}
+
+/// A state for a hand of `n` joints: finite pose and velocity, `n` finite
+/// joint angles and velocities.
+fn validate_state(field: &str, s: &State, n: usize) -> Result<(), FieldError> {
+    finite_values(&format!("{field}.object"), &s.object, 3, "values")?;
+    finite_values(&format!("{field}.object_velocity"), &s.object_velocity, 3, "values")?;
+    let joints = |name: &str, v: &[f64]| {
+        if v.len() != n {
+            return Err(FieldError::new(
+                format!("{field}.{name}"),
+                format!("has {} values, the hand has {n} joints", v.len()),
+            ));
+        }
+        finite_values(&format!("{field}.{name}"), v, n, "values")
+    };
+    joints("joint_angles_rad", &s.joint_angles_rad)?;
+    joints("joint_velocities_rad_s", &s.joint_velocities_rad_s)
 }

@@ -7,20 +7,12 @@
 //! the link is not the finger's last one. For the paper's hand `R1R2` is both
 //! second links rolling.
 
-use std::fmt;
-
+use wholearm_formats::mode::{ModeBody, ModeLabel, ModeToken};
 use wholearm_formats::scenario::LinkRef;
 
 use crate::model::Model;
 
-/// Rolling or sliding.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum ContactKind {
-    /// Rolling: relative velocity zero in `N` and `T` (16, 17); 2 constraints.
-    Rolling,
-    /// Sliding: only the normal velocity is constrained (16); 1 constraint.
-    Sliding,
-}
+pub use wholearm_formats::mode::ContactKind;
 
 /// One contact of a mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -60,55 +52,32 @@ impl Mode {
     }
 
     /// The label of this mode for `model` (see the module docs).
-    pub fn label(&self, model: &Model) -> String {
-        self.contacts
-            .iter()
-            .map(|c| contact_token(model, c.link, c.kind))
-            .collect()
+    pub fn label(&self, model: &Model) -> ModeLabel {
+        let mut label = ModeLabel::new();
+        for c in &self.contacts {
+            label.push(token(model, c.link, c.kind));
+        }
+        label
     }
 
-    /// Parse a label such as `S1R2` for `model`.
+    /// Parse a label such as `S1R2` for `model`: its syntax
+    /// ([`ModeLabel`]), then its fit to the hand; the planner plans no palm
+    /// contacts and no contact-free modes.
     pub fn parse(label: &str, model: &Model) -> Result<Mode, String> {
-        let mut contacts = Vec::new();
-        let chars: Vec<char> = label.trim().chars().collect();
-        let mut i = 0;
-        if chars.is_empty() {
-            return Err("empty mode".into());
+        let label: ModeLabel = label.trim().parse().map_err(|e| format!("{e}"))?;
+        Mode::from_label(&label, model)
+    }
+
+    /// The mode a label names on `model`'s hand (see [`Mode::parse`]).
+    pub fn from_label(label: &ModeLabel, model: &Model) -> Result<Mode, String> {
+        if label.is_empty() {
+            return Err("a mode needs at least one contact".into());
         }
-        while i < chars.len() {
-            let kind = match chars[i] {
-                'R' => ContactKind::Rolling,
-                'S' => ContactKind::Sliding,
-                c => return Err(format!("expected R or S at position {}, found '{c}'", i + 1)),
-            };
-            i += 1;
-            let finger =
-                read_number(&chars, &mut i).ok_or_else(|| format!("expected a finger number at position {}", i + 1))?;
-            if finger == 0 || finger > model.fingers.len() {
-                return Err(format!(
-                    "finger {finger} does not exist (the hand has {})",
-                    model.fingers.len()
-                ));
-            }
-            let n_links = model.fingers[finger - 1].links.len();
-            let link = if i < chars.len() && chars[i] == '.' {
-                i += 1;
-                let link = read_number(&chars, &mut i)
-                    .ok_or_else(|| format!("expected a link number at position {}", i + 1))?;
-                if link == 0 || link > n_links {
-                    return Err(format!("finger {finger} has no link {link} (it has {n_links})"));
-                }
-                link
-            } else {
-                n_links
-            };
-            let link = LinkRef {
-                finger: finger - 1,
-                link: link - 1,
-            };
-            if contacts.iter().any(|c: &ModeContact| c.link == link) {
-                return Err(format!("link {}.{} appears twice", link.finger + 1, link.link + 1));
-            }
+        let links_per_finger: Vec<usize> = model.fingers.iter().map(|f| f.links.len()).collect();
+        label.check(&links_per_finger).map_err(|e| e.to_string())?;
+        let mut contacts = Vec::with_capacity(label.tokens().len());
+        for (kind, link) in label.contacts(&links_per_finger) {
+            let link = link.ok_or("the planner plans no palm contacts")?;
             contacts.push(ModeContact { link, kind });
         }
         contacts.sort();
@@ -116,34 +85,16 @@ impl Mode {
     }
 }
 
-fn read_number(chars: &[char], i: &mut usize) -> Option<usize> {
-    let start = *i;
-    while *i < chars.len() && chars[*i].is_ascii_digit() {
-        *i += 1;
+fn token(model: &Model, link: LinkRef, kind: ContactKind) -> ModeToken {
+    ModeToken {
+        kind,
+        body: ModeBody::of_link(link, model.fingers[link.finger].links.len()),
     }
-    chars[start..*i].iter().collect::<String>().parse().ok()
 }
 
 /// The label token of one contact: `R1`, `S2.1`, …
 pub fn contact_token(model: &Model, link: LinkRef, kind: ContactKind) -> String {
-    let k = match kind {
-        ContactKind::Rolling => 'R',
-        ContactKind::Sliding => 'S',
-    };
-    if link.link + 1 == model.fingers[link.finger].links.len() {
-        format!("{k}{}", link.finger + 1)
-    } else {
-        format!("{k}{}.{}", link.finger + 1, link.link + 1)
-    }
-}
-
-impl fmt::Display for ContactKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            ContactKind::Rolling => "R",
-            ContactKind::Sliding => "S",
-        })
-    }
+    token(model, link, kind).to_string()
 }
 
 /// Every mode of the contact set `links` that the counting conditions allow,
@@ -175,7 +126,7 @@ pub fn allowed_modes(model: &Model, links: &[LinkRef]) -> Vec<Mode> {
             modes.push(mode);
         }
     }
-    modes.sort_by_key(|m| (std::cmp::Reverse(m.n_rolling()), m.label(model)));
+    modes.sort_by_key(|m| (std::cmp::Reverse(m.n_rolling()), m.label(model).to_string()));
     modes
 }
 

@@ -9,7 +9,8 @@
 //! the force QP (32); [`geometry_check`] a state's admissibility;
 //! [`trajectory`] (29), (30); [`initial_grasp`]; [`sequence`] running a
 //! given segment sequence into a plan file; [`planner`] the randomized
-//! subgoal search (section 4.2) and the selection (31).
+//! subgoal search (section 4.2) and the selection (31); [`pipeline`]
+//! scenario to plan file, the one path of `plan`, `bench`, `sweep` and the tests.
 //!
 //! Where each equation is computed (the readable function; its fast path,
 //! if any, sits beside it with a property test that the two agree):
@@ -56,6 +57,7 @@ pub mod grasp;
 pub mod initial_grasp;
 pub mod inverse;
 pub mod model;
+pub mod pipeline;
 pub mod planner;
 pub mod pmatrix;
 pub mod sequence;

@@ -25,104 +25,19 @@ use std::collections::BTreeMap;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings, Scenario};
+use wholearm_formats::search::NodeMode;
+pub use wholearm_formats::search::{FoundSequence, GraphEdge, GraphNode, SearchGraph, SearchReport};
 
 use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
 use crate::model::Model;
-use crate::sequence::{SegmentSpec, SequenceFailure, build_plan, run_one, run_sequence};
+use crate::pipeline::{run_into_plan, search_generator};
+use crate::sequence::{SegmentSpec, SequenceFailure, run_one};
 use crate::trajectory::NominalTrajectory;
-
-/// A subgoal of the graph (a node of Fig. 10).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraphNode {
-    /// Node id (index in [`SearchGraph::nodes`]).
-    pub id: usize,
-    /// Which initial grasp's tree it belongs to (rank in the family).
-    pub grasp: usize,
-    /// Time of the subgoal, s.
-    pub t_s: f64,
-    /// Step index of the subgoal.
-    pub step: usize,
-    /// Mode of the segment that reached it (`"start"` for a root).
-    pub mode: String,
-    /// Contacts at the subgoal, as `finger.link` (1-based).
-    pub contacts: Vec<String>,
-    /// Parent node, `None` for a root.
-    pub parent: Option<usize>,
-    /// Cost (31) accumulated from the root.
-    pub cost: f64,
-}
-
-/// A segment of the graph (an edge of Fig. 10).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraphEdge {
-    /// From node.
-    pub from: usize,
-    /// To node.
-    pub to: usize,
-    /// Mode of the segment.
-    pub mode: String,
-    /// Order of switching: the depth of the segment in its sequence (1 = first).
-    pub order: usize,
-    /// Cost of the segment.
-    pub cost: f64,
-    /// Whether a new whole-arm contact was made at its end.
-    pub new_contact: bool,
-}
-
-/// The contact-mode transition graph.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct SearchGraph {
-    /// Subgoals.
-    pub nodes: Vec<GraphNode>,
-    /// Segments.
-    pub edges: Vec<GraphEdge>,
-}
-
-/// A complete sequence found by the search.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FoundSequence {
-    /// Rank of its initial grasp in the family.
-    pub grasp: usize,
-    /// Node ids from the root to the goal.
-    pub nodes: Vec<usize>,
-    /// Mode labels of the segments.
-    pub modes: Vec<String>,
-    /// Switching times (interior), s.
-    pub switching_times_s: Vec<f64>,
-    /// Cost (31).
-    pub cost: f64,
-}
-
-/// Everything the search produced (the plan file's `search` field).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct SearchReport {
-    /// Seed used.
-    pub seed: u64,
-    /// Cost integrand.
-    pub cost_kind: String,
-    /// The complete sequences, in the order found.
-    pub sequences: Vec<FoundSequence>,
-    /// Index in `sequences` of the chosen (minimum-cost) one.
-    pub chosen: Option<usize>,
-    /// The transition graph.
-    pub graph: SearchGraph,
-    /// How many segment tries each cause ended.
-    pub failures: BTreeMap<String, usize>,
-    /// Segment tries in all.
-    pub segment_tries: usize,
-    /// Subgoal expansions in all.
-    pub expansions: usize,
-    /// Initial grasps tried.
-    pub grasps_tried: usize,
-    /// The furthest time any subgoal reached, s.
-    pub furthest_time_s: f64,
-}
 
 /// The chosen sequence, ready to be run into a plan.
 #[derive(Debug, Clone)]
@@ -254,7 +169,7 @@ pub fn plan(
     let nominal = NominalTrajectory::new(&scenario.task, settings.nominal);
     let mut report = SearchReport {
         seed: settings.seed,
-        cost_kind: settings.cost.name().to_string(),
+        cost_kind: settings.cost,
         ..SearchReport::default()
     };
     let mut complete: Vec<(usize, Vec<SegmentSpec>)> = Vec::new();
@@ -345,7 +260,7 @@ fn grow_tree(
         segment: None,
         parent: None,
     }];
-    tree.nodes.push(graph_node(g, &nodes[0], 0, None, "start", dt));
+    tree.nodes.push(graph_node(g, &nodes[0], 0, None, NodeMode::Start, dt));
     let mut open: Vec<usize> = vec![0];
     while tree.complete.len() < settings.itmax && tree.expansions < settings.max_expansions && !open.is_empty() {
         let n = open.swap_remove(pick_open(&nodes, &open));
@@ -487,7 +402,7 @@ impl Tree {
         let c = nodes.len();
         self.furthest_time_s = self.furthest_time_s.max(child.k as f64 * dt);
         let label = spec.mode.label(model);
-        self.nodes.push(graph_node(g, &child, c, Some(n), &label, dt));
+        self.nodes.push(graph_node(g, &child, c, Some(n), NodeMode::Mode(label.clone()), dt));
         self.edges.push(GraphEdge {
             from: n,
             to: c,
@@ -521,23 +436,17 @@ pub fn chosen_plan(
     report: &SearchReport,
     chosen: &Chosen,
 ) -> Result<Plan, SequenceFailure> {
-    let grasp = &grasps[chosen.grasp];
-    let run = run_sequence(model, scenario, grasp, &chosen.segments)?;
-    let generator = format!(
-        "wholearm {} plan (seed {})",
-        env!("CARGO_PKG_VERSION"),
-        scenario.planner.seed
-    );
-    let search = serde_json::to_value(report).expect("reports serialise");
-    Ok(build_plan(
+    let generator = search_generator(scenario);
+    let (plan, _) = run_into_plan(
         model,
         scenario,
-        grasp,
+        &grasps[chosen.grasp],
         grasps.len(),
-        &run,
+        &chosen.segments,
         generator,
-        search,
-    ))
+        Some(report.clone()),
+    )?;
+    Ok(plan)
 }
 
 fn path_to(nodes: &[Node], mut i: usize) -> Vec<usize> {
@@ -561,13 +470,13 @@ fn found_sequence(nodes: &[Node], path: &[usize], grasp: usize, model: &Model, d
     }
 }
 
-fn graph_node(grasp: usize, node: &Node, id: usize, parent: Option<usize>, mode: &str, dt: f64) -> GraphNode {
+fn graph_node(grasp: usize, node: &Node, id: usize, parent: Option<usize>, mode: NodeMode, dt: f64) -> GraphNode {
     GraphNode {
         id,
         grasp,
         t_s: node.k as f64 * dt,
         step: node.k,
-        mode: mode.to_string(),
+        mode,
         contacts: node.contacts.iter().map(|&l| link_name(l)).collect(),
         parent,
         cost: node.cost,

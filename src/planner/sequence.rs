@@ -6,10 +6,12 @@
 //! `0:0.6:R1R2,0.6:1.1:S1R2,1.1:2:R1R2`. Each segment moves the object
 //! rest-to-rest between the nominal trajectory's poses at `T0` and `T1`.
 
+use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{
     Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedContact, PlannedSample, Segment, State, scenario_digest,
 };
 use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
+use wholearm_formats::search::SearchReport;
 
 use crate::contact_mode::Mode;
 use crate::geometry::contact_side;
@@ -115,7 +117,7 @@ pub struct SequenceFailure {
     /// 0-based index of the failing segment.
     pub segment: usize,
     /// Its mode label.
-    pub mode: String,
+    pub mode: ModeLabel,
     /// What failed, when.
     pub failure: TimedFailure,
 }
@@ -209,7 +211,7 @@ pub fn build_plan(
     candidates: usize,
     run: &SequenceRun,
     generator: String,
-    search: serde_json::Value,
+    search: Option<SearchReport>,
 ) -> Plan {
     let every = scenario.planner.sample_every;
     let dt = scenario.planner.dt_s;
@@ -229,7 +231,7 @@ pub fn build_plan(
                 .map(|c| PlannedContact {
                     finger: c.link.finger,
                     link: c.link.link,
-                    mode: c.kind.to_string(),
+                    mode: c.kind,
                     f_n: c.f_n,
                     f_t: c.f_t,
                     point_m: c.point,
@@ -262,7 +264,7 @@ pub fn build_plan(
             .collect(),
         states,
         cost: Cost {
-            kind: scenario.planner.cost.name().into(),
+            kind: scenario.planner.cost,
             value: match scenario.planner.cost {
                 CostKind::TauSquared => run.cost_tau_squared,
                 CostKind::AbsPower => run.cost_abs_power,

@@ -8,15 +8,19 @@ use std::fmt::Write;
 
 use wholearm_formats::plan::Plan;
 
+use wholearm_formats::mode::ModeLabel;
+use wholearm_formats::search::{NodeMode, SearchReport};
+use wholearm_planner::model::Model;
+
+use super::scene::label_links;
 use super::svg::{esc, n, open};
-use wholearm_planner::planner::SearchReport;
 
 /// A subgoal.
 struct Node {
     id: usize,
     grasp: usize,
     t_s: f64,
-    mode: String,
+    mode: NodeMode,
     contacts: Vec<String>,
     parent: Option<usize>,
     cost: f64,
@@ -84,7 +88,7 @@ impl Graph {
             .sequences
             .iter()
             .enumerate()
-            .map(|(i, s)| (s.modes.join(" → "), s.cost, search.chosen == Some(i)))
+            .map(|(i, s)| (join_modes(&s.modes), s.cost, search.chosen == Some(i)))
             .collect();
         Graph {
             nodes,
@@ -98,20 +102,19 @@ impl Graph {
     }
 
     fn from_segments(plan: &Plan) -> Graph {
-        let contacts_of = |mode: &str| -> Vec<String> {
-            let mut out = Vec::new();
-            let model = wholearm_planner::model::Model::new(&plan.scenario);
-            for (f, l, _) in super::scene::parse_label(&model, mode) {
-                out.push(format!("{}.{}", f + 1, l + 1));
-            }
-            out
+        let model = Model::new(&plan.scenario);
+        let contacts_of = |mode: &ModeLabel| -> Vec<String> {
+            label_links(&model, mode)
+                .into_iter()
+                .map(|(f, l, _)| format!("{}.{}", f + 1, l + 1))
+                .collect()
         };
-        let first = plan.segments.first().map_or_else(String::new, |s| s.mode.clone());
+        let first = plan.segments.first().map_or_else(ModeLabel::new, |s| s.mode.clone());
         let mut nodes = vec![Node {
             id: 0,
             grasp: 0,
             t_s: 0.0,
-            mode: "start".into(),
+            mode: NodeMode::Start,
             contacts: contacts_of(&first),
             parent: None,
             cost: 0.0,
@@ -122,7 +125,7 @@ impl Graph {
                 id: i + 1,
                 grasp: 0,
                 t_s: s.t1_s,
-                mode: s.mode.clone(),
+                mode: NodeMode::Mode(s.mode.clone()),
                 contacts: contacts_of(&s.mode),
                 parent: Some(i),
                 cost: f64::NAN,
@@ -134,12 +137,8 @@ impl Graph {
                 new_contact: false,
             });
         }
-        let label = plan
-            .segments
-            .iter()
-            .map(|s| s.mode.as_str())
-            .collect::<Vec<_>>()
-            .join(" → ");
+        let modes: Vec<ModeLabel> = plan.segments.iter().map(|s| s.mode.clone()).collect();
+        let label = join_modes(&modes);
         Graph {
             chosen_nodes: nodes.iter().map(|n| n.id).collect(),
             chosen_edges: edges.iter().map(|e| (e.from, e.to)).collect(),
@@ -152,10 +151,9 @@ impl Graph {
     }
 
     fn node_label(&self, node: &Node) -> String {
-        if node.mode == "start" {
-            format!("grasp {} · 0 s", node.grasp + 1)
-        } else {
-            format!("{} · {:.3} s", node.mode, node.t_s)
+        match &node.mode {
+            NodeMode::Start => format!("grasp {} · 0 s", node.grasp + 1),
+            NodeMode::Mode(m) => format!("{m} · {:.3} s", node.t_s),
         }
     }
 
@@ -213,18 +211,33 @@ impl Graph {
         self.nodes.iter().find(|n| n.id == id)
     }
 
-    /// The SVG picture.
+    /// The SVG picture: a header with the complete sequences, the time axis,
+    /// the edges under the nodes, and a legend line.
     pub fn svg(&self, title: &str) -> String {
-        let (rows, n_rows) = self.rows();
-        let row_h = 40.0;
-        let (left, right, top) = (100.0, 110.0, 86.0);
-        let plot_w = 900.0;
-        let width = left + plot_w + right;
-        let height = top + n_rows.max(1.0) * row_h + 60.0;
-        let x_of = |t: f64| left + plot_w * (t / self.duration_s).clamp(0.0, 1.0);
-        let y_of = |id: usize| top + rows.get(&id).copied().unwrap_or(0.0) * row_h + 0.5 * row_h;
-        let mut s = open(width, height, "graph", "");
+        let layout = Layout::new(self);
+        let mut s = open(layout.width(), layout.height(), "graph", "");
         let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
+        self.svg_header(&mut s, title);
+        self.svg_axis(&mut s, &layout);
+        for e in &self.edges {
+            self.svg_edge(&mut s, &layout, e);
+        }
+        for node in &self.nodes {
+            self.svg_node(&mut s, &layout, node);
+        }
+        let _ = writeln!(
+            s,
+            "<text x=\"12\" y=\"{}\" font-size=\"11\" fill=\"#555\">node: mode of the segment reaching it · time; edge: \
+             switching order (dashed: a new whole-arm contact, +link); double ring: goal; left: the root of each initial grasp</text>",
+            n(layout.height() - 8.0)
+        );
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// The title line and one line per complete sequence (at most
+    /// [`SEQUENCE_LINES`] distinct rows).
+    fn svg_header(&self, s: &mut String, title: &str) {
         let _ = writeln!(
             s,
             "<text x=\"12\" y=\"22\" font-size=\"16\" font-weight=\"bold\">{} — contact-mode transition graph \
@@ -244,34 +257,37 @@ impl Graph {
                 "<text class=\"sequence{}\" x=\"12\" y=\"{}\" font-size=\"12\" fill=\"{}\">sequence {}: {}, cost {:.2} \
                  N²m²s{}</text>",
                 if *chosen { " chosen" } else { "" },
-                n(42.0 + 15.0 * i.min(2) as f64),
-                if *chosen { "#c62828" } else { "#333" },
+                n(SEQUENCE_Y + SEQUENCE_DY * i.min(SEQUENCE_LINES - 1) as f64),
+                if *chosen { CHOSEN } else { "#333" },
                 i + 1,
                 esc(label),
                 cost,
                 if *chosen { " (chosen, in red)" } else { "" }
             );
         }
-        // Time axis.
-        let axis_y = top + n_rows.max(1.0) * row_h + 10.0;
+    }
+
+    /// The time axis under the graph, a tick every [`TICK_S`].
+    fn svg_axis(&self, s: &mut String, layout: &Layout) {
+        let axis_y = layout.axis_y();
         let _ = writeln!(
             s,
             "<g class=\"axis\" font-size=\"11\"><line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#555\"/>",
-            n(left),
+            n(LEFT),
             n(axis_y),
-            n(left + plot_w),
+            n(LEFT + PLOT_W),
             n(axis_y)
         );
-        let ticks = (self.duration_s / 0.25).round().max(1.0) as usize;
+        let ticks = (self.duration_s / TICK_S).round().max(1.0) as usize;
         for k in 0..=ticks {
             let t = self.duration_s * k as f64 / ticks as f64;
-            let x = x_of(t);
+            let x = layout.x_of(t);
             let _ = writeln!(
                 s,
                 "<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#eee\"/><text x=\"{}\" y=\"{}\" \
                  text-anchor=\"middle\">{:.2}</text>",
                 n(x),
-                n(top),
+                n(TOP),
                 n(x),
                 n(axis_y),
                 n(x),
@@ -282,135 +298,126 @@ impl Graph {
         let _ = writeln!(
             s,
             "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">time of the subgoal, s</text></g>",
-            n(left + 0.5 * plot_w),
+            n(LEFT + 0.5 * PLOT_W),
             n(axis_y + 30.0)
         );
-        // Edges under nodes.
-        for e in &self.edges {
-            let (x0, y0, x1, y1) = (
-                x_of(self.node(e.from).map_or(0.0, |n| n.t_s)),
-                y_of(e.from),
-                x_of(self.node(e.to).map_or(0.0, |n| n.t_s)),
-                y_of(e.to),
-            );
-            let chosen = self.chosen_edges.contains(&(e.from, e.to));
-            let xm = 0.5 * (x0 + x1);
+    }
+
+    /// One edge: a curve from subgoal to subgoal, its switching order in a
+    /// circle at the middle, and the new contacts under it.
+    fn svg_edge(&self, s: &mut String, layout: &Layout, e: &Edge) {
+        let (x0, y0, x1, y1) = (
+            layout.x_of(self.node(e.from).map_or(0.0, |n| n.t_s)),
+            layout.y_of(e.from),
+            layout.x_of(self.node(e.to).map_or(0.0, |n| n.t_s)),
+            layout.y_of(e.to),
+        );
+        let chosen = self.chosen_edges.contains(&(e.from, e.to));
+        let xm = 0.5 * (x0 + x1);
+        let _ = writeln!(
+            s,
+            "<g class=\"graph-edge{}\" data-from=\"{}\" data-to=\"{}\" data-order=\"{}\"><path d=\"M{} {} C{} {} {} \
+             {} {} {}\" fill=\"none\" stroke=\"{}\" stroke-width=\"{}\"{}/>",
+            if chosen { " chosen" } else { "" },
+            e.from,
+            e.to,
+            e.order,
+            n(x0),
+            n(y0),
+            n(xm),
+            n(y0),
+            n(xm),
+            n(y1),
+            n(x1),
+            n(y1),
+            if chosen { CHOSEN } else { "#9e9e9e" },
+            if chosen { 3 } else { 1 },
+            if e.new_contact { " stroke-dasharray=\"5 3\"" } else { "" }
+        );
+        let (ex, ey) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        let color = if chosen { CHOSEN } else { "#757575" };
+        let _ = writeln!(
+            s,
+            "<circle cx=\"{}\" cy=\"{}\" r=\"6.5\" fill=\"white\" stroke=\"{color}\" stroke-width=\"1\"/>\
+             <text x=\"{}\" y=\"{}\" font-size=\"9\" text-anchor=\"middle\" fill=\"{color}\">{}</text>",
+            n(ex),
+            n(ey),
+            n(ex),
+            n(ey + 3.2),
+            e.order
+        );
+        if e.new_contact {
             let _ = writeln!(
                 s,
-                "<g class=\"graph-edge{}\" data-from=\"{}\" data-to=\"{}\" data-order=\"{}\"><path d=\"M{} {} C{} {} {} \
-                 {} {} {}\" fill=\"none\" stroke=\"{}\" stroke-width=\"{}\"{}/>",
-                if chosen { " chosen" } else { "" },
-                e.from,
-                e.to,
-                e.order,
-                n(x0),
-                n(y0),
-                n(xm),
-                n(y0),
-                n(xm),
-                n(y1),
-                n(x1),
-                n(y1),
-                if chosen { "#c62828" } else { "#9e9e9e" },
-                if chosen { 3 } else { 1 },
-                if e.new_contact { " stroke-dasharray=\"5 3\"" } else { "" }
-            );
-            let new = if e.new_contact {
-                let (a, b) = (self.node(e.from), self.node(e.to));
-                let added: Vec<String> = match (a, b) {
-                    (Some(a), Some(b)) => b.contacts.iter().filter(|c| !a.contacts.contains(c)).cloned().collect(),
-                    _ => Vec::new(),
-                };
-                format!(" +{}", added.join(","))
-            } else {
-                String::new()
-            };
-            let (ex, ey) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-            let color = if chosen { "#c62828" } else { "#757575" };
-            let _ = writeln!(
-                s,
-                "<circle cx=\"{}\" cy=\"{}\" r=\"6.5\" fill=\"white\" stroke=\"{color}\" stroke-width=\"1\"/>\
-                 <text x=\"{}\" y=\"{}\" font-size=\"9\" text-anchor=\"middle\" fill=\"{color}\">{}</text>",
+                "<text x=\"{}\" y=\"{}\" font-size=\"9\" text-anchor=\"middle\" fill=\"{color}\">{}</text>",
                 n(ex),
-                n(ey),
-                n(ex),
-                n(ey + 3.2),
-                e.order
+                n(ey + 16.0),
+                esc(&format!("+{}", self.added_contacts(e).join(",")))
             );
-            if !new.is_empty() {
-                let _ = writeln!(
-                    s,
-                    "<text x=\"{}\" y=\"{}\" font-size=\"9\" text-anchor=\"middle\" fill=\"{color}\">{}</text>",
-                    n(ex),
-                    n(ey + 16.0),
-                    esc(new.trim())
-                );
-            }
-            s.push_str("</g>\n");
         }
-        for node in &self.nodes {
-            let (x, y) = (x_of(node.t_s), y_of(node.id));
-            let chosen = self.chosen_nodes.contains(&node.id);
-            let goal = (node.t_s - self.duration_s).abs() < 1e-9;
+        s.push_str("</g>\n");
+    }
+
+    /// Contacts at the end of `e` that its start lacks.
+    fn added_contacts(&self, e: &Edge) -> Vec<String> {
+        match (self.node(e.from), self.node(e.to)) {
+            (Some(a), Some(b)) => b.contacts.iter().filter(|c| !a.contacts.contains(c)).cloned().collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// One subgoal: a dot (ringed at the goal) and its label, roots on their
+    /// left, others above or below alternating with depth so that short
+    /// segments stay legible.
+    fn svg_node(&self, s: &mut String, layout: &Layout, node: &Node) {
+        let (x, y) = (layout.x_of(node.t_s), layout.y_of(node.id));
+        let chosen = self.chosen_nodes.contains(&node.id);
+        let goal = (node.t_s - self.duration_s).abs() < SAME_TIME_S;
+        let mode = esc(&node.mode.to_string());
+        let _ = writeln!(
+            s,
+            "<g class=\"graph-node{}\" id=\"node-{}\" data-t-s=\"{}\" data-mode=\"{mode}\"><title>node {}: {mode} at {:.3} \
+             s, contacts {}, cost {:.3}</title>",
+            if chosen { " chosen" } else { "" },
+            node.id,
+            node.t_s,
+            node.id,
+            node.t_s,
+            esc(&node.contacts.join(" ")),
+            node.cost
+        );
+        let stroke = if chosen { CHOSEN } else { "#333" };
+        if goal {
             let _ = writeln!(
                 s,
-                "<g class=\"graph-node{}\" id=\"node-{}\" data-t-s=\"{}\" data-mode=\"{}\"><title>node {}: {} at {:.3} \
-                 s, contacts {}, cost {:.3}</title>",
-                if chosen { " chosen" } else { "" },
-                node.id,
-                node.t_s,
-                esc(&node.mode),
-                node.id,
-                esc(&node.mode),
-                node.t_s,
-                esc(&node.contacts.join(" ")),
-                node.cost
-            );
-            if goal {
-                let _ = writeln!(
-                    s,
-                    "<circle cx=\"{}\" cy=\"{}\" r=\"9\" fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\"/>",
-                    n(x),
-                    n(y),
-                    if chosen { "#c62828" } else { "#333" }
-                );
-            }
-            let _ = writeln!(
-                s,
-                "<circle cx=\"{}\" cy=\"{}\" r=\"5.5\" fill=\"{}\" stroke=\"{}\" stroke-width=\"1.5\"/>",
+                "<circle cx=\"{}\" cy=\"{}\" r=\"9\" fill=\"none\" stroke=\"{stroke}\" stroke-width=\"1.5\"/>",
                 n(x),
-                n(y),
-                if chosen { "#c62828" } else { "white" },
-                if chosen { "#c62828" } else { "#333" }
-            );
-            // Roots are labelled on their left; other nodes above or below,
-            // alternating with depth so that short segments stay legible.
-            let depth = self.depth(node.id);
-            let (lx, ly, anchor) = if node.parent.is_none() {
-                (x - 10.0, y + 4.0, "end")
-            } else if depth.is_multiple_of(2) {
-                (x - 4.0, y - 10.0, "start")
-            } else {
-                (x - 4.0, y + 19.0, "start")
-            };
-            let _ = writeln!(
-                s,
-                "<text x=\"{}\" y=\"{}\" text-anchor=\"{anchor}\" font-size=\"11\" fill=\"{}\" stroke=\"white\" \
-                 stroke-width=\"3\" paint-order=\"stroke\">{}</text></g>",
-                n(lx),
-                n(ly),
-                if chosen { "#c62828" } else { "#222" },
-                esc(&self.node_label(node))
+                n(y)
             );
         }
         let _ = writeln!(
             s,
-            "<text x=\"12\" y=\"{}\" font-size=\"11\" fill=\"#555\">node: mode of the segment reaching it · time; edge: \
-             switching order (dashed: a new whole-arm contact, +link); double ring: goal; left: the root of each initial grasp</text>",
-            n(height - 8.0)
+            "<circle cx=\"{}\" cy=\"{}\" r=\"5.5\" fill=\"{}\" stroke=\"{stroke}\" stroke-width=\"1.5\"/>",
+            n(x),
+            n(y),
+            if chosen { CHOSEN } else { "white" }
         );
-        s.push_str("</svg>\n");
-        s
+        let (lx, ly, anchor) = if node.parent.is_none() {
+            (x - 10.0, y + 4.0, "end")
+        } else if self.depth(node.id).is_multiple_of(2) {
+            (x - 4.0, y - 10.0, "start")
+        } else {
+            (x - 4.0, y + 19.0, "start")
+        };
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"{anchor}\" font-size=\"11\" fill=\"{}\" stroke=\"white\" \
+             stroke-width=\"3\" paint-order=\"stroke\">{}</text></g>",
+            n(lx),
+            n(ly),
+            if chosen { CHOSEN } else { "#222" },
+            esc(&self.node_label(node))
+        );
     }
 
     /// The same graph for Graphviz (`dot -Tsvg graph.dot`).
@@ -439,7 +446,7 @@ impl Graph {
                     s,
                     "    n{} [label=\"{}\\nt = {:.3} s\\ncontacts {}\"{}];",
                     node.id,
-                    q(&node.mode),
+                    q(&node.mode.to_string()),
                     node.t_s,
                     q(&node.contacts.join(" ")),
                     if chosen {
@@ -472,6 +479,69 @@ impl Graph {
     }
 }
 
+/// Colour of the chosen sequence.
+const CHOSEN: &str = "#c62828";
+/// Height of one row of the tree layout, px.
+const ROW_H: f64 = 40.0;
+/// Margin left of the time axis (root labels), px.
+const LEFT: f64 = 100.0;
+/// Margin right of the time axis, px.
+const RIGHT: f64 = 110.0;
+/// Height of the header above the first row, px.
+const TOP: f64 = 86.0;
+/// Width of the time axis, px.
+const PLOT_W: f64 = 900.0;
+/// Space under the rows for the axis and the legend line, px.
+const BOTTOM: f64 = 60.0;
+/// Baseline of the first sequence line, px, and the step between lines.
+const SEQUENCE_Y: f64 = 42.0;
+/// Step between sequence lines, px.
+const SEQUENCE_DY: f64 = 15.0;
+/// Rows of sequence lines in the header.
+const SEQUENCE_LINES: usize = 3;
+/// Spacing of the time axis's ticks, s.
+const TICK_S: f64 = 0.25;
+/// Subgoal times closer than this are the same (the goal), s.
+const SAME_TIME_S: f64 = 1e-9;
+
+/// Where the graph's rows and times are drawn.
+struct Layout {
+    rows: BTreeMap<usize, f64>,
+    n_rows: f64,
+    duration_s: f64,
+}
+
+impl Layout {
+    fn new(graph: &Graph) -> Layout {
+        let (rows, n_rows) = graph.rows();
+        Layout {
+            rows,
+            n_rows: n_rows.max(1.0),
+            duration_s: graph.duration_s,
+        }
+    }
+
+    fn width(&self) -> f64 {
+        LEFT + PLOT_W + RIGHT
+    }
+
+    fn height(&self) -> f64 {
+        TOP + self.n_rows * ROW_H + BOTTOM
+    }
+
+    fn axis_y(&self) -> f64 {
+        TOP + self.n_rows * ROW_H + 10.0
+    }
+
+    fn x_of(&self, t: f64) -> f64 {
+        LEFT + PLOT_W * (t / self.duration_s).clamp(0.0, 1.0)
+    }
+
+    fn y_of(&self, id: usize) -> f64 {
+        TOP + self.rows.get(&id).copied().unwrap_or(0.0) * ROW_H + 0.5 * ROW_H
+    }
+}
+
 fn place(id: usize, children: &BTreeMap<usize, Vec<usize>>, rows: &mut BTreeMap<usize, f64>, next: &mut f64) -> f64 {
     if rows.contains_key(&id) {
         return rows[&id];
@@ -491,4 +561,9 @@ fn place(id: usize, children: &BTreeMap<usize, Vec<usize>>, rows: &mut BTreeMap<
     };
     rows.insert(id, row);
     row
+}
+
+/// Mode labels joined by arrows: `R1R2 → S1R2`.
+fn join_modes(modes: &[ModeLabel]) -> String {
+    modes.iter().map(ModeLabel::to_string).collect::<Vec<_>>().join(" → ")
 }

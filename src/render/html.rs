@@ -12,6 +12,7 @@
 use std::fmt::Write;
 
 use serde_json::{Value, json};
+use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::Plan;
 use wholearm_verify::verifier::{Trajectory, VerifyReport};
 
@@ -55,12 +56,12 @@ fn frame_json(f: &Frame) -> Value {
 }
 
 /// The realised mode of a rollout at `t` from its spans.
-fn rollout_mode(traj: &Trajectory, t: f64) -> String {
+fn rollout_mode(traj: &Trajectory, t: f64) -> ModeLabel {
     traj.modes
         .iter()
         .find(|m| t >= m.t0_s && t < m.t1_s)
         .or(traj.modes.last())
-        .map_or_else(String::new, |m| m.mode.clone())
+        .map_or_else(ModeLabel::new, |m| m.mode.clone())
 }
 
 /// The page's data: frame times and one view per plan/rollout.
@@ -348,7 +349,7 @@ pub fn page(
     let modes = plan
         .segments
         .iter()
-        .map(|s| s.mode.as_str())
+        .map(|s| s.mode.to_string())
         .collect::<Vec<_>>()
         .join(" → ");
     let switches = plan
@@ -376,7 +377,7 @@ pub fn page(
         "<p class=\"meta\">{} · seed {} · cost ({}) {:.4} · segments {} · switching at [{}] s · step {} s</p>",
         esc(&plan.generator),
         plan.seed,
-        esc(&plan.cost.kind),
+        esc(plan.cost.kind.name()),
         plan.cost.value,
         esc(&modes),
         switches,

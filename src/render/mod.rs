@@ -23,10 +23,9 @@ mod snapshots;
 pub(crate) mod svg;
 
 use wholearm_formats::plan::Plan;
-use wholearm_verify::verifier::{Trajectory, VerifyReport};
+use wholearm_verify::verifier::{Trajectory, VerifyReport, VerifySettings, rollout, verify_plan};
 
 use wholearm_planner::model::Model;
-use wholearm_planner::planner::SearchReport;
 
 pub use scene::{ContactDraw, Frame, LinkDraw, LinkKind};
 
@@ -73,9 +72,6 @@ pub enum RenderError {
     /// The plan has no planned states to draw.
     #[error("the plan has no planned states")]
     NoStates,
-    /// The plan's `search` field is present but is not a search report.
-    #[error("the plan's `search` field is not a search report: {0}")]
-    Search(String),
     /// A rollout does not fit the plan's hand.
     #[error("rollout `{name}`: {reason}")]
     Rollout {
@@ -119,11 +115,11 @@ pub fn render(
     for (name, traj) in rollouts {
         check_rollout(&model, name, traj)?;
     }
-    let search = search_report(plan)?;
+    let search = plan.search.as_ref().filter(|r| !r.graph.nodes.is_empty());
     let scene = scene::Scene::new(&model, plan, options);
     let title = options.title.clone().unwrap_or_else(|| plan.scenario.name.clone());
     let snapshots = snapshots::snapshots_svg(&scene, &model, plan, options, &title);
-    let graph = graph::Graph::new(plan, search.as_ref());
+    let graph = graph::Graph::new(plan, search);
     let graph_svg = graph.svg(&title);
     let graph_dot = graph.dot(&title);
     let plots = plots::plots_svg(&model, plan, rollouts, &title)?;
@@ -159,6 +155,20 @@ pub fn render(
             contents: page,
         },
     ])
+}
+
+/// The name of the verifier's rollout in the pictures.
+pub const LEMKE_ROLLOUT: &str = "lemke";
+
+/// Verify `plan` with the verifier's default settings, roll its torques out,
+/// and [`render`] it with the verdict and the rollout beside the plan: what
+/// `wholearm render` and `wholearm plan --report` write.
+/// Precondition: `plan` validated ([`Plan::validate`]).
+pub fn render_verified(plan: &Plan, options: &RenderOptions) -> Result<Vec<RenderedFile>, RenderError> {
+    let settings = VerifySettings::default();
+    let report = verify_plan(plan, &settings);
+    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
+    render(plan, Some(&report), &[(LEMKE_ROLLOUT, &traj)], options)
 }
 
 fn check_options(o: &RenderOptions) -> Result<(), RenderError> {
@@ -206,14 +216,4 @@ fn check_rollout(model: &Model, name: &str, traj: &Trajectory) -> Result<(), Ren
         }
     }
     Ok(())
-}
-
-/// The plan's search report; `None` when absent or empty (`plan --sequence`).
-fn search_report(plan: &Plan) -> Result<Option<SearchReport>, RenderError> {
-    if plan.search.is_null() || plan.search.as_object().is_some_and(|o| o.is_empty()) {
-        return Ok(None);
-    }
-    let report: SearchReport =
-        serde_json::from_value(plan.search.clone()).map_err(|e| RenderError::Search(e.to_string()))?;
-    Ok((!report.graph.nodes.is_empty()).then_some(report))
 }

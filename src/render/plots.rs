@@ -5,7 +5,7 @@
 use std::sync::Once;
 
 use plotters::prelude::*;
-use wholearm_formats::plan::Plan;
+use wholearm_formats::plan::{Plan, State};
 use wholearm_verify::verifier::Trajectory;
 
 use super::RenderError;
@@ -30,8 +30,14 @@ fn register_font() -> Result<(), RenderError> {
     result
 }
 
+/// Size of one panel, px.
 const PANEL: (u32, u32) = (620, 300);
+/// Height of the title band, px.
 const TITLE_H: u32 = 40;
+/// Millimetres per metre.
+const MM_PER_M: f64 = 1e3;
+/// Colour of the friction limits `±μ f_N`.
+const LIMIT_GREY: RGBColor = RGBColor(120, 120, 120);
 
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 78, 154),
@@ -70,10 +76,7 @@ fn series(label: impl Into<String>, color: RGBColor, dashed: bool, points: Vec<(
 }
 
 /// Samples of a rollout at about the plan's sampling interval: `(t, state)`.
-fn rollout_samples<'a>(
-    traj: &'a Trajectory,
-    every_s: f64,
-) -> impl Iterator<Item = (f64, &'a wholearm_formats::plan::State)> + 'a {
+fn rollout_samples<'a>(traj: &'a Trajectory, every_s: f64) -> impl Iterator<Item = (f64, &'a State)> + 'a {
     let stride = ((every_s / traj.dt_s).round() as usize).max(1);
     let last = traj.states.len() - 1;
     traj.states
@@ -83,14 +86,26 @@ fn rollout_samples<'a>(
         .map(move |(k, s)| (k as f64 * traj.dt_s, s))
 }
 
+/// Every panel: joint torques, object pose (plan and rollouts), the
+/// rollouts' deviation from the plan, and the contact forces of each link
+/// that ever touches.
 fn panels(model: &Model, plan: &Plan, rollouts: &[(&str, &Trajectory)]) -> Vec<Panel> {
-    let mut out = Vec::new();
     let sample_dt = if plan.states.len() > 1 {
         plan.states[1].t_s - plan.states[0].t_s
     } else {
         plan.dt_s
     };
-    // Joint torques.
+    let mut out = vec![torque_panel(model, plan, sample_dt)];
+    out.extend(pose_panels(plan, rollouts, sample_dt));
+    if !rollouts.is_empty() {
+        out.extend(deviation_panels(plan, rollouts));
+    }
+    out.extend(force_panels(model, plan));
+    out
+}
+
+/// The plan's joint torques, sampled at the planned states' interval.
+fn torque_panel(model: &Model, plan: &Plan, sample_dt: f64) -> Panel {
     let stride = ((sample_dt / plan.dt_s).round() as usize).max(1);
     let mut torques = Vec::new();
     for f in 0..model.fingers.len() {
@@ -111,48 +126,48 @@ fn panels(model: &Model, plan: &Plan, rollouts: &[(&str, &Trajectory)]) -> Vec<P
             ));
         }
     }
-    out.push(Panel {
+    Panel {
         title: "joint torques τ (the plan's torque trajectory)".into(),
         y_label: "τ, N·m".into(),
         series: torques,
-    });
-    // Object pose: plan and rollouts.
-    let mut pos = Vec::new();
-    let mut ang = Vec::new();
-    let plan_x: Vec<(f64, f64)> = plan.states.iter().map(|s| (s.t_s, s.state.object[0])).collect();
-    let plan_z: Vec<(f64, f64)> = plan.states.iter().map(|s| (s.t_s, s.state.object[1])).collect();
-    let plan_phi: Vec<(f64, f64)> = plan
-        .states
-        .iter()
-        .map(|s| (s.t_s, s.state.object[2].to_degrees()))
-        .collect();
-    pos.push(series("x, plan", PALETTE[0], false, plan_x));
-    pos.push(series("z, plan", PALETTE[1], false, plan_z));
-    ang.push(series("φ, plan", PALETTE[0], false, plan_phi));
+    }
+}
+
+/// The object's position and angle, planned (solid) and rolled out (dashed).
+fn pose_panels(plan: &Plan, rollouts: &[(&str, &Trajectory)], sample_dt: f64) -> [Panel; 2] {
+    let planned =
+        |f: &dyn Fn(&State) -> f64| -> Vec<(f64, f64)> { plan.states.iter().map(|s| (s.t_s, f(&s.state))).collect() };
+    let mut pos = vec![
+        series("x, plan", PALETTE[0], false, planned(&|s| s.object[0])),
+        series("z, plan", PALETTE[1], false, planned(&|s| s.object[1])),
+    ];
+    let mut ang = vec![series(
+        "φ, plan",
+        PALETTE[0],
+        false,
+        planned(&|s| s.object[2].to_degrees()),
+    )];
     for (r, (name, traj)) in rollouts.iter().enumerate() {
-        let c = PALETTE[(2 + r) % PALETTE.len()];
-        let pts: Vec<(f64, &wholearm_formats::plan::State)> = rollout_samples(traj, sample_dt).collect();
-        let (cx, cz) = (
-            PALETTE[(2 + 2 * r) % PALETTE.len()],
-            PALETTE[(3 + 2 * r) % PALETTE.len()],
-        );
+        let pts: Vec<(f64, &State)> = rollout_samples(traj, sample_dt).collect();
+        let rolled = |f: &dyn Fn(&State) -> f64| -> Vec<(f64, f64)> { pts.iter().map(|(t, s)| (*t, f(s))).collect() };
+        let color = |k: usize| PALETTE[k % PALETTE.len()];
         pos.push(series(
             format!("x, {name}"),
-            cx,
+            color(2 + 2 * r),
             true,
-            pts.iter().map(|(t, s)| (*t, s.object[0])).collect(),
+            rolled(&|s| s.object[0]),
         ));
         pos.push(series(
             format!("z, {name}"),
-            cz,
+            color(3 + 2 * r),
             true,
-            pts.iter().map(|(t, s)| (*t, s.object[1])).collect(),
+            rolled(&|s| s.object[1]),
         ));
         ang.push(series(
             format!("φ, {name}"),
-            c,
+            color(2 + r),
             true,
-            pts.iter().map(|(t, s)| (*t, s.object[2].to_degrees())).collect(),
+            rolled(&|s| s.object[2].to_degrees()),
         ));
     }
     let vs = if rollouts.is_empty() {
@@ -163,45 +178,56 @@ fn panels(model: &Model, plan: &Plan, rollouts: &[(&str, &Trajectory)]) -> Vec<P
             rollouts.iter().map(|r| r.0).collect::<Vec<_>>().join(", ")
         )
     };
-    out.push(Panel {
-        title: format!("object position{vs} (dashed: rollouts)"),
-        y_label: "m".into(),
-        series: pos,
-    });
-    out.push(Panel {
-        title: format!("object angle φ{vs}"),
-        y_label: "φ, degrees".into(),
-        series: ang,
-    });
-    if !rollouts.is_empty() {
-        let mut dp = Vec::new();
-        let mut da = Vec::new();
-        for (r, (name, traj)) in rollouts.iter().enumerate() {
-            let c = PALETTE[(2 + r) % PALETTE.len()];
-            let mut p = Vec::new();
-            let mut a = Vec::new();
-            for s in &plan.states {
-                let k = (s.t_s / traj.dt_s).round() as usize;
-                let Some(x) = traj.states.get(k) else { continue };
-                let d = (x.object[0] - s.state.object[0]).hypot(x.object[1] - s.state.object[1]);
-                p.push((s.t_s, 1e3 * d));
-                a.push((s.t_s, (x.object[2] - s.state.object[2]).to_degrees()));
-            }
-            dp.push(series(format!("|Δ(x, z)|, {name}"), c, false, p));
-            da.push(series(format!("Δφ, {name}"), c, false, a));
+    [
+        Panel {
+            title: format!("object position{vs} (dashed: rollouts)"),
+            y_label: "m".into(),
+            series: pos,
+        },
+        Panel {
+            title: format!("object angle φ{vs}"),
+            y_label: "φ, degrees".into(),
+            series: ang,
+        },
+    ]
+}
+
+/// Each rollout's distance from the planned object position and angle, at
+/// the planned states' times.
+fn deviation_panels(plan: &Plan, rollouts: &[(&str, &Trajectory)]) -> [Panel; 2] {
+    let mut dp = Vec::new();
+    let mut da = Vec::new();
+    for (r, (name, traj)) in rollouts.iter().enumerate() {
+        let c = PALETTE[(2 + r) % PALETTE.len()];
+        let mut p = Vec::new();
+        let mut a = Vec::new();
+        for s in &plan.states {
+            let k = (s.t_s / traj.dt_s).round() as usize;
+            let Some(x) = traj.states.get(k) else { continue };
+            let d = (x.object[0] - s.state.object[0]).hypot(x.object[1] - s.state.object[1]);
+            p.push((s.t_s, MM_PER_M * d));
+            a.push((s.t_s, (x.object[2] - s.state.object[2]).to_degrees()));
         }
-        out.push(Panel {
+        dp.push(series(format!("|Δ(x, z)|, {name}"), c, false, p));
+        da.push(series(format!("Δφ, {name}"), c, false, a));
+    }
+    [
+        Panel {
             title: "rollout − plan: object position".into(),
             y_label: "mm".into(),
             series: dp,
-        });
-        out.push(Panel {
+        },
+        Panel {
             title: "rollout − plan: object angle".into(),
             y_label: "degrees".into(),
             series: da,
-        });
-    }
-    // Contact forces, one panel per link that ever touches.
+        },
+    ]
+}
+
+/// One panel per link that ever touches: planned `f_N`, `f_T` and the
+/// friction limits `±μ f_N`, in runs where the link is in contact.
+fn force_panels(model: &Model, plan: &Plan) -> Vec<Panel> {
     let mut links: Vec<(usize, usize)> = plan
         .states
         .iter()
@@ -209,50 +235,45 @@ fn panels(model: &Model, plan: &Plan, rollouts: &[(&str, &Trajectory)]) -> Vec<P
         .collect();
     links.sort();
     links.dedup();
-    for (f, l) in links {
-        let mut fnr: Vec<Vec<(f64, f64)>> = Vec::new();
-        let mut ftr: Vec<Vec<(f64, f64)>> = Vec::new();
-        let mut up: Vec<Vec<(f64, f64)>> = Vec::new();
-        let mut lo: Vec<Vec<(f64, f64)>> = Vec::new();
-        let mut open = false;
-        for s in &plan.states {
-            match s.contacts.iter().find(|c| c.finger == f && c.link == l) {
-                Some(c) => {
-                    if !open {
-                        for v in [&mut fnr, &mut ftr, &mut up, &mut lo] {
-                            v.push(Vec::new());
-                        }
-                        open = true;
-                    }
-                    let lim = model.mu * c.f_n;
-                    fnr.last_mut().expect("a run is open").push((s.t_s, c.f_n));
-                    ftr.last_mut().expect("a run is open").push((s.t_s, c.f_t));
-                    up.last_mut().expect("a run is open").push((s.t_s, lim));
-                    lo.last_mut().expect("a run is open").push((s.t_s, -lim));
-                }
-                None => open = false,
-            }
-        }
-        let grey = RGBColor(120, 120, 120);
-        let mk = |label: String, color, dashed, width, runs| Series {
-            label,
-            color,
-            dashed,
-            width,
-            runs,
+    links.into_iter().map(|(f, l)| force_panel(model, plan, f, l)).collect()
+}
+
+fn force_panel(model: &Model, plan: &Plan, f: usize, l: usize) -> Panel {
+    // Runs of f_N, f_T, +μ f_N, −μ f_N.
+    let mut runs: [Vec<Vec<(f64, f64)>>; 4] = Default::default();
+    let mut open = false;
+    for s in &plan.states {
+        let Some(c) = s.contacts.iter().find(|c| c.finger == f && c.link == l) else {
+            open = false;
+            continue;
         };
-        out.push(Panel {
-            title: format!("contact forces on the object, finger {} link {}", f + 1, l + 1),
-            y_label: "N".into(),
-            series: vec![
-                mk("f_N".into(), PALETTE[0], false, 2, fnr),
-                mk("f_T".into(), PALETTE[1], false, 2, ftr),
-                mk(format!("±μ f_N (μ = {})", model.mu), grey, true, 1, up),
-                mk(String::new(), grey, true, 1, lo),
-            ],
-        });
+        if !open {
+            runs.iter_mut().for_each(|r| r.push(Vec::new()));
+            open = true;
+        }
+        let lim = model.mu * c.f_n;
+        for (r, y) in runs.iter_mut().zip([c.f_n, c.f_t, lim, -lim]) {
+            r.last_mut().expect("a run is open").push((s.t_s, y));
+        }
     }
-    out
+    let [fnr, ftr, up, lo] = runs;
+    let mk = |label: String, color, dashed, width, runs| Series {
+        label,
+        color,
+        dashed,
+        width,
+        runs,
+    };
+    Panel {
+        title: format!("contact forces on the object, finger {} link {}", f + 1, l + 1),
+        y_label: "N".into(),
+        series: vec![
+            mk("f_N".into(), PALETTE[0], false, 2, fnr),
+            mk("f_T".into(), PALETTE[1], false, 2, ftr),
+            mk(format!("±μ f_N (μ = {})", model.mu), LIMIT_GREY, true, 1, up),
+            mk(String::new(), LIMIT_GREY, true, 1, lo),
+        ],
+    }
 }
 
 /// The whole `plots.svg`.
@@ -279,7 +300,7 @@ pub fn plots_svg(
                 "{title} — plan time series; segments: {}; dashed verticals: switching times",
                 plan.segments
                     .iter()
-                    .map(|s| s.mode.as_str())
+                    .map(|s| s.mode.to_string())
                     .collect::<Vec<_>>()
                     .join(" → ")
             ),

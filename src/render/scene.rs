@@ -1,6 +1,7 @@
 //! What is drawn at one instant: link segments, object pose, contacts and
 //! their forces, computed with the planner's [`Model`] from a state.
 
+use wholearm_formats::mode::{ContactKind, ModeLabel};
 use wholearm_formats::plan::{Plan, PlannedSample, State};
 
 use super::RenderOptions;
@@ -184,15 +185,18 @@ pub fn norm(v: [f64; 2]) -> f64 {
     v[0].hypot(v[1])
 }
 
+/// Times closer than this many plan steps are the same instant.
+const SAME_TIME_STEPS: f64 = 0.25;
+
 /// The mode label of the plan's segment in force at `t` (at a switching
 /// time, the segment that starts there).
 pub fn plan_mode_at(plan: &Plan, t: f64) -> String {
-    let eps = 0.25 * plan.dt_s;
+    let eps = SAME_TIME_STEPS * plan.dt_s;
     plan.segments
         .iter()
         .find(|s| t >= s.t0_s - eps && t < s.t1_s - eps)
         .or(plan.segments.last())
-        .map_or_else(String::new, |s| s.mode.clone())
+        .map_or_else(String::new, |s| s.mode.to_string())
 }
 
 fn plan_frame(model: &Model, plan: &Plan, s: &PlannedSample) -> Frame {
@@ -207,7 +211,7 @@ fn plan_frame(model: &Model, plan: &Plan, s: &PlannedSample) -> Frame {
             ContactDraw {
                 finger: c.finger,
                 link: c.link,
-                rolling: c.mode == "R",
+                rolling: c.mode == ContactKind::Rolling,
                 point: c.point_m,
                 normal,
                 f_n: c.f_n,
@@ -239,9 +243,9 @@ fn plan_frame(model: &Model, plan: &Plan, s: &PlannedSample) -> Frame {
 
 /// A rollout's frame: poses from `state`, link kinds from the realised
 /// `mode` label (the verifier's syntax; palm tokens are ignored).
-pub fn state_frame(model: &Model, state: &State, t_s: f64, mode: &str) -> Frame {
+pub fn state_frame(model: &Model, state: &State, t_s: f64, mode: &ModeLabel) -> Frame {
     let mut links = links_at(model, state);
-    for (finger, link, rolling) in parse_label(model, mode) {
+    for (finger, link, rolling) in label_links(model, mode) {
         if let Some(l) = links.iter_mut().find(|l| l.finger == finger && l.link == link) {
             l.kind = if rolling { LinkKind::Rolling } else { LinkKind::Sliding };
         }
@@ -285,47 +289,12 @@ pub fn inward_normal(model: &Model, q: [f64; 3], p: [f64; 2]) -> [f64; 2] {
     if n > 0.0 { [-g[0] / n, -g[1] / n] } else { [0.0, 0.0] }
 }
 
-/// Contacts of a mode label: `(finger, link, rolling)`, 0-based. Accepts the
-/// planner's and the verifier's labels (`R1R2`, `S1.1S1R2`, `RP`); unknown
-/// tokens and palm contacts are skipped.
-pub fn parse_label(model: &Model, label: &str) -> Vec<(usize, usize, bool)> {
-    let chars: Vec<char> = label.chars().collect();
-    let mut out = Vec::new();
-    let mut i = 0;
-    let number = |i: &mut usize| {
-        let start = *i;
-        while *i < chars.len() && chars[*i].is_ascii_digit() {
-            *i += 1;
-        }
-        chars[start..*i].iter().collect::<String>().parse::<usize>().ok()
-    };
-    while i < chars.len() {
-        let rolling = match chars[i] {
-            'R' => true,
-            'S' => false,
-            _ => {
-                i += 1;
-                continue;
-            }
-        };
-        i += 1;
-        let Some(finger) = number(&mut i) else {
-            continue; // a palm token (`RP`) or junk
-        };
-        let link = if i < chars.len() && chars[i] == '.' {
-            i += 1;
-            number(&mut i)
-        } else {
-            model.fingers.get(finger.wrapping_sub(1)).map(|f| f.links.len())
-        };
-        if let Some(link) = link
-            && finger >= 1
-            && finger <= model.fingers.len()
-            && link >= 1
-            && link <= model.fingers[finger - 1].links.len()
-        {
-            out.push((finger - 1, link - 1, rolling));
-        }
-    }
-    out
+/// Contacts of a mode label: `(finger, link, rolling)`, 0-based, resolved
+/// on `model`'s hand; palm contacts are skipped.
+pub fn label_links(model: &Model, label: &ModeLabel) -> Vec<(usize, usize, bool)> {
+    let links_per_finger: Vec<usize> = model.fingers.iter().map(|f| f.links.len()).collect();
+    label
+        .contacts(&links_per_finger)
+        .filter_map(|(kind, link)| link.map(|l| (l.finger, l.link, kind == ContactKind::Rolling)))
+        .collect()
 }

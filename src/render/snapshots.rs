@@ -6,7 +6,7 @@ use std::fmt::Write;
 use wholearm_formats::plan::Plan;
 
 use super::RenderOptions;
-use super::scene::{Frame, LinkKind, Scene, norm};
+use super::scene::{ContactDraw, Frame, LinkDraw, LinkKind, Scene, norm};
 use super::svg::{arrow, esc, n, open, time};
 use wholearm_planner::model::Model;
 
@@ -25,6 +25,14 @@ const PANEL_W: f64 = 280.0;
 const LABEL_H: f64 = 44.0;
 /// Columns of panels.
 const COLUMNS: usize = 4;
+/// Height of the legend band above the panels, px.
+const LEGEND_H: f64 = 96.0;
+/// Gap between panels and around them, px.
+const GAP: f64 = 12.0;
+/// Length of a force arrow's head, px.
+const ARROW_HEAD_PX: f64 = 8.0;
+/// Target length of the legend's force scale bar, px.
+const SCALE_BAR_PX: f64 = 40.0;
 
 /// World → screen mapping of one panel.
 #[derive(Clone, Copy)]
@@ -96,23 +104,21 @@ pub fn snapshots_svg(scene: &Scene, model: &Model, plan: &Plan, options: &Render
     let panel_h = bh * ppm;
     let cols = COLUMNS.min(picks.len()).max(1);
     let rows = picks.len().div_ceil(cols);
-    let legend_h = 96.0;
-    let gap = 12.0;
-    let width = gap + cols as f64 * (PANEL_W + gap);
-    let height = legend_h + rows as f64 * (panel_h + LABEL_H + gap) + gap;
+    let width = GAP + cols as f64 * (PANEL_W + GAP);
+    let height = LEGEND_H + rows as f64 * (panel_h + LABEL_H + GAP) + GAP;
     let extra = format!(
         " data-px-per-m=\"{ppm}\" data-force-scale-m-per-n=\"{}\" data-z-down=\"{}\"",
         scene.force_scale_m_per_n, scene.z_down
     );
     let mut s = open(width, height, "snapshots", &extra);
     let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
-    legend(&mut s, scene, model, plan, title, width);
+    legend(&mut s, scene, model, plan, title);
     for (slot, &(i, switch)) in picks.iter().enumerate() {
         let is_switch = switch.is_some();
         let (r, c) = (slot / cols, slot % cols);
         let origin = [
-            gap + c as f64 * (PANEL_W + gap),
-            legend_h + r as f64 * (panel_h + LABEL_H + gap),
+            GAP + c as f64 * (PANEL_W + GAP),
+            LEGEND_H + r as f64 * (panel_h + LABEL_H + GAP),
         ];
         let view = View {
             origin,
@@ -169,7 +175,17 @@ pub fn snapshots_svg(scene: &Scene, model: &Model, plan: &Plan, options: &Render
 
 /// Draw palm, goal outline, object, links, contact forces and friction cones.
 pub fn draw_frame(s: &mut String, view: &View, model: &Model, plan: &Plan, frame: &Frame, scene: &Scene) {
-    let (force_scale, cone_len) = (scene.force_scale_m_per_n, scene.cone_len_m);
+    draw_bodies(s, view, model, plan, frame);
+    for l in &frame.links {
+        draw_link(s, view, l);
+    }
+    for c in &frame.contacts {
+        draw_contact(s, view, model, scene, c);
+    }
+}
+
+/// The palm, the goal's outline, the object and its first axis.
+fn draw_bodies(s: &mut String, view: &View, model: &Model, plan: &Plan, frame: &Frame) {
     let [p0, p1] = model.palm.map(|p| view.pt(p));
     let _ = writeln!(
         s,
@@ -204,69 +220,75 @@ pub fn draw_frame(s: &mut String, view: &View, model: &Model, plan: &Plan, frame
         n(tip[0]),
         n(tip[1])
     );
-    for l in &frame.links {
-        let (color, width) = match l.kind {
-            LinkKind::Rolling => ROLLING,
-            LinkKind::Sliding => SLIDING,
-            LinkKind::Free => FREE,
-        };
-        let (a, b) = (view.pt(l.from), view.pt(l.to));
-        let _ = writeln!(
-            s,
-            "<line class=\"link link-{}\" data-finger=\"{}\" data-link=\"{}\" x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" \
-             stroke=\"{color}\" stroke-width=\"{}\" stroke-linecap=\"round\"/>",
-            l.kind.name(),
-            l.finger + 1,
-            l.link + 1,
-            n(a[0]),
-            n(a[1]),
-            n(b[0]),
-            n(b[1]),
-            n(width)
-        );
-        let _ = writeln!(
-            s,
-            "<circle class=\"joint\" cx=\"{}\" cy=\"{}\" r=\"3\" fill=\"white\" stroke=\"#222\"/>",
-            n(a[0]),
-            n(a[1])
-        );
-    }
+}
+
+/// A link, thick when rolling, thin when sliding, and its joint.
+fn draw_link(s: &mut String, view: &View, l: &LinkDraw) {
+    let (color, width) = match l.kind {
+        LinkKind::Rolling => ROLLING,
+        LinkKind::Sliding => SLIDING,
+        LinkKind::Free => FREE,
+    };
+    let (a, b) = (view.pt(l.from), view.pt(l.to));
+    let _ = writeln!(
+        s,
+        "<line class=\"link link-{}\" data-finger=\"{}\" data-link=\"{}\" x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" \
+         stroke=\"{color}\" stroke-width=\"{}\" stroke-linecap=\"round\"/>",
+        l.kind.name(),
+        l.finger + 1,
+        l.link + 1,
+        n(a[0]),
+        n(a[1]),
+        n(b[0]),
+        n(b[1]),
+        n(width)
+    );
+    let _ = writeln!(
+        s,
+        "<circle class=\"joint\" cx=\"{}\" cy=\"{}\" r=\"3\" fill=\"white\" stroke=\"#222\"/>",
+        n(a[0]),
+        n(a[1])
+    );
+}
+
+/// A planned contact: its friction cone and the force on the object (to the
+/// scene's scale), titled with its components.
+fn draw_contact(s: &mut String, view: &View, model: &Model, scene: &Scene, c: &ContactDraw) {
+    let (force_scale, cone_len) = (scene.force_scale_m_per_n, scene.cone_len_m);
     let half = model.mu.atan();
-    for c in &frame.contacts {
-        let p = c.point;
-        let side = |sign: f64| {
-            let (sn, cs) = (sign * half).sin_cos();
-            let d = [c.normal[0] * cs - c.normal[1] * sn, c.normal[0] * sn + c.normal[1] * cs];
-            view.pt([p[0] + cone_len * d[0] / cs, p[1] + cone_len * d[1] / cs])
-        };
-        let (o, l, r) = (view.pt(p), side(1.0), side(-1.0));
-        let _ = writeln!(
-            s,
-            "<path class=\"cone\" d=\"M{} {} L{} {} L{} {} Z\" fill=\"#4caf50\" fill-opacity=\"0.18\" \
-             stroke=\"#2e7d32\" stroke-width=\"0.8\"/>",
-            n(o[0]),
-            n(o[1]),
-            n(l[0]),
-            n(l[1]),
-            n(r[0]),
-            n(r[1])
+    let p = c.point;
+    let side = |sign: f64| {
+        let (sn, cs) = (sign * half).sin_cos();
+        let d = [c.normal[0] * cs - c.normal[1] * sn, c.normal[0] * sn + c.normal[1] * cs];
+        view.pt([p[0] + cone_len * d[0] / cs, p[1] + cone_len * d[1] / cs])
+    };
+    let (o, l, r) = (view.pt(p), side(1.0), side(-1.0));
+    let _ = writeln!(
+        s,
+        "<path class=\"cone\" d=\"M{} {} L{} {} L{} {} Z\" fill=\"#4caf50\" fill-opacity=\"0.18\" \
+         stroke=\"#2e7d32\" stroke-width=\"0.8\"/>",
+        n(o[0]),
+        n(o[1]),
+        n(l[0]),
+        n(l[1]),
+        n(r[0]),
+        n(r[1])
+    );
+    let end = [p[0] + force_scale * c.force[0], p[1] + force_scale * c.force[1]];
+    let b = view.pt(end);
+    let mut a = arrow(o, b, ARROW_HEAD_PX, "force", FORCE, 2.0);
+    if !a.is_empty() {
+        let title = format!(
+            "<title>finger {} link {}: f_N = {:.2} N, f_T = {:.2} N (|f| = {:.2} N)</title></g>",
+            c.finger + 1,
+            c.link + 1,
+            c.f_n,
+            c.f_t,
+            norm(c.force)
         );
-        let end = [p[0] + force_scale * c.force[0], p[1] + force_scale * c.force[1]];
-        let b = view.pt(end);
-        let mut a = arrow(o, b, 8.0, "force", FORCE, 2.0);
-        if !a.is_empty() {
-            let title = format!(
-                "<title>finger {} link {}: f_N = {:.2} N, f_T = {:.2} N (|f| = {:.2} N)</title></g>",
-                c.finger + 1,
-                c.link + 1,
-                c.f_n,
-                c.f_t,
-                norm(c.force)
-            );
-            a = a.replacen("</g>", &title, 1);
-        }
-        s.push_str(&a);
+        a = a.replacen("</g>", &title, 1);
     }
+    s.push_str(&a);
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -287,7 +309,7 @@ fn ellipse(s: &mut String, view: &View, model: &Model, q: [f64; 3], class: &str,
     );
 }
 
-fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str, width: f64) {
+fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str) {
     let _ = writeln!(
         s,
         "<text x=\"12\" y=\"22\" font-size=\"16\" font-weight=\"bold\">{} — snapshots of the plan ({} segments: {})</text>",
@@ -296,7 +318,7 @@ fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str
         esc(&plan
             .segments
             .iter()
-            .map(|g| g.mode.as_str())
+            .map(|g| g.mode.to_string())
             .collect::<Vec<_>>()
             .join(" → "))
     );
@@ -319,12 +341,12 @@ fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str
         );
         x += 150.0;
     }
-    // Force scale bar: a round force whose arrow is about 40 px long.
+    // Force scale bar: a round force whose arrow is about SCALE_BAR_PX long.
     let ppm = PANEL_W / (scene.bbox[2] - scene.bbox[0]);
     let px_per_n = scene.force_scale_m_per_n * ppm;
-    let bar_n = round_down_125(40.0 / px_per_n);
+    let bar_n = round_down_125(SCALE_BAR_PX / px_per_n);
     let s_len = bar_n * px_per_n;
-    s.push_str(&arrow([x, y], [x + s_len, y], 8.0, "force-scale", FORCE, 2.0));
+    s.push_str(&arrow([x, y], [x + s_len, y], ARROW_HEAD_PX, "force-scale", FORCE, 2.0));
     let _ = writeln!(
         s,
         "<text x=\"{}\" y=\"{}\">{} N of force on the object ({} m/N)</text>",
@@ -365,7 +387,6 @@ fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str
             n(0.1 * ppm)
         );
     }
-    let _ = width;
     s.push_str("</g>\n");
 }
 

@@ -34,8 +34,6 @@
 //!    doubtful case; the same decision as [`pmatrix_test`]), else
 //!    [`pmatrix_test`].
 
-use std::fmt::Write;
-
 use nalgebra::{DMatrix, DVector};
 
 use crate::contact::{
@@ -47,8 +45,9 @@ use crate::lemke::{LcpStatus, Lemke, SolvePath};
 use crate::pmatrix::pmatrix_test;
 use crate::pmatrix::{AUTO_EXHAUSTIVE_MAX_N, PMatrixReport, pmatrix_certified, pmatrix_small_certified};
 use crate::world::{ChainPose, Model, perp, sub};
+use wholearm_formats::mode::{ContactKind, ModeBody, ModeLabel, ModeToken};
 use wholearm_formats::plan::State;
-use wholearm_formats::scenario::Scenario;
+use wholearm_formats::scenario::{LinkRef, Scenario};
 
 /// The mode a contact is in, as the LCP solution says.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -66,12 +65,12 @@ pub enum ContactMode {
 }
 
 impl ContactMode {
-    /// `'R'`, `'S'`, or `None` when separated.
-    pub fn letter(self) -> Option<char> {
+    /// Rolling or sliding, or `None` when separated.
+    pub fn kind(self) -> Option<ContactKind> {
         match self {
             ContactMode::Separated => None,
-            ContactMode::Rolling => Some('R'),
-            ContactMode::SlidingPositive | ContactMode::SlidingNegative => Some('S'),
+            ContactMode::Rolling => Some(ContactKind::Rolling),
+            ContactMode::SlidingPositive | ContactMode::SlidingNegative => Some(ContactKind::Sliding),
         }
     }
 
@@ -169,7 +168,7 @@ pub struct InstantResult {
     /// asked for or when no contact is closed.
     pub pmatrix: Option<PMatrixReport>,
     /// Mode label of the realised mode (see [`mode_label`]).
-    pub mode: String,
+    pub mode: ModeLabel,
     /// Delassus matrix `D = Wᵀ M⁻¹ W` of the contacts (`2nc × 2nc`; rows and
     /// columns `N, T` per contact in the order of `contacts`), for
     /// [`a_matrix`] with other modes.
@@ -187,7 +186,7 @@ impl InstantResult {
             path: SolvePath::Trivial,
             lcp_size: 0,
             pmatrix: None,
-            mode: String::new(),
+            mode: ModeLabel::new(),
             delassus: DMatrix::zeros(0, 0),
         }
     }
@@ -203,48 +202,30 @@ pub enum TangentialHint {
     Stick,
 }
 
-/// The mode label of a set of contacts: in (finger, link) order, each
-/// closed contact gives `R` or `S`, the 1-based finger number, and
-/// `.<1-based link>` when the link is not the finger's last; a palm contact
-/// gives `RP` or `SP` (last). Separated contacts give nothing; no contact at
-/// all is `-`. Examples: `R1R2`, `S1R2`, `S1.1S1R2`.
-pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> String {
-    let mut s = String::with_capacity(4 * contacts.len() + 1);
-    mode_label_into(model, contacts, &mut s);
-    s
+/// The mode label of a set of contacts ([`wholearm_formats::mode`]): in
+/// (finger, link) order, each closed contact gives its kind and body (a palm
+/// contact last); separated contacts give nothing. Examples: `R1R2`, `S1R2`,
+/// `S1.1S1R2`, `RP`; no closed contact is `-`.
+pub fn mode_label(model: &Model, contacts: &[ContactResult]) -> ModeLabel {
+    let mut label = ModeLabel::new();
+    mode_label_into(model, contacts, &mut label);
+    label
 }
 
-/// [`mode_label`] into `s` (cleared first).
-fn mode_label_into(model: &Model, contacts: &[ContactResult], s: &mut String) {
-    s.clear();
+/// [`mode_label`] into `label` (cleared first, its storage kept).
+fn mode_label_into(model: &Model, contacts: &[ContactResult], label: &mut ModeLabel) {
+    label.clear();
     for c in contacts {
-        let Some(letter) = c.mode.letter() else {
+        let Some(kind) = c.mode.kind() else {
             continue;
         };
-        s.push(letter);
-        match (c.finger, c.link) {
-            (Some(f), Some(k)) => {
-                push_number(s, f + 1);
-                if k + 1 != model.fingers[f].links.len() {
-                    s.push('.');
-                    push_number(s, k + 1);
-                }
+        let body = match (c.finger, c.link) {
+            (Some(finger), Some(link)) => {
+                ModeBody::of_link(LinkRef { finger, link }, model.fingers[finger].links.len())
             }
-            _ => s.push('P'),
-        }
-    }
-    if s.is_empty() {
-        s.push('-');
-    }
-}
-
-/// Append the decimal digits of `v`.
-fn push_number(s: &mut String, v: usize) {
-    match char::from_digit(v as u32, 10) {
-        Some(c) if v < 10 => s.push(c),
-        _ => {
-            let _ = write!(s, "{v}");
-        }
+            _ => ModeBody::Palm,
+        };
+        label.push(ModeToken { kind, body });
     }
 }
 
@@ -760,7 +741,6 @@ impl Forward {
         out.lcp_size = 0;
         out.pmatrix = None;
         out.mode.clear();
-        out.mode.push('-');
         out.delassus = DMatrix::zeros(0, 0);
     }
 

@@ -24,6 +24,7 @@ use serde::Serialize;
 use crate::forward::{ContactMode, Forward, ForwardOptions, InstantResult, StateRef, TangentialHint};
 use crate::lemke::LcpStatus;
 use crate::world::Model;
+use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{Plan, State};
 use wholearm_formats::scenario::Scenario;
 
@@ -88,7 +89,7 @@ pub struct ModeSpan {
     /// End, s.
     pub t1_s: f64,
     /// Mode label (see [`crate::forward::mode_label`]).
-    pub mode: String,
+    pub mode: ModeLabel,
 }
 
 /// The per-step states of a rollout and what was seen along it.
@@ -108,7 +109,7 @@ pub struct Trajectory {
     /// Substeps at which `A` (21) of the realised mode was not a P-matrix.
     pub pmatrix_failures: usize,
     /// First such substep: time and mode label.
-    pub first_pmatrix_failure: Option<(f64, String)>,
+    pub first_pmatrix_failure: Option<(f64, ModeLabel)>,
     /// Smallest principal minor of `A` over the rollout (`+∞` if never formed).
     pub min_principal_minor: f64,
     /// Smallest principal minor of `A / max|aᵢⱼ|` (scale-free margin).
@@ -232,7 +233,7 @@ pub fn rollout_with_feedback(
     let mut th = initial.joint_angles_rad.clone();
     let mut thd = initial.joint_velocities_rad_s.clone();
     let mut hints = vec![TangentialHint::Auto; fw.bodies().len()];
-    let mut raw_modes: Vec<(usize, String)> = Vec::new(); // (substep index of start, label)
+    let mut raw_modes: Vec<(usize, ModeLabel)> = Vec::new(); // (substep index of start, label)
     traj.states.push(initial.clone());
     let mut torque = vec![0.0; nj];
     let mut res = InstantResult::empty();
@@ -324,13 +325,13 @@ pub fn rollout_with_feedback(
 /// Raw mode changes `(substep, label)` to spans; spans shorter than
 /// `min_len` substeps are absorbed by the span before them (the first by the
 /// one after), then equal neighbours are joined.
-fn merge_spans(raw: &[(usize, String)], total: usize, h: f64, min_len: usize) -> Vec<ModeSpan> {
-    let mut spans: Vec<(usize, usize, String)> = Vec::new();
+fn merge_spans(raw: &[(usize, ModeLabel)], total: usize, h: f64, min_len: usize) -> Vec<ModeSpan> {
+    let mut spans: Vec<(usize, usize, ModeLabel)> = Vec::new();
     for (i, (s0, m)) in raw.iter().enumerate() {
         let s1 = raw.get(i + 1).map_or(total, |r| r.0);
         spans.push((*s0, s1, m.clone()));
     }
-    let mut out: Vec<(usize, usize, String)> = Vec::new();
+    let mut out: Vec<(usize, usize, ModeLabel)> = Vec::new();
     for (s0, s1, m) in spans {
         let short = s1 - s0 < min_len;
         match out.last_mut() {

@@ -11,6 +11,7 @@ use std::fmt;
 
 use serde::Serialize;
 
+use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{Plan, State};
 use wholearm_verify::verifier::{ModeSpan, Trajectory, VerifySettings, rollout};
 
@@ -21,41 +22,12 @@ use super::{ReferenceSettings, ReferenceTrajectory, Tracking, rapier_rollout};
 type BodyId = Option<(usize, usize)>;
 
 /// The closed contacts of a mode label (`R1R2`, `S1.1S1R2`, `RP`): body and
-/// letter (`'R'`/`'S'`). `links_per_finger` resolves a token without
-/// `.<link>` to the finger's last link. Unknown tokens are skipped.
-fn parse_label(label: &str, links_per_finger: &[usize]) -> Vec<(BodyId, char)> {
-    let b = label.as_bytes();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < b.len() {
-        let letter = b[i] as char;
-        i += 1;
-        if letter != 'R' && letter != 'S' {
-            continue;
-        }
-        if i < b.len() && b[i] == b'P' {
-            out.push((None, letter));
-            i += 1;
-            continue;
-        }
-        let num = |i: &mut usize| {
-            let s = *i;
-            while *i < b.len() && b[*i].is_ascii_digit() {
-                *i += 1;
-            }
-            label[s..*i].parse::<usize>().ok()
-        };
-        let Some(f1) = num(&mut i) else { continue };
-        let mut link = None;
-        if i < b.len() && b[i] == b'.' {
-            i += 1;
-            link = num(&mut i).map(|l| l.saturating_sub(1));
-        }
-        let f = f1.saturating_sub(1);
-        let Some(&n) = links_per_finger.get(f) else { continue };
-        out.push((Some((f, link.unwrap_or(n.saturating_sub(1)))), letter));
-    }
-    out
+/// letter (`'R'`/`'S'`), resolved on a hand with `links_per_finger` links.
+fn closed_bodies(label: &ModeLabel, links_per_finger: &[usize]) -> Vec<(BodyId, char)> {
+    label
+        .contacts(links_per_finger)
+        .map(|(kind, link)| (link.map(|l| (l.finger, l.link)), kind.letter()))
+        .collect()
 }
 
 fn body_name(b: BodyId) -> String {
@@ -66,7 +38,12 @@ fn body_name(b: BodyId) -> String {
 }
 
 /// Per-step closed contacts (body, letter) from time-ordered spans, at the step midpoints.
-fn steps_from_spans(spans: &[(f64, f64, &str)], n_steps: usize, dt: f64, lpf: &[usize]) -> Vec<Vec<(BodyId, char)>> {
+fn steps_from_spans(
+    spans: &[(f64, f64, &ModeLabel)],
+    n_steps: usize,
+    dt: f64,
+    lpf: &[usize],
+) -> Vec<Vec<(BodyId, char)>> {
     let mut out = Vec::with_capacity(n_steps);
     let mut s = 0;
     for k in 0..n_steps {
@@ -75,15 +52,15 @@ fn steps_from_spans(spans: &[(f64, f64, &str)], n_steps: usize, dt: f64, lpf: &[
             s += 1;
         }
         out.push(match spans.get(s) {
-            Some(sp) if sp.0 <= t && t < sp.1 + 0.5 * dt => parse_label(sp.2, lpf),
+            Some(sp) if sp.0 <= t && t < sp.1 + 0.5 * dt => closed_bodies(sp.2, lpf),
             _ => Vec::new(),
         });
     }
     out
 }
 
-fn mode_spans(spans: &[ModeSpan]) -> Vec<(f64, f64, &str)> {
-    spans.iter().map(|s| (s.t0_s, s.t1_s, s.mode.as_str())).collect()
+fn mode_spans(spans: &[ModeSpan]) -> Vec<(f64, f64, &ModeLabel)> {
+    spans.iter().map(|s| (s.t0_s, s.t1_s, &s.mode)).collect()
 }
 
 /// Final and worst errors of one simulator's execution.
@@ -312,11 +289,7 @@ fn execution(
     rs.max_penetration_m = rapier.max_penetration_m;
 
     // Contact states per step.
-    let seg: Vec<(f64, f64, &str)> = plan
-        .segments
-        .iter()
-        .map(|s| (s.t0_s, s.t1_s, s.mode.as_str()))
-        .collect();
+    let seg: Vec<(f64, f64, &ModeLabel)> = plan.segments.iter().map(|s| (s.t0_s, s.t1_s, &s.mode)).collect();
     let planned = steps_from_spans(&seg, n, dt, &lpf);
     let lemke_c = steps_from_spans(&mode_spans(&lemke.modes), n, dt, &lpf);
     let mut bodies: Vec<BodyId> = Vec::new();
@@ -719,17 +692,15 @@ impl fmt::Display for SweepReport {
 
 #[cfg(test)]
 mod tests {
-    use super::parse_label;
+    use super::closed_bodies;
 
     #[test]
-    fn mode_labels_parse_to_bodies() {
+    fn mode_labels_resolve_to_bodies() {
         let lpf = [2, 2];
+        let bodies = |s: &str| closed_bodies(&s.parse().unwrap(), &lpf);
+        assert_eq!(bodies("R1R2"), vec![(Some((0, 1)), 'R'), (Some((1, 1)), 'R')]);
         assert_eq!(
-            parse_label("R1R2", &lpf),
-            vec![(Some((0, 1)), 'R'), (Some((1, 1)), 'R')]
-        );
-        assert_eq!(
-            parse_label("S1.1S1R2RP", &lpf),
+            bodies("S1.1S1R2RP"),
             vec![
                 (Some((0, 0)), 'S'),
                 (Some((0, 1)), 'S'),
@@ -737,6 +708,6 @@ mod tests {
                 (None, 'R')
             ]
         );
-        assert!(parse_label("-", &lpf).is_empty());
+        assert!(bodies("-").is_empty());
     }
 }

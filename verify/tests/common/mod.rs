@@ -133,16 +133,16 @@ pub fn constant_plan(sc: &Scenario, state: &State, tau: &[f64]) -> Plan {
         segments: vec![Segment {
             t0_s: 0.0,
             t1_s: sc.task.duration_s,
-            mode: "R1R2".into(),
+            mode: "R1R2".parse().expect("a valid label"),
         }],
         states: vec![sample(0.0), sample(sc.task.duration_s)],
         cost: Cost {
-            kind: "tau_squared".into(),
+            kind: wholearm_formats::scenario::CostKind::TauSquared,
             value: 0.0,
         },
         seed: 0,
         generator: "test".into(),
         initial_grasp: None,
-        search: serde_json::Value::Null,
+        search: None,
     }
 }

@@ -1,0 +1,202 @@
+//! The plan file's `search` block: what the planner's search produced (the
+//! transition graph of the paper's Fig. 10, the complete sequences, the
+//! failure table). The verifier ignores it; the renderer draws it.
+//!
+//! Every struct lists its fields in alphabetical order: that is the order of
+//! the keys in the file.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::mode::ModeLabel;
+use crate::scenario::{CostKind, FieldError};
+
+/// What a subgoal of the graph was reached by: `"start"` in files for a root.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum NodeMode {
+    /// The root of an initial grasp's tree.
+    Start,
+    /// The mode of the segment that reached the subgoal.
+    Mode(ModeLabel),
+}
+
+/// The file's text of [`NodeMode::Start`].
+const START: &str = "start";
+
+impl std::fmt::Display for NodeMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NodeMode::Start => f.write_str(START),
+            NodeMode::Mode(m) => write!(f, "{m}"),
+        }
+    }
+}
+
+impl Serialize for NodeMode {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for NodeMode {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<NodeMode, D::Error> {
+        let text = <std::borrow::Cow<'de, str>>::deserialize(d)?;
+        if text == START {
+            return Ok(NodeMode::Start);
+        }
+        text.parse().map(NodeMode::Mode).map_err(serde::de::Error::custom)
+    }
+}
+
+/// A subgoal of the graph (a node of Fig. 10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphNode {
+    /// Contacts at the subgoal, as `finger.link` (1-based).
+    pub contacts: Vec<String>,
+    /// Cost (31) accumulated from the root.
+    pub cost: f64,
+    /// Which initial grasp's tree it belongs to (rank in the family, 0-based).
+    pub grasp: usize,
+    /// Node id: its index in [`SearchGraph::nodes`].
+    pub id: usize,
+    /// Mode of the segment that reached it (`"start"` for a root).
+    pub mode: NodeMode,
+    /// Parent node, `None` for a root.
+    pub parent: Option<usize>,
+    /// Step index of the subgoal.
+    pub step: usize,
+    /// Time of the subgoal, s.
+    pub t_s: f64,
+}
+
+/// A segment of the graph (an edge of Fig. 10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphEdge {
+    /// Cost (31) of the segment.
+    pub cost: f64,
+    /// From node id.
+    pub from: usize,
+    /// Mode of the segment.
+    pub mode: ModeLabel,
+    /// Whether a new whole-arm contact was made at its end.
+    pub new_contact: bool,
+    /// Order of switching: the depth of the segment in its sequence (1 = first).
+    pub order: usize,
+    /// To node id.
+    pub to: usize,
+}
+
+/// The contact-mode transition graph.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchGraph {
+    /// Segments.
+    pub edges: Vec<GraphEdge>,
+    /// Subgoals.
+    pub nodes: Vec<GraphNode>,
+}
+
+/// A complete sequence found by the search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FoundSequence {
+    /// Cost (31).
+    pub cost: f64,
+    /// Rank of its initial grasp in the family (0-based).
+    pub grasp: usize,
+    /// Mode labels of the segments.
+    pub modes: Vec<ModeLabel>,
+    /// Node ids from the root to the goal.
+    pub nodes: Vec<usize>,
+    /// Switching times (interior), s.
+    pub switching_times_s: Vec<f64>,
+}
+
+/// Everything the search produced (the plan file's `search` block).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchReport {
+    /// Index in `sequences` of the chosen (minimum-cost) one.
+    pub chosen: Option<usize>,
+    /// Cost integrand.
+    pub cost_kind: CostKind,
+    /// Subgoal expansions in all.
+    pub expansions: usize,
+    /// How many segment tries each cause ended.
+    pub failures: BTreeMap<String, usize>,
+    /// The furthest time any subgoal reached, s.
+    pub furthest_time_s: f64,
+    /// The transition graph.
+    pub graph: SearchGraph,
+    /// Initial grasps tried.
+    pub grasps_tried: usize,
+    /// Seed used.
+    pub seed: u64,
+    /// Segment tries in all.
+    pub segment_tries: usize,
+    /// The complete sequences, in the order found.
+    pub sequences: Vec<FoundSequence>,
+}
+
+impl SearchReport {
+    /// Check the references inside the report: node ids are their indices,
+    /// parents, edges and sequences name existing nodes, `chosen` names an
+    /// existing sequence, and every label fits the hand
+    /// (`links_per_finger[f]` links on finger `f`). Fields are named below
+    /// `search`.
+    pub fn validate(&self, links_per_finger: &[usize]) -> Result<(), FieldError> {
+        let nodes = self.graph.nodes.len();
+        let node_ref = |field: String, id: usize| {
+            if id < nodes {
+                Ok(())
+            } else {
+                Err(FieldError::new(field, format!("no node {id} (the graph has {nodes})")))
+            }
+        };
+        let label = |field: String, m: &ModeLabel| {
+            m.check(links_per_finger)
+                .map_err(|e| FieldError::new(field, e.to_string()))
+        };
+        for (i, n) in self.graph.nodes.iter().enumerate() {
+            let f = format!("search.graph.nodes[{i}]");
+            if n.id != i {
+                return Err(FieldError::new(
+                    format!("{f}.id"),
+                    format!("is {}, must be its index {i}", n.id),
+                ));
+            }
+            if let Some(p) = n.parent {
+                node_ref(format!("{f}.parent"), p)?;
+            }
+            if let NodeMode::Mode(m) = &n.mode {
+                label(format!("{f}.mode"), m)?;
+            }
+        }
+        for (i, e) in self.graph.edges.iter().enumerate() {
+            let f = format!("search.graph.edges[{i}]");
+            node_ref(format!("{f}.from"), e.from)?;
+            node_ref(format!("{f}.to"), e.to)?;
+            label(format!("{f}.mode"), &e.mode)?;
+        }
+        for (i, s) in self.sequences.iter().enumerate() {
+            for (k, &id) in s.nodes.iter().enumerate() {
+                node_ref(format!("search.sequences[{i}].nodes[{k}]"), id)?;
+            }
+            for (k, m) in s.modes.iter().enumerate() {
+                label(format!("search.sequences[{i}].modes[{k}]"), m)?;
+            }
+        }
+        if let Some(c) = self.chosen
+            && c >= self.sequences.len()
+        {
+            return Err(FieldError::new(
+                "search.chosen",
+                format!("no sequence {c} (the report has {})", self.sequences.len()),
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,214 @@
+//! From a scenario to a plan file, the one pipeline behind `wholearm plan`,
+//! `wholearm bench` and the tests: build the model, search the initial
+//! grasps, then either search the contact-mode sequences (section 4.2,
+//! [`crate::planner::plan`]) or take a given sequence
+//! ([`crate::sequence::parse_sequence`]), run the sequence into its plan
+//! ([`run_into_plan`]). No I/O; each stage's wall time is returned for the
+//! speed figures.
+
+use std::time::Instant;
+
+use thiserror::Error;
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::{FieldError, Scenario};
+use wholearm_formats::search::SearchReport;
+
+use crate::initial_grasp::{GraspCandidate, GraspError, initial_grasps};
+use crate::model::Model;
+use crate::planner;
+use crate::sequence::{SegmentSpec, SequenceFailure, SequenceRun, build_plan, parse_sequence, run_sequence};
+
+/// What to plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PlanRequest<'a> {
+    /// Search the contact-mode sequences and keep the cheapest (31).
+    #[default]
+    Search,
+    /// Run this sequence `T0:T1:MODE,…` (syntax: [`crate::sequence`]).
+    Sequence {
+        /// The sequence as the user wrote it.
+        spec: &'a str,
+        /// Rank of the initial grasp to start from (0: the best).
+        grasp: usize,
+    },
+}
+
+/// Wall time of each stage, s.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageTimes {
+    /// The initial-grasp search.
+    pub grasps_s: f64,
+    /// The contact-mode search (0 for a given sequence).
+    pub search_s: f64,
+    /// Running the chosen (or given) sequence and writing its plan.
+    pub run_s: f64,
+}
+
+/// A plan and what made it.
+#[derive(Debug, Clone)]
+pub struct Planned {
+    /// The plan file (the search report, when searched, in `plan.search`).
+    pub plan: Plan,
+    /// The initial grasp the plan starts from.
+    pub grasp: GraspCandidate,
+    /// Rank of that grasp in the family (0-based).
+    pub grasp_rank: usize,
+    /// Candidate initial grasps found.
+    pub candidates: usize,
+    /// The run of the plan's sequence (steps, costs, extremes).
+    pub run: SequenceRun,
+    /// Wall time of each stage.
+    pub times: StageTimes,
+}
+
+/// Why no plan was made.
+#[derive(Debug, Clone, Error)]
+pub enum PlanFailure {
+    /// The scenario admits no grasp geometry: bad input.
+    #[error(transparent)]
+    Input(#[from] FieldError),
+    /// The given sequence does not parse for this scenario: bad input.
+    #[error("{0}")]
+    BadSequence(String),
+    /// The requested grasp rank is beyond the family found: bad input.
+    #[error("only {found} initial grasps were found, rank {rank} was asked for")]
+    NoSuchGrasp {
+        /// The requested rank.
+        rank: usize,
+        /// Grasps found.
+        found: usize,
+    },
+    /// No initial grasp holds the object at rest: infeasible.
+    #[error("{0}")]
+    NoGrasp(GraspError),
+    /// The search found no complete sequence within its budget: infeasible.
+    #[error(
+        "no complete sequence within the budget; the furthest time reached is {:.3} s",
+        .0.furthest_time_s
+    )]
+    NoSequence(Box<SearchReport>),
+    /// The given sequence fails at some instant: infeasible.
+    #[error("segment {} ({}) fails: {}", .0.segment + 1, .0.mode, .0.failure)]
+    SequenceFails(SequenceFailure),
+    /// The chosen sequence failed when run again (the search is
+    /// deterministic, so this is a bug).
+    #[error(
+        "internal error: the chosen sequence does not rerun: segment {} fails: {}",
+        .0.segment + 1,
+        .0.failure
+    )]
+    Rerun(SequenceFailure),
+}
+
+impl PlanFailure {
+    /// Whether the failure is the input's (exit 2) rather than the task's (exit 1).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            PlanFailure::Input(_)
+                | PlanFailure::BadSequence(_)
+                | PlanFailure::NoSuchGrasp { .. }
+                | PlanFailure::Rerun(_)
+        )
+    }
+}
+
+/// The `generator` of a searched plan.
+pub(crate) fn search_generator(scenario: &Scenario) -> String {
+    format!(
+        "wholearm {} plan (seed {})",
+        env!("CARGO_PKG_VERSION"),
+        scenario.planner.seed
+    )
+}
+
+/// The `generator` of a plan of a given sequence.
+fn sequence_generator(spec: &str) -> String {
+    format!("wholearm {} plan --sequence {spec}", env!("CARGO_PKG_VERSION"))
+}
+
+/// Plan `scenario` as `request` says; `progress` sees the search report
+/// after each batch of transition graphs. Same scenario and seed ⇒ the same
+/// plan, whatever the thread count.
+pub fn plan_scenario(
+    scenario: &Scenario,
+    request: PlanRequest<'_>,
+    progress: impl FnMut(&SearchReport),
+) -> Result<Planned, PlanFailure> {
+    let model = Model::new(scenario);
+    let given = match request {
+        PlanRequest::Search => None,
+        PlanRequest::Sequence { spec, grasp } => Some((
+            parse_sequence(spec, scenario, &model).map_err(PlanFailure::BadSequence)?,
+            spec,
+            grasp,
+        )),
+    };
+    let started = Instant::now();
+    let grasps = initial_grasps(&model, scenario, scenario.planner.grasp_candidates).map_err(|e| match e {
+        GraspError::Input(f) => PlanFailure::Input(f),
+        e => PlanFailure::NoGrasp(e),
+    })?;
+    let grasps_s = started.elapsed().as_secs_f64();
+    let (rank, segments, generator, search, search_s) = match given {
+        Some((segments, spec, rank)) => (rank, segments, sequence_generator(spec), None, 0.0),
+        None => {
+            let started = Instant::now();
+            let (report, chosen) = planner::plan(&model, scenario, &grasps, progress);
+            let search_s = started.elapsed().as_secs_f64();
+            let Some(chosen) = chosen else {
+                return Err(PlanFailure::NoSequence(Box::new(report)));
+            };
+            (
+                chosen.grasp,
+                chosen.segments,
+                search_generator(scenario),
+                Some(report),
+                search_s,
+            )
+        }
+    };
+    let grasp = grasps.get(rank).ok_or(PlanFailure::NoSuchGrasp {
+        rank,
+        found: grasps.len(),
+    })?;
+    let searched = search.is_some();
+    let started = Instant::now();
+    let (plan, run) =
+        run_into_plan(&model, scenario, grasp, grasps.len(), &segments, generator, search).map_err(|f| {
+            if searched {
+                PlanFailure::Rerun(f)
+            } else {
+                PlanFailure::SequenceFails(f)
+            }
+        })?;
+    Ok(Planned {
+        plan,
+        grasp: grasp.clone(),
+        grasp_rank: rank,
+        candidates: grasps.len(),
+        run,
+        times: StageTimes {
+            grasps_s,
+            search_s,
+            run_s: started.elapsed().as_secs_f64(),
+        },
+    })
+}
+
+/// Run `segments` from `grasp` (one of `candidates`) and write the plan
+/// file, with `generator` and the `search` report, if any; returns the plan
+/// and the run.
+pub fn run_into_plan(
+    model: &Model,
+    scenario: &Scenario,
+    grasp: &GraspCandidate,
+    candidates: usize,
+    segments: &[SegmentSpec],
+    generator: String,
+    search: Option<SearchReport>,
+) -> Result<(Plan, SequenceRun), SequenceFailure> {
+    let run = run_sequence(model, scenario, grasp, segments)?;
+    let plan = build_plan(model, scenario, grasp, candidates, &run, generator, search);
+    Ok((plan, run))
+}
