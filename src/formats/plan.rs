@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::mode::{ContactKind, ModeLabel};
-use crate::scenario::{CostKind, FieldError, Scenario, finite, parse_json, positive};
+use crate::scenario::{CostKind, FieldError, STEP_GRID_TOLERANCE, Scenario, finite, parse_json, positive};
 use crate::search::SearchReport;
 
 /// The version of the plan format this crate reads and writes.
@@ -150,10 +150,6 @@ pub fn scenario_digest(scenario: &Scenario) -> String {
     format!("{h:016x}")
 }
 
-/// Relative tolerance of "a time on the dt grid": `|t/dt − round(t/dt)|`
-/// may not exceed it (plan times are written as `k·dt`, exact to round-off).
-pub const GRID_TOLERANCE: f64 = 1e-6;
-
 impl Plan {
     /// Parse a plan and check it against its embedded scenario ([`Plan::validate`]).
     pub fn from_json(text: &str) -> Result<Self, FieldError> {
@@ -240,7 +236,7 @@ impl Plan {
     fn grid_step(&self, field: &str, t: f64) -> Result<usize, FieldError> {
         finite(field, t)?;
         let k = t / self.dt_s;
-        if (k - k.round()).abs() > GRID_TOLERANCE * k.abs().max(1.0) {
+        if (k - k.round()).abs() > STEP_GRID_TOLERANCE * k.abs().max(1.0) {
             return Err(FieldError::new(
                 field,
                 format!("{t} s is not a whole number of steps of dt_s = {} s", self.dt_s),

@@ -312,6 +312,11 @@ impl Default for PlannerSettings {
     }
 }
 
+/// Relative tolerance of "a whole number of steps": a time `t` lies on the
+/// step grid when `|t/dt − round(t/dt)| ≤ STEP_GRID_TOLERANCE · max(t/dt, 1)`
+/// (times are written as `k·dt`, exact to round-off).
+pub const STEP_GRID_TOLERANCE: f64 = 1e-6;
+
 /// How far the object may reach past the palm's line and still count as touching, m.
 pub const PALM_TOUCH_TOLERANCE_M: f64 = 1e-9;
 
@@ -535,7 +540,7 @@ impl PlannerSettings {
             ));
         }
         let steps = duration_s / self.dt_s;
-        if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+        if (steps - steps.round()).abs() > STEP_GRID_TOLERANCE * steps.max(1.0) {
             return Err(FieldError::new(
                 "planner.dt_s",
                 format!("task.duration_s must be a whole number of steps (it is {steps} steps)"),

@@ -92,7 +92,7 @@ pub struct Scene {
     /// Force arrow length per newton, m/N.
     pub force_scale_m_per_n: f64,
     /// Length of the drawn friction cones' axis, m: the longest arrow's, in
-    /// `[0.05, 0.15]`.
+    /// [`CONE_LEN_M`].
     pub cone_len_m: f64,
 }
 
@@ -130,7 +130,7 @@ impl Scene {
         }
         let goal = plan.scenario.task.goal;
         grow([goal.x_m, goal.z_m], r);
-        let pad = 0.03;
+        let pad = BBOX_PAD_M;
         let bbox = [bbox[0] - pad, bbox[1] - pad, bbox[2] + pad, bbox[3] + pad];
         let max_force = frames
             .iter()
@@ -143,7 +143,7 @@ impl Scene {
             bbox,
             z_down: model.gravity[1] >= 0.0,
             force_scale_m_per_n,
-            cone_len_m: (force_scale_m_per_n * max_force).clamp(0.05, 0.15),
+            cone_len_m: (force_scale_m_per_n * max_force).clamp(CONE_LEN_M[0], CONE_LEN_M[1]),
         }
     }
 
@@ -164,13 +164,22 @@ impl Scene {
     }
 }
 
+/// Margin around every drawn body in the world box, m.
+const BBOX_PAD_M: f64 = 0.03;
+/// Shortest and longest drawn friction cone axis, m.
+const CONE_LEN_M: [f64; 2] = [0.05, 0.15];
+/// The largest planned force is drawn at most this long, m.
+const LONGEST_ARROW_M: f64 = 0.15;
+/// Force scale when no force is planned, m/N.
+const DEFAULT_FORCE_SCALE_M_PER_N: f64 = 0.01;
+
 /// A round force scale (1, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 × 10^k m/N) that
-/// draws `max_force` at most 0.15 m long.
+/// draws `max_force` at most [`LONGEST_ARROW_M`] long.
 fn auto_scale(max_force: f64) -> f64 {
     if !(max_force.is_finite() && max_force > 0.0) {
-        return 0.01;
+        return DEFAULT_FORCE_SCALE_M_PER_N;
     }
-    let raw = 0.15 / max_force;
+    let raw = LONGEST_ARROW_M / max_force;
     let base = 10f64.powf(raw.log10().floor());
     let m = raw / base;
     let nice = [8.0, 6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.0]
