@@ -248,7 +248,7 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
         Ok(planned) => planned,
         Err(failure) => return plan_failed(&failure, &scenario, args),
     };
-    write_atomic(&args.out, &json_text(&planned.plan))?;
+    write_atomic(&args.out, json_text(&planned.plan))?;
     if !args.quiet {
         print_planned(&planned);
         out!(

@@ -4,10 +4,9 @@
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
+use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::Scenario;
-use wholearm_planner::initial_grasp::{GraspError, initial_grasps};
-use wholearm_planner::model::Model;
-use wholearm_planner::planner;
+use wholearm_planner::pipeline::{PlanFailure, PlanRequest, plan_scenario};
 use wholearm_verify::{VerifySettings, verify_plan};
 
 use super::spec::Point;
@@ -120,59 +119,51 @@ pub fn run_point(point: &Point, verify: bool) -> PointResult {
         Err(e) => return PointResult::failed(point, PointStatus::BadInput, e.to_string()),
     };
     let started = Instant::now();
-    let model = Model::new(&scenario);
-    let grasps = match initial_grasps(&model, &scenario, scenario.planner.grasp_candidates) {
-        Ok(g) => g,
-        Err(GraspError::Input(e)) => return PointResult::failed(point, PointStatus::BadInput, e.to_string()),
-        Err(e) => {
-            let mut row = PointResult::failed(point, PointStatus::Infeasible, e.to_string());
-            row.furthest_time_s = Some(0.0);
-            row.plan_time_s = started.elapsed().as_secs_f64();
-            return row;
-        }
-    };
-    let (report, chosen) = planner::plan(&model, &scenario, &grasps, |_| {});
-    let plan_of = chosen.map(|c| planner::chosen_plan(&model, &scenario, &grasps, &report, &c));
+    let planned = plan_scenario(&scenario, PlanRequest::Search, |_| {});
     let plan_time_s = started.elapsed().as_secs_f64();
-    let mut row = match plan_of {
-        None => {
+    let (mut row, furthest_time_s) = match planned {
+        Ok(planned) => {
+            let furthest = planned.plan.search.as_ref().map(|r| r.furthest_time_s);
+            (planned_row(point, &planned.plan, verify), furthest)
+        }
+        Err(PlanFailure::NoSequence(report)) => {
             let dominant = report.failures.iter().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)));
             let cause = dominant.map_or("no complete sequence".to_string(), |(c, n)| format!("{c} ({n} tries)"));
-            PointResult::failed(point, PointStatus::Infeasible, cause)
+            let row = PointResult::failed(point, PointStatus::Infeasible, cause);
+            (row, Some(report.furthest_time_s))
         }
-        Some(Err(f)) => PointResult::failed(
-            point,
-            PointStatus::Panicked,
-            format!(
-                "the chosen sequence does not rerun: segment {} fails: {}",
-                f.segment + 1,
-                f.failure
-            ),
+        Err(PlanFailure::NoGrasp(e)) => (
+            PointResult::failed(point, PointStatus::Infeasible, e.to_string()),
+            Some(0.0),
         ),
-        Some(Ok(plan)) => {
-            let mut row = PointResult::failed(point, PointStatus::Planned, "");
-            row.feasible = true;
-            row.cost = Some(plan.cost.value);
-            row.modes = plan
-                .segments
-                .iter()
-                .map(|s| s.mode.to_string())
-                .collect::<Vec<_>>()
-                .join(" -> ");
-            if verify {
-                let started = Instant::now();
-                let report = verify_plan(&plan, &VerifySettings::default());
-                row.verify_time_s = started.elapsed().as_secs_f64();
-                row.passed = Some(report.passed);
-                row.reached = Some(report.reached);
-                row.final_position_error_m = Some(report.final_position_error_m);
-                row.final_angle_error_deg = Some(report.final_angle_error_deg);
-                row.failure = report.failures.first().map(|f| f.to_string()).unwrap_or_default();
-            }
-            row
-        }
+        Err(e @ PlanFailure::Rerun(_)) => (PointResult::failed(point, PointStatus::Panicked, e.to_string()), None),
+        Err(e) => return PointResult::failed(point, PointStatus::BadInput, e.to_string()),
     };
-    row.furthest_time_s = Some(report.furthest_time_s);
+    row.furthest_time_s = furthest_time_s;
     row.plan_time_s = plan_time_s;
+    row
+}
+
+/// The row of a planned point, with the verdict when `verify` is set.
+fn planned_row(point: &Point, plan: &Plan, verify: bool) -> PointResult {
+    let mut row = PointResult::failed(point, PointStatus::Planned, "");
+    row.feasible = true;
+    row.cost = Some(plan.cost.value);
+    row.modes = plan
+        .segments
+        .iter()
+        .map(|s| s.mode.to_string())
+        .collect::<Vec<_>>()
+        .join(" -> ");
+    if verify {
+        let started = Instant::now();
+        let report = verify_plan(plan, &VerifySettings::default());
+        row.verify_time_s = started.elapsed().as_secs_f64();
+        row.passed = Some(report.passed);
+        row.reached = Some(report.reached);
+        row.final_position_error_m = Some(report.final_position_error_m);
+        row.final_angle_error_deg = Some(report.final_angle_error_deg);
+        row.failure = report.failures.first().map(|f| f.to_string()).unwrap_or_default();
+    }
     row
 }
