@@ -331,75 +331,34 @@ const PLAYER_JS: &str = r#"
 })();
 "#;
 
-/// The whole `index.html`.
-#[allow(clippy::too_many_arguments)]
-pub fn page(
-    scene: &Scene,
-    model: &Model,
-    plan: &Plan,
-    verify: Option<&VerifyReport>,
-    rollouts: &[(&str, &Trajectory)],
-    options: &RenderOptions,
-    title: &str,
-    [snapshots, graph, plots]: [&String; 3],
-) -> String {
-    let json = data(scene, model, plan, rollouts, options).to_string();
+/// What the page shows: the plan's scene, its verdict and rollouts.
+pub struct PageInput<'a> {
+    /// The plan's frames and drawing constants.
+    pub scene: &'a Scene,
+    /// The planner's model of the plan's hand (poses of every frame).
+    pub model: &'a Model,
+    /// The plan.
+    pub plan: &'a Plan,
+    /// The verifier's report, when given.
+    pub verify: Option<&'a VerifyReport>,
+    /// Named rollouts drawn beside the plan.
+    pub rollouts: &'a [(&'a str, &'a Trajectory)],
+    /// Render options.
+    pub options: &'a RenderOptions,
+    /// Page title.
+    pub title: &'a str,
+}
+
+/// The whole `index.html`, with the three pictures inline.
+pub fn page(input: &PageInput<'_>, [snapshots, graph, plots]: [&String; 3]) -> String {
+    let json = data(input.scene, input.model, input.plan, input.rollouts, input.options).to_string();
     // Inside <script>, "</" could end the element early.
     let json = json.replace("</", "<\\/").replace("<!--", "<\\!--");
-    let modes = plan
-        .segments
-        .iter()
-        .map(|s| s.mode.to_string())
-        .collect::<Vec<_>>()
-        .join(" → ");
-    let switches = plan
-        .segments
-        .iter()
-        .skip(1)
-        .map(|s| format!("{:.3}", s.t0_s))
-        .collect::<Vec<_>>()
-        .join(", ");
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">"
-    );
-    let _ = writeln!(s, "<title>{} — wholearm plan</title>", esc(title));
-    let _ = writeln!(s, "<style>{STYLE}</style>");
-    let _ = writeln!(
-        s,
-        "</head>\n<body data-errors=\"0\" data-frame=\"0\" data-played=\"0\">"
-    );
-    let _ = writeln!(s, "<script>{ERRORS_JS}</script>");
-    let _ = writeln!(s, "<h1>{}</h1>", esc(title));
-    let _ = writeln!(
-        s,
-        "<p class=\"meta\">{} · seed {} · cost ({}) {:.4} · segments {} · switching at [{}] s · step {} s</p>",
-        esc(&plan.generator),
-        plan.seed,
-        esc(plan.cost.kind.name()),
-        plan.cost.value,
-        esc(&modes),
-        switches,
-        plan.dt_s
-    );
-    let _ = writeln!(s, "<section id=\"animation\"><h2>Motion</h2>");
-    let _ = writeln!(
-        s,
-        "<div class=\"controls\"><button id=\"play\" type=\"button\">play</button>\
-         <input id=\"slider\" type=\"range\" min=\"0\" max=\"0\" step=\"1\" value=\"0\" data-frame=\"0\">\
-         <span id=\"time\">t = 0.000 s</span>\
-         <label>speed <select id=\"speed\"><option value=\"0.25\">0.25×</option><option value=\"0.5\">0.5×</option>\
-         <option value=\"1\" selected>1×</option><option value=\"2\">2×</option></select></label></div>"
-    );
-    let _ = writeln!(
-        s,
-        "<p class=\"meta\">Thick blue link: rolling contact; thin orange: sliding; grey: no contact. Arrows: planned \
-         contact forces on the object, {} m per N; green: friction cones (μ = {}); dashed: goal pose.</p>",
-        scene.force_scale_m_per_n, model.mu
-    );
-    let _ = writeln!(s, "<div class=\"views\" id=\"views\"></div></section>");
-    if let Some(v) = verify {
+    page_head(&mut s, input.title);
+    meta_line(&mut s, input.plan);
+    animation_section(&mut s, input.scene, input.model);
+    if let Some(v) = input.verify {
         let _ = writeln!(
             s,
             "<section id=\"verify\"><h2>Verification</h2>\n{}</section>",
@@ -420,4 +379,68 @@ pub fn page(
     let _ = writeln!(s, "<script>{PLAYER_JS}</script>");
     let _ = writeln!(s, "</body>\n</html>");
     s
+}
+
+/// The document head, the error recorder and the title.
+fn page_head(s: &mut String, title: &str) {
+    let _ = writeln!(
+        s,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">"
+    );
+    let _ = writeln!(s, "<title>{} — wholearm plan</title>", esc(title));
+    let _ = writeln!(s, "<style>{STYLE}</style>");
+    let _ = writeln!(
+        s,
+        "</head>\n<body data-errors=\"0\" data-frame=\"0\" data-played=\"0\">"
+    );
+    let _ = writeln!(s, "<script>{ERRORS_JS}</script>");
+    let _ = writeln!(s, "<h1>{}</h1>", esc(title));
+}
+
+/// One line on the plan: generator, seed, cost, segments, switching times, step.
+fn meta_line(s: &mut String, plan: &Plan) {
+    let modes = plan
+        .segments
+        .iter()
+        .map(|s| s.mode.to_string())
+        .collect::<Vec<_>>()
+        .join(" → ");
+    let switches = plan
+        .segments
+        .iter()
+        .skip(1)
+        .map(|s| format!("{:.3}", s.t0_s))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let _ = writeln!(
+        s,
+        "<p class=\"meta\">{} · seed {} · cost ({}) {:.4} · segments {} · switching at [{}] s · step {} s</p>",
+        esc(&plan.generator),
+        plan.seed,
+        esc(plan.cost.kind.name()),
+        plan.cost.value,
+        esc(&modes),
+        switches,
+        plan.dt_s
+    );
+}
+
+/// The animation's controls, legend and (empty, filled by the script) views.
+fn animation_section(s: &mut String, scene: &Scene, model: &Model) {
+    let _ = writeln!(s, "<section id=\"animation\"><h2>Motion</h2>");
+    let _ = writeln!(
+        s,
+        "<div class=\"controls\"><button id=\"play\" type=\"button\">play</button>\
+         <input id=\"slider\" type=\"range\" min=\"0\" max=\"0\" step=\"1\" value=\"0\" data-frame=\"0\">\
+         <span id=\"time\">t = 0.000 s</span>\
+         <label>speed <select id=\"speed\"><option value=\"0.25\">0.25×</option><option value=\"0.5\">0.5×</option>\
+         <option value=\"1\" selected>1×</option><option value=\"2\">2×</option></select></label></div>"
+    );
+    let _ = writeln!(
+        s,
+        "<p class=\"meta\">Thick blue link: rolling contact; thin orange: sliding; grey: no contact. Arrows: planned \
+         contact forces on the object, {} m per N; green: friction cones (μ = {}); dashed: goal pose.</p>",
+        scene.force_scale_m_per_n, model.mu
+    );
+    let _ = writeln!(s, "<div class=\"views\" id=\"views\"></div></section>");
 }

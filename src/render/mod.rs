@@ -123,16 +123,16 @@ pub fn render(
     let graph_svg = graph.svg(&title);
     let graph_dot = graph.dot(&title);
     let plots = plots::plots_svg(&model, plan, rollouts, &title)?;
-    let page = html::page(
-        &scene,
-        &model,
+    let input = html::PageInput {
+        scene: &scene,
+        model: &model,
         plan,
         verify,
         rollouts,
         options,
-        &title,
-        [&snapshots, &graph_svg, &plots],
-    );
+        title: &title,
+    };
+    let page = html::page(&input, [&snapshots, &graph_svg, &plots]);
     Ok(vec![
         RenderedFile {
             name: "snapshots.svg".into(),
