@@ -168,7 +168,7 @@ impl Plan {
     pub fn validate(&self) -> Result<(), FieldError> {
         self.validate_header()?;
         let n = self.scenario.n_joints();
-        validate_state("initial_state", &self.initial_state, n)?;
+        validate_state(&|| "initial_state".into(), &self.initial_state, n)?;
         self.validate_tau(n)?;
         self.validate_segments()?;
         self.validate_states(n)?;
@@ -226,25 +226,25 @@ impl Plan {
             ));
         }
         for (k, row) in self.tau.iter().enumerate() {
-            finite_values(&format!("tau[{k}]"), row, n, "torques")?;
+            finite_values(&|| format!("tau[{k}]"), row, n, "torques")?;
         }
         Ok(())
     }
 
     /// Step index of time `t` (field `field`), which must lie on the dt grid
     /// inside `[0, duration]`.
-    fn grid_step(&self, field: &str, t: f64) -> Result<usize, FieldError> {
-        finite(field, t)?;
+    fn grid_step(&self, field: Path<'_>, t: f64) -> Result<usize, FieldError> {
+        finite_at(field, t)?;
         let k = t / self.dt_s;
         if (k - k.round()).abs() > STEP_GRID_TOLERANCE * k.abs().max(1.0) {
             return Err(FieldError::new(
-                field,
+                field(),
                 format!("{t} s is not a whole number of steps of dt_s = {} s", self.dt_s),
             ));
         }
         if k.round() < 0.0 || k.round() as usize > self.n_steps() {
             return Err(FieldError::new(
-                field,
+                field(),
                 format!("{t} s lies outside the task [0, {} s]", self.scenario.task.duration_s),
             ));
         }
@@ -259,8 +259,8 @@ impl Plan {
         let mut expected = 0;
         for (i, s) in self.segments.iter().enumerate() {
             let f = format!("segments[{i}]");
-            let k0 = self.grid_step(&format!("{f}.t0_s"), s.t0_s)?;
-            let k1 = self.grid_step(&format!("{f}.t1_s"), s.t1_s)?;
+            let k0 = self.grid_step(&|| format!("{f}.t0_s"), s.t0_s)?;
+            let k1 = self.grid_step(&|| format!("{f}.t1_s"), s.t1_s)?;
             if k0 != expected {
                 return Err(FieldError::new(
                     format!("{f}.t0_s"),
@@ -301,18 +301,18 @@ impl Plan {
         };
         let mut previous: Option<usize> = None;
         for (i, s) in self.states.iter().enumerate() {
-            let f = format!("states[{i}]");
-            let k = self.grid_step(&format!("{f}.t_s"), s.t_s)?;
+            let f = || format!("states[{i}]");
+            let k = self.grid_step(&|| format!("{}.t_s", f()), s.t_s)?;
             if previous.is_some_and(|p| k <= p) {
                 return Err(FieldError::new(
-                    format!("{f}.t_s"),
+                    format!("{}.t_s", f()),
                     "must be later than the previous state's",
                 ));
             }
             previous = Some(k);
             self.validate_sample(&f, s, n)?;
         }
-        if self.grid_step("states[0].t_s", first.t_s)? != 0 {
+        if self.grid_step(&|| "states[0].t_s".into(), first.t_s)? != 0 {
             return Err(FieldError::new(
                 "states[0].t_s",
                 "the first planned state must be at t = 0",
@@ -330,20 +330,25 @@ impl Plan {
         Ok(())
     }
 
-    fn validate_sample(&self, f: &str, s: &PlannedSample, n: usize) -> Result<(), FieldError> {
-        validate_state(&format!("{f}.state"), &s.state, n)?;
-        finite_values(&format!("{f}.object_acceleration"), &s.object_acceleration, 3, "values")?;
+    fn validate_sample(&self, f: Path<'_>, s: &PlannedSample, n: usize) -> Result<(), FieldError> {
+        validate_state(&|| format!("{}.state", f()), &s.state, n)?;
         finite_values(
-            &format!("{f}.joint_accelerations_rad_s2"),
+            &|| format!("{}.object_acceleration", f()),
+            &s.object_acceleration,
+            3,
+            "values",
+        )?;
+        finite_values(
+            &|| format!("{}.joint_accelerations_rad_s2", f()),
             &s.joint_accelerations_rad_s2,
             n,
             "values",
         )?;
         for (c, contact) in s.contacts.iter().enumerate() {
-            let cf = format!("{f}.contacts[{c}]");
+            let cf = || format!("{}.contacts[{c}]", f());
             let Some(finger) = self.scenario.fingers.get(contact.finger) else {
                 return Err(FieldError::new(
-                    format!("{cf}.finger"),
+                    format!("{}.finger", cf()),
                     format!(
                         "no finger {} (the hand has {})",
                         contact.finger,
@@ -353,13 +358,13 @@ impl Plan {
             };
             if contact.link >= finger.links.len() {
                 return Err(FieldError::new(
-                    format!("{cf}.link"),
+                    format!("{}.link", cf()),
                     format!("finger {} has no link {}", contact.finger, contact.link),
                 ));
             }
-            finite(&format!("{cf}.f_n"), contact.f_n)?;
-            finite(&format!("{cf}.f_t"), contact.f_t)?;
-            finite_values(&format!("{cf}.point_m"), &contact.point_m, 2, "values")?;
+            finite_at(&|| format!("{}.f_n", cf()), contact.f_n)?;
+            finite_at(&|| format!("{}.f_t", cf()), contact.f_t)?;
+            finite_values(&|| format!("{}.point_m", cf()), &contact.point_m, 2, "values")?;
         }
         Ok(())
     }
@@ -377,10 +382,15 @@ impl Plan {
         }
         finite("cost.value", self.cost.value)?;
         if let Some(g) = &self.initial_grasp {
-            finite_values("initial_grasp.joint_angles_deg", &g.joint_angles_deg, n, "angles")?;
+            finite_values(
+                &|| "initial_grasp.joint_angles_deg".into(),
+                &g.joint_angles_deg,
+                n,
+                "angles",
+            )?;
             let contacts = self.scenario.task.initial_contacts.len();
             finite_values(
-                "initial_grasp.contact_positions_m",
+                &|| "initial_grasp.contact_positions_m".into(),
                 &g.contact_positions_m,
                 contacts,
                 "positions",
@@ -393,31 +403,51 @@ impl Plan {
     }
 }
 
+/// A JSON path, built only when an error names it (validation of a large
+/// plan formats no path on the way).
+type Path<'a> = &'a dyn Fn() -> String;
+
+/// `v` is finite (the error names `field`).
+fn finite_at(field: Path<'_>, v: f64) -> Result<(), FieldError> {
+    if v.is_finite() { Ok(()) } else { finite(&field(), v) }
+}
+
 /// `v` has `n` finite entries (`what` names them in the message).
-fn finite_values(field: &str, v: &[f64], n: usize, what: &str) -> Result<(), FieldError> {
+fn finite_values(field: Path<'_>, v: &[f64], n: usize, what: &str) -> Result<(), FieldError> {
     if v.len() != n {
-        return Err(FieldError::new(field, format!("has {} {what}, expected {n}", v.len())));
+        return Err(FieldError::new(
+            field(),
+            format!("has {} {what}, expected {n}", v.len()),
+        ));
     }
-    for (j, x) in v.iter().enumerate() {
-        finite(&format!("{field}[{j}]"), *x)?;
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(j) => finite(&format!("{}[{j}]", field()), v[j]),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// A state for a hand of `n` joints: finite pose and velocity, `n` finite
 /// joint angles and velocities.
-fn validate_state(field: &str, s: &State, n: usize) -> Result<(), FieldError> {
-    finite_values(&format!("{field}.object"), &s.object, 3, "values")?;
-    finite_values(&format!("{field}.object_velocity"), &s.object_velocity, 3, "values")?;
-    let joints = |name: &str, v: &[f64]| {
+fn validate_state(field: Path<'_>, s: &State, n: usize) -> Result<(), FieldError> {
+    finite_values(&|| format!("{}.object", field()), &s.object, 3, "values")?;
+    finite_values(
+        &|| format!("{}.object_velocity", field()),
+        &s.object_velocity,
+        3,
+        "values",
+    )?;
+    for (name, v) in [
+        ("joint_angles_rad", &s.joint_angles_rad),
+        ("joint_velocities_rad_s", &s.joint_velocities_rad_s),
+    ] {
+        let path = || format!("{}.{name}", field());
         if v.len() != n {
             return Err(FieldError::new(
-                format!("{field}.{name}"),
+                path(),
                 format!("has {} values, the hand has {n} joints", v.len()),
             ));
         }
-        finite_values(&format!("{field}.{name}"), v, n, "values")
-    };
-    joints("joint_angles_rad", &s.joint_angles_rad)?;
-    joints("joint_velocities_rad_s", &s.joint_velocities_rad_s)
+        finite_values(&path, v, n, "values")?;
+    }
+    Ok(())
 }

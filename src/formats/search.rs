@@ -149,44 +149,44 @@ impl SearchReport {
     /// `search`.
     pub fn validate(&self, links_per_finger: &[usize]) -> Result<(), FieldError> {
         let nodes = self.graph.nodes.len();
-        let node_ref = |field: String, id: usize| {
+        let node_ref = |field: &dyn Fn() -> String, id: usize| {
             if id < nodes {
                 Ok(())
             } else {
-                Err(FieldError::new(field, format!("no node {id} (the graph has {nodes})")))
+                Err(FieldError::new(
+                    field(),
+                    format!("no node {id} (the graph has {nodes})"),
+                ))
             }
         };
-        let label = |field: String, m: &ModeLabel| {
+        let label = |field: &dyn Fn() -> String, m: &ModeLabel| {
             m.check(links_per_finger)
-                .map_err(|e| FieldError::new(field, e.to_string()))
+                .map_err(|e| FieldError::new(field(), e.to_string()))
         };
         for (i, n) in self.graph.nodes.iter().enumerate() {
-            let f = format!("search.graph.nodes[{i}]");
+            let f = |name: &str| format!("search.graph.nodes[{i}].{name}");
             if n.id != i {
-                return Err(FieldError::new(
-                    format!("{f}.id"),
-                    format!("is {}, must be its index {i}", n.id),
-                ));
+                return Err(FieldError::new(f("id"), format!("is {}, must be its index {i}", n.id)));
             }
             if let Some(p) = n.parent {
-                node_ref(format!("{f}.parent"), p)?;
+                node_ref(&|| f("parent"), p)?;
             }
             if let NodeMode::Mode(m) = &n.mode {
-                label(format!("{f}.mode"), m)?;
+                label(&|| f("mode"), m)?;
             }
         }
         for (i, e) in self.graph.edges.iter().enumerate() {
-            let f = format!("search.graph.edges[{i}]");
-            node_ref(format!("{f}.from"), e.from)?;
-            node_ref(format!("{f}.to"), e.to)?;
-            label(format!("{f}.mode"), &e.mode)?;
+            let f = |name: &str| format!("search.graph.edges[{i}].{name}");
+            node_ref(&|| f("from"), e.from)?;
+            node_ref(&|| f("to"), e.to)?;
+            label(&|| f("mode"), &e.mode)?;
         }
         for (i, s) in self.sequences.iter().enumerate() {
             for (k, &id) in s.nodes.iter().enumerate() {
-                node_ref(format!("search.sequences[{i}].nodes[{k}]"), id)?;
+                node_ref(&|| format!("search.sequences[{i}].nodes[{k}]"), id)?;
             }
             for (k, m) in s.modes.iter().enumerate() {
-                label(format!("search.sequences[{i}].modes[{k}]"), m)?;
+                label(&|| format!("search.sequences[{i}].modes[{k}]"), m)?;
             }
         }
         if let Some(c) = self.chosen
@@ -198,5 +198,82 @@ impl SearchReport {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A root and one child reached by `R1R2`, in one complete sequence.
+    fn report() -> SearchReport {
+        let node = |id, parent, mode| GraphNode {
+            contacts: vec!["1.2".into(), "2.2".into()],
+            cost: 0.0,
+            grasp: 0,
+            id,
+            mode,
+            parent,
+            step: id,
+            t_s: 0.001 * id as f64,
+        };
+        let r1r2: ModeLabel = "R1R2".parse().unwrap();
+        SearchReport {
+            chosen: Some(0),
+            graph: SearchGraph {
+                edges: vec![GraphEdge {
+                    cost: 1.0,
+                    from: 0,
+                    mode: r1r2.clone(),
+                    new_contact: false,
+                    order: 1,
+                    to: 1,
+                }],
+                nodes: vec![
+                    node(0, None, NodeMode::Start),
+                    node(1, Some(0), NodeMode::Mode(r1r2.clone())),
+                ],
+            },
+            sequences: vec![FoundSequence {
+                cost: 1.0,
+                grasp: 0,
+                modes: vec![r1r2],
+                nodes: vec![0, 1],
+                switching_times_s: vec![],
+            }],
+            ..SearchReport::default()
+        }
+    }
+
+    #[test]
+    fn a_consistent_report_validates_and_broken_references_are_named() {
+        let lpf = [2, 2];
+        assert_eq!(report().validate(&lpf), Ok(()));
+        let field = |edit: &dyn Fn(&mut SearchReport)| {
+            let mut r = report();
+            edit(&mut r);
+            r.validate(&lpf).unwrap_err().field
+        };
+        assert_eq!(field(&|r| r.graph.nodes[1].id = 5), "search.graph.nodes[1].id");
+        assert_eq!(
+            field(&|r| r.graph.nodes[1].parent = Some(9)),
+            "search.graph.nodes[1].parent"
+        );
+        assert_eq!(field(&|r| r.graph.edges[0].to = 2), "search.graph.edges[0].to");
+        assert_eq!(
+            field(&|r| r.graph.edges[0].mode = "R3".parse().unwrap()),
+            "search.graph.edges[0].mode"
+        );
+        assert_eq!(field(&|r| r.sequences[0].nodes[1] = 4), "search.sequences[0].nodes[1]");
+        assert_eq!(field(&|r| r.chosen = Some(1)), "search.chosen");
+    }
+
+    #[test]
+    fn node_modes_read_start_or_a_label() {
+        let start: NodeMode = serde_json::from_str("\"start\"").unwrap();
+        assert_eq!(start, NodeMode::Start);
+        let m: NodeMode = serde_json::from_str("\"S1.1S1R2\"").unwrap();
+        assert_eq!(serde_json::to_string(&m).unwrap(), "\"S1.1S1R2\"");
+        assert!(serde_json::from_str::<NodeMode>("\"begin\"").is_err());
     }
 }
