@@ -6,12 +6,9 @@
 
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{FieldError, Scenario};
-use wholearm_planner::initial_grasp::{GraspError, initial_grasps};
-use wholearm_planner::model::Model;
-use wholearm_planner::planner;
-use wholearm_planner::sequence::{build_plan, parse_sequence, run_sequence};
+use wholearm_planner::pipeline::{self as planner_pipeline, PlanFailure, plan_scenario};
 use wholearm_reference::{ReferenceSettings, compare};
-use wholearm_verify::{VerifySettings, rollout, verify_plan};
+use wholearm_verify::{VerifySettings, verify_plan};
 
 use crate::render::{RenderError, RenderedFile};
 
@@ -38,8 +35,9 @@ pub enum PlanError {
     Infeasible(String),
 }
 
-/// Plan `scenario` as `wholearm plan` does: the randomized search, or the
-/// given `sequence` from the `grasp`-th initial grasp. Same scenario and
+/// Plan `scenario` as `wholearm plan` does (through
+/// [`wholearm_planner::pipeline::plan_scenario`]): the randomized search, or
+/// the given `sequence` from the `grasp`-th initial grasp. Same scenario and
 /// request ⇒ the same plan as the CLI, bit for bit. Precondition: `scenario`
 /// validated ([`Scenario::from_json`]).
 pub fn plan(scenario: &Scenario, request: &PlanRequest) -> Result<Plan, PlanError> {
@@ -47,55 +45,28 @@ pub fn plan(scenario: &Scenario, request: &PlanRequest) -> Result<Plan, PlanErro
     if let Some(seed) = request.seed {
         scenario.planner.seed = seed;
     }
-    let model = Model::new(&scenario);
-    let segments = match &request.sequence {
-        Some(spec) => Some(parse_sequence(spec, &scenario, &model).map_err(|e| FieldError::new("sequence", e))?),
-        None => None,
+    let planner_request = match &request.sequence {
+        Some(spec) => planner_pipeline::PlanRequest::Sequence {
+            spec,
+            grasp: request.grasp,
+        },
+        None => planner_pipeline::PlanRequest::Search,
     };
-    let grasps = match initial_grasps(&model, &scenario, scenario.planner.grasp_candidates) {
-        Ok(g) => g,
-        Err(GraspError::Input(e)) => return Err(e.into()),
-        Err(e @ GraspError::NoEquilibrium { .. }) => {
-            return Err(PlanError::Infeasible(format!(
-                "{e}; the furthest time reached is 0.000 s"
-            )));
+    match plan_scenario(&scenario, planner_request, |_| {}) {
+        Ok(planned) => Ok(planned.plan),
+        Err(PlanFailure::Input(e)) => Err(e.into()),
+        Err(PlanFailure::BadSequence(e)) => Err(FieldError::new("sequence", e).into()),
+        Err(PlanFailure::NoSuchGrasp { rank, found }) => {
+            Err(FieldError::new("grasp", format!("{rank}: only {found} initial grasps were found")).into())
         }
-    };
-    let Some(segments) = segments else {
-        let (report, chosen) = planner::plan(&model, &scenario, &grasps, |_| {});
-        let Some(chosen) = chosen else {
-            return Err(PlanError::Infeasible(format!(
-                "no complete sequence within the budget; the furthest time reached is {:.3} s of {} s",
-                report.furthest_time_s, scenario.task.duration_s
-            )));
-        };
-        return planner::chosen_plan(&model, &scenario, &grasps, &report, &chosen).map_err(|f| {
-            PlanError::Infeasible(format!(
-                "internal error: the chosen sequence does not rerun: segment {} fails: {}",
-                f.segment + 1,
-                f.failure
-            ))
-        });
-    };
-    let spec = request.sequence.as_deref().unwrap_or_default();
-    let grasp = grasps.get(request.grasp).ok_or_else(|| {
-        FieldError::new(
-            "grasp",
-            format!("{}: only {} initial grasps were found", request.grasp, grasps.len()),
-        )
-    })?;
-    let run = run_sequence(&model, &scenario, grasp, &segments)
-        .map_err(|f| PlanError::Infeasible(format!("segment {} ({}) fails: {}", f.segment + 1, f.mode, f.failure)))?;
-    let generator = format!("wholearm {} plan --sequence {spec}", env!("CARGO_PKG_VERSION"));
-    Ok(build_plan(
-        &model,
-        &scenario,
-        grasp,
-        grasps.len(),
-        &run,
-        generator,
-        serde_json::Value::Null,
-    ))
+        Err(e @ PlanFailure::NoGrasp(_)) => Err(PlanError::Infeasible(format!(
+            "{e}; the furthest time reached is 0.000 s"
+        ))),
+        Err(e @ PlanFailure::NoSequence(_)) => {
+            Err(PlanError::Infeasible(format!("{e} of {} s", scenario.task.duration_s)))
+        }
+        Err(e) => Err(PlanError::Infeasible(e.to_string())),
+    }
 }
 
 /// The plan file's text as `wholearm plan` writes it: pretty JSON and a
@@ -138,8 +109,5 @@ pub fn verify_report_value(plan: &Plan, settings: &VerifySettings, reference: bo
 /// The files of `wholearm render`: the plan verified with default settings,
 /// drawn with the verifier's rollout beside it. Precondition: `plan` validated.
 pub fn render_files(plan: &Plan) -> Result<Vec<RenderedFile>, RenderError> {
-    let settings = VerifySettings::default();
-    let report = verify_plan(plan, &settings);
-    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
-    crate::render::render(plan, Some(&report), &[("lemke", &traj)], &Default::default())
+    crate::render::render_verified(plan, &Default::default())
 }

@@ -402,7 +402,8 @@ impl Tree {
         let c = nodes.len();
         self.furthest_time_s = self.furthest_time_s.max(child.k as f64 * dt);
         let label = spec.mode.label(model);
-        self.nodes.push(graph_node(g, &child, c, Some(n), NodeMode::Mode(label.clone()), dt));
+        self.nodes
+            .push(graph_node(g, &child, c, Some(n), NodeMode::Mode(label.clone()), dt));
         self.edges.push(GraphEdge {
             from: n,
             to: c,

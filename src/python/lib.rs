@@ -306,7 +306,7 @@ impl Plan {
     /// Kind of the cost integrand: `tau_squared` or `abs_power`.
     #[getter]
     fn cost_kind(&self) -> String {
-        self.inner.cost.kind.clone()
+        self.inner.cost.kind.name().to_string()
     }
 
     /// What produced the plan, e.g. `wholearm 0.1.0 plan (seed 1)`.
@@ -395,7 +395,7 @@ impl Plan {
         self.inner
             .segments
             .iter()
-            .map(|s| (s.t0_s, s.t1_s, s.mode.clone()))
+            .map(|s| (s.t0_s, s.t1_s, s.mode.to_string()))
             .collect()
     }
 
@@ -417,7 +417,7 @@ impl Plan {
     }
 
     fn __repr__(&self) -> String {
-        let modes: Vec<&str> = self.inner.segments.iter().map(|s| s.mode.as_str()).collect();
+        let modes: Vec<String> = self.inner.segments.iter().map(|s| s.mode.to_string()).collect();
         format!(
             "Plan(scenario={:?}, steps={}, modes={:?}, cost={})",
             self.inner.scenario.name,
@@ -550,7 +550,7 @@ impl Rollout {
         self.traj
             .modes
             .iter()
-            .map(|s| (s.t0_s, s.t1_s, s.mode.clone()))
+            .map(|s| (s.t0_s, s.t1_s, s.mode.to_string()))
             .collect()
     }
 
