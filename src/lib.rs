@@ -13,4 +13,5 @@ pub mod bench;
 pub mod mjcf;
 pub mod pipeline;
 pub mod render;
+pub mod robust;
 pub mod sweep;

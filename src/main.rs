@@ -515,6 +515,9 @@ fn cmd_plan(
     if let Some(seed) = seed {
         scenario.planner.seed = seed;
     }
+    if !quiet {
+        out!("{}", wholearm::robust::uncertainty_line(&scenario));
+    }
     let model = Model::new(&scenario);
     let segments = match sequence {
         Some(spec) => Some(parse_sequence(spec, &scenario, &model).map_err(|e| BadInput(format!("--sequence: {e}")))?),

@@ -15,6 +15,8 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub use crate::uncertainty::Uncertainty;
+
 /// The version of the scenario format this crate reads and writes.
 pub const SCENARIO_FORMAT: u32 = 1;
 
@@ -65,6 +67,10 @@ pub struct Scenario {
     /// Planner settings; every field has a default.
     #[serde(default)]
     pub planner: PlannerSettings,
+    /// The declared uncertainty of the true world ([`Uncertainty`]); absent:
+    /// the exact model, as before the block existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<Uncertainty>,
 }
 
 /// The palm: a fixed segment from `from_m` to `to_m`. The object must lie on
@@ -422,7 +428,11 @@ impl Scenario {
         positive("object.mass_kg", self.object.mass_kg)?;
         positive("object.inertia_kg_m2", self.object.inertia_kg_m2)?;
         self.validate_task()?;
-        self.planner.validate(self.task.duration_s)
+        self.planner.validate(self.task.duration_s)?;
+        match &self.uncertainty {
+            Some(u) => u.validate("uncertainty", self.task.duration_s),
+            None => Ok(()),
+        }
     }
 
     fn validate_task(&self) -> Result<(), FieldError> {

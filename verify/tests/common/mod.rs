@@ -57,6 +57,7 @@ pub fn scenario(shape: Shape, mass: f64, inertia: f64, gravity: [f64; 2], mu: f6
             initial_joint_angles_deg: None,
         },
         planner: PlannerSettings::default(),
+        uncertainty: None,
     }
 }
 

@@ -1,0 +1,28 @@
+//! Plans against a declared uncertainty (issue 13): the glue between the
+//! planner's closed-loop controller and the verifier's Monte Carlo verdict.
+//! No I/O here; `src/main.rs` prints and chooses exit codes.
+
+use wholearm_formats::scenario::Scenario;
+
+/// One line saying which world a scenario's plan is made for: the exact
+/// model (no `uncertainty` block) or the declared set.
+pub fn uncertainty_line(scenario: &Scenario) -> String {
+    match &scenario.uncertainty {
+        None => "uncertainty: none declared (no `uncertainty` block): planned for the exact model only".into(),
+        Some(u) => format!(
+            "uncertainty: object mass ±{:.0} %, inertia ±{:.0} %, friction ±{:.0} % (smallest μ {:.4}), link masses ±{:.0} %, \
+             torque noise {:.1} % RMS, delay ≤ {} ms, initial pose ≤ {} mm / {}°, measurement noise {} mm / {}°",
+            100.0 * u.object_mass_rel,
+            100.0 * u.object_inertia_rel,
+            100.0 * u.friction_rel,
+            u.min_friction(scenario.friction),
+            100.0 * u.link_mass_rel,
+            100.0 * u.torque_noise_rel,
+            1e3 * u.actuation_delay_s,
+            1e3 * u.initial_position_error_m,
+            u.initial_angle_error_deg,
+            1e3 * u.measurement_position_noise_m,
+            u.measurement_angle_noise_deg
+        ),
+    }
+}
