@@ -88,6 +88,23 @@ enum Command {
         /// compare (open loop and with joint PD tracking). Only `rapier`.
         #[arg(long, value_name = "SIMULATOR")]
         reference: Option<String>,
+        /// Sample N true worlds from the plan's declared uncertainty and
+        /// execute the plan in each, open loop and with the planner's
+        /// closed-loop controller; exit 1 when the closed-loop success rate
+        /// is below --min-success.
+        #[arg(long, value_name = "N")]
+        monte_carlo: Option<usize>,
+        /// Seed of the Monte Carlo sampler.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Smallest closed-loop success rate that passes.
+        #[arg(long, default_value_t = 0.95)]
+        min_success: f64,
+        /// Execute the plan, open and closed loop, in the world this scenario
+        /// describes (the plan's hand and object with other masses, friction,
+        /// gravity or start pose).
+        #[arg(long, value_name = "SCENARIO")]
+        world: Option<PathBuf>,
     },
     /// Render a plan: snapshots.svg, graph.svg/.dot, plots.svg and a
     /// self-contained animated index.html, with the verifier's rollout
@@ -155,6 +172,8 @@ macro_rules! out {
 /// Bad input: exit code 2.
 struct BadInput(String);
 
+mod robust_cli;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -182,6 +201,10 @@ fn main() -> ExitCode {
             angle_tolerance_deg,
             substeps,
             reference,
+            monte_carlo,
+            seed,
+            min_success,
+            world,
         } => {
             let settings = VerifySettings {
                 position_tolerance_m,
@@ -189,6 +212,17 @@ fn main() -> ExitCode {
                 substeps,
                 ..VerifySettings::default()
             };
+            if monte_carlo.is_some() || world.is_some() {
+                let args = robust_cli::RobustArgs {
+                    monte_carlo,
+                    seed,
+                    min_success,
+                    world: world.as_deref(),
+                    reference: reference.as_deref(),
+                };
+                return robust_cli::cmd_verify_robust(&plan, json, report.as_deref(), &settings, &args)
+                    .unwrap_or_else(|BadInput(msg)| bad_input(&msg));
+            }
             cmd_verify(&plan, json, report.as_deref(), settings, reference.as_deref())
                 .unwrap_or_else(|BadInput(msg)| bad_input(&msg))
         }

@@ -26,3 +26,19 @@ pub fn uncertainty_line(scenario: &Scenario) -> String {
         ),
     }
 }
+
+use wholearm_formats::control::Controller;
+use wholearm_formats::plan::Plan;
+use wholearm_planner::controller::{ControllerGains, PlanController};
+
+/// The planner's closed-loop controller of `plan` as a factory of fresh
+/// controllers for the verifier ([`wholearm_verify::monte_carlo::ControllerFactory`]):
+/// this is where the CLI plugs the planner's implementation into the
+/// verifier's interface. Errors: a segment's mode does not parse (bad input).
+pub fn planner_controller(
+    plan: &Plan,
+    gains: ControllerGains,
+) -> Result<impl Fn() -> Box<dyn Controller> + Sync + use<>, String> {
+    let prototype = PlanController::new(plan, gains).map_err(|e| e.to_string())?;
+    Ok(move || -> Box<dyn Controller> { Box::new(prototype.clone()) })
+}

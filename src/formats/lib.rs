@@ -8,6 +8,7 @@
 //! "Independence rule").
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod plan;
 pub mod scenario;
 pub mod uncertainty;

@@ -164,29 +164,35 @@ mod tests {
 
     #[test]
     fn bad_fields_are_named() {
-        let mut u = Uncertainty::default();
-        u.friction_rel = 1.0;
-        assert_eq!(
-            u.validate("uncertainty", 2.0).unwrap_err().field,
-            "uncertainty.friction_rel"
+        let check = |u: Uncertainty, field: &str| assert_eq!(u.validate("uncertainty", 2.0).unwrap_err().field, field);
+        let d = Uncertainty::default;
+        check(
+            Uncertainty {
+                friction_rel: 1.0,
+                ..d()
+            },
+            "uncertainty.friction_rel",
         );
-        let mut u = Uncertainty::default();
-        u.measurement_angle_noise_deg = -0.1;
-        assert_eq!(
-            u.validate("uncertainty", 2.0).unwrap_err().field,
-            "uncertainty.measurement_angle_noise_deg"
+        check(
+            Uncertainty {
+                measurement_angle_noise_deg: -0.1,
+                ..d()
+            },
+            "uncertainty.measurement_angle_noise_deg",
         );
-        let mut u = Uncertainty::default();
-        u.object_mass_rel = f64::NAN;
-        assert_eq!(
-            u.validate("uncertainty", 2.0).unwrap_err().field,
-            "uncertainty.object_mass_rel"
+        check(
+            Uncertainty {
+                object_mass_rel: f64::NAN,
+                ..d()
+            },
+            "uncertainty.object_mass_rel",
         );
-        let mut u = Uncertainty::default();
-        u.actuation_delay_s = 3.0;
-        assert_eq!(
-            u.validate("uncertainty", 2.0).unwrap_err().field,
-            "uncertainty.actuation_delay_s"
+        check(
+            Uncertainty {
+                actuation_delay_s: 3.0,
+                ..d()
+            },
+            "uncertainty.actuation_delay_s",
         );
     }
 }

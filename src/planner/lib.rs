@@ -47,6 +47,7 @@
 #![allow(non_snake_case)]
 
 pub mod contact_mode;
+pub mod controller;
 pub mod dense_qp;
 pub mod dual;
 pub mod force_qp;
@@ -58,6 +59,7 @@ pub mod inverse;
 pub mod model;
 pub mod planner;
 pub mod pmatrix;
+pub mod robust;
 pub mod sequence;
 pub mod trajectory;
 

@@ -11,9 +11,14 @@ pub mod contact;
 pub mod forward;
 pub mod jet;
 pub mod lemke;
+pub mod monte_carlo;
 pub mod pmatrix;
 pub mod verifier;
 pub mod world;
+pub mod world_sampling;
 
 pub use forward::{ForwardOptions, InstantResult, forward_instant};
-pub use verifier::{ModeSpan, Trajectory, VerifyReport, VerifySettings, rollout, rollout_with_feedback, verify_plan};
+pub use verifier::{
+    ModeSpan, Trajectory, VerifyReport, VerifySettings, judge, rollout, rollout_with_feedback,
+    rollout_with_state_feedback, verify_plan,
+};

@@ -199,6 +199,27 @@ pub fn rollout_with_feedback(
     settings: &VerifySettings,
     feedback: &mut TorqueFeedback<'_>,
 ) -> Trajectory {
+    let mut joint_feedback = |t: f64, s: &StateRef<'_>, torque: &mut [f64]| feedback(t, s.theta, s.theta_dot, torque);
+    rollout_with_state_feedback(scenario, initial, tau, dt_s, settings, &mut joint_feedback)
+}
+
+/// A torque feedback for [`rollout_with_state_feedback`]: `(t, state, τ)`,
+/// rewriting `τ` in place from the full (true) state.
+pub type StateFeedback<'a> = dyn FnMut(f64, &StateRef<'_>, &mut [f64]) + 'a;
+
+/// [`rollout`] with a feedback that sees the whole state: at the start of
+/// every substep `feedback(t, state, τ)` may rewrite `τ`, which holds the
+/// plan's row for the step (a closed-loop controller, an actuator's delay
+/// and noise use this). With a feedback that changes nothing it is
+/// [`rollout`].
+pub fn rollout_with_state_feedback(
+    scenario: &Scenario,
+    initial: &State,
+    tau: &[Vec<f64>],
+    dt_s: f64,
+    settings: &VerifySettings,
+    feedback: &mut StateFeedback<'_>,
+) -> Trajectory {
     let model = Model::new(scenario);
     let nj = model.n_joints;
     let mut fw = Forward::new(model);
@@ -240,14 +261,14 @@ pub fn rollout_with_feedback(
         for sub in 0..substeps {
             let t = (k * substeps + sub) as f64 * h;
             torque.copy_from_slice(row);
-            feedback(t, &th, &thd, &mut torque);
-            hints.fill(TangentialHint::Auto);
             let state = StateRef {
                 q: &q,
                 qd: &qd,
                 theta: &th,
                 theta_dot: &thd,
             };
+            feedback(t, &state, &mut torque);
+            hints.fill(TangentialHint::Auto);
             fw.instant_into(state, &torque, &opts, &hints, Some(h), &mut res);
             // A sliding contact whose slip would reverse within h: re-solve as a stick candidate.
             let mut resolve = false;
@@ -360,8 +381,15 @@ fn merge_spans(raw: &[(usize, String)], total: usize, h: f64, min_len: usize) ->
 /// substep, no LCP failure, penetration within
 /// [`VerifySettings::max_penetration_m`], a finite state throughout.
 pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
+    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, settings);
+    judge(plan, &traj, settings)
+}
+
+/// The verdict of [`verify_plan`] on a rollout `traj` of `plan` (its own, or
+/// one in another world or under feedback): the same checks against the
+/// plan's goal and planned samples.
+pub fn judge(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> VerifyReport {
     let scenario = &plan.scenario;
-    let traj = rollout(scenario, &plan.initial_state, &plan.tau, plan.dt_s, settings);
     let last = traj.states.last().expect("the initial state is always recorded");
     let goal = scenario.task.goal;
     let pos_err = ((last.object[0] - goal.x_m).powi(2) + (last.object[1] - goal.z_m).powi(2)).sqrt();
