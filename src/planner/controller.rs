@@ -34,12 +34,15 @@ use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into}
 use crate::inverse::{contact_forces, joint_accelerations};
 use crate::model::{Frames, Model};
 use crate::robust::planning_friction;
-use crate::trajectory::{NominalTrajectory, RestToRest};
+use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
 
 /// A planned contact whose gap exceeds this at the estimated state is open:
 /// it carries no force until it closes, m (the verifier's contact
 /// activation gap).
 const OPEN_CONTACT_GAP_M: f64 = wholearm_formats::scenario::CONTACT_ACTIVATION_GAP_M;
+/// A contact open by more than this at a segment's start has its gap
+/// steered to zero along the blend (the planner's threshold), m.
+const STEER_GAP_M: f64 = 1e-9;
 /// Natural frequency at which an open planned contact is closed, rad/s.
 const APPROACH_OMEGA: f64 = 30.0;
 
@@ -124,6 +127,8 @@ pub struct PlanController {
     reference: Vec<PlannedObjectStep>,
     /// Estimated object pose and velocity after the last call.
     estimate: Option<([f64; 3], [f64; 3])>,
+    /// First step of the current segment and its contacts' start gaps.
+    start_gaps: Option<(usize, Vec<f64>)>,
     scratch: Scratch,
     /// What the control law did so far.
     pub stats: ControlStats,
@@ -178,6 +183,7 @@ impl PlanController {
             segments,
             reference,
             estimate: None,
+            start_gaps: None,
             stats: ControlStats::default(),
             scratch: Scratch {
                 frames: Frames::default(),
@@ -277,14 +283,35 @@ impl PlanController {
         // happened yet, or a contact that came loose) is closed gently, at
         // `APPROACH_OMEGA` instead of the stabilisation's rate, and carries
         // no force until it is closed.
+        // A contact that starts the segment slightly open (within the
+        // activation gap) has its gap steered to zero along the segment's
+        // blend, as the planner does ([`crate::inverse::run_segment`]).
         let open: Vec<bool> = kin.iter().map(|c| c.gap > OPEN_CONTACT_GAP_M).collect();
+        if self.start_gaps.as_ref().is_none_or(|(s0, _)| *s0 != seg.k0) {
+            let gaps = kin
+                .iter()
+                .map(|c| {
+                    if c.gap > STEER_GAP_M && c.gap <= OPEN_CONTACT_GAP_M {
+                        c.gap
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            self.start_gaps = Some((seg.k0, gaps));
+        }
+        let start_gaps = &self.start_gaps.as_ref().expect("set above").1;
         let (w, wc) = (self.settings.stabilisation_omega, APPROACH_OMEGA);
+        let dt = self.settings.dt_s;
+        let duration = (seg.k1 - seg.k0) as f64 * dt;
+        let (b, b1, b2) = min_jerk_derivatives((k - seg.k0) as f64 * dt / duration);
+        let (d, dd, ddd) = (1.0 - b, -b1 / duration, -b2 / (duration * duration));
         let mut reference = Vec::with_capacity(seg.mode.k());
-        for ((c, kc), &is_open) in seg.mode.contacts.iter().zip(&kin).zip(&open) {
+        for (((c, kc), &is_open), &d0) in seg.mode.contacts.iter().zip(&kin).zip(&open).zip(start_gaps) {
             let r = if is_open {
                 (w * w - wc * wc) * kc.gap + 2.0 * (w - wc) * kc.v_n
             } else {
-                0.0
+                d0 * (ddd + 2.0 * w * dd + w * w * d)
             };
             reference.push(r);
             if c.kind == ContactKind::Rolling {

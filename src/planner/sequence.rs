@@ -137,9 +137,10 @@ pub fn run_one(
         .iter()
         .map(|&l| contact_side(model, l, start.q, &start.theta))
         .collect();
+    let settings = crate::robust::segment_settings(scenario);
     let problem = SegmentProblem {
         model,
-        settings: &scenario.planner,
+        settings: &settings,
         mode: &spec.mode,
         sides: &sides,
         traj: &traj,

@@ -1,0 +1,242 @@
+//! Plans against a declared uncertainty (issue 13): the sampler, the Monte
+//! Carlo verdict, the closed-loop controller and given worlds.
+
+use std::sync::OnceLock;
+
+use wholearm_formats::plan::Plan;
+use wholearm_formats::scenario::{Scenario, Shape, Uncertainty};
+use wholearm_planner::controller::{ControllerGains, PlanController, planned_object_motion};
+use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::model::Model;
+use wholearm_planner::planner;
+use wholearm_verify::monte_carlo::{execute, judge_world, monte_carlo, sample_worlds, wilson_interval};
+use wholearm_verify::world_sampling::{close_initial_contacts, given_world, nominal_world, sample_world};
+use wholearm_verify::{VerifySettings, rollout, verify_plan};
+
+fn plan_of(scenario: &Scenario) -> Plan {
+    let model = Model::new(scenario);
+    let grasps = initial_grasps(&model, scenario, scenario.planner.grasp_candidates).expect("a grasp");
+    let (report, chosen) = planner::plan(&model, scenario, &grasps, |_| {});
+    let chosen = chosen.expect("the scenario is feasible");
+    planner::chosen_plan(&model, scenario, &grasps, &report, &chosen).expect("the chosen plan reruns")
+}
+
+/// The paper plan (with its uncertainty block), planned once.
+fn paper_plan() -> &'static Plan {
+    static PLAN: OnceLock<Plan> = OnceLock::new();
+    PLAN.get_or_init(|| plan_of(&Scenario::paper()))
+}
+
+#[test]
+fn sampler_is_deterministic_for_a_seed() {
+    let plan = paper_plan();
+    let u = Uncertainty::default();
+    let a = sample_worlds(plan, &u, 12, 7);
+    let b = sample_worlds(plan, &u, 12, 7);
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.parameters, y.parameters);
+        assert_eq!(x.noise_seed, y.noise_seed);
+        assert_eq!(x.initial, y.initial);
+    }
+    // World i does not depend on how many are drawn.
+    assert_eq!(sample_world(plan, &u, 7, 5).parameters, a[5].parameters);
+    // Another seed, other worlds; every factor inside its bounds.
+    let c = sample_worlds(plan, &u, 12, 8);
+    assert_ne!(a[0].parameters, c[0].parameters);
+    for w in a.iter().chain(&c) {
+        let p = &w.parameters;
+        assert!((p.object_mass_factor - 1.0).abs() <= u.object_mass_rel);
+        assert!((p.friction_factor - 1.0).abs() <= u.friction_rel);
+        assert!(p.link_mass_factors.iter().all(|f| (f - 1.0).abs() <= u.link_mass_rel));
+        assert!((0.0..=u.actuation_delay_s).contains(&p.actuation_delay_s));
+        assert!(p.initial_offset[0].hypot(p.initial_offset[1]) <= u.initial_position_error_m);
+        assert!(p.initial_offset[2].abs() <= u.initial_angle_error_deg.to_radians() + 1e-15);
+    }
+}
+
+#[test]
+fn displaced_object_is_grasped_where_it_is() {
+    let plan = paper_plan();
+    let offset = [7e-4, -5e-4, 0.4f64.to_radians()];
+    let s = close_initial_contacts(plan, &plan.scenario, offset);
+    let model = wholearm_verify::world::Model::new(&plan.scenario);
+    for body in wholearm_verify::contact::all_bodies(&model) {
+        let before = wholearm_verify::contact::gap(
+            &model,
+            body,
+            &plan.initial_state.object,
+            &plan.initial_state.joint_angles_rad,
+        );
+        if before.abs() <= 1e-4 && matches!(body, wholearm_verify::contact::ContactBody::Link { .. }) {
+            let after = wholearm_verify::contact::gap(&model, body, &s.object, &s.joint_angles_rad);
+            assert!((after - before).abs() <= 1e-12, "{body:?}: gap {before} became {after}");
+        }
+    }
+    for ((a, b), o) in s.object.iter().zip(&plan.initial_state.object).zip(offset) {
+        assert!((a - b - o).abs() < 1e-15);
+    }
+}
+
+#[test]
+fn zero_uncertainty_gives_todays_verdict() {
+    let plan = paper_plan();
+    let settings = VerifySettings::default();
+    let today = serde_json::to_value(verify_plan(plan, &settings)).unwrap();
+    // The plan's own world, open loop: exactly `rollout`.
+    let world = nominal_world(plan);
+    let traj = execute(plan, &world, None, &settings);
+    let reference = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
+    assert_eq!(traj.states, reference.states);
+    let outcome = judge_world(plan, &world, &traj, &settings);
+    assert_eq!(serde_json::to_value(&outcome.report).unwrap(), today);
+    // Sampled worlds of a zero set are that world, and the verdict is today's.
+    let (report, worlds) = monte_carlo(plan, &Uncertainty::zero(), 3, 11, None, &settings);
+    for w in &worlds {
+        let t = execute(plan, w, None, &settings);
+        assert_eq!(
+            serde_json::to_value(judge_world(plan, w, &t, &settings).report).unwrap(),
+            today
+        );
+    }
+    let passed = today["passed"].as_bool().unwrap();
+    assert_eq!(report.open_loop.success_rate, if passed { 1.0 } else { 0.0 });
+    assert_eq!(report.open_loop.drops, 0);
+    assert_eq!(
+        report.open_loop.worst_final_position_error_m,
+        today["final_position_error_m"].as_f64().unwrap()
+    );
+}
+
+#[test]
+fn wilson_interval_matches_hand_values() {
+    // p̂ = 1/2, n = 10: centre 0.5, half-width z√(0.025 + z²/400)/(1 + z²/10).
+    let [lo, hi] = wilson_interval(5, 10);
+    assert!(
+        (lo - 0.236_593).abs() < 1e-5 && (hi - 0.763_407).abs() < 1e-5,
+        "{lo} {hi}"
+    );
+    let [lo, hi] = wilson_interval(10, 10);
+    assert!((lo - 0.722_467).abs() < 1e-5 && (hi - 1.0).abs() < 1e-12, "{lo} {hi}");
+    assert_eq!(wilson_interval(0, 10)[0], 0.0);
+}
+
+#[test]
+fn planned_object_motion_is_the_planners() {
+    let plan = paper_plan();
+    let motion = planned_object_motion(plan);
+    assert_eq!(motion.len(), plan.tau.len());
+    for s in &plan.states {
+        let k = (s.t_s / plan.dt_s).round() as usize;
+        if let Some(m) = motion.get(k) {
+            assert_eq!(m.q, s.state.object, "pose at t = {}", s.t_s);
+            assert_eq!(m.q_dot, s.state.object_velocity, "velocity at t = {}", s.t_s);
+            assert_eq!(m.q_ddot, s.object_acceleration, "acceleration at t = {}", s.t_s);
+        }
+    }
+}
+
+/// At the planned states, with no tracking error, the controller's inverse
+/// problem gives the planned torques to round-off: it is the planner's model.
+/// Checked on the first segment's samples: in later segments the planner
+/// steers gaps left open (≤ 1e-4 m) at the segment's start along the blend,
+/// from the gap at the switching time, which the plan's samples (every 10
+/// steps) do not include.
+#[test]
+fn controller_with_perfect_model_reproduces_planned_torques() {
+    let plan = paper_plan();
+    let mut c = PlanController::new(plan, ControllerGains::default()).unwrap();
+    let first_switch = plan.segments[0].t1_s;
+    let mut checked = 0;
+    for s in plan.states.iter().filter(|s| s.t_s < first_switch - 1e-9) {
+        let k = (s.t_s / plan.dt_s).round() as usize;
+        if k >= plan.tau.len() {
+            continue;
+        }
+        let st = &s.state;
+        let mut tau = vec![0.0; plan.tau[k].len()];
+        c.control(
+            k,
+            (st.object, st.object_velocity),
+            (&st.joint_angles_rad, &st.joint_velocities_rad_s),
+            &[f64::NAN; 4],
+            &mut tau,
+        );
+        let scale = plan.tau[k].iter().fold(1.0f64, |m, x| m.max(x.abs()));
+        for (a, b) in tau.iter().zip(&plan.tau[k]) {
+            assert!((a - b).abs() <= 1e-9 * scale, "t = {}: {a} vs {b}", s.t_s);
+        }
+        checked += 1;
+    }
+    assert!(checked >= 20, "only {checked} samples checked");
+    assert_eq!(c.stats.feedforward, 0);
+}
+
+/// In the plan's own world the closed loop follows the open-loop rollout
+/// closely. Not to round-off: the feedback acts on the open loop's own
+/// discretisation deviation from the plan and the pose filter lags, so the
+/// two differ by tens of µm (measured: 64 µm apart, 48 µm and 25 µm from the
+/// plan); bounded here at 0.1 mm, a fiftieth of the trajectory tolerance.
+#[test]
+fn closed_loop_in_the_nominal_world_stays_on_the_open_loop() {
+    let plan = paper_plan();
+    let settings = VerifySettings::default();
+    let world = nominal_world(plan);
+    let open = execute(plan, &world, None, &settings);
+    let mut c = PlanController::new(plan, ControllerGains::default()).unwrap();
+    let closed = execute(plan, &world, Some(&mut c), &settings);
+    let outcome = judge_world(plan, &world, &closed, &settings);
+    assert!(outcome.success, "{:?}", outcome.report.failures);
+    let open_dev = verify_plan(plan, &settings).max_object_deviation_m;
+    let diff = open
+        .states
+        .iter()
+        .zip(&closed.states)
+        .map(|(a, b)| (a.object[0] - b.object[0]).hypot(a.object[1] - b.object[1]))
+        .fold(0.0f64, f64::max);
+    let closed_dev = outcome.report.max_object_deviation_m;
+    assert!(
+        diff <= 1e-4 && closed_dev <= 1e-4,
+        "closed loop {diff} m from the open loop ({closed_dev} m from the plan; the open loop deviates {open_dev} m from the plan)"
+    );
+}
+
+/// A plan made with no margin at all (rolling forces allowed on the nominal
+/// cone's edge, no uncertainty block, so nothing robust) fails the Monte
+/// Carlo verdict under the default uncertainty.
+#[test]
+fn fragile_plan_fails_the_monte_carlo_verdict() {
+    let mut scenario = Scenario::paper();
+    scenario.uncertainty = None;
+    scenario.planner.rolling_friction_margin = 1.0;
+    let plan = plan_of(&scenario);
+    let settings = VerifySettings::default();
+    let factory = wholearm::robust::planner_controller(&plan, ControllerGains::default()).unwrap();
+    let (report, _) = monte_carlo(&plan, &Uncertainty::default(), 40, 1, Some(&factory), &settings);
+    let closed = report.closed_loop.unwrap();
+    assert!(
+        closed.success_interval_95[1] < 0.95,
+        "closed-loop success {} (interval {:?})",
+        closed.success_rate,
+        closed.success_interval_95
+    );
+}
+
+#[test]
+fn given_world_keeps_the_topology() {
+    let plan = paper_plan();
+    let mut w = plan.scenario.clone();
+    w.friction *= 1.1;
+    w.object.mass_kg *= 1.02;
+    let world = given_world(plan, &w).unwrap();
+    assert!((world.parameters.friction_factor - 1.1).abs() < 1e-12);
+    assert_eq!(world.scenario.object.mass_kg, w.object.mass_kg);
+    let mut fewer = plan.scenario.clone();
+    fewer.fingers.pop();
+    assert_eq!(given_world(plan, &fewer).unwrap_err().field, "fingers");
+    let mut links = plan.scenario.clone();
+    links.fingers[1].links.pop();
+    assert_eq!(given_world(plan, &links).unwrap_err().field, "fingers[1].links");
+    let mut disk = plan.scenario.clone();
+    disk.object.shape = Shape::Disk { radius_m: 0.15 };
+    assert_eq!(given_world(plan, &disk).unwrap_err().field, "object.shape.type");
+}
