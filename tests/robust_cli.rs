@@ -147,7 +147,8 @@ fn bad_monte_carlo_flags_exit_2_naming_the_flag() {
 #[test]
 fn world_with_another_topology_is_bad_input() {
     let dir = planned();
-    let cases: Vec<(Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(Edit, &str)> = vec![
         (
             Box::new(|s| {
                 s["fingers"].as_array_mut().unwrap().pop();
