@@ -8,6 +8,8 @@ use std::time::Instant;
 
 use wholearm_formats::scenario::Uncertainty;
 use wholearm_planner::controller::ControllerGains;
+use wholearm_reference::ReferenceSettings;
+use wholearm_reference::closed_loop::{rapier_closed_loop, rapier_execute};
 use wholearm_verify::monte_carlo::{ExecutionSummary, MonteCarloReport, execute, judge_world, monte_carlo};
 use wholearm_verify::world_sampling::given_world;
 use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
@@ -80,15 +82,22 @@ pub fn cmd_verify_robust(
             "open_loop": open,
             "closed_loop": closed,
         });
-        let lines = vec![
+        let mut lines = vec![
             format!("{}: in the world of {}", path.display(), world_path.display()),
             world_line("open loop", &open.report, open.dropped),
             world_line("closed loop", &closed.report, closed.dropped),
-            format!(
-                "verdict: closed loop {}",
-                if closed.success { "PASSED" } else { "FAILED" }
-            ),
         ];
+        if args.reference.is_some() {
+            let mut controller = factory();
+            let traj = rapier_execute(&plan, &world, Some(controller.as_mut()), &ReferenceSettings::default());
+            let rapier = judge_world(&plan, &world, &traj, settings);
+            lines.push(world_line("rapier closed loop", &rapier.report, rapier.dropped));
+            value["world"]["rapier_closed_loop"] = serde_json::to_value(&rapier).expect("reports serialise");
+        }
+        lines.extend([format!(
+            "verdict: closed loop {}",
+            if closed.success { "PASSED" } else { "FAILED" }
+        )]);
         (closed.success, lines)
     } else {
         let samples = args.monte_carlo.unwrap_or(1);
@@ -99,7 +108,11 @@ pub fn cmd_verify_robust(
                 " (the plan's scenario declares no uncertainty: every world is the exact model)".to_string(),
             ),
         };
-        let (report, _) = monte_carlo(&plan, &uncertainty, samples, args.seed, Some(&factory), settings);
+        let (mut report, worlds) = monte_carlo(&plan, &uncertainty, samples, args.seed, Some(&factory), settings);
+        if args.reference.is_some() {
+            let rapier = ReferenceSettings::default();
+            report.rapier_closed_loop = Some(rapier_closed_loop(&plan, &worlds, &factory, settings, &rapier));
+        }
         value["monte_carlo"] = serde_json::to_value(&report).expect("reports serialise");
         let closed_rate = report.closed_loop.as_ref().map_or(0.0, |c| c.success_rate);
         let ok = closed_rate >= args.min_success;

@@ -36,6 +36,7 @@
 //! contact creeps at a velocity set by the contact softness), so agreement is
 //! a tolerance envelope, measured and reported, not equality.
 
+pub mod closed_loop;
 mod compare;
 mod lemke;
 pub mod scene;

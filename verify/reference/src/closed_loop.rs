@@ -1,0 +1,104 @@
+//! The plan executed in rapier in a true world, open or closed loop (issue
+//! 13): the same worlds ([`wholearm_verify::world_sampling`]), the same
+//! actuation (delay, noise, the controller's measured state:
+//! [`wholearm_verify::monte_carlo::Actuator`]) and the same verdict
+//! ([`wholearm_verify::monte_carlo::judge_world`]) as the verifier's Monte
+//! Carlo, with rapier's contact model in place of the verifier's LCP.
+//!
+//! Per plan step `k`: the state read back from rapier (object pose, joint
+//! angles and velocities from the link bodies) goes to the actuator, whose
+//! torques are applied for one rapier step of `dt`. rapier has no LCP and
+//! no `A` (21), so the rollout's LCP and P-matrix counts are zero; its
+//! penetration is that of rapier's soft contacts.
+
+use rayon::prelude::*;
+use wholearm_formats::control::Controller;
+use wholearm_formats::plan::{Plan, State};
+use wholearm_verify::monte_carlo::{Actuator, ControllerFactory, ExecutionSummary, judge_world, summarise};
+use wholearm_verify::verifier::{Trajectory, VerifySettings};
+use wholearm_verify::world_sampling::World;
+
+use crate::ReferenceSettings;
+use crate::scene::Scene;
+
+/// Roll `plan` out in rapier in `world`, open loop (`controller: None`) or
+/// closed loop; the result in the verifier's [`Trajectory`] form (states at
+/// every step; no modes, LCP or P-matrix figures).
+pub fn rapier_execute(
+    plan: &Plan,
+    world: &World,
+    mut controller: Option<&mut dyn Controller>,
+    settings: &ReferenceSettings,
+) -> Trajectory {
+    let dt = plan.dt_s;
+    let mut scene = Scene::new(&world.scenario, &world.initial, settings, dt);
+    let mut actuator = Actuator::new(world, dt);
+    let init = &world.initial;
+    let mut traj = Trajectory {
+        dt_s: dt,
+        states: Vec::with_capacity(plan.tau.len() + 1),
+        modes: Vec::new(),
+        lcp_failures: 0,
+        first_lcp_failure: None,
+        pmatrix_failures: 0,
+        first_pmatrix_failure: None,
+        min_principal_minor: f64::INFINITY,
+        min_scaled_principal_minor: f64::INFINITY,
+        max_penetration_m: 0.0,
+        max_closed_gap_m: 0.0,
+        non_finite_at_s: None,
+        substeps: 0,
+    };
+    traj.states.push(init.clone());
+    let (mut q, mut th, mut thd) = (
+        init.object,
+        init.joint_angles_rad.clone(),
+        init.joint_velocities_rad_s.clone(),
+    );
+    for (k, row) in plan.tau.iter().enumerate() {
+        let c = controller.as_deref_mut().map(|c| c as &mut dyn Controller);
+        let tau = actuator.step(k, (&q, &th, &thd), row, c);
+        scene.set_torques(tau);
+        scene.world.step();
+        let prev = th.clone();
+        scene.joint_state(&prev, &mut th, &mut thd);
+        let (qn, qd) = scene.object_state(q[2]);
+        q = qn;
+        for contact in scene.contacts(dt, settings.slip_velocity_m_s) {
+            traj.max_penetration_m = traj.max_penetration_m.max(-contact.gap_m);
+        }
+        traj.substeps += 1;
+        if !q.iter().chain(&qd).chain(&th).chain(&thd).all(|v| v.is_finite()) {
+            traj.non_finite_at_s = Some(k as f64 * dt);
+            break;
+        }
+        traj.states.push(State {
+            object: q,
+            object_velocity: qd,
+            joint_angles_rad: th.clone(),
+            joint_velocities_rad_s: thd.clone(),
+        });
+    }
+    traj
+}
+
+/// The closed loop (a fresh controller per world) in rapier over `worlds`,
+/// judged as the verifier judges its own executions; in parallel, in the
+/// order of `worlds`.
+pub fn rapier_closed_loop(
+    plan: &Plan,
+    worlds: &[World],
+    controller: &ControllerFactory<'_>,
+    verify: &VerifySettings,
+    settings: &ReferenceSettings,
+) -> ExecutionSummary {
+    let outcomes: Vec<_> = worlds
+        .par_iter()
+        .map(|w| {
+            let mut c = controller();
+            let traj = rapier_execute(plan, w, Some(c.as_mut()), settings);
+            judge_world(plan, w, &traj, verify)
+        })
+        .collect();
+    summarise(worlds, &outcomes)
+}
