@@ -49,20 +49,23 @@ const APPROACH_OMEGA: f64 = 30.0;
 /// Gains of the closed-loop controller. Every field has a default (in brackets).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerGains {
-    /// Stiffness of the object pose error, 1/s² [400] (20 rad/s).
+    /// Stiffness of the object pose error, 1/s² [900] (30 rad/s).
     pub kp: f64,
-    /// Damping of the object velocity error, 1/s [40] (critical with `kp`).
+    /// Damping of the object velocity error, 1/s [60] (critical with `kp`).
     pub kd: f64,
-    /// Bandwidth of the pose filter, 1/s [50]: `α = estimator_gain · dt`.
+    /// Bandwidth of the pose filter, 1/s [400]: `α = estimator_gain · dt`.
+    /// Low values trust the contact kinematics' velocity more, which is
+    /// wrong while a contact slips that the plan has rolling; measured on
+    /// the data/ scenarios (N = 40 each), 400 beat 50, 100, 200 and 1000.
     pub estimator_gain: f64,
 }
 
 impl Default for ControllerGains {
     fn default() -> Self {
         Self {
-            kp: 400.0,
-            kd: 40.0,
-            estimator_gain: 50.0,
+            kp: 900.0,
+            kd: 60.0,
+            estimator_gain: 400.0,
         }
     }
 }
