@@ -171,6 +171,15 @@ pub struct PaperFigures {
     pub steps: usize,
     /// Whether the plan verified.
     pub verified: bool,
+    /// Wall time of the closed loop alone over 200 Monte Carlo worlds of the
+    /// paper scenario's declared uncertainty (`verify --monte-carlo 200`
+    /// without its open-loop half), s.
+    pub monte_carlo_closed_s: f64,
+    /// Wall time of the whole `--monte-carlo 200` verdict (sampling, open
+    /// and closed loop), s.
+    pub monte_carlo_s: f64,
+    /// Closed-loop success rate of those 200 worlds.
+    pub monte_carlo_closed_success: f64,
     /// Peak resident set size, KiB (`None` where `/proc` is unavailable).
     pub peak_kib: Option<u64>,
     /// Set when no plan was found (then the later figures are zero).
@@ -197,6 +206,11 @@ impl fmt::Display for PaperFigures {
             if self.verified { "passed" } else { "FAILED" }
         )?;
         writeln!(f, "verify per step:         {:.3} us", self.verify_us_per_step)?;
+        writeln!(
+            f,
+            "monte carlo 200 closed:  {:.3} s (success {:.3}); with open loop {:.3} s",
+            self.monte_carlo_closed_s, self.monte_carlo_closed_success, self.monte_carlo_s
+        )?;
         match self.peak_kib {
             Some(k) => write!(f, "peak memory (VmHWM):     {:.1} MiB", k as f64 / 1024.0),
             None => write!(f, "peak memory (VmHWM):     unavailable"),
@@ -222,6 +236,9 @@ pub fn bench_paper() -> PaperFigures {
         verify_us_per_step: 0.0,
         steps: 0,
         verified: false,
+        monte_carlo_closed_s: 0.0,
+        monte_carlo_s: 0.0,
+        monte_carlo_closed_success: 0.0,
         peak_kib: None,
         error: None,
     };
@@ -276,6 +293,28 @@ pub fn bench_paper() -> PaperFigures {
     fig.steps = verdict.steps;
     fig.verified = verdict.passed;
     fig.verify_us_per_step = fig.verify_s * 1e6 / verdict.steps.max(1) as f64;
+    bench_monte_carlo(&plan, &mut fig);
     fig.peak_kib = peak_kib();
     fig
+}
+
+/// The Monte Carlo figures of [`PaperFigures`]: 200 worlds of the plan's
+/// declared uncertainty, closed loop alone, then the whole verdict.
+fn bench_monte_carlo(plan: &wholearm_formats::plan::Plan, fig: &mut PaperFigures) {
+    use wholearm_verify::monte_carlo::{execute_all, monte_carlo, sample_worlds};
+    let Some(uncertainty) = plan.scenario.uncertainty.clone() else {
+        return;
+    };
+    let Ok(factory) = crate::robust::planner_controller(plan, Default::default()) else {
+        return;
+    };
+    let settings = VerifySettings::default();
+    let started = Instant::now();
+    let worlds = sample_worlds(plan, &uncertainty, 200, 1);
+    let closed = execute_all(plan, &worlds, Some(&factory), &settings);
+    fig.monte_carlo_closed_s = started.elapsed().as_secs_f64();
+    fig.monte_carlo_closed_success = closed.iter().filter(|o| o.success).count() as f64 / closed.len() as f64;
+    let started = Instant::now();
+    let _ = monte_carlo(plan, &uncertainty, 200, 1, Some(&factory), &settings);
+    fig.monte_carlo_s = started.elapsed().as_secs_f64();
 }
