@@ -12,7 +12,11 @@ use wholearm_verify::{ForwardOptions, VerifySettings, forward_instant, verify_pl
 /// A plan of the `lift_only` scenario for `sequence`, with the `rank`-th grasp.
 fn plan(sequence: &str, rank: usize) -> Plan {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/lift_only.json")).unwrap();
-    let scenario = Scenario::from_json(&text).unwrap();
+    let mut scenario = Scenario::from_json(&text).unwrap();
+    // The exact model: these sequences were chosen feasible for it (the
+    // file's uncertainty block would plan rolling inside the cone of its
+    // smallest μ, where `R1S2` from t = 1 s is not).
+    scenario.uncertainty = None;
     let model = Model::new(&scenario);
     let segments = parse_sequence(sequence, &scenario, &model).unwrap();
     let grasps = initial_grasps(&model, &scenario, 64).unwrap();

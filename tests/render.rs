@@ -49,7 +49,12 @@ fn paper() -> &'static (Plan, VerifyReport, Trajectory) {
 fn sequence_plan() -> &'static Plan {
     static PLAN: OnceLock<Plan> = OnceLock::new();
     PLAN.get_or_init(|| {
-        let scenario = Scenario::paper();
+        // The exact model: the sequence was found for it (the file's
+        // uncertainty block would plan rolling inside a smaller cone).
+        let scenario = Scenario {
+            uncertainty: None,
+            ..Scenario::paper()
+        };
         let model = Model::new(&scenario);
         let segments = parse_sequence("0:0.599:S1R2,0.599:1.201:R1R2,1.201:2:R1R2", &scenario, &model).unwrap();
         let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).expect("grasps");
