@@ -29,9 +29,10 @@ use wholearm_formats::control::{Controller, Measurement};
 use wholearm_formats::plan::Plan;
 
 use crate::contact_mode::{ContactKind, Mode};
+use crate::dense_qp::QpOutcome;
 use crate::geometry::{ContactKinematics, contact_kinematics_at, contact_side};
 use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into};
-use crate::inverse::{contact_forces, joint_accelerations};
+use crate::inverse::{force_qp, joint_accelerations};
 use crate::model::{Frames, Model};
 use crate::robust::planning_friction;
 use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
@@ -341,10 +342,10 @@ impl PlanController {
                 return None;
             }
             grasp_matrices_into(&mut self.scratch.g, &closed, &kin_closed, &sigma, model.mu);
-            contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_r).ok()?
+            dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_r)?
         } else {
             grasp_matrices_into(&mut self.scratch.g, &seg.mode, &kin, &seg.sigma, model.mu);
-            contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_r).ok()?
+            dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_r)?
         };
         let s = &mut self.scratch;
         model.mass_matrix_into(&s.frames, &mut s.ma);
@@ -401,6 +402,19 @@ impl Controller for PlanController {
         let estimate = self.estimate(measured);
         let joints = (measured.joint_angles_rad, measured.joint_velocities_rad_s);
         self.control(measured.step, estimate, joints, feedforward, tau);
+    }
+}
+
+/// The contact forces of QP (32) by the dense active-set solver alone
+/// ([`crate::inverse::force_qp`]; the planner's [`crate::inverse::contact_forces`]
+/// takes the same path whenever that solver decides): `None` when it finds
+/// the QP infeasible or cannot decide. A controller runs every millisecond;
+/// an undecided QP is treated as infeasible (the correction is reduced)
+/// rather than handed to the interior-point solver.
+fn dense_contact_forces(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Option<Vec<f64>> {
+    match force_qp(mode, G_Amu, wrench, mu_r)?.solve() {
+        QpOutcome::Solved(f) => Some(f[..mode.k()].to_vec()),
+        QpOutcome::Infeasible | QpOutcome::Undecided => None,
     }
 }
 
