@@ -30,9 +30,10 @@ use wholearm_formats::plan::Plan;
 
 use crate::contact_mode::{ContactKind, Mode};
 use crate::dense_qp::QpOutcome;
+use crate::force_qp::force_qp;
 use crate::geometry::{ContactKinematics, contact_kinematics_at, contact_side};
 use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into};
-use crate::inverse::{force_qp, joint_accelerations};
+use crate::inverse::joint_accelerations_fast;
 use crate::model::{Frames, Model};
 use crate::robust::planning_friction;
 use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
@@ -323,7 +324,8 @@ impl PlanController {
             }
         }
         constraint_matrices_into(&mut self.scratch.g, &seg.mode, &kin);
-        let theta_ddot = joint_accelerations(&self.settings, &self.scratch.g, &reference, q_ddot, theta_dot).ok()?;
+        let theta_ddot =
+            joint_accelerations_fast(&self.settings, &self.scratch.g, &reference, q_ddot, theta_dot).ok()?;
         let model = &self.model;
         let wrench = model.object_mass_matrix() * Vector3::from(q_ddot) - model.object_gravity();
         let f = if open.iter().any(|&o| o) {
@@ -406,7 +408,7 @@ impl Controller for PlanController {
 }
 
 /// The contact forces of QP (32) by the dense active-set solver alone
-/// ([`crate::inverse::force_qp`]; the planner's [`crate::inverse::contact_forces`]
+/// ([`crate::force_qp::force_qp`]; the planner's [`crate::force_qp::contact_forces`]
 /// takes the same path whenever that solver decides): `None` when it finds
 /// the QP infeasible or cannot decide. A controller runs every millisecond;
 /// an undecided QP is treated as infeasible (the correction is reduced)
