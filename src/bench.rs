@@ -168,6 +168,15 @@ pub struct PaperFigures {
     pub steps: usize,
     /// Whether the plan verified.
     pub verified: bool,
+    /// Wall time of the closed loop alone over 200 Monte Carlo worlds of the
+    /// paper scenario's declared uncertainty (`verify --monte-carlo 200`
+    /// without its open-loop half), s.
+    pub monte_carlo_closed_s: f64,
+    /// Wall time of the whole `--monte-carlo 200` verdict (sampling, open
+    /// and closed loop), s.
+    pub monte_carlo_s: f64,
+    /// Closed-loop success rate of those 200 worlds.
+    pub monte_carlo_closed_success: f64,
     /// Peak resident set size, KiB (`None` where `/proc` is unavailable).
     pub peak_kib: Option<u64>,
     /// Set when no plan was found (then the later figures are zero).
@@ -194,6 +203,11 @@ impl fmt::Display for PaperFigures {
             if self.verified { "passed" } else { "FAILED" }
         )?;
         writeln!(f, "verify per step:         {:.3} us", self.verify_us_per_step)?;
+        writeln!(
+            f,
+            "monte carlo 200 closed:  {:.3} s (success {:.3}); with open loop {:.3} s",
+            self.monte_carlo_closed_s, self.monte_carlo_closed_success, self.monte_carlo_s
+        )?;
         match self.peak_kib {
             Some(k) => write!(f, "peak memory (VmHWM):     {:.1} MiB", k as f64 / 1024.0),
             None => write!(f, "peak memory (VmHWM):     unavailable"),
@@ -220,6 +234,9 @@ impl PaperFigures {
             verify_us_per_step: 0.0,
             steps: 0,
             verified: false,
+            monte_carlo_closed_s: 0.0,
+            monte_carlo_s: 0.0,
+            monte_carlo_closed_success: 0.0,
             peak_kib: peak_kib(),
             error: Some(error),
         }
@@ -227,7 +244,8 @@ impl PaperFigures {
 }
 
 /// Run the paper workload on the built-in scenario (the pipeline of
-/// `wholearm plan`, then `verify_plan`) and time its stages.
+/// `wholearm plan`, then `verify_plan`, then the Monte Carlo verdict) and
+/// time its stages.
 pub fn bench_paper() -> PaperFigures {
     let scenario = Scenario::paper();
     let planned = match plan_scenario(&scenario, PlanRequest::Search, |_| {}) {
@@ -248,7 +266,7 @@ pub fn bench_paper() -> PaperFigures {
     let started = Instant::now();
     let verdict = verify_plan(&planned.plan, &VerifySettings::default());
     let verify_s = started.elapsed().as_secs_f64();
-    PaperFigures {
+    let mut fig = PaperFigures {
         plan_s: times.grasps_s + times.search_s + times.run_s,
         segments_per_s: search.segment_tries as f64 / times.search_s,
         segment_tries: search.segment_tries,
@@ -257,7 +275,34 @@ pub fn bench_paper() -> PaperFigures {
         verify_us_per_step: verify_s * 1e6 / verdict.steps.max(1) as f64,
         steps: verdict.steps,
         verified: verdict.passed,
-        peak_kib: peak_kib(),
+        monte_carlo_closed_s: 0.0,
+        monte_carlo_s: 0.0,
+        monte_carlo_closed_success: 0.0,
+        peak_kib: None,
         error: None,
-    }
+    };
+    bench_monte_carlo(&planned.plan, &mut fig);
+    fig.peak_kib = peak_kib();
+    fig
+}
+
+/// The Monte Carlo figures of [`PaperFigures`]: 200 worlds of the plan's
+/// declared uncertainty, closed loop alone, then the whole verdict.
+fn bench_monte_carlo(plan: &wholearm_formats::plan::Plan, fig: &mut PaperFigures) {
+    use wholearm_verify::monte_carlo::{execute_all, monte_carlo, sample_worlds};
+    let Some(uncertainty) = plan.scenario.uncertainty.clone() else {
+        return;
+    };
+    let Ok(factory) = crate::robust::planner_controller(plan, Default::default()) else {
+        return;
+    };
+    let settings = VerifySettings::default();
+    let started = Instant::now();
+    let worlds = sample_worlds(plan, &uncertainty, 200, 1);
+    let closed = execute_all(plan, &worlds, Some(&factory), &settings);
+    fig.monte_carlo_closed_s = started.elapsed().as_secs_f64();
+    fig.monte_carlo_closed_success = closed.iter().filter(|o| o.success).count() as f64 / closed.len() as f64;
+    let started = Instant::now();
+    let _ = monte_carlo(plan, &uncertainty, 200, 1, Some(&factory), &settings);
+    fig.monte_carlo_s = started.elapsed().as_secs_f64();
 }

@@ -16,8 +16,6 @@ use wholearm_planner::pipeline::{PlanFailure, PlanRequest, Planned, plan_scenari
 use wholearm_reference::{ReferenceSettings, compare};
 use wholearm_verify::{ModeSpan, VerifyReport, VerifySettings, verify_plan};
 
-mod sweep_cli;
-
 /// Plan and verify whole-arm manipulation with switching contact modes.
 #[derive(Parser)]
 #[command(name = "wholearm", version, about, long_about = None)]
@@ -146,6 +144,23 @@ struct VerifyArgs {
     /// compare (open loop and with joint PD tracking). Only `rapier`.
     #[arg(long, value_name = "SIMULATOR")]
     reference: Option<String>,
+    /// Sample N true worlds from the plan's declared uncertainty and
+    /// execute the plan in each, open loop and with the planner's
+    /// closed-loop controller; exit 1 when the closed-loop success rate
+    /// is below --min-success.
+    #[arg(long, value_name = "N")]
+    monte_carlo: Option<usize>,
+    /// Seed of the Monte Carlo sampler.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Smallest closed-loop success rate that passes.
+    #[arg(long, default_value_t = 0.95)]
+    min_success: f64,
+    /// Execute the plan, open and closed loop, in the world this scenario
+    /// describes (the plan's hand and object with other masses, friction,
+    /// gravity or start pose).
+    #[arg(long, value_name = "SCENARIO")]
+    world: Option<PathBuf>,
 }
 
 /// Print a line on stdout; a closed stdout (e.g. piped into `head`) is not
@@ -156,6 +171,9 @@ macro_rules! out {
         let _ = writeln!(std::io::stdout(), $($t)*);
     }};
 }
+
+mod robust_cli;
+mod sweep_cli;
 
 /// Bad input: exit code 2.
 struct BadInput(String);
@@ -233,6 +251,9 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
     let mut scenario = load_scenario(args.scenario.as_deref())?;
     if let Some(seed) = args.seed {
         scenario.planner.seed = seed;
+    }
+    if !args.quiet {
+        out!("{}", wholearm::robust::uncertainty_line(&scenario));
     }
     let request = match &args.sequence {
         Some(spec) => PlanRequest::Sequence {
@@ -404,6 +425,16 @@ fn times(t: &[f64]) -> String {
 
 fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
     let settings = verify_settings(args)?;
+    if args.monte_carlo.is_some() || args.world.is_some() {
+        let robust = robust_cli::RobustArgs {
+            monte_carlo: args.monte_carlo,
+            seed: args.seed,
+            min_success: args.min_success,
+            world: args.world.as_deref(),
+            reference: args.reference.as_deref(),
+        };
+        return robust_cli::cmd_verify_robust(&args.plan, args.json, args.report.as_deref(), &settings, &robust);
+    }
     let plan = read_plan(&args.plan)?;
     let started = Instant::now();
     let report = verify_plan(&plan, &settings);

@@ -15,6 +15,10 @@ fn plan(sequence: &str, rank: usize) -> Plan {
     let mut scenario = Scenario::from_json(&text).unwrap();
     // The grasp ranks below are of a family of 64 candidates.
     scenario.planner.grasp_candidates = 64;
+    // The exact model: these sequences were chosen feasible for it (the
+    // file's uncertainty block would plan rolling inside the cone of its
+    // smallest μ, where `R1S2` from t = 1 s is not).
+    scenario.uncertainty = None;
     let request = PlanRequest::Sequence {
         spec: sequence,
         grasp: rank,

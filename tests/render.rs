@@ -45,7 +45,13 @@ fn sequence_plan() -> &'static Plan {
             spec: "0:0.599:S1R2,0.599:1.201:R1R2,1.201:2:R1R2",
             grasp: 8,
         };
-        plan_scenario(&Scenario::paper(), request, |_| {})
+        // The exact model: the sequence was found for it (the file's
+        // uncertainty block would plan rolling inside a smaller cone).
+        let scenario = Scenario {
+            uncertainty: None,
+            ..Scenario::paper()
+        };
+        plan_scenario(&scenario, request, |_| {})
             .expect("the sequence runs")
             .plan
     })

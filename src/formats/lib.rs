@@ -9,7 +9,9 @@
 //! (DESIGN.md, "Independence rule").
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod mode;
 pub mod plan;
 pub mod scenario;
 pub mod search;
+pub mod uncertainty;

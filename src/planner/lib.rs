@@ -48,6 +48,7 @@
 #![allow(non_snake_case)]
 
 pub mod contact_mode;
+pub mod controller;
 pub mod dense_qp;
 pub mod dual;
 pub mod force_qp;
@@ -60,6 +61,7 @@ pub mod model;
 pub mod pipeline;
 pub mod planner;
 pub mod pmatrix;
+pub mod robust;
 pub mod sequence;
 pub mod trajectory;
 

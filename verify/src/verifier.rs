@@ -205,6 +205,27 @@ pub fn rollout_with_feedback(
     settings: &VerifySettings,
     feedback: &mut TorqueFeedback<'_>,
 ) -> Trajectory {
+    let mut joint_feedback = |t: f64, s: &StateRef<'_>, torque: &mut [f64]| feedback(t, s.theta, s.theta_dot, torque);
+    rollout_with_state_feedback(scenario, initial, tau, dt_s, settings, &mut joint_feedback)
+}
+
+/// A torque feedback for [`rollout_with_state_feedback`]: `(t, state, τ)`,
+/// rewriting `τ` in place from the full (true) state.
+pub type StateFeedback<'a> = dyn FnMut(f64, &StateRef<'_>, &mut [f64]) + 'a;
+
+/// [`rollout`] with a feedback that sees the whole state: at the start of
+/// every substep `feedback(t, state, τ)` may rewrite `τ`, which holds the
+/// plan's row for the step (a closed-loop controller, an actuator's delay
+/// and noise use this). With a feedback that changes nothing it is
+/// [`rollout`].
+pub fn rollout_with_state_feedback(
+    scenario: &Scenario,
+    initial: &State,
+    tau: &[Vec<f64>],
+    dt_s: f64,
+    settings: &VerifySettings,
+    feedback: &mut StateFeedback<'_>,
+) -> Trajectory {
     let mut fw = Forward::new(Model::new(scenario));
     fw.set_warm_start(true);
     let substeps = settings.substeps.max(1);
@@ -220,7 +241,7 @@ pub fn rollout_with_feedback(
         for sub in 0..substeps {
             let t = (k * substeps + sub) as f64 * h;
             torque.copy_from_slice(row);
-            feedback(t, &x.joint_angles_rad, &x.joint_velocities_rad_s, &mut torque);
+            feedback(t, &StateRef::of(&x), &mut torque);
             solve_substep(&mut fw, &x, &torque, &opts, h, &mut hints, &mut res);
             traj.observe(t, &res);
             if raw_modes.last().is_none_or(|(_, m)| *m != res.mode) {
@@ -615,15 +636,22 @@ fn failed_checks(
 /// (21) a P-matrix at every substep, no LCP failure, penetration within
 /// [`VerifySettings::max_penetration_m`].
 pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
+    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, settings);
+    judge(plan, &traj, settings)
+}
+
+/// The verdict of [`verify_plan`] on a rollout `traj` of `plan` (its own, or
+/// one in another world or under feedback): the same checks against the
+/// plan's goal and planned samples.
+pub fn judge(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> VerifyReport {
     let scenario = &plan.scenario;
-    let traj = rollout(scenario, &plan.initial_state, &plan.tau, plan.dt_s, settings);
     let last = traj.states.last().expect("the initial state is always recorded");
     let (pos_err, ang_err) = goal_errors(scenario, last);
     let complete = traj.non_finite_at_s.is_none() && traj.states.len() == plan.tau.len() + 1;
     let reached = complete && pos_err <= settings.position_tolerance_m && ang_err.abs() <= settings.angle_tolerance_deg;
     let samples = plan.states.iter().map(|s| (s.t_s, &s.state));
-    let dev = deviation_from_plan(samples, plan.dt_s, &traj);
-    let failures = failed_checks(&traj, reached, (pos_err, ang_err), &dev, settings);
+    let dev = deviation_from_plan(samples, plan.dt_s, traj);
+    let failures = failed_checks(traj, reached, (pos_err, ang_err), &dev, settings);
     let final_speed = (last.object_velocity[0].powi(2) + last.object_velocity[1].powi(2)).sqrt();
     VerifyReport {
         reached,
