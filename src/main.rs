@@ -496,6 +496,21 @@ fn run_planner(
                 s.cost
             );
         }
+        if let Some(r) = &report.refinement {
+            out!(
+                "refined: {} (switching at [{}] s) from grasp {}, cost {:.4} -> {:.4} in {} evaluations",
+                r.modes.join(" -> "),
+                r.switching_times_s
+                    .iter()
+                    .map(|t| format!("{t:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                r.grasp,
+                r.cost_before,
+                r.cost_after,
+                r.evaluations
+            );
+        }
         print_failures(&report);
         out!("wrote {} in {:.2} s", out.display(), started.elapsed().as_secs_f64());
     }

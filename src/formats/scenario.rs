@@ -263,6 +263,11 @@ pub struct PlannerSettings {
     /// A link that comes this close to the object at the end of a shortened
     /// segment becomes a new (whole-arm) contact there, m [1e-4].
     pub touch_tolerance_m: f64,
+    /// Candidate sequences the refinement after the search may run
+    /// (merging same-mode segments, other initial grasps, a pattern search
+    /// on the switching times, each judged like the search); 0 turns
+    /// refinement off [48].
+    pub refine_evaluations: usize,
 }
 
 /// The integrand `P` of the cost (31).
@@ -308,6 +313,7 @@ impl Default for PlannerSettings {
             grasp_candidates: 24,
             cost: CostKind::TauSquared,
             touch_tolerance_m: 1e-4,
+            refine_evaluations: 48,
         }
     }
 }

@@ -9,7 +9,8 @@
 //! the force QP (32); [`geometry_check`] a state's admissibility;
 //! [`trajectory`] (29), (30); [`initial_grasp`]; [`sequence`] running a
 //! given segment sequence into a plan file; [`planner`] the randomized
-//! subgoal search (section 4.2) and the selection (31).
+//! subgoal search (section 4.2) and the selection (31); [`refine`] the
+//! local refinement of the selected sequence after the search.
 //!
 //! Where each equation is computed (the readable function; its fast path,
 //! if any, sits beside it with a property test that the two agree):
@@ -58,6 +59,7 @@ pub mod inverse;
 pub mod model;
 pub mod planner;
 pub mod pmatrix;
+pub mod refine;
 pub mod sequence;
 pub mod trajectory;
 

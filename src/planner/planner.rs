@@ -34,6 +34,7 @@ use crate::geometry::link_object_distance;
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
 use crate::model::Model;
+use crate::refine::refine;
 use crate::sequence::{SegmentSpec, SequenceFailure, build_plan, run_one, run_sequence};
 use crate::trajectory::NominalTrajectory;
 
@@ -122,10 +123,30 @@ pub struct SearchReport {
     pub grasps_tried: usize,
     /// The furthest time any subgoal reached, s.
     pub furthest_time_s: f64,
+    /// Refinement after the selection (31), when it ran ([`crate::refine`]).
+    #[serde(default)]
+    pub refinement: Option<RefinementReport>,
+}
+
+/// What refinement after the search did (the `search.refinement` block).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RefinementReport {
+    /// Cost (31) of the search's choice.
+    pub cost_before: f64,
+    /// Cost (31) of the refined plan (≤ `cost_before`).
+    pub cost_after: f64,
+    /// Candidate sequences run.
+    pub evaluations: usize,
+    /// Rank of the refined plan's initial grasp.
+    pub grasp: usize,
+    /// Mode labels of the refined plan's segments.
+    pub modes: Vec<String>,
+    /// Its interior switching times, s.
+    pub switching_times_s: Vec<f64>,
 }
 
 /// The chosen sequence, ready to be run into a plan.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Chosen {
     /// Rank of its grasp.
     pub grasp: usize,
@@ -285,6 +306,34 @@ pub fn plan(
         grasp: complete[i].0,
         segments: complete[i].1.clone(),
     });
+    // Refinement after the selection (31): kept apart from the search above.
+    let chosen = match chosen {
+        Some(c) if settings.refine_evaluations > 0 => {
+            let found: Vec<(Chosen, f64)> = complete
+                .iter()
+                .zip(&report.sequences)
+                .map(|((g, segs), s)| {
+                    let c = Chosen {
+                        grasp: *g,
+                        segments: segs.clone(),
+                    };
+                    (c, s.cost)
+                })
+                .collect();
+            let before = report.sequences[report.chosen.expect("chosen is set")].cost;
+            let r = refine(model, scenario, grasps, &found, &c, before);
+            report.refinement = Some(RefinementReport {
+                cost_before: r.cost_before,
+                cost_after: r.cost_after,
+                evaluations: r.evaluations,
+                grasp: r.chosen.grasp,
+                modes: r.chosen.segments.iter().map(|s| s.mode.label(model)).collect(),
+                switching_times_s: r.chosen.segments.iter().skip(1).map(|s| s.k0 as f64 * settings.dt_s).collect(),
+            });
+            Some(r.chosen)
+        }
+        c => c,
+    };
     (report, chosen)
 }
 

@@ -1,0 +1,390 @@
+//! Refinement after the search (issue 15): a local, deterministic optimiser
+//! over the continuous choices of the complete sequences the search found.
+//!
+//! The search of section 4.2 draws switching times at random and takes the
+//! first initial grasp whose graph reaches the goal; the selection (31)
+//! picks the cheapest of what it happened to find. Refinement improves on
+//! that choice with three moves, each candidate judged by the same code as
+//! the search ([`run_sequence`]: conditions (22)–(28), friction, geometry
+//! and joint limits stay hard constraints) plus the whole-arm touch rule:
+//!
+//! 1. **Merge**: consecutive segments of the same mode collapse into one
+//!    (e.g. R1R2 → R1R2 → R1R2 becomes one R1R2), for every found sequence.
+//! 2. **Grasp**: the incumbent's segments are run from every other member of
+//!    the ranked initial-grasp family.
+//! 3. **Switching times**: a pattern search moves each interior switching
+//!    time by ±h steps (h halving from [`PATTERN_START_STEPS`] to 1); every
+//!    segment keeps at least `segment_min_s`.
+//!
+//! A candidate is *admissible* when it runs to the goal and every link a
+//! mode adds to the contact set (a whole-arm contact) is within
+//! `touch_tolerance_m` of the object at the switching time that adds it: a
+//! new contact coincides with a switching time, as in the search. Each
+//! move batch is evaluated in parallel and reduced in index order (lowest
+//! cost, then lowest index), so the result does not depend on the thread
+//! count. At most `refine_evaluations` candidates are run; 0 turns
+//! refinement off. The refined cost is never above the search's.
+
+use rayon::prelude::*;
+use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
+
+use crate::geometry::link_object_distance;
+use crate::initial_grasp::GraspCandidate;
+use crate::inverse::{HandObjectState, SegmentOutcome};
+use crate::model::Model;
+use crate::planner::Chosen;
+use crate::sequence::{SegmentSpec, run_one};
+use crate::trajectory::NominalTrajectory;
+
+/// First step of the switching-time pattern search, in time steps (0.128 s
+/// at the default 1 ms).
+pub const PATTERN_START_STEPS: usize = 128;
+
+/// What refinement did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refinement {
+    /// The refined sequence (the search's choice when nothing better was found).
+    pub chosen: Chosen,
+    /// Cost (31) of the search's choice.
+    pub cost_before: f64,
+    /// Cost (31) of the refined sequence (≤ `cost_before`).
+    pub cost_after: f64,
+    /// Candidates run.
+    pub evaluations: usize,
+}
+
+/// Why a candidate is not admissible.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rejection {
+    /// The sequence does not run to the goal (its failing segment, 0-based).
+    Infeasible {
+        /// Failing segment.
+        segment: usize,
+    },
+    /// A whole-arm contact is added at a switching time while its link is
+    /// still off the object.
+    TouchGap {
+        /// Segment whose mode adds the link.
+        segment: usize,
+        /// The link.
+        link: LinkRef,
+        /// Its distance to the object at the switching time, m.
+        gap_m: f64,
+    },
+}
+
+fn segment_cost(kind: CostKind, out: &SegmentOutcome) -> f64 {
+    match kind {
+        CostKind::TauSquared => out.cost_tau_squared,
+        CostKind::AbsPower => out.cost_abs_power,
+    }
+}
+
+/// An admissible candidate: its segments as run (touch switching times
+/// re-found) and its cost (31).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluated {
+    /// The segments as run.
+    pub segments: Vec<SegmentSpec>,
+    /// Cost (31).
+    pub cost: f64,
+}
+
+/// Run `segments` from `grasp`, segment by segment with the search's own
+/// segment runner, and check the touch rule. A segment followed by a mode
+/// that adds a link (a whole-arm contact) ends where that link touches:
+/// its end is re-found as in the search (shortened by bisection from the
+/// proposed end when the link touches earlier, or searched up to one step
+/// before the next segment's end when it has not touched yet), so moving
+/// an earlier switching time or the grasp keeps the touch on a switching
+/// time. Such a re-found segment may be shorter than `segment_min_s`, as in
+/// the search.
+pub fn evaluate(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    grasp: &GraspCandidate,
+    segments: &[SegmentSpec],
+) -> Result<Evaluated, Rejection> {
+    let tol = scenario.planner.touch_tolerance_m;
+    let mut segs = segments.to_vec();
+    let mut state = grasp.state(scenario.task.start.to_q());
+    let mut contacts: Vec<LinkRef> = grasp.links.clone();
+    let mut cost = 0.0;
+    for j in 0..segs.len() {
+        let links = segs[j].mode.links();
+        if contacts.iter().any(|l| !links.contains(l)) {
+            return Err(Rejection::Infeasible { segment: j });
+        }
+        for &link in links.iter().filter(|l| !contacts.contains(l)) {
+            let gap_m = link_object_distance(model, link, state.q, &state.theta);
+            if gap_m > tol {
+                return Err(Rejection::TouchGap { segment: j, link, gap_m });
+            }
+        }
+        contacts = links;
+        let added: Vec<LinkRef> = segs
+            .get(j + 1)
+            .map(|n| n.mode.links().into_iter().filter(|l| !contacts.contains(l)).collect())
+            .unwrap_or_default();
+        let out = match added.as_slice() {
+            [link] => {
+                let (k1, out) = end_at_touch(model, scenario, nominal, &segs, j, &state, *link)
+                    .ok_or(Rejection::Infeasible { segment: j })?;
+                segs[j].k1 = k1;
+                segs[j + 1].k0 = k1;
+                out
+            }
+            _ => run_one(model, scenario, nominal, &segs[j], &state).map_err(|_| Rejection::Infeasible { segment: j })?,
+        };
+        cost += segment_cost(scenario.planner.cost, &out);
+        state = out.end;
+    }
+    Ok(Evaluated { segments: segs, cost })
+}
+
+/// Segment `j` of `segs` from `state`, ended where `link` touches the
+/// object: the end step is found by bisection on whether the link has
+/// touched by then (the segment to that end fails with a new contact of
+/// `link`, or ends with `link` within `touch_tolerance_m`), between the
+/// segment's first step and its proposed end (or, when the link has not
+/// touched by the proposed end, one step before the next segment's end).
+/// The end taken is the first touched one; it must run feasibly with the
+/// link within the tolerance. Returns the end step and the outcome.
+fn end_at_touch(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    segs: &[SegmentSpec],
+    j: usize,
+    state: &HandObjectState,
+    link: LinkRef,
+) -> Option<(usize, SegmentOutcome)> {
+    let tol = scenario.planner.touch_tolerance_m;
+    let s = &segs[j];
+    let run = |k1: usize| {
+        let spec = SegmentSpec {
+            k0: s.k0,
+            k1,
+            mode: s.mode.clone(),
+        };
+        run_one(model, scenario, nominal, &spec, state)
+    };
+    // Some(outcome) when touched and admissible, None when touched but not
+    // admissible; Err when not touched (and feasible).
+    let touched = |k1: usize| -> Result<Option<SegmentOutcome>, ()> {
+        match run(k1) {
+            Ok(out) if link_object_distance(model, link, out.end.q, &out.end.theta) <= tol => Ok(Some(out)),
+            Ok(_) => Err(()),
+            // A touch of `link`, or another failure, before the end: the
+            // touch (if any) is earlier.
+            Err(_) => Ok(None),
+        }
+    };
+    let mut hi = s.k1;
+    let mut at_hi = touched(hi);
+    if at_hi.is_err() {
+        hi = segs[j + 1].k1 - 1;
+        at_hi = touched(hi);
+    }
+    let mut at_hi = at_hi.ok()?;
+    let mut lo = s.k0;
+    while hi > lo + 1 {
+        let mid = (lo + hi) / 2;
+        match touched(mid) {
+            Ok(r) => {
+                hi = mid;
+                at_hi = r;
+            }
+            Err(()) => lo = mid,
+        }
+    }
+    at_hi.map(|out| (hi, out))
+}
+
+/// Consecutive segments of the same mode collapsed into one.
+pub fn merge_same_modes(segments: &[SegmentSpec]) -> Vec<SegmentSpec> {
+    let mut out: Vec<SegmentSpec> = Vec::with_capacity(segments.len());
+    for s in segments {
+        match out.last_mut() {
+            Some(last) if last.mode == s.mode => last.k1 = s.k1,
+            _ => out.push(s.clone()),
+        }
+    }
+    out
+}
+
+/// The segments with interior switching time `i` (the start of segment
+/// `i + 1`) moved by `delta` steps, if every segment keeps `min_steps`.
+fn shifted(segments: &[SegmentSpec], i: usize, delta: isize, min_steps: usize) -> Option<Vec<SegmentSpec>> {
+    let k = segments[i].k1 as isize + delta;
+    if k < (segments[i].k0 + min_steps) as isize || k + min_steps as isize > segments[i + 1].k1 as isize {
+        return None;
+    }
+    let mut out = segments.to_vec();
+    out[i].k1 = k as usize;
+    out[i + 1].k0 = k as usize;
+    Some(out)
+}
+
+/// The refinement's state: the incumbent and the evaluation budget.
+struct Search<'a> {
+    model: &'a Model,
+    scenario: &'a Scenario,
+    grasps: &'a [GraspCandidate],
+    nominal: NominalTrajectory,
+    best: Chosen,
+    best_cost: f64,
+    evaluations: usize,
+    budget: usize,
+}
+
+impl Search<'_> {
+    /// Evaluate `batch` (in parallel, at most the remaining budget, in
+    /// order) and take the cheapest admissible candidate (ties: the first)
+    /// when it beats the incumbent. Returns whether it did.
+    fn try_batch(&mut self, mut batch: Vec<Chosen>) -> bool {
+        batch.truncate(self.budget - self.evaluations);
+        self.evaluations += batch.len();
+        let (model, scenario, grasps, nominal) = (self.model, self.scenario, self.grasps, &self.nominal);
+        let results: Vec<Option<Evaluated>> = batch
+            .par_iter()
+            .map(|c| evaluate(model, scenario, nominal, &grasps[c.grasp], &c.segments).ok())
+            .collect();
+        let winner = results
+            .into_iter()
+            .enumerate()
+            .filter_map(|(i, r)| r.map(|r| (i, r)))
+            .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)));
+        match winner {
+            Some((i, r)) if r.cost < self.best_cost => {
+                self.best = Chosen {
+                    grasp: batch[i].grasp,
+                    segments: r.segments,
+                };
+                self.best_cost = r.cost;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    fn exhausted(&self) -> bool {
+        self.evaluations >= self.budget
+    }
+}
+
+/// Refine the search's choice: merge moves on every found sequence, the
+/// grasp move, then the pattern search on the switching times (see the
+/// module doc). `found` holds every complete sequence of the search with its
+/// grasp rank and cost, `chosen` the selection (31) among them.
+pub fn refine(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    found: &[(Chosen, f64)],
+    chosen: &Chosen,
+    cost_before: f64,
+) -> Refinement {
+    let settings = &scenario.planner;
+    let mut s = Search {
+        model,
+        scenario,
+        grasps,
+        nominal: NominalTrajectory::new(&scenario.task, settings.nominal),
+        best: chosen.clone(),
+        best_cost: cost_before,
+        evaluations: 0,
+        budget: settings.refine_evaluations,
+    };
+    // 1. Merge same-mode segments of every found sequence.
+    let merged: Vec<Chosen> = found
+        .iter()
+        .map(|(c, _)| Chosen {
+            grasp: c.grasp,
+            segments: merge_same_modes(&c.segments),
+        })
+        .filter(|c| found.iter().all(|(f, _)| f.segments != c.segments || f.grasp != c.grasp))
+        .collect();
+    let mut unique: Vec<Chosen> = Vec::new();
+    for c in merged {
+        if !unique.iter().any(|u| u.grasp == c.grasp && u.segments == c.segments) {
+            unique.push(c);
+        }
+    }
+    s.try_batch(unique);
+    // 2. The incumbent's segments from every other grasp of the family.
+    let candidates = grasps.len().min(settings.grasp_candidates);
+    if !s.exhausted() {
+        let batch: Vec<Chosen> = (0..candidates)
+            .filter(|&g| g != s.best.grasp)
+            .map(|g| Chosen {
+                grasp: g,
+                segments: s.best.segments.clone(),
+            })
+            .collect();
+        s.try_batch(batch);
+    }
+    // 3. Pattern search on the switching times.
+    let min_steps = ((settings.segment_min_s / settings.dt_s).round() as usize).max(1);
+    let mut h = PATTERN_START_STEPS;
+    while h >= 1 && !s.exhausted() {
+        let n = s.best.segments.len();
+        let batch: Vec<Chosen> = (0..n.saturating_sub(1))
+            .flat_map(|i| [-(h as isize), h as isize].map(|d| (i, d)))
+            .filter_map(|(i, d)| shifted(&s.best.segments, i, d, min_steps))
+            .map(|segments| Chosen {
+                grasp: s.best.grasp,
+                segments,
+            })
+            .collect();
+        if batch.is_empty() || !s.try_batch(batch) {
+            h /= 2;
+        }
+    }
+    Refinement {
+        chosen: s.best,
+        cost_before,
+        cost_after: s.best_cost,
+        evaluations: s.evaluations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact_mode::Mode;
+
+    fn seg(k0: usize, k1: usize, mode: &Mode) -> SegmentSpec {
+        SegmentSpec {
+            k0,
+            k1,
+            mode: mode.clone(),
+        }
+    }
+
+    #[test]
+    fn merging_collapses_only_equal_neighbours() {
+        let scenario = Scenario::paper();
+        let model = Model::new(&scenario);
+        let a = Mode::parse("R1R2", &model).expect("mode");
+        let b = Mode::parse("S1.1S1R2", &model).expect("mode");
+        let segs = vec![seg(0, 200, &a), seg(200, 500, &a), seg(500, 1500, &b), seg(1500, 2000, &a)];
+        assert_eq!(
+            merge_same_modes(&segs),
+            vec![seg(0, 500, &a), seg(500, 1500, &b), seg(1500, 2000, &a)]
+        );
+    }
+
+    #[test]
+    fn shifts_keep_the_shortest_segment() {
+        let scenario = Scenario::paper();
+        let model = Model::new(&scenario);
+        let a = Mode::parse("R1R2", &model).expect("mode");
+        let segs = vec![seg(0, 300, &a), seg(300, 2000, &a)];
+        assert_eq!(shifted(&segs, 0, -101, 200), None);
+        assert_eq!(shifted(&segs, 0, -100, 200), Some(vec![seg(0, 200, &a), seg(200, 2000, &a)]));
+        assert_eq!(shifted(&segs, 0, 1501, 200), None);
+        assert_eq!(shifted(&segs, 0, 1500, 200), Some(vec![seg(0, 1800, &a), seg(1800, 2000, &a)]));
+    }
+}
