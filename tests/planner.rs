@@ -45,7 +45,10 @@ fn same_seed_same_plan_bytes_whatever_the_threads() {
     let chosen = report.chosen.expect("a sequence was chosen");
     // The plan is the refined sequence (refinement is on by default).
     let refined = report.refinement.as_ref().expect("refinement ran");
-    assert_eq!(refined.modes, p.segments.iter().map(|s| s.mode.clone()).collect::<Vec<_>>());
+    assert_eq!(
+        refined.modes,
+        p.segments.iter().map(|s| s.mode.clone()).collect::<Vec<_>>()
+    );
     assert_eq!(refined.cost_before, report.sequences[chosen].cost);
     assert!(report.sequences.iter().all(|s| s.cost >= report.sequences[chosen].cost));
     assert_eq!(report.graph.nodes.len(), report.graph.edges.len() + report.grasps_tried);

@@ -49,7 +49,11 @@ fn two_segments(model: &Model, k: usize) -> Vec<SegmentSpec> {
     let b = Mode::parse("S1.1S1R2", model).unwrap();
     vec![
         SegmentSpec { k0: 0, k1: k, mode: a },
-        SegmentSpec { k0: k, k1: 2000, mode: b },
+        SegmentSpec {
+            k0: k,
+            k1: 2000,
+            mode: b,
+        },
     ]
 }
 
@@ -89,7 +93,12 @@ fn refinement_from_any_start_never_raises_the_cost() {
             segments: start.segments.clone(),
         };
         let r = refine(&model, &scenario, &grasps, &[(c.clone(), start.cost)], &c, start.cost);
-        assert!(r.cost_after <= start.cost, "grasp {g}: {} > {}", r.cost_after, start.cost);
+        assert!(
+            r.cost_after <= start.cost,
+            "grasp {g}: {} > {}",
+            r.cost_after,
+            start.cost
+        );
         // The refined sequence reruns to exactly its reported cost.
         let e = evaluate(&model, &scenario, &nominal, &grasps[r.chosen.grasp], &r.chosen.segments).unwrap();
         assert_eq!(e.cost, r.cost_after);

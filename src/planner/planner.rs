@@ -328,7 +328,13 @@ pub fn plan(
                 evaluations: r.evaluations,
                 grasp: r.chosen.grasp,
                 modes: r.chosen.segments.iter().map(|s| s.mode.label(model)).collect(),
-                switching_times_s: r.chosen.segments.iter().skip(1).map(|s| s.k0 as f64 * settings.dt_s).collect(),
+                switching_times_s: r
+                    .chosen
+                    .segments
+                    .iter()
+                    .skip(1)
+                    .map(|s| s.k0 as f64 * settings.dt_s)
+                    .collect(),
             });
             Some(r.chosen)
         }

@@ -119,7 +119,11 @@ pub fn evaluate(
         for &link in links.iter().filter(|l| !contacts.contains(l)) {
             let gap_m = link_object_distance(model, link, state.q, &state.theta);
             if gap_m > tol {
-                return Err(Rejection::TouchGap { segment: j, link, gap_m });
+                return Err(Rejection::TouchGap {
+                    segment: j,
+                    link,
+                    gap_m,
+                });
             }
         }
         contacts = links;
@@ -135,7 +139,9 @@ pub fn evaluate(
                 segs[j + 1].k0 = k1;
                 out
             }
-            _ => run_one(model, scenario, nominal, &segs[j], &state).map_err(|_| Rejection::Infeasible { segment: j })?,
+            _ => {
+                run_one(model, scenario, nominal, &segs[j], &state).map_err(|_| Rejection::Infeasible { segment: j })?
+            }
         };
         cost += segment_cost(scenario.planner.cost, &out);
         state = out.end;
@@ -304,7 +310,11 @@ pub fn refine(
             grasp: c.grasp,
             segments: merge_same_modes(&c.segments),
         })
-        .filter(|c| found.iter().all(|(f, _)| f.segments != c.segments || f.grasp != c.grasp))
+        .filter(|c| {
+            found
+                .iter()
+                .all(|(f, _)| f.segments != c.segments || f.grasp != c.grasp)
+        })
         .collect();
     let mut unique: Vec<Chosen> = Vec::new();
     for c in merged {
@@ -369,7 +379,12 @@ mod tests {
         let model = Model::new(&scenario);
         let a = Mode::parse("R1R2", &model).expect("mode");
         let b = Mode::parse("S1.1S1R2", &model).expect("mode");
-        let segs = vec![seg(0, 200, &a), seg(200, 500, &a), seg(500, 1500, &b), seg(1500, 2000, &a)];
+        let segs = vec![
+            seg(0, 200, &a),
+            seg(200, 500, &a),
+            seg(500, 1500, &b),
+            seg(1500, 2000, &a),
+        ];
         assert_eq!(
             merge_same_modes(&segs),
             vec![seg(0, 500, &a), seg(500, 1500, &b), seg(1500, 2000, &a)]
@@ -383,8 +398,14 @@ mod tests {
         let a = Mode::parse("R1R2", &model).expect("mode");
         let segs = vec![seg(0, 300, &a), seg(300, 2000, &a)];
         assert_eq!(shifted(&segs, 0, -101, 200), None);
-        assert_eq!(shifted(&segs, 0, -100, 200), Some(vec![seg(0, 200, &a), seg(200, 2000, &a)]));
+        assert_eq!(
+            shifted(&segs, 0, -100, 200),
+            Some(vec![seg(0, 200, &a), seg(200, 2000, &a)])
+        );
         assert_eq!(shifted(&segs, 0, 1501, 200), None);
-        assert_eq!(shifted(&segs, 0, 1500, 200), Some(vec![seg(0, 1800, &a), seg(1800, 2000, &a)]));
+        assert_eq!(
+            shifted(&segs, 0, 1500, 200),
+            Some(vec![seg(0, 1800, &a), seg(1800, 2000, &a)])
+        );
     }
 }
