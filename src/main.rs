@@ -366,6 +366,17 @@ fn print_planned(planned: &Planned) {
                     s.cost
                 );
             }
+            if let Some(r) = &report.refinement {
+                out!(
+                    "refined: {} (switching at [{}] s) from grasp {}, cost {:.4} -> {:.4} in {} evaluations",
+                    join(&r.modes, " -> "),
+                    times(&r.switching_times_s),
+                    r.grasp,
+                    r.cost_before,
+                    r.cost_after,
+                    r.evaluations
+                );
+            }
             print_failures(report);
         }
         None => {

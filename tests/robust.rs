@@ -21,10 +21,16 @@ fn plan_of(scenario: &Scenario) -> Plan {
     planner::chosen_plan(&model, scenario, &grasps, &report, &chosen).expect("the chosen plan reruns")
 }
 
-/// The paper plan (with its uncertainty block), planned once.
+/// The paper plan (with its uncertainty block), planned once, as the
+/// search chose it (refinement off: these tests pin the controller's
+/// behaviour on the search's plan they were measured on).
 fn paper_plan() -> &'static Plan {
     static PLAN: OnceLock<Plan> = OnceLock::new();
-    PLAN.get_or_init(|| plan_of(&Scenario::paper()))
+    PLAN.get_or_init(|| {
+        let mut scenario = Scenario::paper();
+        scenario.planner.refine_evaluations = 0;
+        plan_of(&scenario)
+    })
 }
 
 #[test]
@@ -208,6 +214,9 @@ fn fragile_plan_fails_the_monte_carlo_verdict() {
     let mut scenario = Scenario::paper();
     scenario.uncertainty = None;
     scenario.planner.rolling_friction_margin = 1.0;
+    // The search's own choice (refinement picks another sequence, measured
+    // 0.975 closed-loop success with N = 40 on 2026-12-15).
+    scenario.planner.refine_evaluations = 0;
     let plan = plan_of(&scenario);
     let settings = VerifySettings::default();
     let factory = wholearm::robust::planner_controller(&plan, ControllerGains::default()).unwrap();

@@ -133,12 +133,35 @@ pub struct SearchReport {
     pub graph: SearchGraph,
     /// Initial grasps tried.
     pub grasps_tried: usize,
+    /// Refinement after the selection (31), when it ran (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<RefinementReport>,
     /// Seed used.
     pub seed: u64,
     /// Segment tries in all.
     pub segment_tries: usize,
     /// The complete sequences, in the order found.
     pub sequences: Vec<FoundSequence>,
+}
+
+/// What refinement after the search did (the `search.refinement` block):
+/// the plan file holds the refined sequence; `chosen` still names the
+/// search's own pick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RefinementReport {
+    /// Cost (31) of the refined plan (≤ `cost_before`).
+    pub cost_after: f64,
+    /// Cost (31) of the search's choice.
+    pub cost_before: f64,
+    /// Candidate sequences run.
+    pub evaluations: usize,
+    /// Rank of the refined plan's initial grasp (0-based).
+    pub grasp: usize,
+    /// Mode labels of the refined plan's segments.
+    pub modes: Vec<ModeLabel>,
+    /// Its interior switching times, s.
+    pub switching_times_s: Vec<f64>,
 }
 
 impl SearchReport {

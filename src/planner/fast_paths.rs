@@ -197,7 +197,13 @@ proptest! {
         let residual = acceleration_constraint_residual(&g, q_ddot, &readable);
         for i in 0..k {
             let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + r[i];
-            prop_assert!((residual[i] - target).abs() <= 1e-10 * (1.0 + target.abs()), "row {}: {} vs {}", i, residual[i], target);
+            // Round-off of the row's sums is relative to the sizes of their
+            // terms (|J_A θ̈| can far exceed |target|), not to the target.
+            let terms: f64 = (0..readable.len()).map(|j| (g.J_A[(i, j)] * readable[j]).abs()).sum::<f64>()
+                + (0..3).map(|j| (g.G_A[(j, i)] * q_ddot[j]).abs()).sum::<f64>()
+                + g.bias[i].abs();
+            let scale = 1.0 + target.abs() + terms;
+            prop_assert!((residual[i] - target).abs() <= 1e-10 * scale, "row {}: {} vs {} (terms {})", i, residual[i], target, terms);
         }
     }
 

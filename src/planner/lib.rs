@@ -10,7 +10,8 @@
 //! [`trajectory`] (29), (30); [`initial_grasp`]; [`sequence`] running a
 //! given segment sequence into a plan file; [`planner`] the randomized
 //! subgoal search (section 4.2) and the selection (31); [`pipeline`]
-//! scenario to plan file, the one path of `plan`, `bench`, `sweep` and the tests.
+//! scenario to plan file, the one path of `plan`, `bench`, `sweep` and the tests;
+//! [`refine`] the local refinement of the selected sequence after the search.
 //!
 //! Where each equation is computed (the readable function; its fast path,
 //! if any, sits beside it with a property test that the two agree):
@@ -61,6 +62,7 @@ pub mod model;
 pub mod pipeline;
 pub mod planner;
 pub mod pmatrix;
+pub mod refine;
 pub mod robust;
 pub mod sequence;
 pub mod trajectory;

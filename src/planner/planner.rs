@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings, Scenario};
 use wholearm_formats::search::NodeMode;
-pub use wholearm_formats::search::{FoundSequence, GraphEdge, GraphNode, SearchGraph, SearchReport};
+pub use wholearm_formats::search::{FoundSequence, GraphEdge, GraphNode, RefinementReport, SearchGraph, SearchReport};
 
 use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;
@@ -36,11 +36,12 @@ use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
 use crate::model::Model;
 use crate::pipeline::{run_into_plan, search_generator};
+use crate::refine::refine;
 use crate::sequence::{SegmentSpec, SequenceFailure, run_one};
 use crate::trajectory::NominalTrajectory;
 
 /// The chosen sequence, ready to be run into a plan.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Chosen {
     /// Rank of its grasp.
     pub grasp: usize,
@@ -200,6 +201,40 @@ pub fn plan(
         grasp: complete[i].0,
         segments: complete[i].1.clone(),
     });
+    // Refinement after the selection (31): kept apart from the search above.
+    let chosen = match chosen {
+        Some(c) if settings.refine_evaluations > 0 => {
+            let found: Vec<(Chosen, f64)> = complete
+                .iter()
+                .zip(&report.sequences)
+                .map(|((g, segs), s)| {
+                    let c = Chosen {
+                        grasp: *g,
+                        segments: segs.clone(),
+                    };
+                    (c, s.cost)
+                })
+                .collect();
+            let before = report.sequences[report.chosen.expect("chosen is set")].cost;
+            let r = refine(model, scenario, grasps, &found, &c, before);
+            report.refinement = Some(RefinementReport {
+                cost_before: r.cost_before,
+                cost_after: r.cost_after,
+                evaluations: r.evaluations,
+                grasp: r.chosen.grasp,
+                modes: r.chosen.segments.iter().map(|s| s.mode.label(model)).collect(),
+                switching_times_s: r
+                    .chosen
+                    .segments
+                    .iter()
+                    .skip(1)
+                    .map(|s| s.k0 as f64 * settings.dt_s)
+                    .collect(),
+            });
+            Some(r.chosen)
+        }
+        c => c,
+    };
     (report, chosen)
 }
 
