@@ -38,3 +38,16 @@ def data_dir() -> pathlib.Path:
 @pytest.fixture(scope="session")
 def paper_plan() -> wholearm.Plan:
     return wholearm.plan(wholearm.Scenario.paper())
+
+
+@pytest.fixture(scope="session")
+def search_plan() -> wholearm.Plan:
+    """The paper task's plan as the search chose it for the exact model: no
+    uncertainty block, refinement off (R1R2 x4 -> S1.1S1R2, cost 92.22). The
+    MuJoCo envelope was measured on this plan; the default paper plan is now
+    refined (R1R2 -> S1.1S1R2 with a 1 s sliding segment) and robust, and its
+    MuJoCo agreement has not been measured yet."""
+    d = wholearm.Scenario.paper().to_dict()
+    d.pop("uncertainty", None)
+    d["planner"]["refine_evaluations"] = 0
+    return wholearm.plan(wholearm.Scenario.from_dict(d))

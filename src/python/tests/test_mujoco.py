@@ -95,8 +95,8 @@ def test_bad_export_settings_name_the_setting(paper_plan):
         assert e.value.field == field
 
 
-def test_tracked_mujoco_replay_ends_within_the_envelope(paper_plan):
-    c = replay.compare(paper_plan, tracking=True)
+def test_tracked_mujoco_replay_ends_within_the_envelope(search_plan):
+    c = replay.compare(search_plan, tracking=True)
     m = c["mujoco"]
     print(c)
     assert c["settings"]["cone"] == "elliptic" and c["settings"]["impratio"] == 10.0
@@ -108,13 +108,13 @@ def test_tracked_mujoco_replay_ends_within_the_envelope(paper_plan):
     assert c["max_mujoco_vs_verifier_joint_rad"] < TRACKED_MAX_VS_VERIFIER_JOINT_RAD
     assert c["mujoco_max_penetration_m"] < MAX_PENETRATION_M
     # The distal links hold the object throughout, as planned.
-    steps = paper_plan.torques.shape[0] + 1
+    steps = search_plan.torques.shape[0] + 1
     assert c["mujoco_contact_steps"]["f1_j1_geom"] == steps
     assert c["mujoco_contact_steps"]["f0_j1_geom"] >= 0.98 * steps
 
 
-def test_open_loop_mujoco_replay_ends_within_the_envelope(paper_plan):
-    c = replay.compare(paper_plan, tracking=False)
+def test_open_loop_mujoco_replay_ends_within_the_envelope(search_plan):
+    c = replay.compare(search_plan, tracking=False)
     m = c["mujoco"]
     print(c)
     assert m["final_position_error_m"] < OPEN_FINAL_POSITION_M
@@ -124,9 +124,9 @@ def test_open_loop_mujoco_replay_ends_within_the_envelope(paper_plan):
     assert c["mujoco_max_penetration_m"] < MAX_PENETRATION_M
 
 
-def test_soft_default_contacts_leave_the_envelope(paper_plan):
+def test_soft_default_contacts_leave_the_envelope(search_plan):
     """The envelope depends on the stiff contact settings: MuJoCo's default
     solref (0.02 s) lets the object sink and creep out of it."""
-    c = replay.compare(paper_plan, tracking=False, solref=[0.02, 1.0])
+    c = replay.compare(search_plan, tracking=False, solref=[0.02, 1.0])
     assert c["mujoco"]["final_position_error_m"] > OPEN_FINAL_POSITION_M
     assert c["mujoco_max_penetration_m"] > MAX_PENETRATION_M

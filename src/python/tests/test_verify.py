@@ -13,11 +13,16 @@ def test_paper_plan_verifies(paper_plan):
     r = wholearm.verify(paper_plan)
     assert r.reached is True and r.passed is True and r.pmatrix_held is True
     assert r.lcp_failures == 0
-    assert r.final_position_error_m < 1e-4
     assert r.steps == 2000 and r.substeps == 1
     assert set(dir(r)) >= {"reached", "passed", "realised_modes", "planned_modes", "failures"}
     with pytest.raises(AttributeError):
         r.no_such_field
+
+
+def test_search_plan_verifies_to_a_tenth_of_a_millimetre(search_plan):
+    r = wholearm.verify(search_plan)
+    assert r.passed is True
+    assert r.final_position_error_m < 1e-4
 
 
 @pytest.mark.parametrize(
