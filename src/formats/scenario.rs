@@ -272,8 +272,18 @@ pub struct PlannerSettings {
     /// Candidate sequences the refinement after the search may run
     /// (merging same-mode segments, other initial grasps, a pattern search
     /// on the switching times, each judged like the search); 0 turns
-    /// refinement off [48].
+    /// refinement off [48]. Written only when it differs from the default,
+    /// so that plans made before the field existed keep their
+    /// `scenario_digest` (the digest is taken over the written scenario).
+    #[serde(skip_serializing_if = "is_default_refine_evaluations")]
     pub refine_evaluations: usize,
+}
+
+/// Default of [`PlannerSettings::refine_evaluations`].
+pub const DEFAULT_REFINE_EVALUATIONS: usize = 48;
+
+fn is_default_refine_evaluations(n: &usize) -> bool {
+    *n == DEFAULT_REFINE_EVALUATIONS
 }
 
 /// The integrand `P` of the cost (31).
@@ -319,7 +329,7 @@ impl Default for PlannerSettings {
             grasp_candidates: 24,
             cost: CostKind::TauSquared,
             touch_tolerance_m: 1e-4,
-            refine_evaluations: 48,
+            refine_evaluations: DEFAULT_REFINE_EVALUATIONS,
         }
     }
 }

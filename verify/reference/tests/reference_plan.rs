@@ -4,7 +4,10 @@
 //! `cargo run --release -- plan data/lift_only.json --sequence 0:2:R1R2 --out verify/reference/tests/data/lift_only_plan.json`
 //! (the paper's hand and ellipse lifted 0.10 m toward the palm in 2 s, one
 //! rolling segment R1R2; cost 96.57 N²m²s, friction margin 0.100: finger 1's
-//! contact rides at |f_T| = 0.9 μ f_N the whole time).
+//! contact rides at |f_T| = 0.9 μ f_N the whole time). The file dates from
+//! before the scenario's uncertainty block and `planner.refine_evaluations`
+//! existed and is kept as it was: it also guards that such plans still load
+//! with their digest.
 //!
 //! Bounds, from measurements at the default settings (256-gon, 4 substeps,
 //! 120 Hz / ζ 5; figures printed by the tests):
