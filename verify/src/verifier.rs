@@ -327,8 +327,9 @@ fn integrate(x: &mut State, res: &InstantResult, h: f64) -> bool {
 }
 
 impl Trajectory {
-    /// A trajectory holding only `initial`, room for `steps` more states.
-    fn start(dt_s: f64, initial: &State, steps: usize) -> Self {
+    /// A trajectory holding only `initial`, room for `steps` more states
+    /// (the start of every rollout, the verifier's and the reference's).
+    pub fn start(dt_s: f64, initial: &State, steps: usize) -> Self {
         let mut states = Vec::with_capacity(steps + 1);
         states.push(initial.clone());
         Trajectory {

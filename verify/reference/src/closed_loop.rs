@@ -34,22 +34,7 @@ pub fn rapier_execute(
     let mut scene = Scene::new(&world.scenario, &world.initial, settings, dt);
     let mut actuator = Actuator::new(world, dt);
     let init = &world.initial;
-    let mut traj = Trajectory {
-        dt_s: dt,
-        states: Vec::with_capacity(plan.tau.len() + 1),
-        modes: Vec::new(),
-        lcp_failures: 0,
-        first_lcp_failure: None,
-        pmatrix_failures: 0,
-        first_pmatrix_failure: None,
-        min_principal_minor: f64::INFINITY,
-        min_scaled_principal_minor: f64::INFINITY,
-        max_penetration_m: 0.0,
-        max_closed_gap_m: 0.0,
-        non_finite_at_s: None,
-        substeps: 0,
-    };
-    traj.states.push(init.clone());
+    let mut traj = Trajectory::start(dt, init, plan.tau.len());
     let (mut q, mut th, mut thd) = (
         init.object,
         init.joint_angles_rad.clone(),
