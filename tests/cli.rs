@@ -53,6 +53,16 @@ fn bad_cases() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'stat
             "fingers[1].links[0].mass_kg",
         ),
         (
+            "zero torque limit",
+            Box::new(|s| s["fingers"][1]["links"][1]["max_torque_n_m"] = json!(0.0)),
+            "fingers[1].links[1].max_torque_n_m",
+        ),
+        (
+            "negative torque limit",
+            Box::new(|s| s["fingers"][0]["links"][0]["max_torque_n_m"] = json!(-2.0)),
+            "fingers[0].links[0].max_torque_n_m",
+        ),
+        (
             "zero link length",
             Box::new(|s| s["fingers"][0]["links"][1]["length_m"] = json!(0.0)),
             "fingers[0].links[1].length_m",

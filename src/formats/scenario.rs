@@ -110,6 +110,12 @@ pub struct Link {
     /// Optional joint limits `[min, max]` of this link's joint, degrees.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint_limits_deg: Option<[f64; 2]>,
+    /// Optional actuator limit of this link's joint: the torque must stay in
+    /// `[-max, max]`, N·m (> 0). Absent means unlimited. The planner treats it
+    /// as a constraint of the inverse problem; the verifier and the rapier
+    /// replay saturate the applied torque at it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_torque_n_m: Option<f64>,
 }
 
 /// The object: a convex shape with mass and inertia, centre of mass at the
@@ -436,6 +442,9 @@ impl Scenario {
                             "min must be less than max",
                         ));
                     }
+                }
+                if let Some(max) = link.max_torque_n_m {
+                    positive(&format!("{l}.max_torque_n_m"), max)?;
                 }
             }
         }

@@ -11,6 +11,7 @@ pub fn link() -> Link {
         inertia_kg_m2: 1.67e-3,
         radius_m: 0.0,
         joint_limits_deg: None,
+        max_torque_n_m: None,
     }
 }
 
