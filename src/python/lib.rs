@@ -69,6 +69,23 @@ fn read_text(path: &PathBuf) -> PyResult<String> {
     std::fs::read_to_string(path).map_err(|e| PyOSError::new_err(format!("{}: cannot read: {e}", path.display())))
 }
 
+/// Parse `text` with `parse`; a bad field raises `InputError`, with `path` as
+/// context when the text came from a file.
+fn parse_text<T>(
+    py: Python<'_>,
+    text: &str,
+    path: Option<&PathBuf>,
+    parse: impl Fn(&str) -> Result<T, FieldError>,
+) -> PyResult<T> {
+    let context = path.map(|p| p.display().to_string());
+    parse(text).map_err(|e| input_error(py, &e, context.as_deref()))
+}
+
+/// Read the file at `path` and parse it with `parse` (see [`parse_text`]).
+fn parse_file<T>(py: Python<'_>, path: &PathBuf, parse: impl Fn(&str) -> Result<T, FieldError>) -> PyResult<T> {
+    parse_text(py, &read_text(path)?, Some(path), parse)
+}
+
 /// Write `text` to `path` atomically: a temporary file beside it, then rename.
 fn write_atomic(path: &std::path::Path, text: impl AsRef<[u8]>) -> PyResult<()> {
     let dir = path
@@ -131,19 +148,14 @@ impl Scenario {
     /// Parse and validate a scenario JSON text. Raises `InputError` naming the field.
     #[staticmethod]
     fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
-        ScenarioData::from_json(text)
-            .map(|inner| Scenario { inner })
-            .map_err(|e| input_error(py, &e, None))
+        parse_text(py, text, None, ScenarioData::from_json).map(|inner| Scenario { inner })
     }
 
     /// Load a scenario file. Raises `OSError` if it cannot be read,
     /// `InputError` naming the field if it is invalid.
     #[staticmethod]
     fn from_file(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        let text = read_text(&path)?;
-        ScenarioData::from_json(&text)
-            .map(|inner| Scenario { inner })
-            .map_err(|e| input_error(py, &e, Some(&path.display().to_string())))
+        parse_file(py, &path, ScenarioData::from_json).map(|inner| Scenario { inner })
     }
 
     /// Build a scenario from a dict of the file's structure (as `to_dict`
@@ -249,18 +261,13 @@ impl Plan {
     /// Parse and validate a plan JSON text. Raises `InputError` naming the field.
     #[staticmethod]
     fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
-        PlanData::from_json(text)
-            .map(|inner| Plan { inner })
-            .map_err(|e| input_error(py, &e, None))
+        parse_text(py, text, None, PlanData::from_json).map(|inner| Plan { inner })
     }
 
     /// Load a plan file (as written by `wholearm plan` or `Plan.save`).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        let text = read_text(&path)?;
-        PlanData::from_json(&text)
-            .map(|inner| Plan { inner })
-            .map_err(|e| input_error(py, &e, Some(&path.display().to_string())))
+        parse_file(py, &path, PlanData::from_json).map(|inner| Plan { inner })
     }
 
     /// Write the plan file, byte for byte what `wholearm plan` writes
