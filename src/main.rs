@@ -341,7 +341,11 @@ fn plan_failed(failure: &PlanFailure, scenario: &Scenario, args: &PlanArgs) -> R
             if !args.quiet {
                 print_failures(report);
             }
-            eprintln!("infeasible: {failure} of {} s", scenario.task.duration_s);
+            eprintln!(
+                "infeasible: {failure} of {} s{}",
+                scenario.task.duration_s,
+                torque_limit_note(report)
+            );
             Ok(failed())
         }
         f => {
@@ -406,6 +410,23 @@ fn print_grasp(grasp: &GraspCandidate, candidates: usize) {
         positions.join(", "),
         grasp.friction_margin
     );
+}
+
+/// The joints whose torque limits the search met (issue 14), most often
+/// first, as `"; torque limits bind: torque limit of joint 1 (1918 segment
+/// tries), …"`; empty when none did.
+fn torque_limit_note(report: &SearchReport) -> String {
+    let mut rows: Vec<(&String, &usize)> = report
+        .failures
+        .iter()
+        .filter(|(cause, _)| cause.starts_with("torque limit of joint"))
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    rows.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    let parts: Vec<String> = rows.iter().map(|(c, n)| format!("{c} ({n} segment tries)")).collect();
+    format!("; torque limits bind: {}", parts.join(", "))
 }
 
 fn print_failures(report: &SearchReport) {

@@ -85,6 +85,7 @@ fn library_scenarios_plan_and_verify() {
             r.final_angle_error_deg
         );
         assert!(r.passed, "{file}: verification {:?}", r.failures);
+        segments_keep_segment_min(file, &scenario, &p, &report);
         let modes: Vec<Mode> = p
             .segments
             .iter()
@@ -102,6 +103,35 @@ fn library_scenarios_plan_and_verify() {
                 modes.iter().any(|m| m.n_sliding() > 0),
                 "{file}: no sliding in the chosen plan"
             ),
+        }
+    }
+}
+
+/// Issue 14: every segment the planner writes — in the plan and in every
+/// complete sequence of its search report — lasts at least
+/// `planner.segment_min_s` (three_links once wrote R1R2 [1.999, 2.000]).
+fn segments_keep_segment_min(
+    file: &str,
+    scenario: &Scenario,
+    p: &wholearm_formats::plan::Plan,
+    report: &wholearm_formats::search::SearchReport,
+) {
+    let min = scenario.planner.segment_min_s - 1e-9;
+    for s in &p.segments {
+        assert!(
+            s.t1_s - s.t0_s >= min,
+            "{file}: plan segment {} [{}, {}] shorter than segment_min_s",
+            s.mode,
+            s.t0_s,
+            s.t1_s
+        );
+    }
+    let end = scenario.task.duration_s;
+    for (i, q) in report.sequences.iter().enumerate() {
+        let starts = std::iter::once(0.0).chain(q.switching_times_s.iter().copied());
+        let ends = q.switching_times_s.iter().copied().chain(std::iter::once(end));
+        for (a, b) in starts.zip(ends) {
+            assert!(b - a >= min, "{file}: search sequence {i} has a segment [{a}, {b}]");
         }
     }
 }

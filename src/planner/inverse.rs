@@ -27,6 +27,7 @@ use std::marker::PhantomData;
 use nalgebra::{DMatrix, DVector, DVectorView, SMatrix, SVector, Vector3};
 use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings};
 
+use crate::actuator::{limited_contact_forces, torque_limits, worst_excess};
 use crate::contact_mode::{ContactKind, Mode};
 use crate::force_qp::contact_forces_fast;
 use crate::geometry::{ContactKinematics, JacobianRow, StackRow, contact_kinematics_at};
@@ -130,10 +131,24 @@ pub enum Failure {
         /// The link.
         link: LinkRef,
     },
+    /// No contact force within the friction cones keeps every joint torque
+    /// (13) within its actuator limit (`max_torque_n_m`); the joint whose
+    /// limit the unlimited optimum of (32) exceeds most.
+    TorqueLimit {
+        /// Joint index in θ.
+        joint: usize,
+    },
     /// A joint leaves its limits.
     JointLimit {
         /// Joint index in θ.
         joint: usize,
+    },
+    /// A whole-arm touch of `link` comes so soon after the segment's start,
+    /// or so shortly before the goal, that the segment ending at it or the
+    /// one after it would be shorter than `segment_min_s`.
+    ShortSegment {
+        /// The link that touches.
+        link: LinkRef,
     },
     /// A non-finite number appeared.
     NonFinite {
@@ -159,6 +174,12 @@ impl Failure {
             }
             Failure::NoSlip { link } => format!("no slip at sliding link {}.{}", link.finger + 1, link.link + 1),
             Failure::JointLimit { joint } => format!("joint limit of joint {}", joint + 1),
+            Failure::TorqueLimit { joint } => format!("torque limit of joint {}", joint + 1),
+            Failure::ShortSegment { link } => format!(
+                "touch of link {}.{} leaves a segment shorter than segment_min_s",
+                link.finger + 1,
+                link.link + 1
+            ),
             Failure::NonFinite { stage } => format!("non-finite value in {stage}"),
         }
     }
@@ -597,6 +618,8 @@ pub struct InverseInstant<'a, J: JacobianRow = DVector<f64>> {
     mode: &'a Mode,
     links: Vec<LinkRef>,
     sides: &'a [f64],
+    /// The joints' torque limits ([`torque_limits`]), if any.
+    torque_limits: Option<Vec<f64>>,
     ws: Workspace,
     rows: PhantomData<J>,
 }
@@ -610,6 +633,7 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
             mode,
             links: mode.links(),
             sides,
+            torque_limits: torque_limits(model),
             ws: Workspace::new(),
             rows: PhantomData,
         }
@@ -680,9 +704,22 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         let mu_r = settings.rolling_friction_margin * model.mu;
         let f_A = contact_forces_fast(mode, &ws.g.G_Amu, &model.required_contact_wrench(q_ddot), mu_r)?;
         model.bias_torques_into(&ws.frames, &s.theta_dot, &mut ws.coriolis, &mut ws.ga);
-        let tau = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &f_A, &ws.ga);
+        let mut f_A = f_A;
+        let mut tau = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &f_A, &ws.ga);
         if tau.iter().any(|x| !x.is_finite()) {
             return Err(Failure::NonFinite { stage: "torques (13)" });
+        }
+        if let Some(limits) = &self.torque_limits
+            && worst_excess(&tau, limits).is_some()
+        {
+            // The limits bind: (32) again with them as constraints (crate::actuator).
+            let tau0 = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &DVector::zeros(f_A.len()), &ws.ga);
+            let wrench = model.required_contact_wrench(q_ddot);
+            f_A = limited_contact_forces(mode, &ws.g.G_Amu, &wrench, mu_r, &ws.g.J_Amu, &tau0, limits, &tau)?;
+            tau = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &f_A, &ws.ga);
+            if let Some((joint, _)) = worst_excess(&tau, limits) {
+                return Err(Failure::TorqueLimit { joint });
+            }
         }
         Ok(InstantDynamics { f_A, tau, margins })
     }

@@ -11,7 +11,8 @@
 //! given segment sequence into a plan file; [`planner`] the randomized
 //! subgoal search (section 4.2) and the selection (31); [`pipeline`]
 //! scenario to plan file, the one path of `plan`, `bench`, `sweep` and the tests;
-//! [`refine`] the local refinement of the selected sequence after the search.
+//! [`refine`] the local refinement of the selected sequence after the search;
+//! [`actuator`] the joints' torque limits as constraints of (32)/(13).
 //!
 //! Where each equation is computed (the readable function; its fast path,
 //! if any, sits beside it with a property test that the two agree):
@@ -48,6 +49,7 @@
 #![warn(missing_docs)]
 #![allow(non_snake_case)]
 
+pub mod actuator;
 pub mod contact_mode;
 pub mod controller;
 pub mod dense_qp;

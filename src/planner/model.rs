@@ -27,6 +27,8 @@ pub struct LinkModel {
     pub radius: f64,
     /// Joint limits, rad.
     pub limits: Option<(f64, f64)>,
+    /// Actuator limit of its joint, `|τ| ≤ max`, N·m (`None`: unlimited).
+    pub max_torque: Option<f64>,
 }
 
 /// One finger: base point, links, and where its joints sit in `θ`.
@@ -89,6 +91,7 @@ impl Model {
                             inertia: l.inertia_kg_m2,
                             radius: l.radius_m,
                             limits: l.joint_limits_deg.map(|[a, b]| (a.to_radians(), b.to_radians())),
+                            max_torque: l.max_torque_n_m,
                         })
                         .collect(),
                     offset,

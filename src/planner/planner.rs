@@ -64,6 +64,10 @@ struct Node {
 enum Try {
     Reached(SegmentSpec, Box<SegmentOutcome>, Option<LinkRef>),
     Failed(Vec<TimedFailure>),
+    /// A whole-arm touch came less than `segment_min_s` after the segment's
+    /// start: the segment ending at it would be too short (the failures
+    /// met, the last a [`Failure::ShortSegment`]).
+    TouchTooSoon(Vec<TimedFailure>),
 }
 
 fn segment_cost(kind: CostKind, out: &SegmentOutcome) -> f64 {
@@ -128,8 +132,18 @@ fn try_mode(
     }
     if let Some((spec, out)) = best {
         let gap = link_object_distance(model, link, out.end.q, &out.end.theta);
-        if gap <= scenario.planner.touch_tolerance_m && spec.k1 - spec.k0 >= 1 {
-            return Try::Reached(spec, Box::new(out), Some(link));
+        let (k_goal, min_steps) = (scenario.n_steps(), min_segment_steps(&scenario.planner));
+        if gap <= scenario.planner.touch_tolerance_m {
+            if segment_ends_ok(spec.k0, spec.k1, k_goal, min_steps) {
+                return Try::Reached(spec, Box::new(out), Some(link));
+            }
+            failures.push(TimedFailure {
+                t: spec.k1 as f64 * dt,
+                failure: Failure::ShortSegment { link },
+            });
+            if spec.k1 < spec.k0 + min_steps {
+                return Try::TouchTooSoon(failures);
+            }
         }
     }
     Try::Failed(failures)
@@ -281,7 +295,7 @@ fn grow_tree(
     let settings = &scenario.planner;
     let dt = settings.dt_s;
     let k_goal = scenario.n_steps();
-    let min_steps = ((settings.segment_min_s / dt).round() as usize).max(1);
+    let min_steps = min_segment_steps(settings);
     let max_steps = ((settings.segment_max_s / dt).round() as usize).max(min_steps);
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
     rng.set_stream(g as u64);
@@ -300,23 +314,45 @@ fn grow_tree(
     while tree.complete.len() < settings.itmax && tree.expansions < settings.max_expansions && !open.is_empty() {
         let n = open.swap_remove(pick_open(&nodes, &open));
         tree.expansions += 1;
-        let modes = allowed_modes(model, &nodes[n].contacts);
+        // A sliver subgoal (less than `segment_min_s` before the goal) is
+        // finished by its incoming segment run on to the goal from its
+        // parent, in the same mode only: no segment shorter than
+        // `segment_min_s` is written (issue 14).
+        let sliver = k_goal - nodes[n].k < min_steps;
+        let (from, modes) = match (&nodes[n].segment, nodes[n].parent) {
+            (Some(seg), Some(p)) if sliver => (p, vec![seg.mode.clone()]),
+            _ => (n, allowed_modes(model, &nodes[n].contacts)),
+        };
         for _ in 0..settings.max_draws {
             let k1 = draw_segment_end(&mut rng, nodes[n].k, k_goal, min_steps, max_steps, settings.goal_bias);
-            let node = &nodes[n];
-            let tries: Vec<Try> = modes
+            let node = &nodes[from];
+            // A touch too soon after `from` in the mode that reached it:
+            // that incoming segment run on from its parent to the touch.
+            let parent = node.segment.as_ref().zip(node.parent);
+            let tries: Vec<(usize, Try)> = modes
                 .par_iter()
-                .map(|m| try_mode(model, scenario, nominal, node, m, k1))
+                .map(|m| match (try_mode(model, scenario, nominal, node, m, k1), parent) {
+                    (Try::TouchTooSoon(mut fs), Some((seg, p))) if seg.mode == *m => {
+                        match try_mode(model, scenario, nominal, &nodes[p], m, k1) {
+                            Try::Failed(more) | Try::TouchTooSoon(more) => {
+                                fs.extend(more);
+                                (from, Try::Failed(fs))
+                            }
+                            reached => (p, reached),
+                        }
+                    }
+                    (t, _) => (from, t),
+                })
                 .collect();
             tree.segment_tries += tries.len();
             let mut any = false;
-            for t in tries {
+            for (from, t) in tries {
                 match t {
-                    Try::Failed(fs) => tree.count_failures(fs),
+                    Try::Failed(fs) | Try::TouchTooSoon(fs) => tree.count_failures(fs),
                     Try::Reached(spec, out, new_link) => {
                         any = true;
                         let reached = Reached {
-                            parent: n,
+                            parent: from,
                             spec,
                             out,
                             new_link,
@@ -327,7 +363,8 @@ fn grow_tree(
                     }
                 }
             }
-            if any {
+            // A sliver's run to the goal is the same at every draw.
+            if any || sliver {
                 break;
             }
         }
@@ -350,7 +387,10 @@ fn pick_open(nodes: &[Node], open: &[usize]) -> usize {
 
 /// The end step of a segment from step `k`: the goal `k_goal` when at most
 /// `min_steps` remain or with probability `goal_bias`, else `k` plus a length
-/// uniform in `[min_steps, min(max_steps, remaining)]`.
+/// uniform in `[min_steps, min(max_steps, remaining)]`. A drawn end may
+/// leave less than `min_steps` before the goal (a *sliver* subgoal); such a
+/// subgoal is not finished by a segment of its own but by its incoming
+/// segment run on to the goal (see [`grow_tree`]).
 fn draw_segment_end(
     rng: &mut ChaCha8Rng,
     k: usize,
@@ -365,6 +405,20 @@ fn draw_segment_end(
     } else {
         k + rng.random_range(min_steps..=max_steps.min(remaining))
     }
+}
+
+/// Whether a segment `[k0, k1)` keeps `segment_min_s` (`min_steps` steps)
+/// and leaves either nothing or at least `min_steps` before the goal
+/// `k_goal`, so that the segment after it can keep it too. Every segment the
+/// search and the refinement write passes this (issue 14: a whole-arm touch
+/// re-found by bisection could end a segment one step before the goal).
+pub fn segment_ends_ok(k0: usize, k1: usize, k_goal: usize, min_steps: usize) -> bool {
+    k1 >= k0 + min_steps && (k1 == k_goal || k1 + min_steps <= k_goal)
+}
+
+/// `segment_min_s` of `settings` in whole steps (at least one).
+pub fn min_segment_steps(settings: &PlannerSettings) -> usize {
+    ((settings.segment_min_s / settings.dt_s).round() as usize).max(1)
 }
 
 /// A mode that reached the end of its segment from subgoal `parent`.
@@ -516,5 +570,22 @@ fn graph_node(grasp: usize, node: &Node, id: usize, parent: Option<usize>, mode:
         contacts: node.contacts.iter().map(|&l| link_name(l)).collect(),
         parent,
         cost: node.cost,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A segment keeps `min_steps` and leaves nothing or at least
+    /// `min_steps` before the goal.
+    #[test]
+    fn segment_ends_ok_rejects_slivers_at_both_ends() {
+        assert!(segment_ends_ok(0, 200, 2000, 200));
+        assert!(!segment_ends_ok(0, 199, 2000, 200));
+        assert!(segment_ends_ok(1800, 2000, 2000, 200));
+        assert!(!segment_ends_ok(1000, 1999, 2000, 200));
+        assert!(segment_ends_ok(1000, 1800, 2000, 200));
+        assert!(!segment_ends_ok(1000, 1801, 2000, 200));
     }
 }

@@ -32,7 +32,7 @@ use crate::geometry::link_object_distance;
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{HandObjectState, SegmentOutcome};
 use crate::model::Model;
-use crate::planner::Chosen;
+use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
 use crate::sequence::{SegmentSpec, run_one};
 use crate::trajectory::NominalTrajectory;
 
@@ -71,6 +71,12 @@ pub enum Rejection {
         /// Its distance to the object at the switching time, m.
         gap_m: f64,
     },
+    /// A segment (as run, touch switching times re-found) is shorter than
+    /// `segment_min_s` or ends less than that before the goal.
+    ShortSegment {
+        /// The segment, 0-based.
+        segment: usize,
+    },
 }
 
 fn segment_cost(kind: CostKind, out: &SegmentOutcome) -> f64 {
@@ -97,8 +103,9 @@ pub struct Evaluated {
 /// proposed end when the link touches earlier, or searched up to one step
 /// before the next segment's end when it has not touched yet), so moving
 /// an earlier switching time or the grasp keeps the touch on a switching
-/// time. Such a re-found segment may be shorter than `segment_min_s`, as in
-/// the search.
+/// time. A candidate with a segment shorter than `segment_min_s` (or one
+/// ending less than `segment_min_s` before the goal, [`segment_ends_ok`]) is
+/// rejected, as in the search.
 pub fn evaluate(
     model: &Model,
     scenario: &Scenario,
@@ -145,6 +152,13 @@ pub fn evaluate(
         };
         cost += segment_cost(scenario.planner.cost, &out);
         state = out.end;
+    }
+    let (k_goal, min_steps) = (scenario.n_steps(), min_segment_steps(&scenario.planner));
+    if let Some(segment) = segs
+        .iter()
+        .position(|s| !segment_ends_ok(s.k0, s.k1, k_goal, min_steps))
+    {
+        return Err(Rejection::ShortSegment { segment });
     }
     Ok(Evaluated { segments: segs, cost })
 }
@@ -336,7 +350,7 @@ pub fn refine(
         s.try_batch(batch);
     }
     // 3. Pattern search on the switching times.
-    let min_steps = ((settings.segment_min_s / settings.dt_s).round() as usize).max(1);
+    let min_steps = min_segment_steps(settings);
     let mut h = PATTERN_START_STEPS;
     while h >= 1 && !s.exhausted() {
         let n = s.best.segments.len();
