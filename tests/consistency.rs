@@ -47,7 +47,13 @@ fn assert_forward_matches_inverse(plan: &Plan) {
     let every = plan.scenario.planner.sample_every;
     let mut checked = 0;
     let mut worst: f64 = 0.0;
-    for sample in plan.states.iter().filter(|s| !s.contacts.is_empty()) {
+    // The last state (at rest at the goal, with the static support of a goal
+    // on the palm) has no torque step after it.
+    for sample in plan
+        .states
+        .iter()
+        .filter(|s| !s.contacts.is_empty() && ((s.t_s / plan.dt_s).round() as usize) < plan.tau.len())
+    {
         let k = (sample.t_s / plan.dt_s).round() as usize;
         assert_eq!(k % every, 0);
         let r = forward_instant(&plan.scenario, &sample.state, &plan.tau[k], &opts);

@@ -98,10 +98,15 @@ pub struct PlannedSample {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannedContact {
-    /// Finger index, 0-based.
+    /// Finger index, 0-based (0 and meaningless for a palm contact).
     pub finger: usize,
-    /// Link index, 0-based.
+    /// Link index, 0-based (0 and meaningless for a palm contact).
     pub link: usize,
+    /// The body the object touches when it is not a link: `"palm"`.
+    /// Absent (the only case in plans written before issue 14): the link
+    /// `finger`.`link`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<PlannedBody>,
     /// `"R"` rolling or `"S"` sliding.
     pub mode: ContactKind,
     /// Normal force on the object, N.
@@ -110,6 +115,21 @@ pub struct PlannedContact {
     pub f_t: f64,
     /// Contact point on the object, world frame `(x, z)`, m.
     pub point_m: [f64; 2],
+}
+
+/// A body other than a link that a [`PlannedContact`] may be on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlannedBody {
+    /// The fixed palm.
+    Palm,
+}
+
+impl PlannedContact {
+    /// Whether this is a contact of the object with the palm.
+    pub fn is_palm(&self) -> bool {
+        self.body == Some(PlannedBody::Palm)
+    }
 }
 
 /// The plan's cost (31).

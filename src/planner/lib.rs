@@ -12,7 +12,8 @@
 //! subgoal search (section 4.2) and the selection (31); [`pipeline`]
 //! scenario to plan file, the one path of `plan`, `bench`, `sweep` and the tests;
 //! [`refine`] the local refinement of the selected sequence after the search;
-//! [`actuator`] the joints' torque limits as constraints of (32)/(13).
+//! [`actuator`] the joints' torque limits as constraints of (32)/(13);
+//! [`palm`] the palm as a contact body and the support at a goal on it.
 //!
 //! Where each equation is computed (the readable function; its fast path,
 //! if any, sits beside it with a property test that the two agree):
@@ -61,6 +62,7 @@ pub mod grasp;
 pub mod initial_grasp;
 pub mod inverse;
 pub mod model;
+pub mod palm;
 pub mod pipeline;
 pub mod planner;
 pub mod pmatrix;

@@ -8,18 +8,20 @@
 
 use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{
-    Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedContact, PlannedSample, Segment, State, scenario_digest,
+    Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedBody, PlannedContact, PlannedSample, Segment, State,
+    scenario_digest,
 };
 use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
 use wholearm_formats::search::SearchReport;
 
-use crate::contact_mode::Mode;
-use crate::geometry::contact_side;
+use crate::contact_mode::{ContactKind, Mode};
+use crate::geometry::{contact_kinematics, contact_side};
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{
-    Failure, HandObjectState, SegmentOutcome, SegmentProblem, SegmentStats, StepRecord, TimedFailure, run_segment,
+    Body, Failure, HandObjectState, SegmentOutcome, SegmentProblem, SegmentStats, StepRecord, TimedFailure, run_segment,
 };
 use crate::model::Model;
+use crate::palm::{StaticContact, palm_contact, static_forces, touches_palm};
 use crate::trajectory::{NominalTrajectory, RestToRest};
 
 /// A sequence time counts as a whole number of steps when within this many
@@ -204,6 +206,75 @@ fn to_state(s: &HandObjectState) -> State {
     }
 }
 
+/// The contacts of the last state (at rest at the goal) when the goal lies
+/// on the palm (the object within `touch_tolerance_m` of it, issue 14): the
+/// last mode's contacts and the palm (rolling: at rest it sticks), with the
+/// static forces that hold the object there ([`static_forces`]; a sliding
+/// contact keeps the direction of its last slip). Empty when the goal is off
+/// the palm, as before, or when no static support exists.
+fn goal_support(model: &Model, scenario: &Scenario, run: &SequenceRun) -> Vec<PlannedContact> {
+    let end = &run.end;
+    let settings = &scenario.planner;
+    let (Some(last), Some(spec)) = (run.steps.last(), run.segments.last()) else {
+        return Vec::new();
+    };
+    if !touches_palm(model, end.q, settings.touch_tolerance_m) {
+        return Vec::new();
+    }
+    let mu = model.mu;
+    let mut contacts: Vec<StaticContact> = Vec::new();
+    let mut points: Vec<[f64; 2]> = Vec::new();
+    for (c, planned) in spec.mode.contacts.iter().zip(&last.contacts) {
+        let side = contact_side(model, c.link, end.q, &end.theta);
+        let kc = contact_kinematics(model, c.link, side, end.q, end.q_dot, &end.theta, &end.theta_dot);
+        let sigma = if c.kind == ContactKind::Sliding && planned.f_n > 0.0 {
+            -planned.f_t / (mu * planned.f_n)
+        } else {
+            0.0
+        };
+        contacts.push(StaticContact {
+            body: Body::Link(c.link),
+            kind: c.kind,
+            g_n: kc.g_n,
+            g_t: kc.g_t,
+            sigma,
+        });
+        points.push(kc.point);
+    }
+    let palm = palm_contact(model, end.q, end.q_dot);
+    contacts.push(StaticContact {
+        body: Body::Palm,
+        kind: ContactKind::Rolling,
+        g_n: palm.g_n,
+        g_t: palm.g_t,
+        sigma: 0.0,
+    });
+    points.push(palm.point);
+    let Ok(forces) = static_forces(model, mu, settings.rolling_friction_margin * mu, &contacts) else {
+        return Vec::new();
+    };
+    contacts
+        .iter()
+        .zip(forces)
+        .zip(points)
+        .map(|((c, (f_n, f_t)), point_m)| {
+            let (finger, link, body) = match c.body {
+                Body::Link(l) => (l.finger, l.link, None),
+                _ => (0, 0, Some(PlannedBody::Palm)),
+            };
+            PlannedContact {
+                finger,
+                link,
+                body,
+                mode: c.kind,
+                f_n,
+                f_t,
+                point_m,
+            }
+        })
+        .collect()
+}
+
 /// The plan file of a run.
 pub fn build_plan(
     model: &Model,
@@ -232,6 +303,7 @@ pub fn build_plan(
                 .map(|c| PlannedContact {
                     finger: c.link.finger,
                     link: c.link.link,
+                    body: None,
                     mode: c.kind,
                     f_n: c.f_n,
                     f_t: c.f_t,
@@ -245,7 +317,7 @@ pub fn build_plan(
         state: to_state(&run.end),
         object_acceleration: [0.0; 3],
         joint_accelerations_rad_s2: vec![0.0; model.n_joints],
-        contacts: Vec::new(),
+        contacts: goal_support(model, scenario, run),
     });
     Plan {
         format: PLAN_FORMAT,

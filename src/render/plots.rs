@@ -231,7 +231,7 @@ fn force_panels(model: &Model, plan: &Plan) -> Vec<Panel> {
     let mut links: Vec<(usize, usize)> = plan
         .states
         .iter()
-        .flat_map(|s| s.contacts.iter().map(|c| (c.finger, c.link)))
+        .flat_map(|s| s.contacts.iter().filter(|c| !c.is_palm()).map(|c| (c.finger, c.link)))
         .collect();
     links.sort();
     links.dedup();
@@ -243,7 +243,7 @@ fn force_panel(model: &Model, plan: &Plan, f: usize, l: usize) -> Panel {
     let mut runs: [Vec<Vec<(f64, f64)>>; 4] = Default::default();
     let mut open = false;
     for s in &plan.states {
-        let Some(c) = s.contacts.iter().find(|c| c.finger == f && c.link == l) else {
+        let Some(c) = s.contacts.iter().find(|c| !c.is_palm() && c.finger == f && c.link == l) else {
             open = false;
             continue;
         };
