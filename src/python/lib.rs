@@ -245,7 +245,8 @@ impl Plan {
         let s = &self.inner.states;
         let mut a = Array3::from_elem((s.len(), n, 2), fill);
         for (i, sample) in s.iter().enumerate() {
-            for c in &sample.contacts {
+            // Per link: a palm contact (a goal on the palm) has no joint.
+            for c in sample.contacts.iter().filter(|c| !c.is_palm()) {
                 let j = self.inner.scenario.joint_offset(c.finger) + c.link;
                 let v = f(c);
                 a[[i, j, 0]] = v[0];
@@ -384,14 +385,16 @@ impl Plan {
         self.contact_array(py, f64::NAN, |c| c.point_m)
     }
 
-    /// Which links carry a planned contact at each sample; bool, shape (samples, joints).
+    /// Which links carry a planned contact at each sample; bool, shape
+    /// (samples, joints). A palm contact (in the last sample when the goal
+    /// lies on the palm) is not a link's and is left out.
     #[getter]
     fn contact_active<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<bool>> {
         let n = self.n_joints();
         let s = &self.inner.states;
         let mut a = Array2::from_elem((s.len(), n), false);
         for (i, sample) in s.iter().enumerate() {
-            for c in &sample.contacts {
+            for c in sample.contacts.iter().filter(|c| !c.is_palm()) {
                 a[[i, self.inner.scenario.joint_offset(c.finger) + c.link]] = true;
             }
         }

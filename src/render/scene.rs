@@ -232,7 +232,8 @@ fn plan_frame(model: &Model, plan: &Plan, s: &PlannedSample) -> Frame {
             }
         })
         .collect();
-    for c in &contacts {
+    // A palm contact (a goal on the palm) marks no link.
+    for (c, _) in contacts.iter().zip(&s.contacts).filter(|(_, pc)| !pc.is_palm()) {
         if let Some(l) = links.iter_mut().find(|l| l.finger == c.finger && l.link == c.link) {
             l.kind = if c.rolling {
                 LinkKind::Rolling

@@ -38,6 +38,8 @@ def test_arrays_hold_the_plan_files_numbers(paper_plan):
     for i, s in enumerate(d["states"]):
         active = np.zeros(p.scenario.n_joints, bool)
         for c in s["contacts"]:
+            if c.get("body") == "palm":
+                continue  # a goal on the palm: not a link's contact
             j = offsets[c["finger"]] + c["link"]
             active[j] = True
             assert p.contact_forces[i, j, 0] == c["f_n"]
