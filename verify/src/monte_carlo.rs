@@ -26,7 +26,7 @@ use wholearm_formats::scenario::Uncertainty;
 
 use crate::contact::{ContactBody, all_bodies, gap};
 use crate::forward::StateRef;
-use crate::verifier::{Trajectory, VerifyReport, VerifySettings, judge, rollout_with_state_feedback};
+use crate::verifier::{Trajectory, VerifyFailure, VerifyReport, VerifySettings, judge, rollout_with_state_feedback};
 use crate::world::Model;
 use crate::world_sampling::{World, sample_world};
 
@@ -154,7 +154,7 @@ pub fn execute(
 /// The verdict on one execution.
 #[derive(Debug, Clone, Serialize)]
 pub struct WorldOutcome {
-    /// Every check passed and the object was not dropped.
+    /// Every check but the mode verdict passed and the object was not dropped.
     pub success: bool,
     /// The object was dropped: at the end no link is within
     /// [`DROP_GAP_M`] of it, or the rollout stopped early.
@@ -178,8 +178,12 @@ pub fn judge_world(plan: &Plan, world: &World, traj: &Trajectory, settings: &Ver
         .any(|b| gap(&model, b, &last.object, &last.joint_angles_rad) <= DROP_GAP_M);
     let complete = traj.non_finite_at_s.is_none() && traj.states.len() == plan.tau.len() + 1;
     let dropped = !held || !complete;
+    // The mode verdict is reported but not required here: a world with other
+    // friction, masses or a controller's corrections sticks or slides where
+    // the nominal plan does not, by design; success is the goal and the checks.
+    let checks_passed = report.failures.iter().all(VerifyFailure::is_mode);
     WorldOutcome {
-        success: report.passed && !dropped,
+        success: checks_passed && !dropped,
         dropped,
         report,
     }

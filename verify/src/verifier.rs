@@ -15,9 +15,13 @@
 //! where the LCP has several solutions, the previous contact mode persists
 //! while it remains one of them.
 //!
+//! The applied torque of every limited joint saturates at its
+//! `max_torque_n_m` ([`crate::saturation`]), after any feedback.
+//!
 //! The verifier reads only the scenario, `dt_s`, the initial state and the
 //! torques of a plan; the planned states and segments are used only to
-//! compare afterwards.
+//! compare afterwards (the goal, the trajectory, and the mode verdict of
+//! [`crate::mode_verdict`]).
 
 use serde::Serialize;
 
@@ -26,6 +30,8 @@ use crate::forward::{
     ContactMode, Forward, ForwardOptions, InstantResult, MODE_TOLERANCE, STICK_VELOCITY_M_S, StateRef, TangentialHint,
 };
 use crate::lemke::LcpStatus;
+use crate::mode_verdict::{ContactInterval, ModeVerdict, ModeVerdictSettings, mode_failures, mode_verdict};
+use crate::saturation::{JointSaturation, TorqueLimits};
 use crate::world::Model;
 use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{Plan, State};
@@ -63,6 +69,8 @@ pub struct VerifySettings {
     pub min_span_steps: usize,
     /// Test `A` (21) for the P-matrix property at every substep [true].
     pub check_pmatrix: bool,
+    /// The verdict on the modes ([`ModeVerdictSettings::default`]).
+    pub modes: ModeVerdictSettings,
 }
 
 impl Default for VerifySettings {
@@ -80,6 +88,7 @@ impl Default for VerifySettings {
             trajectory_tolerance_deg: 2.0,
             min_span_steps: 3,
             check_pmatrix: true,
+            modes: ModeVerdictSettings::default(),
         }
     }
 }
@@ -95,6 +104,20 @@ pub struct ModeSpan {
     pub mode: ModeLabel,
 }
 
+impl ModeSpan {
+    /// The plan's mode sequence: one span per segment.
+    pub fn planned(plan: &Plan) -> Vec<ModeSpan> {
+        plan.segments
+            .iter()
+            .map(|s| ModeSpan {
+                t0_s: s.t0_s,
+                t1_s: s.t1_s,
+                mode: s.mode.clone(),
+            })
+            .collect()
+    }
+}
+
 /// The per-step states of a rollout and what was seen along it.
 #[derive(Debug, Clone)]
 pub struct Trajectory {
@@ -105,6 +128,12 @@ pub struct Trajectory {
     pub states: Vec<State>,
     /// Realised mode spans, merged as [`VerifySettings::min_span_steps`] says.
     pub modes: Vec<ModeSpan>,
+    /// Realised mode spans as they happened (one per change of label, at
+    /// substep resolution, not merged): what the mode verdict judges. Empty
+    /// when the rollout did not record modes (then there is no mode verdict).
+    pub raw_modes: Vec<ModeSpan>,
+    /// Per torque-limited joint, what the saturation did (empty without limits).
+    pub saturation: Vec<JointSaturation>,
     /// Substeps whose LCP was not solved.
     pub lcp_failures: usize,
     /// First LCP failure: time and status.
@@ -156,6 +185,15 @@ pub struct VerifyReport {
     pub realised_modes: Vec<ModeSpan>,
     /// The plan's mode sequence (its segments).
     pub planned_modes: Vec<ModeSpan>,
+    /// The verdict on the modes: `mode_agreement`, `unplanned_contacts`,
+    /// `lost_contacts` ([`crate::mode_verdict`]); absent when the rollout
+    /// recorded no modes.
+    #[serde(flatten)]
+    pub modes: Option<ModeVerdict>,
+    /// Per torque-limited joint: the limit, the peak `|τ_commanded|/max` and
+    /// the fraction of substeps saturated. Absent (in JSON) without limits.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub saturation: Vec<JointSaturation>,
     /// Largest distance between realised and planned object positions over
     /// the planned samples, m.
     pub max_object_deviation_m: f64,
@@ -237,11 +275,13 @@ pub fn rollout_with_state_feedback(
     let mut raw_modes: Vec<(usize, ModeLabel)> = Vec::new(); // (substep index of start, label)
     let mut torque = vec![0.0; fw.model.n_joints];
     let mut res = InstantResult::empty();
+    let mut limits = TorqueLimits::new(scenario);
     'steps: for (k, row) in tau.iter().enumerate() {
         for sub in 0..substeps {
             let t = (k * substeps + sub) as f64 * h;
             torque.copy_from_slice(row);
             feedback(t, &StateRef::of(&x), &mut torque);
+            limits.apply(&mut torque);
             solve_substep(&mut fw, &x, &torque, &opts, h, &mut hints, &mut res);
             traj.observe(t, &res);
             if raw_modes.last().is_none_or(|(_, m)| *m != res.mode) {
@@ -257,6 +297,8 @@ pub fn rollout_with_state_feedback(
         traj.states.push(x.clone());
     }
     traj.modes = merge_spans(&raw_modes, traj.substeps, h, settings.min_span_steps * substeps);
+    traj.raw_modes = merge_spans(&raw_modes, traj.substeps, h, 0);
+    traj.saturation = limits.report();
     traj
 }
 
@@ -336,6 +378,8 @@ impl Trajectory {
             dt_s,
             states,
             modes: Vec::new(),
+            raw_modes: Vec::new(),
+            saturation: Vec::new(),
             lcp_failures: 0,
             first_lcp_failure: None,
             pmatrix_failures: 0,
@@ -465,6 +509,47 @@ pub enum VerifyFailure {
         /// The limit, m.
         tolerance_m: f64,
     },
+    /// A body was in contact in the rollout, where the plan has it open, for
+    /// longer than the window outside the grace periods ([`crate::mode_verdict`]).
+    UnplannedContact {
+        /// The body and the interval.
+        #[serde(flatten)]
+        interval: ContactInterval,
+        /// [`ModeVerdictSettings::window_s`], s.
+        window_s: f64,
+        /// [`ModeVerdictSettings::grace_s`], s.
+        grace_s: f64,
+    },
+    /// A contact of the plan opened in the rollout for longer than the window
+    /// outside the grace periods.
+    LostContact {
+        /// The body and the interval.
+        #[serde(flatten)]
+        interval: ContactInterval,
+        /// [`ModeVerdictSettings::window_s`], s.
+        window_s: f64,
+        /// [`ModeVerdictSettings::grace_s`], s.
+        grace_s: f64,
+    },
+    /// The realised mode equals the planned one for too little of the time.
+    ModeDisagreement {
+        /// The measured fraction.
+        mode_agreement: f64,
+        /// [`ModeVerdictSettings::min_agreement`].
+        min_agreement: f64,
+    },
+}
+
+impl VerifyFailure {
+    /// A failure of the mode verdict (unplanned or lost contact, agreement).
+    pub fn is_mode(&self) -> bool {
+        matches!(
+            self,
+            VerifyFailure::UnplannedContact { .. }
+                | VerifyFailure::LostContact { .. }
+                | VerifyFailure::ModeDisagreement { .. }
+        )
+    }
 }
 
 impl std::fmt::Display for VerifyFailure {
@@ -511,8 +596,52 @@ impl std::fmt::Display for VerifyFailure {
                 penetration_m,
                 tolerance_m,
             } => write!(f, "penetration {penetration_m:.5} m exceeds {tolerance_m} m"),
+            VerifyFailure::UnplannedContact {
+                interval: i,
+                window_s,
+                grace_s,
+            } => {
+                write!(f, "unplanned contact of {} at ", i.body)?;
+                write_interval(f, i, *grace_s, *window_s)
+            }
+            VerifyFailure::LostContact {
+                interval: i,
+                window_s,
+                grace_s,
+            } => {
+                write!(f, "planned contact of {} lost at ", i.body)?;
+                write_interval(f, i, *grace_s, *window_s)
+            }
+            VerifyFailure::ModeDisagreement {
+                mode_agreement,
+                min_agreement,
+            } => write!(
+                f,
+                "the realised mode equals the planned one for {:.2} % of the time (at least {:.2} % needed)",
+                100.0 * mode_agreement,
+                100.0 * min_agreement
+            ),
         }
     }
+}
+
+/// `t0–t1 s (duration, time outside the grace; window)` of a contact interval.
+fn write_interval(
+    f: &mut std::fmt::Formatter<'_>,
+    i: &ContactInterval,
+    grace_s: f64,
+    window_s: f64,
+) -> std::fmt::Result {
+    write!(
+        f,
+        "{:.3}–{:.3} s ({:.1} ms, {:.1} ms outside the ±{:.0} ms grace at planned switches; window {:.0} ms)",
+        i.t0_s,
+        i.t1_s,
+        1e3 * i.duration_s,
+        1e3 * i.outside_grace_s,
+        1e3 * grace_s,
+        1e3 * window_s
+    )
 }
 
 /// Serialise the failures as objects with their `message` (the `Display`
@@ -635,7 +764,9 @@ fn failed_checks(
 /// [`VerifyReport::failures`]): a finite state throughout, the final pose
 /// within tolerance of the goal, the object on the planned trajectory, `A`
 /// (21) a P-matrix at every substep, no LCP failure, penetration within
-/// [`VerifySettings::max_penetration_m`].
+/// [`VerifySettings::max_penetration_m`], and the mode verdict
+/// ([`crate::mode_verdict`]: no unplanned or lost contact beyond the window,
+/// `mode_agreement` at least its threshold).
 pub fn verify_plan(plan: &Plan, settings: &VerifySettings) -> VerifyReport {
     let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, settings);
     judge(plan, &traj, settings)
@@ -652,7 +783,14 @@ pub fn judge(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> Verif
     let reached = complete && pos_err <= settings.position_tolerance_m && ang_err.abs() <= settings.angle_tolerance_deg;
     let samples = plan.states.iter().map(|s| (s.t_s, &s.state));
     let dev = deviation_from_plan(samples, plan.dt_s, traj);
-    let failures = failed_checks(traj, reached, (pos_err, ang_err), &dev, settings);
+    let mut failures = failed_checks(traj, reached, (pos_err, ang_err), &dev, settings);
+    let modes = (!traj.raw_modes.is_empty()).then(|| {
+        let unit_s = plan.dt_s / settings.substeps.max(1) as f64;
+        mode_verdict(plan, &traj.raw_modes, unit_s, &settings.modes)
+    });
+    if let Some(m) = &modes {
+        failures.extend(mode_failures(m, &settings.modes));
+    }
     let final_speed = (last.object_velocity[0].powi(2) + last.object_velocity[1].powi(2)).sqrt();
     VerifyReport {
         reached,
@@ -667,15 +805,9 @@ pub fn judge(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> Verif
         max_penetration_m: traj.max_penetration_m,
         max_closed_gap_m: traj.max_closed_gap_m,
         realised_modes: traj.modes.clone(),
-        planned_modes: plan
-            .segments
-            .iter()
-            .map(|s| ModeSpan {
-                t0_s: s.t0_s,
-                t1_s: s.t1_s,
-                mode: s.mode.clone(),
-            })
-            .collect(),
+        planned_modes: ModeSpan::planned(plan),
+        modes,
+        saturation: traj.saturation.clone(),
         max_object_deviation_m: dev.position_m,
         max_object_angle_deviation_deg: dev.angle_deg,
         max_joint_deviation_rad: dev.joint_rad,
