@@ -174,6 +174,7 @@ macro_rules! out {
 
 mod robust_cli;
 mod sweep_cli;
+mod verify_report;
 
 /// Bad input: exit code 2.
 struct BadInput(String);
@@ -470,7 +471,12 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
             out!("reference simulator (rapier2d):\n{c}");
         }
     }
-    Ok(if report.passed { ExitCode::SUCCESS } else { failed() })
+    let rapier_agrees = comparison.as_ref().is_none_or(|c| c.verdict.passed);
+    Ok(if report.passed && rapier_agrees {
+        ExitCode::SUCCESS
+    } else {
+        failed()
+    })
 }
 
 /// The verifier's settings from the flags, each checked.
@@ -523,6 +529,7 @@ fn print_verdict(path: &Path, report: &VerifyReport, elapsed_ms: f64) {
     );
     out!("planned modes:  {}", modes(&report.planned_modes));
     out!("realised modes: {}", modes(&report.realised_modes));
+    verify_report::print_extras(report);
     out!(
         "largest deviation from the plan: object {:.3e} m, {:.3e} deg; joints {:.3e} rad",
         report.max_object_deviation_m,

@@ -15,6 +15,7 @@ use rayon::prelude::*;
 use wholearm_formats::control::Controller;
 use wholearm_formats::plan::{Plan, State};
 use wholearm_verify::monte_carlo::{Actuator, ControllerFactory, ExecutionSummary, judge_world, summarise};
+use wholearm_verify::saturation::TorqueLimits;
 use wholearm_verify::verifier::{Trajectory, VerifySettings};
 use wholearm_verify::world_sampling::World;
 
@@ -23,7 +24,8 @@ use crate::scene::Scene;
 
 /// Roll `plan` out in rapier in `world`, open loop (`controller: None`) or
 /// closed loop; the result in the verifier's [`Trajectory`] form (states at
-/// every step; no modes, LCP or P-matrix figures).
+/// every step; no modes, LCP or P-matrix figures), the applied torques
+/// saturated at the world's `max_torque_n_m`.
 pub fn rapier_execute(
     plan: &Plan,
     world: &World,
@@ -35,6 +37,8 @@ pub fn rapier_execute(
     let mut actuator = Actuator::new(world, dt);
     let init = &world.initial;
     let mut traj = Trajectory::start(dt, init, plan.tau.len());
+    let mut limits = TorqueLimits::new(&world.scenario);
+    let mut applied = vec![0.0; plan.scenario.n_joints()];
     let (mut q, mut th, mut thd) = (
         init.object,
         init.joint_angles_rad.clone(),
@@ -42,8 +46,9 @@ pub fn rapier_execute(
     );
     for (k, row) in plan.tau.iter().enumerate() {
         let c = controller.as_deref_mut().map(|c| c as &mut dyn Controller);
-        let tau = actuator.step(k, (&q, &th, &thd), row, c);
-        scene.set_torques(tau);
+        applied.copy_from_slice(actuator.step(k, (&q, &th, &thd), row, c));
+        limits.apply(&mut applied);
+        scene.set_torques(&applied);
         scene.world.step();
         let prev = th.clone();
         scene.joint_state(&prev, &mut th, &mut thd);
@@ -64,6 +69,7 @@ pub fn rapier_execute(
             joint_velocities_rad_s: thd.clone(),
         });
     }
+    traj.saturation = limits.report();
     traj
 }
 

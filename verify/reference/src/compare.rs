@@ -1,6 +1,7 @@
 //! The rapier rollout beside the Lemke rollout and the plan: deviations
 //! against time, final errors, contacts lost or gained, slip where the plan
-//! rolls, agreement on which contacts stay closed; and the sensitivity sweep.
+//! rolls, agreement on which contacts stay closed, the rapier verdict
+//! ([`ReferenceVerdict`]); and the sensitivity sweep.
 //!
 //! Contact states per plan step `k` (the step `[k·dt, (k+1)·dt)`): the plan's
 //! from its segment labels, the Lemke rollout's from its realised mode spans
@@ -11,9 +12,11 @@ use std::fmt;
 
 use serde::Serialize;
 
-use wholearm_formats::mode::ModeLabel;
+use wholearm_formats::mode::{ContactKind, ModeBody, ModeLabel, ModeToken};
 use wholearm_formats::plan::{Plan, State};
-use wholearm_verify::verifier::{ModeSpan, Trajectory, VerifySettings, rollout};
+use wholearm_formats::scenario::LinkRef;
+use wholearm_verify::mode_verdict::{ModeVerdict, mode_failures, mode_verdict};
+use wholearm_verify::verifier::{ModeSpan, Trajectory, VerifyFailure, VerifySettings, rollout};
 
 use super::lemke::lemke_rollout;
 use super::{ReferenceSettings, ReferenceTrajectory, Tracking, rapier_rollout};
@@ -86,10 +89,12 @@ pub struct SimulatorSummary {
     /// Bodies this simulator closed, where the plan has none, for more than
     /// `1 − stays_closed_fraction` of the steps.
     pub contacts_gained: Vec<String>,
-    /// Steps (summed over bodies) at which the plan rolls a contact.
+    /// Plan steps at which the plan rolls at least one contact (each step
+    /// counted once, however many contacts roll).
     pub planned_rolling_steps: usize,
-    /// Of those, steps at which this simulator's contact slips (rapier:
-    /// `|v_T|` above the slip threshold; Lemke: a sliding mode).
+    /// Of those, steps at which at least one of those contacts slips in this
+    /// simulator (rapier: `|v_T|` above the slip threshold; Lemke: a sliding
+    /// mode).
     pub slip_steps_where_plan_rolls: usize,
     /// rapier: largest `|v_T|` where the plan rolls, m/s (0 for Lemke, whose
     /// rolling contacts have `v_T` at round-off).
@@ -157,7 +162,9 @@ pub struct ExecutionComparison {
     pub max_rapier_vs_lemke_angle_deg: f64,
     /// Per body that is closed at some step in the plan or either simulator.
     pub contacts: Vec<BodyAgreement>,
-    /// Lemke and rapier agree, for every body, on whether it stays closed.
+    /// Lemke and rapier agree, for every body, on whether it stays closed
+    /// (a comparison of the two simulators, not with the plan: see
+    /// [`BodyAgreement`] for the plan's fractions and [`ReferenceVerdict`]).
     pub stays_closed_agree: bool,
     /// Deviations at the plan's sample times.
     pub series: Vec<DeviationSample>,
@@ -177,6 +184,228 @@ pub struct ComparisonReport {
     pub open_loop: ExecutionComparison,
     /// The plan executed with PD tracking ([`ReferenceSettings::tracking`]).
     pub tracked: ExecutionComparison,
+    /// The open loop's sensitivity: how far the verifier's open-loop final
+    /// object position moves when every torque is scaled by 1.001, m. A
+    /// sliding contact has no stiffness along its slip, so there the
+    /// response to a small difference of friction or contact model is of
+    /// this order times the models' difference in ‰: the open loop is
+    /// reported, not judged.
+    pub open_loop_sensitivity_m_per_permille: f64,
+    /// The rapier verdict on the tracked execution.
+    pub verdict: ReferenceVerdict,
+}
+
+/// The rapier verdict, on the tracked execution (the open loop is only
+/// reported, see [`ComparisonReport::open_loop_sensitivity_m_per_permille`]):
+/// 1. the tracked rapier rollout completes and its final object pose is
+///    within [`ReferenceSettings::tracked_position_envelope_m`] and
+///    [`ReferenceSettings::tracked_angle_envelope_deg`] of the goal;
+/// 2. every body's closed fraction of the steps in rapier is within
+///    [`ReferenceSettings::closed_fraction_tolerance`] of the plan's;
+/// 3. the mode verdict of the verifier ([`wholearm_verify::mode_verdict`],
+///    with [`VerifySettings::modes`]) on rapier's modes ([`rapier_modes`]):
+///    no unplanned or lost contact beyond the window, the agreement at least
+///    its threshold.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReferenceVerdict {
+    /// No failure.
+    pub passed: bool,
+    /// The mode verdict on the tracked rapier rollout.
+    pub modes: ModeVerdict,
+    /// Every failed check, each with its `kind`, fields and `message`.
+    #[serde(serialize_with = "reference_failures_with_messages")]
+    pub failures: Vec<ReferenceFailure>,
+}
+
+/// Why the rapier replay disagrees with the plan.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ReferenceFailure {
+    /// The tracked rapier rollout stopped on a non-finite state.
+    TrackedIncomplete,
+    /// The tracked rapier rollout ends outside the envelope around the goal.
+    TrackedGoalMissed {
+        /// Final distance from the goal, m.
+        position_error_m: f64,
+        /// [`ReferenceSettings::tracked_position_envelope_m`], m.
+        position_envelope_m: f64,
+        /// Final angle error, degrees.
+        angle_error_deg: f64,
+        /// [`ReferenceSettings::tracked_angle_envelope_deg`], degrees.
+        angle_envelope_deg: f64,
+    },
+    /// A body is closed for a different fraction of the steps in rapier than in the plan.
+    ClosedFraction {
+        /// `finger F link L` or `palm`.
+        body: String,
+        /// The plan's fraction.
+        planned_closed_fraction: f64,
+        /// rapier's (tracked).
+        rapier_closed_fraction: f64,
+        /// [`ReferenceSettings::closed_fraction_tolerance`].
+        tolerance: f64,
+    },
+    /// The mode verdict on rapier's modes failed.
+    Mode {
+        /// The verifier's failure, on rapier's modes.
+        failure: VerifyFailure,
+    },
+}
+
+impl fmt::Display for ReferenceFailure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ReferenceFailure::TrackedIncomplete => write!(f, "rapier (tracked): the state became non-finite"),
+            ReferenceFailure::TrackedGoalMissed {
+                position_error_m,
+                position_envelope_m,
+                angle_error_deg,
+                angle_envelope_deg,
+            } => write!(
+                f,
+                "rapier (tracked): final error {position_error_m:.5} m, {angle_error_deg:+.3}° outside the envelope \
+                 {position_envelope_m} m, {angle_envelope_deg}°"
+            ),
+            ReferenceFailure::ClosedFraction {
+                body,
+                planned_closed_fraction,
+                rapier_closed_fraction,
+                tolerance,
+            } => write!(
+                f,
+                "rapier (tracked): {body} closed {:.1} % of the steps, the plan {:.1} % (tolerance {:.1} points)",
+                100.0 * rapier_closed_fraction,
+                100.0 * planned_closed_fraction,
+                100.0 * tolerance
+            ),
+            ReferenceFailure::Mode { failure } => write!(f, "rapier (tracked): {failure}"),
+        }
+    }
+}
+
+/// Serialise the failures as objects with their `message` beside the fields.
+fn reference_failures_with_messages<S: serde::Serializer>(
+    failures: &[ReferenceFailure],
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    #[derive(Serialize)]
+    struct Described<'a> {
+        #[serde(flatten)]
+        failure: &'a ReferenceFailure,
+        message: String,
+    }
+    s.collect_seq(failures.iter().map(|failure| Described {
+        failure,
+        message: failure.to_string(),
+    }))
+}
+
+/// The realised mode spans of a rapier rollout: over step `[k·dt, (k+1)·dt)`
+/// the label of the contacts that carried force during it (`S` where the
+/// contact slips, `|v_T|` above [`ReferenceSettings::slip_velocity_m_s`],
+/// else `R`), equal neighbours joined.
+pub fn rapier_modes(traj: &ReferenceTrajectory, links_per_finger: &[usize]) -> Vec<ModeSpan> {
+    let mut spans: Vec<ModeSpan> = Vec::new();
+    for (k, step) in traj.steps.iter().enumerate().skip(1) {
+        let mut tokens: Vec<ModeToken> = step
+            .contacts
+            .iter()
+            .map(|c| ModeToken {
+                kind: if c.slipping {
+                    ContactKind::Sliding
+                } else {
+                    ContactKind::Rolling
+                },
+                body: match c.finger.zip(c.link) {
+                    Some((finger, link)) => ModeBody::of_link(
+                        LinkRef { finger, link },
+                        links_per_finger.get(finger).copied().unwrap_or(0),
+                    ),
+                    None => ModeBody::Palm,
+                },
+            })
+            .collect();
+        tokens.sort_by_key(|t| match t.body {
+            ModeBody::Link { finger, link } => (finger, link.map_or(usize::MAX - 1, |l| l)),
+            ModeBody::Palm => (usize::MAX, 0),
+        });
+        tokens.dedup_by_key(|t| t.body);
+        let mut mode = ModeLabel::new();
+        tokens.into_iter().for_each(|t| mode.push(t));
+        let (t0_s, t1_s) = ((k - 1) as f64 * traj.dt_s, k as f64 * traj.dt_s);
+        match spans.last_mut() {
+            Some(last) if last.mode == mode => last.t1_s = t1_s,
+            _ => spans.push(ModeSpan { t0_s, t1_s, mode }),
+        }
+    }
+    spans
+}
+
+/// The rapier verdict (see [`ReferenceVerdict`]) on the tracked execution
+/// `tracked` (its comparison) and `rapier` (its rollout).
+fn reference_verdict(
+    plan: &Plan,
+    verify: &VerifySettings,
+    settings: &ReferenceSettings,
+    tracked: &ExecutionComparison,
+    rapier: &ReferenceTrajectory,
+) -> ReferenceVerdict {
+    let mut failures = Vec::new();
+    let r = &tracked.rapier;
+    if !r.completed {
+        failures.push(ReferenceFailure::TrackedIncomplete);
+    } else if r.final_position_error_m > settings.tracked_position_envelope_m
+        || r.final_angle_error_deg.abs() > settings.tracked_angle_envelope_deg
+    {
+        failures.push(ReferenceFailure::TrackedGoalMissed {
+            position_error_m: r.final_position_error_m,
+            position_envelope_m: settings.tracked_position_envelope_m,
+            angle_error_deg: r.final_angle_error_deg,
+            angle_envelope_deg: settings.tracked_angle_envelope_deg,
+        });
+    }
+    for c in &tracked.contacts {
+        if (c.rapier_closed_fraction - c.planned_closed_fraction).abs() > settings.closed_fraction_tolerance {
+            failures.push(ReferenceFailure::ClosedFraction {
+                body: c.body.clone(),
+                planned_closed_fraction: c.planned_closed_fraction,
+                rapier_closed_fraction: c.rapier_closed_fraction,
+                tolerance: settings.closed_fraction_tolerance,
+            });
+        }
+    }
+    let modes = mode_verdict(
+        plan,
+        &rapier_modes(rapier, &plan.links_per_finger()),
+        plan.dt_s,
+        &verify.modes,
+    );
+    failures.extend(
+        mode_failures(&modes, &verify.modes)
+            .into_iter()
+            .map(|failure| ReferenceFailure::Mode { failure }),
+    );
+    ReferenceVerdict {
+        passed: failures.is_empty(),
+        modes,
+        failures,
+    }
+}
+
+/// How far the verifier's open-loop final object position moves when every
+/// torque of `plan` is scaled by 1.001, m (`open`: the unscaled rollout).
+fn open_loop_sensitivity(plan: &Plan, verify: &VerifySettings, open: &Trajectory) -> f64 {
+    let scaled: Vec<Vec<f64>> = plan
+        .tau
+        .iter()
+        .map(|row| row.iter().map(|t| t * 1.001).collect())
+        .collect();
+    let moved = rollout(&plan.scenario, &plan.initial_state, &scaled, plan.dt_s, verify);
+    let (a, b) = (
+        open.states.last().expect("the initial state is recorded").object,
+        moved.states.last().expect("the initial state is recorded").object,
+    );
+    pos_dist(&a, &b)
 }
 
 /// Compare a plan's execution in rapier with the Lemke rollout and the plan,
@@ -188,12 +417,16 @@ pub fn compare(plan: &Plan, verify: &VerifySettings, reference: &ReferenceSettin
     let tracked_lemke = lemke_rollout(plan, verify, Some(&gains));
     let tracked_rapier = rapier_rollout(plan, reference, Some(&gains));
     let g = plan.scenario.task.goal;
+    let tracked = execution(plan, reference, Some(gains), &tracked_lemke, &tracked_rapier);
+    let verdict = reference_verdict(plan, verify, reference, &tracked, &tracked_rapier);
     ComparisonReport {
         settings: reference.clone(),
         verify_substeps: verify.substeps.max(1),
         goal: [g.x_m, g.z_m, g.angle_deg.to_radians()],
         open_loop: execution(plan, reference, None, &open_lemke, &open_rapier),
-        tracked: execution(plan, reference, Some(gains), &tracked_lemke, &tracked_rapier),
+        tracked,
+        open_loop_sensitivity_m_per_permille: open_loop_sensitivity(plan, verify, &open_lemke),
+        verdict,
     }
 }
 
@@ -300,6 +533,7 @@ fn execution(
         .into_iter()
         .map(|b| steps.agreement(b, settings.stays_closed_fraction, &mut ls, &mut rs))
         .collect();
+    steps.rolling_slip(&mut ls, &mut rs);
     let stays_closed_agree = contacts.iter().all(|c| c.lemke_stays_closed == c.rapier_stays_closed);
     let (max_p, max_a) = largest_rapier_vs_lemke(lemke, rapier);
     let last_r = rapier.object(rapier.steps.len() - 1);
@@ -350,10 +584,37 @@ impl ContactSteps<'_> {
         bodies
     }
 
+    /// Counts the steps at which the plan rolls a contact and those at which
+    /// one of its rolling contacts slips, into `ls` (verifier) and `rs`
+    /// (rapier), with rapier's largest slip speed there.
+    fn rolling_slip(&self, ls: &mut SimulatorSummary, rs: &mut SimulatorSummary) {
+        for (k, planned_k) in self.planned.iter().enumerate() {
+            let rolling = |b: BodyId| planned_k.iter().any(|&(x, c)| x == b && c == 'R');
+            if !planned_k.iter().any(|&(_, c)| c == 'R') {
+                continue;
+            }
+            ls.planned_rolling_steps += 1;
+            rs.planned_rolling_steps += 1;
+            let lemke_slips = self
+                .lemke
+                .get(k)
+                .is_some_and(|s| s.iter().any(|&(b, c)| c == 'S' && rolling(b)));
+            ls.slip_steps_where_plan_rolls += lemke_slips as usize;
+            let mut rapier_slips = false;
+            for c in self.rapier.steps.get(k + 1).map_or(&[][..], |s| &s.contacts) {
+                if rolling(c.finger.zip(c.link)) {
+                    rapier_slips |= c.slipping;
+                    rs.max_slip_speed_where_plan_rolls_m_s = rs.max_slip_speed_where_plan_rolls_m_s.max(c.v_t.abs());
+                }
+            }
+            rs.slip_steps_where_plan_rolls += rapier_slips as usize;
+        }
+    }
+
     /// How plan, verifier and rapier agree on body `b`'s contact over the
     /// steps (`frac`: [`ReferenceSettings::stays_closed_fraction`]); adds its
-    /// slip where the plan rolls and its lost or gained contact to the
-    /// summaries `ls` (verifier) and `rs` (rapier).
+    /// lost or gained contact to the summaries `ls` (verifier) and `rs`
+    /// (rapier).
     fn agreement(&self, b: BodyId, frac: f64, ls: &mut SimulatorSummary, rs: &mut SimulatorSummary) -> BodyAgreement {
         let n = self.planned.len();
         let (mut np, mut nl, mut nr, mut agree) = (0usize, 0usize, 0usize, 0usize);
@@ -380,15 +641,6 @@ impl ContactSteps<'_> {
             r_gain += (p.is_none() && r.is_some()) as usize;
             if let Some(c) = r {
                 max_ratio = max_ratio.max(c.friction_ratio);
-            }
-            if p == Some('R') {
-                ls.planned_rolling_steps += 1;
-                rs.planned_rolling_steps += 1;
-                ls.slip_steps_where_plan_rolls += (l == Some('S')) as usize;
-                if let Some(c) = r {
-                    rs.slip_steps_where_plan_rolls += c.slipping as usize;
-                    rs.max_slip_speed_where_plan_rolls_m_s = rs.max_slip_speed_where_plan_rolls_m_s.max(c.v_t.abs());
-                }
             }
         }
         let nf = n.max(1) as f64;
@@ -499,15 +751,11 @@ impl fmt::Display for ExecutionComparison {
             self.lemke.slip_steps_where_plan_rolls,
             self.lemke.planned_rolling_steps
         )?;
-        write!(
-            f,
-            "  contacts staying closed: {}",
-            if self.stays_closed_agree { "agree" } else { "DISAGREE" }
-        )?;
+        write!(f, "  contacts, closed fraction of the steps:")?;
         for c in &self.contacts {
             write!(
                 f,
-                "\n    {:<16} closed: plan {:5.1}%  lemke {:5.1}%  rapier {:5.1}%  (agree {:5.1}%, max |fT|/μfN {:.2})",
+                "\n    {:<16} plan {:5.1}%  lemke {:5.1}%  rapier {:5.1}%  (lemke-rapier agree {:5.1}%, max |fT|/μfN {:.2})",
                 c.body,
                 100.0 * c.planned_closed_fraction,
                 100.0 * c.lemke_closed_fraction,
@@ -532,8 +780,30 @@ impl fmt::Display for ComparisonReport {
             s.contact_damping_ratio,
             self.verify_substeps
         )?;
+        writeln!(
+            f,
+            "(open loop: reported, not judged; 0.1 % more torque moves the verifier's open-loop final position by {:.2} mm)",
+            1e3 * self.open_loop_sensitivity_m_per_permille
+        )?;
         writeln!(f, "{}", self.open_loop)?;
-        write!(f, "{}", self.tracked)
+        writeln!(f, "{}", self.tracked)?;
+        let m = &self.verdict.modes;
+        writeln!(
+            f,
+            "rapier (tracked) modes: agreement {:.2} %, {} unplanned and {} lost contact intervals",
+            100.0 * m.mode_agreement,
+            m.unplanned_contacts.len(),
+            m.lost_contacts.len()
+        )?;
+        write!(
+            f,
+            "rapier verdict: {}",
+            if self.verdict.passed { "PASSED" } else { "FAILED" }
+        )?;
+        for failure in &self.verdict.failures {
+            write!(f, "\nrapier failure: {failure}")?;
+        }
+        Ok(())
     }
 }
 

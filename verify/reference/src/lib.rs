@@ -43,8 +43,8 @@ pub mod scene;
 mod tracking;
 
 pub use compare::{
-    BodyAgreement, ComparisonReport, ExecutionComparison, SimulatorSummary, SweepAxes, SweepPoint, SweepReport,
-    compare, sensitivity_sweep,
+    BodyAgreement, ComparisonReport, ExecutionComparison, ReferenceFailure, ReferenceVerdict, SimulatorSummary,
+    SweepAxes, SweepPoint, SweepReport, compare, rapier_modes, sensitivity_sweep,
 };
 pub use lemke::lemke_rollout;
 pub use scene::ellipse_polygon;
@@ -53,6 +53,7 @@ pub use tracking::{JointReference, Tracking};
 use serde::Serialize;
 
 use wholearm_formats::plan::Plan;
+use wholearm_verify::saturation::{JointSaturation, TorqueLimits};
 
 /// Settings of the rapier reference. Every field has a default (in brackets).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -80,6 +81,16 @@ pub struct ReferenceSettings {
     /// A body that carries force at at least this fraction of the steps
     /// "stays closed" (chatter at switching times is allowed) [0.98].
     pub stays_closed_fraction: f64,
+    /// The rapier verdict ([`compare::ReferenceVerdict`]): the tracked
+    /// execution's final object position must be within this of the goal, m
+    /// [0.002] (the verifier's own goal tolerance; measured on every data/ plan
+    /// and the paper plan: at most 1.1 mm, README "rapier verdict").
+    pub tracked_position_envelope_m: f64,
+    /// … and its final angle within this, degrees [0.5] (measured: at most 0.28°).
+    pub tracked_angle_envelope_deg: f64,
+    /// A body's closed fraction of the steps in the tracked rapier execution
+    /// may differ from the plan's by at most this [0.02] (40 ms of a 2 s task).
+    pub closed_fraction_tolerance: f64,
 }
 
 impl Default for ReferenceSettings {
@@ -92,6 +103,9 @@ impl Default for ReferenceSettings {
             slip_velocity_m_s: 1e-3,
             tracking: Tracking::default(),
             stays_closed_fraction: 0.98,
+            tracked_position_envelope_m: 0.002,
+            tracked_angle_envelope_deg: 0.5,
+            closed_fraction_tolerance: 0.02,
         }
     }
 }
@@ -136,8 +150,8 @@ pub struct ReferenceStep {
     pub joint_angles_rad: Vec<f64>,
     /// Joint velocities, rad/s.
     pub joint_velocities_rad_s: Vec<f64>,
-    /// Torques applied over the step that ended here (feed-forward plus PD), N·m;
-    /// empty at `k = 0`.
+    /// Torques applied over the step that ended here (feed-forward plus PD,
+    /// saturated at the scenario's `max_torque_n_m`), N·m; empty at `k = 0`.
     pub tau: Vec<f64>,
     /// Contacts that carried force during the step that ended here.
     pub contacts: Vec<ReferenceContact>,
@@ -156,13 +170,17 @@ pub struct ReferenceTrajectory {
     pub max_penetration_m: f64,
     /// Whether PD tracking was on.
     pub tracked: bool,
+    /// Per torque-limited joint, what the saturation did (empty without limits).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub saturation: Vec<JointSaturation>,
 }
 
 /// Replay `plan`'s torques in rapier2d, open loop (`tracking: None`) or with
 /// joint-level PD tracking of the planned joint trajectory added to the
 /// feed-forward torques. Precondition: `plan` validated ([`Plan::validate`]).
 ///
-/// Per plan step `k`: torques `τ = tau[k] + PD(t_k)` applied as body torques,
+/// Per plan step `k`: torques `τ = tau[k] + PD(t_k)`, saturated at the
+/// scenario's `max_torque_n_m` ([`TorqueLimits`]), applied as body torques,
 /// one rapier step of `dt`, then the state and contacts are read back.
 pub fn rapier_rollout(plan: &Plan, settings: &ReferenceSettings, tracking: Option<&Tracking>) -> ReferenceTrajectory {
     let dt = plan.dt_s;
@@ -176,7 +194,9 @@ pub fn rapier_rollout(plan: &Plan, settings: &ReferenceSettings, tracking: Optio
         non_finite_at_s: None,
         max_penetration_m: 0.0,
         tracked: tracking.is_some(),
+        saturation: Vec::new(),
     };
+    let mut limits = TorqueLimits::new(&plan.scenario);
     traj.steps.push(ReferenceStep {
         t_s: 0.0,
         object: init.object,
@@ -196,6 +216,7 @@ pub fn rapier_rollout(plan: &Plan, settings: &ReferenceSettings, tracking: Optio
         if let (Some(gains), Some(r)) = (tracking, &reference) {
             gains.add_pd(r, t, &th, &thd, &mut tau);
         }
+        limits.apply(&mut tau);
         scene.set_torques(&tau);
         scene.world.step();
         let prev = th.clone();
@@ -221,5 +242,6 @@ pub fn rapier_rollout(plan: &Plan, settings: &ReferenceSettings, tracking: Optio
             contacts,
         });
     }
+    traj.saturation = limits.report();
     traj
 }
