@@ -151,16 +151,24 @@ pub fn cmd_verify_robust(
     })
 }
 
+/// One execution's line: PASSED when every check but the mode verdict
+/// passed and nothing was dropped (the success of `judge_world`), the first
+/// such failure.
 fn world_line(name: &str, r: &VerifyReport, dropped: bool) -> String {
+    let first = r.failures.iter().find(|f| !f.is_mode());
     format!(
         "{name}: {}{}; final error {:.3e} m, {:.3} deg; largest deviation from the plan {:.3e} m, {:.3} deg{}",
-        if r.passed && !dropped { "PASSED" } else { "FAILED" },
+        if first.is_none() && !dropped {
+            "PASSED"
+        } else {
+            "FAILED"
+        },
         if dropped { " (dropped)" } else { "" },
         r.final_position_error_m,
         r.final_angle_error_deg,
         r.max_object_deviation_m,
         r.max_object_angle_deviation_deg,
-        r.failures.first().map(|f| format!("; {f}")).unwrap_or_default()
+        first.map(|f| format!("; {f}")).unwrap_or_default()
     )
 }
 

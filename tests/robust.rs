@@ -104,8 +104,14 @@ fn zero_uncertainty_gives_todays_verdict() {
             today
         );
     }
-    let passed = today["passed"].as_bool().unwrap();
-    assert_eq!(report.open_loop.success_rate, if passed { 1.0 } else { 0.0 });
+    // Success in a world is every check but the mode verdict (monte_carlo::WorldOutcome).
+    let mode_kinds = ["unplanned_contact", "lost_contact", "mode_disagreement"];
+    let checks_passed = today["failures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|f| mode_kinds.contains(&f["kind"].as_str().unwrap()));
+    assert_eq!(report.open_loop.success_rate, if checks_passed { 1.0 } else { 0.0 });
     assert_eq!(report.open_loop.drops, 0);
     assert_eq!(
         report.open_loop.worst_final_position_error_m,

@@ -27,7 +27,15 @@ fn stdout(o: &Output) -> String {
 /// A fresh plan of `lift_only` with the one rolling segment R1R2, as `lift.json` in `dir`.
 fn lift_plan(dir: &Path) -> Plan {
     let scenario = data("lift_only.json");
-    let args = ["plan", scenario.to_str().unwrap(), "--sequence", "0:2:R1R2", "--out", "lift.json", "--quiet"];
+    let args = [
+        "plan",
+        scenario.to_str().unwrap(),
+        "--sequence",
+        "0:2:R1R2",
+        "--out",
+        "lift.json",
+        "--quiet",
+    ];
     let o = run(&args, dir);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     Plan::from_json(&std::fs::read_to_string(dir.join("lift.json")).unwrap()).unwrap()
@@ -113,7 +121,10 @@ fn the_rapier_verdict_sets_the_exit_code() {
     // finger 2's first link closes 24 ms after its planned touch at 1.471 s
     // (measured): a rapier disagreement, exit 1, named.
     let scenario = data("spin_disk.json");
-    let o = run(&["plan", scenario.to_str().unwrap(), "--out", "spin.json", "--quiet"], dir.path());
+    let o = run(
+        &["plan", scenario.to_str().unwrap(), "--out", "spin.json", "--quiet"],
+        dir.path(),
+    );
     assert_eq!(o.status.code(), Some(0));
     let o = run(&["verify", "spin.json"], dir.path());
     assert_eq!(o.status.code(), Some(0), "the verifier passes it: {}", stdout(&o));
@@ -130,7 +141,9 @@ fn the_rapier_verdict_sets_the_exit_code() {
         .map(|f| f["message"].as_str().unwrap())
         .collect();
     assert!(
-        messages.iter().any(|m| m.contains("planned contact of link 2.1 lost at 1.471")),
+        messages
+            .iter()
+            .any(|m| m.contains("planned contact of link 2.1 lost at 1.471")),
         "{messages:?}"
     );
     let o = run(&["verify", "spin.json", "--reference", "rapier"], dir.path());

@@ -261,10 +261,13 @@ enum Discrepancy {
     Lost,
 }
 
-/// Runs of consecutive units `[u0, u1)` per (discrepancy, body).
+/// Half-open unit ranges `[u0, u1)`.
+type UnitRuns = Vec<(usize, usize)>;
+
+/// Runs of consecutive units per (discrepancy, body).
 #[derive(Default)]
 struct Runs {
-    runs: Vec<(Discrepancy, Option<LinkRef>, Vec<(usize, usize)>)>,
+    runs: Vec<(Discrepancy, Option<LinkRef>, UnitRuns)>,
 }
 
 impl Runs {

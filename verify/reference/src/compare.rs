@@ -1000,7 +1000,69 @@ impl fmt::Display for SweepReport {
 
 #[cfg(test)]
 mod tests {
-    use super::closed_bodies;
+    use super::{closed_bodies, rapier_modes};
+    use crate::{ReferenceContact, ReferenceStep, ReferenceTrajectory};
+
+    fn contact(finger: Option<usize>, link: Option<usize>, slipping: bool) -> ReferenceContact {
+        ReferenceContact {
+            finger,
+            link,
+            f_n: 1.0,
+            f_t: 0.0,
+            friction_ratio: 0.0,
+            v_t: if slipping { 0.01 } else { 0.0 },
+            slipping,
+            gap_m: 0.0,
+            point_m: [0.0; 2],
+            normal: [0.0, 1.0],
+        }
+    }
+
+    fn step(k: usize, contacts: Vec<ReferenceContact>) -> ReferenceStep {
+        ReferenceStep {
+            t_s: k as f64 * 1e-3,
+            object: [0.0; 3],
+            object_velocity: [0.0; 3],
+            joint_angles_rad: vec![],
+            joint_velocities_rad_s: vec![],
+            tau: vec![],
+            contacts,
+        }
+    }
+
+    #[test]
+    fn rapier_steps_become_labelled_spans_in_label_order() {
+        let (f1l2, f2l2) = ((Some(0), Some(1)), (Some(1), Some(1)));
+        let c = |b: (Option<usize>, Option<usize>), s| contact(b.0, b.1, s);
+        let traj = ReferenceTrajectory {
+            dt_s: 1e-3,
+            steps: vec![
+                step(0, vec![]),
+                step(1, vec![c(f2l2, false), c(f1l2, false)]),
+                step(2, vec![c(f1l2, false), c(f2l2, false)]),
+                step(
+                    3,
+                    vec![
+                        c((None, None), false),
+                        c(f1l2, true),
+                        c(f2l2, false),
+                        c((Some(0), Some(0)), false),
+                    ],
+                ),
+                step(4, vec![]),
+            ],
+            non_finite_at_s: None,
+            max_penetration_m: 0.0,
+            tracked: true,
+            saturation: vec![],
+        };
+        let spans = rapier_modes(&traj, &[2, 2]);
+        let text: Vec<String> = spans
+            .iter()
+            .map(|s| format!("{} {:.3} {:.3}", s.mode, s.t0_s, s.t1_s))
+            .collect();
+        assert_eq!(text, ["R1R2 0.000 0.002", "R1.1S1R2RP 0.002 0.003", "- 0.003 0.004"]);
+    }
 
     #[test]
     fn mode_labels_resolve_to_bodies() {

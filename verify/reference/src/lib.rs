@@ -84,9 +84,11 @@ pub struct ReferenceSettings {
     /// The rapier verdict ([`compare::ReferenceVerdict`]): the tracked
     /// execution's final object position must be within this of the goal, m
     /// [0.002] (the verifier's own goal tolerance; measured on every data/ plan
-    /// and the paper plan: at most 1.1 mm, README "rapier verdict").
+    /// and the paper plan: 0.11–0.67 mm, the largest on `three_links`; README,
+    /// "The verdict on modes, torque limits and the rapier replay").
     pub tracked_position_envelope_m: f64,
-    /// … and its final angle within this, degrees [0.5] (measured: at most 0.28°).
+    /// … and its final angle within this, degrees [0.5] (measured: at most
+    /// 0.42°, `three_links`; 0.19° on the paper plan).
     pub tracked_angle_envelope_deg: f64,
     /// A body's closed fraction of the steps in the tracked rapier execution
     /// may differ from the plan's by at most this [0.02] (40 ms of a 2 s task).

@@ -21,7 +21,7 @@
 //!   contacts stay closed, the final error is below 1 cm.
 
 use wholearm_formats::plan::Plan;
-use wholearm_reference::{ReferenceSettings, SweepAxes, compare, sensitivity_sweep};
+use wholearm_reference::{ReferenceSettings, SweepAxes, Tracking, compare, rapier_rollout, sensitivity_sweep};
 use wholearm_verify::verifier::VerifySettings;
 
 fn plan() -> Plan {
@@ -106,4 +106,54 @@ fn small_sensitivity_sweep_stiffer_contacts_penetrate_less() {
         soft.windows(2).all(|w| w[1] < w[0]),
         "penetration {soft:?} must shrink with stiffer contacts"
     );
+}
+
+/// The rapier verdict on the fixture: the tracked replay reaches the goal
+/// within the envelope, every contact's closed fraction is the plan's and the
+/// mode verdict on rapier's modes passes.
+#[test]
+fn the_rapier_verdict_passes_the_fixture() {
+    let report = compare(&plan(), &VerifySettings::default(), &ReferenceSettings::default());
+    assert!(report.verdict.passed, "{report}");
+    assert!(report.verdict.modes.mode_agreement >= 0.99);
+    // Slip is counted in plan steps: at most one per step.
+    let r = &report.tracked.rapier;
+    assert_eq!(r.planned_rolling_steps, plan().tau.len());
+    assert!(r.slip_steps_where_plan_rolls <= r.planned_rolling_steps);
+    assert!(report.open_loop_sensitivity_m_per_permille > 0.0);
+}
+
+/// A torque limit at 80 % of joint 1.1's planned peak: rapier's applied
+/// torques stay within it, tracked and open loop, and the saturation is
+/// reported; the tracked replay then leaves the envelope or keeps it, as
+/// the verdict says.
+#[test]
+fn the_rapier_replay_saturates_at_the_torque_limit() {
+    let mut p = plan();
+    let peak = p.tau.iter().map(|r| r[0].abs()).fold(0.0, f64::max);
+    let max = 0.8 * peak;
+    p.scenario.fingers[0].links[0].max_torque_n_m = Some(max);
+    p.scenario_digest = wholearm_formats::plan::scenario_digest(&p.scenario);
+    p.validate().unwrap();
+    for tracking in [None, Some(Tracking::default())] {
+        let traj = rapier_rollout(&p, &ReferenceSettings::default(), tracking.as_ref());
+        assert!(
+            traj.steps.iter().skip(1).all(|s| s.tau[0].abs() <= max),
+            "applied torque beyond the limit"
+        );
+        assert_eq!(traj.saturation.len(), 1);
+        let s = &traj.saturation[0];
+        assert_eq!(s.joint, "joint 1.1");
+        assert!(s.peak_ratio > 1.0 && s.saturated_fraction > 0.0, "{s:?}");
+        if tracking.is_none() {
+            assert!(
+                (s.peak_ratio - 1.25).abs() < 1e-9,
+                "open loop commands the plan's torques: {}",
+                s.peak_ratio
+            );
+        }
+    }
+    let free = rapier_rollout(&plan(), &ReferenceSettings::default(), None);
+    assert!(free.saturation.is_empty());
+    assert!(serde_json::to_value(&free).unwrap().get("saturation").is_none());
 }
