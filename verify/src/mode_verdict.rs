@@ -29,7 +29,7 @@
 //!   `±`[`ModeVerdictSettings::grace_s`] (10 ms) around every planned switch (a
 //!   segment boundary where the label changes): the plan's switches are
 //!   instants, while a real contact closes or opens over a few steps around
-//!   them (measured on the data/ plans: the early and late touches are 2–5 ms).
+//!   them (measured on the data/ plans: the touches come at most 7 ms late).
 //!   The plan also fails when `mode_agreement` is below
 //!   [`ModeVerdictSettings::min_agreement`] (0.99, i.e. more than 20 ms of a
 //!   2 s task in another mode).
