@@ -39,7 +39,7 @@ enum Command {
     /// P-matrix throughout and no LCP failure, 1 when verification fails,
     /// 2 on bad input.
     Verify(VerifyArgs),
-    /// Render a plan: snapshots.svg, graph.svg/.dot, plots.svg and a
+    /// Render a plan: snapshots.svg, graph.svg/.dot, plots.svg, robust.svg (Monte Carlo, when the plan declares an uncertainty) and a
     /// self-contained animated index.html, with the verifier's rollout
     /// beside the plan.
     Render {

@@ -249,3 +249,34 @@ fn given_world_keeps_the_topology() {
     disk.object.shape = Shape::Disk { radius_m: 0.15 };
     assert_eq!(given_world(plan, &disk).unwrap_err().field, "object.shape.type");
 }
+
+/// A correction may use rolling cones half way from the planned cone to the
+/// smallest μ of the declared set (0.95 μ_min by default), never beyond it.
+#[test]
+fn correction_cone_lies_between_the_planned_cone_and_the_smallest_friction() {
+    let scenario = Scenario::paper();
+    let u = scenario
+        .uncertainty
+        .clone()
+        .expect("the paper scenario declares an uncertainty");
+    let mu_min = u.min_friction(scenario.friction);
+    let planned = scenario.planner.rolling_friction_margin * mu_min;
+    let c = wholearm_planner::controller::correction_friction(&scenario);
+    assert!(planned < c && c < mu_min, "{planned} < {c} < {mu_min}");
+    assert!((c - 0.95 * mu_min).abs() < 1e-15);
+}
+
+/// `robust.svg` draws one dot per world and parameter and one line per world
+/// and coordinate, and is absent for a plan that declares no uncertainty.
+#[test]
+fn robust_pictures_show_every_world() {
+    use wholearm::render::robust::{ROBUST_SAMPLES, robust_svg_of};
+    let plan = paper_plan();
+    let svg = robust_svg_of(plan, "paper").expect("the paper plan declares an uncertainty");
+    assert_eq!(svg.matches("class=\"robust-world\"").count(), 7 * ROBUST_SAMPLES);
+    assert_eq!(svg.matches("class=\"robust-trajectory\"").count(), 3 * ROBUST_SAMPLES);
+    assert_eq!(svg.matches("class=\"robust-plan\"").count(), 3);
+    let mut exact = plan.clone();
+    exact.scenario.uncertainty = None;
+    assert!(robust_svg_of(&exact, "paper").is_none());
+}

@@ -127,6 +127,9 @@ pub struct PlanController {
     model: Model,
     settings: wholearm_formats::scenario::PlannerSettings,
     mu_r: f64,
+    /// The wider cone a correction may use when the planned one cannot
+    /// hold it ([`correction_friction`]).
+    mu_correction: f64,
     gains: ControllerGains,
     segments: Vec<ControlSegment>,
     reference: Vec<PlannedObjectStep>,
@@ -186,6 +189,7 @@ impl PlanController {
         let reference = planned_object_motion(plan);
         Ok(Self {
             mu_r: scenario.planner.rolling_friction_margin * planning_friction(scenario),
+            mu_correction: correction_friction(scenario),
             settings: scenario.planner.clone(),
             model,
             gains,
@@ -348,10 +352,12 @@ impl PlanController {
                 return None;
             }
             grasp_matrices_into(&mut self.scratch.g, &closed, &kin_closed, &sigma, model.mu);
-            dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_r)?
+            dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_r)
+                .or_else(|| dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_correction))?
         } else {
             grasp_matrices_into(&mut self.scratch.g, &seg.mode, &kin, &seg.sigma, model.mu);
-            dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_r)?
+            dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_r)
+                .or_else(|| dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_correction))?
         };
         let s = &mut self.scratch;
         model.mass_matrix_into(&s.frames, &mut s.ma);
@@ -409,6 +415,16 @@ impl Controller for PlanController {
         let joints = (measured.joint_angles_rad, measured.joint_velocities_rad_s);
         self.control(measured.step, estimate, joints, feedforward, tau);
     }
+}
+
+/// The friction coefficient of the rolling cones a correction may use when
+/// the planned cone (`rolling_friction_margin · μ_min`) cannot hold it: half
+/// way from the planned cone to the smallest μ of the declared set,
+/// `½ (1 + margin) μ_min` (0.95 μ_min by default), so that even a corrected
+/// rolling force sticks in every world of the set with a margin. The
+/// planner keeps the room between the two for the controller.
+pub fn correction_friction(scenario: &wholearm_formats::scenario::Scenario) -> f64 {
+    0.5 * (1.0 + scenario.planner.rolling_friction_margin) * planning_friction(scenario)
 }
 
 /// The contact forces of QP (32) by the dense active-set solver alone

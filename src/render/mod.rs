@@ -18,6 +18,7 @@
 mod graph;
 mod html;
 mod plots;
+pub mod robust;
 mod scene;
 mod snapshots;
 pub(crate) mod svg;
@@ -162,13 +163,22 @@ pub const LEMKE_ROLLOUT: &str = "lemke";
 
 /// Verify `plan` with the verifier's default settings, roll its torques out,
 /// and [`render`] it with the verdict and the rollout beside the plan: what
-/// `wholearm render` and `wholearm plan --report` write.
+/// `wholearm render` and `wholearm plan --report` write. A plan that
+/// declares an uncertainty also gets `robust.svg` ([`robust::robust_svg_of`]).
 /// Precondition: `plan` validated ([`Plan::validate`]).
 pub fn render_verified(plan: &Plan, options: &RenderOptions) -> Result<Vec<RenderedFile>, RenderError> {
     let settings = VerifySettings::default();
     let report = verify_plan(plan, &settings);
     let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
-    render(plan, Some(&report), &[(LEMKE_ROLLOUT, &traj)], options)
+    let mut files = render(plan, Some(&report), &[(LEMKE_ROLLOUT, &traj)], options)?;
+    let title = options.title.clone().unwrap_or_else(|| plan.scenario.name.clone());
+    if let Some(contents) = robust::robust_svg_of(plan, &title) {
+        files.push(RenderedFile {
+            name: "robust.svg".into(),
+            contents,
+        });
+    }
+    Ok(files)
 }
 
 fn check_options(o: &RenderOptions) -> Result<(), RenderError> {

@@ -68,7 +68,8 @@ def test_open_loop_rollout_ends_where_the_verifier_says(paper_plan):
 def test_render_writes_the_cli_files(paper_plan, tmp_path):
     paths = wholearm.render(paper_plan, tmp_path / "out")
     names = sorted(p.name for p in paths)
-    assert names == ["graph.dot", "graph.svg", "index.html", "plots.svg", "snapshots.svg"]
+    # robust.svg: the paper plan declares an uncertainty (Monte Carlo pictures).
+    assert names == ["graph.dot", "graph.svg", "index.html", "plots.svg", "robust.svg", "snapshots.svg"]
     for p in paths:
         assert p.stat().st_size > 100
 
