@@ -152,7 +152,7 @@ impl Graph {
 
     fn node_label(&self, node: &Node) -> String {
         match &node.mode {
-            NodeMode::Start => format!("grasp {} · 0 s", node.grasp + 1),
+            NodeMode::Start => format!("grasp {} · 0 s", node.grasp),
             NodeMode::Mode(m) => format!("{m} · {:.3} s", node.t_s),
         }
     }
@@ -212,37 +212,71 @@ impl Graph {
     }
 
     /// The SVG picture: a header with the complete sequences, the time axis,
-    /// the edges under the nodes, and a legend line.
+    /// the edges under the nodes, and a legend. Every text is placed where
+    /// its estimated box ([`TextBox`]) overlaps no other text or dot; when
+    /// some label finds no free place the rows are drawn taller and the
+    /// layout is redone (at most [`RELAYOUTS`] times).
     pub fn svg(&self, title: &str) -> String {
-        let layout = Layout::new(self);
-        let mut s = open(layout.width(), layout.height(), "graph", "");
-        let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
-        self.svg_header(&mut s, title);
-        self.svg_axis(&mut s, &layout);
-        for e in &self.edges {
-            self.svg_edge(&mut s, &layout, e);
+        let mut row_h = ROW_H;
+        let mut drawing = self.draw(title, row_h);
+        for _ in 0..RELAYOUTS {
+            if drawing.crowded == 0 {
+                break;
+            }
+            row_h *= 1.3;
+            drawing = self.draw(title, row_h);
         }
-        for node in &self.nodes {
-            self.svg_node(&mut s, &layout, node);
-        }
-        let _ = writeln!(
-            s,
-            "<text x=\"12\" y=\"{}\" font-size=\"11\" fill=\"#555\">node: mode of the segment reaching it · time; edge: \
-             switching order (dashed: a new whole-arm contact, +link); double ring: goal; left: the root of each initial grasp</text>",
-            n(layout.height() - 8.0)
-        );
-        s.push_str("</svg>\n");
-        s
+        drawing.svg
     }
 
-    /// The title line and one line per complete sequence (at most
-    /// [`SEQUENCE_LINES`] distinct rows).
-    fn svg_header(&self, s: &mut String, title: &str) {
-        let _ = writeln!(
-            s,
-            "<text x=\"12\" y=\"22\" font-size=\"16\" font-weight=\"bold\">{} — contact-mode transition graph \
-             ({} subgoals, {} segments{})</text>",
-            esc(title),
+    /// One layout with rows `row_h` px apart.
+    fn draw(&self, title: &str, row_h: f64) -> Drawing {
+        let mut texts = Placer::default();
+        let header_lines = self.sequences.len().max(1);
+        let top = SEQUENCE_Y + SEQUENCE_DY * header_lines as f64 + 16.0;
+        let layout = Layout::new(self, top, row_h);
+        let mut body = String::new();
+        self.svg_header(&mut body, &mut texts, title);
+        self.svg_axis(&mut body, &mut texts, &layout);
+        // Dots and switching-order circles first: labels are placed around them.
+        for node in &self.nodes {
+            let (x, y) = (layout.x_of(node.t_s), layout.y_of(node.id));
+            texts.add(TextBox::around(x, y, 9.0));
+        }
+        for e in &self.edges {
+            let (ex, ey) = layout.edge_middle(self, e);
+            texts.add(TextBox::around(ex, ey, 7.0));
+        }
+        for e in &self.edges {
+            self.svg_edge(&mut body, &mut texts, &layout, e);
+        }
+        for node in &self.nodes {
+            self.svg_node(&mut body, &mut texts, &layout, node);
+        }
+        let legend_y = layout.axis_y() + 48.0;
+        for (i, line) in LEGEND.iter().enumerate() {
+            let label = Label::new(12.0, legend_y + 14.0 * i as f64, 11.0, Anchor::Start, line);
+            texts.add(label.bbox());
+            let _ = writeln!(body, "{}", label.svg("fill=\"#555\""));
+        }
+        let width = (LEFT + PLOT_W + RIGHT).max(texts.right() + 8.0);
+        let height = legend_y + 14.0 * (LEGEND.len() - 1) as f64 + 10.0;
+        let mut s = open(width, height, "graph", "");
+        let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
+        s.push_str(&body);
+        s.push_str("</svg>\n");
+        Drawing {
+            svg: s,
+            crowded: texts.crowded,
+        }
+    }
+
+    /// The title line and one line per complete sequence, numbered as in
+    /// the plan file (0-based).
+    fn svg_header(&self, s: &mut String, texts: &mut Placer, title: &str) {
+        let head = format!(
+            "{} — contact-mode transition graph ({} subgoals, {} segments{})",
+            title,
             self.nodes.len(),
             self.edges.len(),
             if self.from_search {
@@ -251,28 +285,34 @@ impl Graph {
                 "; the plan's own segments, no search report"
             }
         );
-        for (i, (label, cost, chosen)) in self.sequences.iter().enumerate() {
+        let label = Label::new(12.0, 22.0, 16.0, Anchor::Start, &head).bold();
+        texts.add(label.bbox());
+        let _ = writeln!(s, "{}", label.svg(""));
+        for (i, (modes, cost, chosen)) in self.sequences.iter().enumerate() {
+            let line = format!(
+                "sequence {i}: {modes}, cost {cost:.2} N²m²s{}",
+                if *chosen { " (chosen, in red)" } else { "" }
+            );
+            let label = Label::new(12.0, SEQUENCE_Y + SEQUENCE_DY * i as f64, 12.0, Anchor::Start, &line);
+            texts.add(label.bbox());
             let _ = writeln!(
                 s,
-                "<text class=\"sequence{}\" x=\"12\" y=\"{}\" font-size=\"12\" fill=\"{}\">sequence {}: {}, cost {:.2} \
-                 N²m²s{}</text>",
-                if *chosen { " chosen" } else { "" },
-                n(SEQUENCE_Y + SEQUENCE_DY * i.min(SEQUENCE_LINES - 1) as f64),
-                if *chosen { CHOSEN } else { "#333" },
-                i + 1,
-                esc(label),
-                cost,
-                if *chosen { " (chosen, in red)" } else { "" }
+                "{}",
+                label.svg(&format!(
+                    "class=\"sequence{}\" fill=\"{}\"",
+                    if *chosen { " chosen" } else { "" },
+                    if *chosen { CHOSEN } else { "#333" }
+                ))
             );
         }
     }
 
     /// The time axis under the graph, a tick every [`TICK_S`].
-    fn svg_axis(&self, s: &mut String, layout: &Layout) {
+    fn svg_axis(&self, s: &mut String, texts: &mut Placer, layout: &Layout) {
         let axis_y = layout.axis_y();
         let _ = writeln!(
             s,
-            "<g class=\"axis\" font-size=\"11\"><line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#555\"/>",
+            "<g class=\"axis\"><line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#555\"/>",
             n(LEFT),
             n(axis_y),
             n(LEFT + PLOT_W),
@@ -282,30 +322,32 @@ impl Graph {
         for k in 0..=ticks {
             let t = self.duration_s * k as f64 / ticks as f64;
             let x = layout.x_of(t);
+            let label = Label::new(x, axis_y + 14.0, 11.0, Anchor::Middle, &format!("{t:.2}"));
+            texts.add(label.bbox());
             let _ = writeln!(
                 s,
-                "<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#eee\"/><text x=\"{}\" y=\"{}\" \
-                 text-anchor=\"middle\">{:.2}</text>",
+                "<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#eee\"/>{}",
                 n(x),
-                n(TOP),
+                n(layout.top),
                 n(x),
                 n(axis_y),
-                n(x),
-                n(axis_y + 14.0),
-                t
+                label.svg("")
             );
         }
-        let _ = writeln!(
-            s,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">time of the subgoal, s</text></g>",
-            n(LEFT + 0.5 * PLOT_W),
-            n(axis_y + 30.0)
+        let label = Label::new(
+            LEFT + 0.5 * PLOT_W,
+            axis_y + 30.0,
+            11.0,
+            Anchor::Middle,
+            "time of the subgoal, s",
         );
+        texts.add(label.bbox());
+        let _ = writeln!(s, "{}</g>", label.svg(""));
     }
 
     /// One edge: a curve from subgoal to subgoal, its switching order in a
-    /// circle at the middle, and the new contacts under it.
-    fn svg_edge(&self, s: &mut String, layout: &Layout, e: &Edge) {
+    /// circle at the middle, and the new contacts beside it.
+    fn svg_edge(&self, s: &mut String, texts: &mut Placer, layout: &Layout, e: &Edge) {
         let (x0, y0, x1, y1) = (
             layout.x_of(self.node(e.from).map_or(0.0, |n| n.t_s)),
             layout.y_of(e.from),
@@ -334,8 +376,9 @@ impl Graph {
             if chosen { 3 } else { 1 },
             if e.new_contact { " stroke-dasharray=\"5 3\"" } else { "" }
         );
-        let (ex, ey) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        let (ex, ey) = layout.edge_middle(self, e);
         let color = if chosen { CHOSEN } else { "#757575" };
+        // The order's digits are centred in the circle already reserved.
         let _ = writeln!(
             s,
             "<circle cx=\"{}\" cy=\"{}\" r=\"6.5\" fill=\"white\" stroke=\"{color}\" stroke-width=\"1\"/>\
@@ -347,13 +390,10 @@ impl Graph {
             e.order
         );
         if e.new_contact {
-            let _ = writeln!(
-                s,
-                "<text x=\"{}\" y=\"{}\" font-size=\"9\" text-anchor=\"middle\" fill=\"{color}\">{}</text>",
-                n(ex),
-                n(ey + 16.0),
-                esc(&format!("+{}", self.added_contacts(e).join(",")))
-            );
+            let text = format!("+{}", self.added_contacts(e).join(","));
+            let candidates = [(0.0, 18.0, Anchor::Middle), (0.0, -10.0, Anchor::Middle)];
+            let label = texts.place(ex, ey, 9.0, &text, &candidates);
+            let _ = writeln!(s, "{}", label.svg(&format!("fill=\"{color}\"")));
         }
         s.push_str("</g>\n");
     }
@@ -366,10 +406,10 @@ impl Graph {
         }
     }
 
-    /// One subgoal: a dot (ringed at the goal) and its label, roots on their
-    /// left, others above or below alternating with depth so that short
-    /// segments stay legible.
-    fn svg_node(&self, s: &mut String, layout: &Layout, node: &Node) {
+    /// One subgoal: a dot (ringed at the goal) and its label at the first
+    /// free place: roots on their left, others above or below (alternating
+    /// with depth), then further around.
+    fn svg_node(&self, s: &mut String, texts: &mut Placer, layout: &Layout, node: &Node) {
         let (x, y) = (layout.x_of(node.t_s), layout.y_of(node.id));
         let chosen = self.chosen_nodes.contains(&node.id);
         let goal = (node.t_s - self.duration_s).abs() < SAME_TIME_S;
@@ -402,21 +442,37 @@ impl Graph {
             n(y),
             if chosen { CHOSEN } else { "white" }
         );
-        let (lx, ly, anchor) = if node.parent.is_none() {
-            (x - 10.0, y + 4.0, "end")
-        } else if self.depth(node.id).is_multiple_of(2) {
-            (x - 4.0, y - 10.0, "start")
+        let above = [(-4.0, -11.0, Anchor::Start), (4.0, -11.0, Anchor::End)];
+        let below = [(-4.0, 21.0, Anchor::Start), (4.0, 21.0, Anchor::End)];
+        let mut candidates = Vec::new();
+        if node.parent.is_none() {
+            candidates.push((-12.0, 4.0, Anchor::End));
+        }
+        let (first, second) = if node.parent.is_none() || self.depth(node.id).is_multiple_of(2) {
+            (above, below)
         } else {
-            (x - 4.0, y + 19.0, "start")
+            (below, above)
         };
+        candidates.extend(first);
+        candidates.extend(second);
+        candidates.extend([(12.0, 4.0, Anchor::Start), (-12.0, 4.0, Anchor::End)]);
+        for k in 1..=3 {
+            let dy = 13.0 * k as f64;
+            candidates.extend([
+                (-4.0, -11.0 - dy, Anchor::Start),
+                (-4.0, 21.0 + dy, Anchor::Start),
+                (4.0, -11.0 - dy, Anchor::End),
+                (4.0, 21.0 + dy, Anchor::End),
+            ]);
+        }
+        let label = texts.place(x, y, 11.0, &self.node_label(node), &candidates);
         let _ = writeln!(
             s,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"{anchor}\" font-size=\"11\" fill=\"{}\" stroke=\"white\" \
-             stroke-width=\"3\" paint-order=\"stroke\">{}</text></g>",
-            n(lx),
-            n(ly),
-            if chosen { CHOSEN } else { "#222" },
-            esc(&self.node_label(node))
+            "{}</g>",
+            label.svg(&format!(
+                "fill=\"{}\" stroke=\"white\" stroke-width=\"3\" paint-order=\"stroke\"",
+                if chosen { CHOSEN } else { "#222" }
+            ))
         );
     }
 
@@ -439,7 +495,7 @@ impl Graph {
         }
         for (g, nodes) in grasps {
             let _ = writeln!(s, "  subgraph cluster_grasp{g} {{");
-            let _ = writeln!(s, "    label=\"grasp {}\";", g + 1);
+            let _ = writeln!(s, "    label=\"grasp {g}\";");
             for node in nodes {
                 let chosen = self.chosen_nodes.contains(&node.id);
                 let _ = writeln!(
@@ -481,56 +537,187 @@ impl Graph {
 
 /// Colour of the chosen sequence.
 const CHOSEN: &str = "#c62828";
-/// Height of one row of the tree layout, px.
+/// Height of one row of the tree layout before any relayout, px.
 const ROW_H: f64 = 40.0;
 /// Margin left of the time axis (root labels), px.
 const LEFT: f64 = 100.0;
-/// Margin right of the time axis, px.
-const RIGHT: f64 = 110.0;
-/// Height of the header above the first row, px.
-const TOP: f64 = 86.0;
+/// Margin right of the time axis (labels of the goal nodes), px.
+const RIGHT: f64 = 140.0;
 /// Width of the time axis, px.
 const PLOT_W: f64 = 900.0;
-/// Space under the rows for the axis and the legend line, px.
-const BOTTOM: f64 = 60.0;
-/// Baseline of the first sequence line, px, and the step between lines.
+/// Baseline of the first sequence line, px.
 const SEQUENCE_Y: f64 = 42.0;
 /// Step between sequence lines, px.
 const SEQUENCE_DY: f64 = 15.0;
-/// Rows of sequence lines in the header.
-const SEQUENCE_LINES: usize = 3;
 /// Spacing of the time axis's ticks, s.
 const TICK_S: f64 = 0.25;
 /// Subgoal times closer than this are the same (the goal), s.
 const SAME_TIME_S: f64 = 1e-9;
+/// Times the rows are drawn 1.3× taller when some label found no free place.
+const RELAYOUTS: usize = 8;
+/// Estimated advance of one character, in units of the font size (DejaVu
+/// Sans averages about 0.6 em over capitals, digits and punctuation).
+const CHAR_EM: f64 = 0.62;
+/// Space kept free around each text box, px.
+const PAD: f64 = 1.5;
+/// The legend under the axis.
+const LEGEND: [&str; 2] = [
+    "node: mode of the segment reaching it · time; edge: switching order (dashed: a new whole-arm contact, +link)",
+    "double ring: goal; left: the root of each initial grasp (numbered from 0, as in the plan file and --grasp)",
+];
+
+/// A finished layout and how many labels found no free place.
+struct Drawing {
+    svg: String,
+    crowded: usize,
+}
+
+/// Horizontal alignment of a text at its anchor point.
+#[derive(Debug, Clone, Copy)]
+enum Anchor {
+    Start,
+    Middle,
+    End,
+}
+
+/// A text's estimated extent on the picture, px: `[x0, y0, x1, y1]`.
+#[derive(Debug, Clone, Copy)]
+struct TextBox([f64; 4]);
+
+impl TextBox {
+    /// The square of half-side `r` around a point (a dot or circle).
+    fn around(x: f64, y: f64, r: f64) -> TextBox {
+        TextBox([x - r, y - r, x + r, y + r])
+    }
+
+    fn overlaps(&self, o: &TextBox) -> bool {
+        let ([a0, b0, a1, b1], [c0, d0, c1, d1]) = (self.0, o.0);
+        a0 < c1 + PAD && c0 < a1 + PAD && b0 < d1 + PAD && d0 < b1 + PAD
+    }
+}
+
+/// One line of text to draw.
+struct Label {
+    x: f64,
+    y: f64,
+    size: f64,
+    anchor: Anchor,
+    bold: bool,
+    text: String,
+}
+
+impl Label {
+    fn new(x: f64, y: f64, size: f64, anchor: Anchor, text: &str) -> Label {
+        Label {
+            x,
+            y,
+            size,
+            anchor,
+            bold: false,
+            text: text.to_string(),
+        }
+    }
+
+    fn bold(self) -> Label {
+        Label { bold: true, ..self }
+    }
+
+    /// Estimated box: [`CHAR_EM`] (10 % more when bold) per character, from
+    /// 0.8 em above the baseline to 0.25 em below.
+    fn bbox(&self) -> TextBox {
+        let em = if self.bold { 1.1 * CHAR_EM } else { CHAR_EM };
+        let w = self.text.chars().count() as f64 * em * self.size;
+        let x0 = match self.anchor {
+            Anchor::Start => self.x,
+            Anchor::Middle => self.x - 0.5 * w,
+            Anchor::End => self.x - w,
+        };
+        TextBox([x0, self.y - 0.8 * self.size, x0 + w, self.y + 0.25 * self.size])
+    }
+
+    /// The `<text>` element with `extra` attributes.
+    fn svg(&self, extra: &str) -> String {
+        let anchor = match self.anchor {
+            Anchor::Start => "",
+            Anchor::Middle => " text-anchor=\"middle\"",
+            Anchor::End => " text-anchor=\"end\"",
+        };
+        format!(
+            "<text x=\"{}\" y=\"{}\" font-size=\"{}\"{anchor}{}{}{}>{}</text>",
+            n(self.x),
+            n(self.y),
+            n(self.size),
+            if self.bold { " font-weight=\"bold\"" } else { "" },
+            if extra.is_empty() { "" } else { " " },
+            extra,
+            esc(&self.text)
+        )
+    }
+}
+
+/// The boxes taken so far, and a count of labels that found no free place.
+#[derive(Default)]
+struct Placer {
+    boxes: Vec<TextBox>,
+    crowded: usize,
+}
+
+impl Placer {
+    fn add(&mut self, b: TextBox) {
+        self.boxes.push(b);
+    }
+
+    fn free(&self, b: &TextBox) -> bool {
+        b.0[0] >= 2.0 && self.boxes.iter().all(|o| !b.overlaps(o))
+    }
+
+    /// The label `text` at the first of `candidates` (offsets from `(x, y)`
+    /// and anchors) whose box is free; the first candidate, counted as
+    /// crowded, when none is.
+    fn place(&mut self, x: f64, y: f64, size: f64, text: &str, candidates: &[(f64, f64, Anchor)]) -> Label {
+        let at = |&(dx, dy, anchor): &(f64, f64, Anchor)| Label::new(x + dx, y + dy, size, anchor, text);
+        let label = match candidates.iter().map(at).find(|l| self.free(&l.bbox())) {
+            Some(l) => l,
+            None => {
+                self.crowded += 1;
+                at(&candidates[0])
+            }
+        };
+        self.add(label.bbox());
+        label
+    }
+
+    /// The rightmost extent of any box, px.
+    fn right(&self) -> f64 {
+        self.boxes.iter().map(|b| b.0[2]).fold(0.0, f64::max)
+    }
+}
 
 /// Where the graph's rows and times are drawn.
 struct Layout {
     rows: BTreeMap<usize, f64>,
     n_rows: f64,
     duration_s: f64,
+    /// Top of the first row, px.
+    top: f64,
+    /// Height of one row, px.
+    row_h: f64,
 }
 
 impl Layout {
-    fn new(graph: &Graph) -> Layout {
+    fn new(graph: &Graph, top: f64, row_h: f64) -> Layout {
         let (rows, n_rows) = graph.rows();
         Layout {
             rows,
             n_rows: n_rows.max(1.0),
             duration_s: graph.duration_s,
+            top,
+            row_h,
         }
     }
 
-    fn width(&self) -> f64 {
-        LEFT + PLOT_W + RIGHT
-    }
-
-    fn height(&self) -> f64 {
-        TOP + self.n_rows * ROW_H + BOTTOM
-    }
-
     fn axis_y(&self) -> f64 {
-        TOP + self.n_rows * ROW_H + 10.0
+        self.top + self.n_rows * self.row_h + 10.0
     }
 
     fn x_of(&self, t: f64) -> f64 {
@@ -538,7 +725,16 @@ impl Layout {
     }
 
     fn y_of(&self, id: usize) -> f64 {
-        TOP + self.rows.get(&id).copied().unwrap_or(0.0) * ROW_H + 0.5 * ROW_H
+        self.top + self.rows.get(&id).copied().unwrap_or(0.0) * self.row_h + 0.5 * self.row_h
+    }
+
+    /// The middle of edge `e`, where its switching order is drawn.
+    fn edge_middle(&self, graph: &Graph, e: &Edge) -> (f64, f64) {
+        let t = |id: usize| graph.node(id).map_or(0.0, |n| n.t_s);
+        (
+            0.5 * (self.x_of(t(e.from)) + self.x_of(t(e.to))),
+            0.5 * (self.y_of(e.from) + self.y_of(e.to)),
+        )
     }
 }
 
