@@ -10,8 +10,10 @@
 #![allow(non_snake_case)]
 
 pub mod bench;
+pub mod explain;
 pub mod mjcf;
 pub mod pipeline;
 pub mod render;
 pub mod robust;
+pub mod series;
 pub mod sweep;

@@ -5,13 +5,14 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_formats::search::SearchReport;
-use wholearm_planner::initial_grasp::{GraspCandidate, GraspError};
+use wholearm_planner::initial_grasp::GraspError;
 use wholearm_planner::pipeline::{PlanFailure, PlanRequest, Planned, plan_scenario};
 use wholearm_reference::{ReferenceSettings, compare};
 use wholearm_verify::{ModeSpan, VerifyReport, VerifySettings, verify_plan};
@@ -20,6 +21,10 @@ use wholearm_verify::{ModeSpan, VerifyReport, VerifySettings, verify_plan};
 #[derive(Parser)]
 #[command(name = "wholearm", version, about, long_about = None)]
 struct Cli {
+    /// Print nothing but errors (and what `--out -`, `--report -` or
+    /// `--json` asks for on stdout); the exit code tells the outcome.
+    #[arg(long, short = 'q', global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -46,18 +51,25 @@ enum Command {
         /// The plan file.
         plan: PathBuf,
         /// Output folder (created if missing).
-        #[arg(long, default_value = "render")]
+        #[arg(long, short = 'o', default_value = "render")]
         out: PathBuf,
     },
-    /// Export a plan for another simulator: `--mjcf DIR` writes a MuJoCo
-    /// model of the scenario (`scene.xml`, with the initial state as keyframe
-    /// `initial`) and the plan's torques (`controls.csv`) into DIR.
+    /// Export a plan: `--mjcf DIR` writes a MuJoCo model of the scenario
+    /// (`scene.xml`, with the initial state as keyframe `initial`) and the
+    /// plan's torques (`controls.csv`); `--csv DIR` writes the verifier's
+    /// rollout as a time series (`rollout.csv`: time, object pose, joint
+    /// angles, torques, per contact its mode and forces, the realised mode,
+    /// friction margin and smallest principal minor of A; units in the
+    /// column names). Give one or both.
     Export {
         /// The plan file.
         plan: PathBuf,
         /// Output folder for the MuJoCo model (created if missing).
         #[arg(long, value_name = "DIR")]
-        mjcf: PathBuf,
+        mjcf: Option<PathBuf>,
+        /// Output folder for the rollout's time series (created if missing).
+        #[arg(long, value_name = "DIR")]
+        csv: Option<PathBuf>,
     },
     /// Print speed figures: with no argument those of the paper workload;
     /// `bench lemke FILE...` solves LCP sets (first line `n count`, then per
@@ -84,9 +96,6 @@ enum Command {
         /// Points run at once [the number of cores].
         #[arg(long, short = 'j')]
         jobs: Option<usize>,
-        /// Print nothing but errors.
-        #[arg(long, short = 'q')]
-        quiet: bool,
     },
     /// Run one sweep point read from stdin (used by `sweep` for isolation).
     #[command(hide = true)]
@@ -97,40 +106,50 @@ enum Command {
 struct PlanArgs {
     /// Scenario JSON file; the built-in paper scenario when omitted.
     scenario: Option<PathBuf>,
-    /// Where to write the plan.
-    #[arg(long, default_value = "plan.json")]
+    /// Where to write the plan; `-` writes it on stdout (and everything
+    /// else on stderr).
+    #[arg(long, short = 'o', default_value = "plan.json")]
     out: PathBuf,
     /// Seed of the planner's random choices (overrides planner.seed).
-    #[arg(long)]
+    #[arg(long, short = 's')]
     seed: Option<u64>,
     /// Run this segment sequence instead of searching: `T0:T1:MODE,...`,
     /// e.g. `0:0.6:R1R2,0.6:1.1:S1R2,1.1:2:R1R2`. Modes: one token per
     /// contact, `R`/`S` + 1-based finger (+ `.link` when not the last link).
     #[arg(long)]
     sequence: Option<String>,
-    /// Use the N-th initial grasp of the ranked family (0: the best by
-    /// friction margin); ignored when the scenario fixes the joint angles.
-    #[arg(long, default_value_t = 0)]
+    /// Start a `--sequence` from initial grasp N of the family ranked by
+    /// friction margin (0-based, as everywhere: 0 is the largest margin);
+    /// ignored when the scenario fixes the joint angles.
+    #[arg(long, short = 'g', default_value_t = 0)]
     grasp: usize,
-    /// Also verify the plan and render it (snapshots, graph, plots,
-    /// animated viewer) into this folder, as `wholearm render` does.
-    #[arg(long)]
+    /// Also verify the plan, print the verdict and write the verifier's
+    /// JSON report to FILE (`-`: stdout), as `wholearm verify --report` does.
+    #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
-    /// Print nothing but errors.
-    #[arg(long)]
-    quiet: bool,
+    /// Also render the plan (snapshots, graph, plots, animated viewer) into
+    /// this folder, as `wholearm render` does.
+    #[arg(long, value_name = "DIR")]
+    render: Option<PathBuf>,
 }
 
 #[derive(Args)]
 struct VerifyArgs {
     /// The plan file written by `wholearm plan`.
     plan: PathBuf,
-    /// Print the JSON report on stdout instead of the verdict.
+    /// Print the JSON report on stdout instead of the verdict (as
+    /// `--report -`).
     #[arg(long)]
     json: bool,
-    /// Also write the JSON report to this file.
-    #[arg(long)]
+    /// Also write the JSON report to FILE (`-`: stdout, the verdict then
+    /// goes to stderr).
+    #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
+    /// Include the rollout's time series in the JSON report (key `series`:
+    /// per plan step the time, object pose, joint angles, torques, contact
+    /// modes and forces, friction margin, smallest principal minor of A).
+    #[arg(long)]
+    series: bool,
     /// Goal position tolerance, m.
     #[arg(long, default_value_t = 0.002)]
     position_tolerance_m: f64,
@@ -151,7 +170,7 @@ struct VerifyArgs {
     #[arg(long, value_name = "N")]
     monte_carlo: Option<usize>,
     /// Seed of the Monte Carlo sampler.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, short = 's', default_value_t = 1)]
     seed: u64,
     /// Smallest closed-loop success rate that passes.
     #[arg(long, default_value_t = 0.95)]
@@ -163,13 +182,50 @@ struct VerifyArgs {
     world: Option<PathBuf>,
 }
 
-/// Print a line on stdout; a closed stdout (e.g. piped into `head`) is not
-/// an error worth a panic.
+/// Print a line of human-readable output: on stdout, or on stderr when
+/// stdout carries a file (`--out -`), nothing with `--quiet`. A closed stdout
+/// (e.g. piped into `head`) is not an error worth a panic.
 macro_rules! out {
     ($($t:tt)*) => {{
         use std::io::Write;
-        let _ = writeln!(std::io::stdout(), $($t)*);
+        use std::sync::atomic::Ordering::Relaxed;
+        if !$crate::QUIET.load(Relaxed) {
+            if $crate::TEXT_TO_STDERR.load(Relaxed) {
+                let _ = writeln!(std::io::stderr(), $($t)*);
+            } else {
+                let _ = writeln!(std::io::stdout(), $($t)*);
+            }
+        }
     }};
+}
+
+/// `--quiet`: human-readable output is suppressed.
+static QUIET: AtomicBool = AtomicBool::new(false);
+/// Stdout carries a file (`--out -`, `--report -`): human-readable output
+/// goes to stderr.
+static TEXT_TO_STDERR: AtomicBool = AtomicBool::new(false);
+
+/// Whether `path` is `-` (stdout).
+fn is_stdout(path: &Path) -> bool {
+    path.as_os_str() == "-"
+}
+
+/// Route human-readable text to stderr when any of `paths` is `-`.
+fn claim_stdout<'a>(paths: impl IntoIterator<Item = Option<&'a Path>>) {
+    if paths.into_iter().flatten().any(is_stdout) {
+        TEXT_TO_STDERR.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// Write a file's text to `path`, or to stdout when `path` is `-`.
+fn write_output(path: &Path, text: &str) -> Result<(), BadInput> {
+    if is_stdout(path) {
+        use std::io::Write;
+        let _ = std::io::stdout().write_all(text.as_bytes());
+        Ok(())
+    } else {
+        write_atomic(path, text)
+    }
 }
 
 mod robust_cli;
@@ -185,18 +241,15 @@ fn failed() -> ExitCode {
 }
 
 fn main() -> ExitCode {
-    let result = match Cli::parse().command {
+    let cli = Cli::parse();
+    QUIET.store(cli.quiet, std::sync::atomic::Ordering::Relaxed);
+    let result = match cli.command {
         Command::Plan(args) => cmd_plan(&args),
         Command::Verify(args) => cmd_verify(&args),
-        Command::Render { plan, out } => read_plan(&plan).and_then(|p| render_into(&p, &plan, &out, false)),
-        Command::Export { plan, mjcf } => cmd_export(&plan, &mjcf),
+        Command::Render { plan, out } => cmd_render(&plan, &out),
+        Command::Export { plan, mjcf, csv } => cmd_export(&plan, mjcf.as_deref(), csv.as_deref()),
         Command::Bench { args } => cmd_bench(&args),
-        Command::Sweep {
-            sweep,
-            out,
-            jobs,
-            quiet,
-        } => sweep_cli::cmd_sweep(&sweep, &out, jobs, quiet),
+        Command::Sweep { sweep, out, jobs } => sweep_cli::cmd_sweep(&sweep, &out, jobs, cli.quiet),
         Command::SweepPoint => sweep_cli::cmd_sweep_point(),
     };
     result.unwrap_or_else(|BadInput(msg)| {
@@ -212,11 +265,41 @@ fn load_scenario(path: Option<&Path>) -> Result<Scenario, BadInput> {
         Some(p) => (read_text(p)?, p.display().to_string()),
         None => (PAPER_SCENARIO_JSON.to_string(), "built-in paper scenario".to_string()),
     };
-    Scenario::from_json(&text).map_err(|e| BadInput(format!("{name}: {e}")))
+    Scenario::from_json(&text).map_err(|e| match kind_of(&text) {
+        FileKind::Plan => BadInput(format!(
+            "{name}: this is a plan, not a scenario (its scenario is under the key `scenario`; verify it with \
+             `wholearm verify {name}`)"
+        )),
+        _ => BadInput(format!("{name}: {e}")),
+    })
 }
 
 fn read_plan(path: &Path) -> Result<Plan, BadInput> {
-    Plan::from_json(&read_text(path)?).map_err(|e| BadInput(format!("{}: {e}", path.display())))
+    let text = read_text(path)?;
+    Plan::from_json(&text).map_err(|e| match kind_of(&text) {
+        FileKind::Scenario => BadInput(format!(
+            "{}: this is a scenario, not a plan: plan it first with `wholearm plan {} --out plan.json`",
+            path.display(),
+            path.display()
+        )),
+        _ => BadInput(format!("{}: {e}", path.display())),
+    })
+}
+
+/// What a JSON file looks like, from its top-level keys.
+enum FileKind {
+    Plan,
+    Scenario,
+    Other,
+}
+
+/// A plan has `tau` and `scenario`; a scenario has `fingers` and `task`.
+fn kind_of(text: &str) -> FileKind {
+    match serde_json::from_str::<serde_json::Value>(text) {
+        Ok(serde_json::Value::Object(m)) if m.contains_key("tau") && m.contains_key("scenario") => FileKind::Plan,
+        Ok(serde_json::Value::Object(m)) if m.contains_key("fingers") && m.contains_key("task") => FileKind::Scenario,
+        _ => FileKind::Other,
+    }
 }
 
 fn read_text(path: &Path) -> Result<String, BadInput> {
@@ -249,13 +332,26 @@ fn json_text<T: serde::Serialize>(value: &T) -> String {
 
 fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
     let started = Instant::now();
+    claim_stdout([Some(args.out.as_path()), args.report.as_deref()]);
+    if let Some(r) = &args.report
+        && r.is_dir()
+    {
+        return Err(BadInput(format!(
+            "--report {}: is a folder; --report now names the verifier's JSON report file (as in `verify --report`); \
+             use --render DIR for the pictures",
+            r.display()
+        )));
+    }
+    if is_stdout(&args.out) && args.report.as_deref().is_some_and(is_stdout) {
+        return Err(BadInput(
+            "--out - and --report -: only one of them can use stdout".into(),
+        ));
+    }
     let mut scenario = load_scenario(args.scenario.as_deref())?;
     if let Some(seed) = args.seed {
         scenario.planner.seed = seed;
     }
-    if !args.quiet {
-        out!("{}", wholearm::robust::uncertainty_line(&scenario));
-    }
+    out!("{}", wholearm::robust::uncertainty_line(&scenario));
     let request = match &args.sequence {
         Some(spec) => PlanRequest::Sequence {
             spec,
@@ -263,26 +359,41 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
         },
         None => PlanRequest::Search,
     };
-    let spinner = Spinner::new(args.quiet);
+    let spinner = Spinner::new(QUIET.load(std::sync::atomic::Ordering::Relaxed));
     let planned = plan_scenario(&scenario, request, |r| spinner.show(r));
     spinner.finish();
-    let planned = match planned {
+    let mut planned = match planned {
         Ok(planned) => planned,
-        Err(failure) => return plan_failed(&failure, &scenario, args),
+        Err(failure) => return plan_failed(&failure, &scenario),
     };
-    write_atomic(&args.out, json_text(&planned.plan))?;
-    if !args.quiet {
-        print_planned(&planned);
-        out!(
-            "wrote {} in {:.2} s",
-            args.out.display(),
-            started.elapsed().as_secs_f64()
-        );
+    wholearm::explain::state_grasp_criterion(&mut planned.plan, planned.grasp_rank);
+    write_output(&args.out, &json_text(&planned.plan))?;
+    print_planned(&planned);
+    out!(
+        "wrote {} in {:.2} s",
+        if is_stdout(&args.out) {
+            "the plan on stdout".to_string()
+        } else {
+            args.out.display().to_string()
+        },
+        started.elapsed().as_secs_f64()
+    );
+    let mut code = ExitCode::SUCCESS;
+    if let Some(report_path) = &args.report {
+        let settings = VerifySettings::default();
+        let verify_started = Instant::now();
+        let report = verify_plan(&planned.plan, &settings);
+        let elapsed_ms = verify_started.elapsed().as_secs_f64() * 1e3;
+        write_output(report_path, &json_text(&report))?;
+        print_verdict(&args.out, &report, elapsed_ms);
+        if !report.passed {
+            code = failed();
+        }
     }
-    match &args.report {
-        Some(dir) => render_into(&planned.plan, &args.out, dir, args.quiet),
-        None => Ok(ExitCode::SUCCESS),
+    if let Some(dir) = &args.render {
+        render_into(&planned.plan, &args.out, dir)?;
     }
+    Ok(code)
 }
 
 /// A spinner on stderr while the search runs, when stderr is a terminal
@@ -304,7 +415,7 @@ impl Spinner {
     fn show(&self, r: &SearchReport) {
         if let Some(bar) = &self.0 {
             bar.set_message(format!(
-                "grasp {}, {} expansions, {} segment tries, {} sequences, furthest t = {:.3} s",
+                "{} initial grasps, {} expansions, {} segment tries, {} sequences, furthest t = {:.3} s",
                 r.grasps_tried,
                 r.expansions,
                 r.segment_tries,
@@ -322,31 +433,38 @@ impl Spinner {
     }
 }
 
-/// Report why no plan was made: bad input (exit 2) or infeasible (exit 1).
-fn plan_failed(failure: &PlanFailure, scenario: &Scenario, args: &PlanArgs) -> Result<ExitCode, BadInput> {
+/// Report why no plan was made: bad input (exit 2) or infeasible (exit 1),
+/// with a diagnosis of what to change.
+fn plan_failed(failure: &PlanFailure, scenario: &Scenario) -> Result<ExitCode, BadInput> {
     match failure {
         PlanFailure::BadSequence(e) => Err(BadInput(format!("--sequence: {e}"))),
         PlanFailure::NoSuchGrasp { rank, found } => Err(BadInput(format!(
-            "--grasp {rank}: only {found} initial grasps were found"
+            "--grasp {rank}: only {found} initial grasps were found (numbered 0 to {})",
+            found.saturating_sub(1)
         ))),
         f if f.is_bad_input() => Err(BadInput(f.to_string())),
         PlanFailure::NoGrasp(e) => {
-            if let (false, GraspError::NoEquilibrium { placements, .. }) = (args.quiet, e) {
+            if let GraspError::NoEquilibrium { placements, .. } = e {
                 out!("failure table (initial grasp search):");
                 out!("  {placements:>6}  initial grasp: no static equilibrium inside the friction cones");
             }
             eprintln!("infeasible: {e}; the furthest time reached is 0.000 s");
+            diagnosis(&[
+                "stuck: at t = 0 s, before any segment: no placement of the contacts holds the object at rest".into(),
+                "what to change: a larger friction coefficient, a lighter object, another object size, or other initial \
+                 contacts (task.initial_contacts)"
+                    .into(),
+            ]);
             Ok(failed())
         }
         PlanFailure::NoSequence(report) => {
-            if !args.quiet {
-                print_failures(report);
-            }
+            print_failures(report);
             eprintln!(
                 "infeasible: {failure} of {} s{}",
                 scenario.task.duration_s,
                 torque_limit_note(report)
             );
+            diagnosis(&wholearm::explain::diagnose_no_sequence(report, scenario));
             Ok(failed())
         }
         f => {
@@ -356,61 +474,93 @@ fn plan_failed(failure: &PlanFailure, scenario: &Scenario, args: &PlanArgs) -> R
     }
 }
 
-/// What the planner did, on stdout.
-fn print_planned(planned: &Planned) {
-    print_grasp(&planned.grasp, planned.candidates);
-    match &planned.plan.search {
-        Some(report) => {
-            for (i, s) in report.sequences.iter().enumerate() {
-                out!(
-                    "sequence {}{}: {} (switching at [{}] s), cost {:.4}",
-                    i + 1,
-                    if report.chosen == Some(i) { " (chosen)" } else { "" },
-                    join(&s.modes, " -> "),
-                    times(&s.switching_times_s),
-                    s.cost
-                );
-            }
-            if let Some(r) = &report.refinement {
-                out!(
-                    "refined: {} (switching at [{}] s) from grasp {}, cost {:.4} -> {:.4} in {} evaluations",
-                    join(&r.modes, " -> "),
-                    times(&r.switching_times_s),
-                    r.grasp,
-                    r.cost_before,
-                    r.cost_after,
-                    r.evaluations
-                );
-            }
-            print_failures(report);
-        }
-        None => {
-            let plan = &planned.plan;
-            let (run, stats) = (&planned.run, &planned.run.stats);
-            out!("sequence: {}", join(plan.segments.iter().map(|s| &s.mode), " -> "));
-            let switches: Vec<f64> = plan.segments[1..].iter().map(|s| s.t0_s).collect();
-            out!("switching times: [{}] s", times(&switches));
-            out!(
-                "cost (tau^2): {:.4} N^2 m^2 s; min friction margin {:.3}; min principal minor of A {:.3e}; max |gap| {:.2e} m",
-                run.cost_tau_squared,
-                stats.min_friction_margin,
-                stats.min_principal_minor,
-                stats.max_gap
-            );
+/// The diagnosis of an infeasible plan, on stderr beside the `infeasible:`
+/// line (not with `--quiet`).
+fn diagnosis(lines: &[String]) {
+    if !QUIET.load(std::sync::atomic::Ordering::Relaxed) {
+        for l in lines {
+            eprintln!("  {l}");
         }
     }
 }
 
-fn print_grasp(grasp: &GraspCandidate, candidates: usize) {
+/// What the planner did, on stdout: the search's sequences (numbered from
+/// 0, as `search.sequences` in the file), the refinement, the plan written,
+/// then its initial grasp and why it was chosen, then the failure table.
+fn print_planned(planned: &Planned) {
+    let plan = &planned.plan;
+    let kind = plan.cost.kind;
+    let cost = |v: f64| wholearm::explain::cost_text(v, kind);
+    if let Some(report) = &plan.search {
+        out!(
+            "search: {} complete sequences from {} initial grasps ({} expansions, {} segment tries)",
+            report.sequences.len(),
+            report.grasps_tried,
+            report.expansions,
+            report.segment_tries
+        );
+        for (i, s) in report.sequences.iter().enumerate() {
+            out!(
+                "sequence {i} (grasp {}{}): {} ({}), cost {}",
+                s.grasp,
+                if report.chosen == Some(i) {
+                    ", chosen by the search"
+                } else {
+                    ""
+                },
+                join(&s.modes, " -> "),
+                switching(&s.switching_times_s),
+                cost(s.cost)
+            );
+        }
+        if let Some(r) = &report.refinement {
+            out!(
+                "refined: {} ({}) from grasp {}, cost {} -> {} in {} evaluations",
+                join(&r.modes, " -> "),
+                switching(&r.switching_times_s),
+                r.grasp,
+                cost(r.cost_before),
+                cost(r.cost_after),
+                r.evaluations
+            );
+        }
+    }
+    let stats = &planned.run.stats;
+    let switches: Vec<f64> = plan.segments[1..].iter().map(|s| s.t0_s).collect();
+    out!(
+        "plan: {} ({}) from initial grasp {}, cost {}",
+        join(plan.segments.iter().map(|s| &s.mode), " -> "),
+        switching(&switches),
+        planned.grasp_rank,
+        cost(plan.cost.value)
+    );
+    out!(
+        "plan extremes: min friction margin {:.3}; min principal minor of A {:.3e}; max |gap| {:.2e} m",
+        stats.min_friction_margin,
+        stats.min_principal_minor,
+        stats.max_gap
+    );
+    print_grasp(planned);
+    if let Some(report) = &plan.search {
+        print_failures(report);
+    }
+}
+
+/// The plan's initial grasp and the true reason it was chosen.
+fn print_grasp(planned: &Planned) {
+    let grasp = &planned.grasp;
     let degrees: Vec<String> = grasp.theta.iter().map(|t| format!("{:.2}", t.to_degrees())).collect();
     let positions: Vec<String> = grasp.contact_s.iter().map(|s| format!("{s:.4}")).collect();
     out!(
-        "initial grasp: {} candidates; chosen joint angles [{}] deg, contacts at [{}] m along their links, friction margin {:.3}",
-        candidates,
+        "initial grasp {}: joint angles [{}] deg, contacts at [{}] m along their links, friction margin {:.3}",
+        planned.grasp_rank,
         degrees.join(", "),
         positions.join(", "),
         grasp.friction_margin
     );
+    if let Some(g) = &planned.plan.initial_grasp {
+        out!("  why this grasp: {}", g.criterion);
+    }
 }
 
 /// The joints whose torque limits the search met (issue 14), most often
@@ -434,7 +584,7 @@ fn print_failures(report: &SearchReport) {
     let mut rows: Vec<(&String, &usize)> = report.failures.iter().collect();
     rows.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
     out!(
-        "failure table ({} segment tries, {} expansions, {} initial grasps):",
+        "failure table (failed runs by cause, bisection runs included; {} segment tries, {} expansions, {} initial grasps):",
         report.segment_tries,
         report.expansions,
         report.grasps_tried
@@ -449,15 +599,26 @@ fn join<T: std::fmt::Display>(items: impl IntoIterator<Item = T>, sep: &str) -> 
     items.into_iter().map(|x| x.to_string()).collect::<Vec<_>>().join(sep)
 }
 
-/// Times in s with millisecond resolution, comma-separated.
-fn times(t: &[f64]) -> String {
-    join(t.iter().map(|t| format!("{t:.3}")), ", ")
+/// Interior switching times in words: `switching at 0.677, 0.919 s`, or
+/// `one segment, no switch`.
+fn switching(t: &[f64]) -> String {
+    if t.is_empty() {
+        "one segment, no switch".into()
+    } else {
+        format!("switching at {} s", join(t.iter().map(|t| format!("{t:.3}")), ", "))
+    }
 }
 
 // ---------------------------------------------------------------- verify
 
 fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
     let settings = verify_settings(args)?;
+    claim_stdout([args.report.as_deref()]);
+    if args.json && args.report.as_deref().is_some_and(is_stdout) {
+        return Err(BadInput(
+            "--json and --report -: both print the report on stdout; give one".into(),
+        ));
+    }
     if args.monte_carlo.is_some() || args.world.is_some() {
         let robust = robust_cli::RobustArgs {
             monte_carlo: args.monte_carlo,
@@ -480,12 +641,16 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
     if let Some(c) = &comparison {
         value["reference"] = serde_json::to_value(c).expect("comparisons serialise");
     }
+    if args.series {
+        let series = wholearm::series::rollout_series(&plan, &settings);
+        value["series"] = serde_json::to_value(&series).expect("series serialise");
+    }
     let text = serde_json::to_string_pretty(&value).expect("reports serialise");
     if let Some(p) = &args.report {
-        write_atomic(p, &(text.clone() + "\n"))?;
+        write_output(p, &(text.clone() + "\n"))?;
     }
     if args.json {
-        out!("{text}");
+        write_output(Path::new("-"), &(text + "\n"))?;
     } else {
         print_verdict(&args.plan, &report, elapsed_ms);
         if let Some(c) = &comparison {
@@ -570,41 +735,75 @@ fn print_verdict(path: &Path, report: &VerifyReport, elapsed_ms: f64) {
 
 // ---------------------------------------------------------------- render
 
+/// `wholearm render PLAN --out DIR`.
+fn cmd_render(plan_path: &Path, dir: &Path) -> Result<ExitCode, BadInput> {
+    if is_stdout(dir) {
+        return Err(BadInput("--out -: render writes several files; give a folder".into()));
+    }
+    let plan = read_plan(plan_path)?;
+    render_into(&plan, plan_path, dir)?;
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Verify, roll out and render `plan` (read from or written to `plan_path`)
 /// into `dir`.
-fn render_into(plan: &Plan, plan_path: &Path, dir: &Path, quiet: bool) -> Result<ExitCode, BadInput> {
+fn render_into(plan: &Plan, plan_path: &Path, dir: &Path) -> Result<(), BadInput> {
     let files = wholearm::render::render_verified(plan, &Default::default())
         .map_err(|e| BadInput(format!("{}: cannot render: {e}", plan_path.display())))?;
+    write_files(dir, files.iter().map(|f| (f.name.as_str(), f.contents.as_str())))?;
+    out!(
+        "rendered {} into {}: {}",
+        plan_path.display(),
+        dir.display(),
+        join(files.iter().map(|f| &f.name), ", ")
+    );
+    Ok(())
+}
+
+/// Create `dir` and write each `(name, contents)` into it.
+fn write_files<'a>(dir: &Path, files: impl IntoIterator<Item = (&'a str, &'a str)>) -> Result<(), BadInput> {
     std::fs::create_dir_all(dir).map_err(|e| BadInput(format!("{}: cannot create: {e}", dir.display())))?;
-    for f in &files {
-        write_atomic(&dir.join(&f.name), &f.contents)?;
+    for (name, contents) in files {
+        write_atomic(&dir.join(name), contents)?;
     }
-    if !quiet {
-        out!(
-            "rendered {} into {}: {}",
-            plan_path.display(),
-            dir.display(),
-            join(files.iter().map(|f| &f.name), ", ")
-        );
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 // ---------------------------------------------------------------- export
 
-/// Write the MuJoCo model of `plan_path` into `dir`.
-fn cmd_export(plan_path: &Path, dir: &Path) -> Result<ExitCode, BadInput> {
-    let plan = read_plan(plan_path)?;
-    let files = wholearm::mjcf::mjcf_files(&plan, &Default::default()).map_err(|e| BadInput(e.to_string()))?;
-    std::fs::create_dir_all(dir).map_err(|e| BadInput(format!("{}: cannot create: {e}", dir.display())))?;
-    for f in &files {
-        write_atomic(&dir.join(&f.name), &f.contents)?;
+/// Write the MuJoCo model (`--mjcf DIR`) and/or the rollout's time series
+/// (`--csv DIR`) of `plan_path`.
+fn cmd_export(plan_path: &Path, mjcf: Option<&Path>, csv: Option<&Path>) -> Result<ExitCode, BadInput> {
+    if mjcf.is_none() && csv.is_none() {
+        return Err(BadInput("export: give --mjcf DIR, --csv DIR or both".into()));
     }
-    out!(
-        "exported {} into {}: scene.xml, controls.csv",
-        plan_path.display(),
-        dir.display()
-    );
+    for dir in [mjcf, csv].into_iter().flatten() {
+        if is_stdout(dir) {
+            return Err(BadInput("export writes files into a folder; `-` is not one".into()));
+        }
+    }
+    let plan = read_plan(plan_path)?;
+    if let Some(dir) = mjcf {
+        let files = wholearm::mjcf::mjcf_files(&plan, &Default::default()).map_err(|e| BadInput(e.to_string()))?;
+        write_files(dir, files.iter().map(|f| (f.name.as_str(), f.contents.as_str())))?;
+        out!(
+            "exported {} into {}: scene.xml, controls.csv",
+            plan_path.display(),
+            dir.display()
+        );
+    }
+    if let Some(dir) = csv {
+        let series = wholearm::series::rollout_series(&plan, &VerifySettings::default());
+        let links: Vec<usize> = plan.scenario.fingers.iter().map(|f| f.links.len()).collect();
+        let text = series.csv(&links);
+        write_files(dir, [("rollout.csv", text.as_str())])?;
+        out!(
+            "exported the verifier's rollout of {} ({} steps) into {}: rollout.csv",
+            plan_path.display(),
+            series.samples.len(),
+            dir.display()
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -14,7 +14,7 @@ use wholearm_verify::monte_carlo::{ExecutionSummary, MonteCarloReport, execute, 
 use wholearm_verify::world_sampling::given_world;
 use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 
-use super::{BadInput, load_scenario, read_plan, write_atomic};
+use super::{BadInput, load_scenario, read_plan, write_output};
 
 /// What `verify` was asked beyond the plain verdict.
 pub struct RobustArgs<'a> {
@@ -133,10 +133,10 @@ pub fn cmd_verify_robust(
     let elapsed = started.elapsed();
     let text = serde_json::to_string_pretty(&value).expect("reports serialise");
     if let Some(p) = report_path {
-        write_atomic(p, &(text.clone() + "\n"))?;
+        write_output(p, &(text.clone() + "\n"))?;
     }
     if json {
-        out!("{text}");
+        write_output(Path::new("-"), &(text + "\n"))?;
     } else {
         out!("nominal model: {}", if nominal.passed { "PASSED" } else { "FAILED" });
         for l in lines {

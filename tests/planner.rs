@@ -240,8 +240,14 @@ fn tiny_budget_exits_1_with_the_furthest_time() {
     assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
-        stdout.contains("failure table (3 segment tries, 1 expansions, 1 initial grasps)"),
+        stdout.contains("failure table (failed runs by cause, bisection runs included; 3 segment tries, 1 expansions, 1 initial grasps)"),
         "{stdout}"
+    );
+    // The diagnosis names the exhausted budget as the limit.
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("budget: exhausted (1 expansions over 1 initial grasps"),
+        "{stderr}"
     );
     assert!(!dir.path().join("p.json").exists());
 }

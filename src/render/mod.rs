@@ -163,7 +163,7 @@ pub const LEMKE_ROLLOUT: &str = "lemke";
 
 /// Verify `plan` with the verifier's default settings, roll its torques out,
 /// and [`render`] it with the verdict and the rollout beside the plan: what
-/// `wholearm render` and `wholearm plan --report` write. A plan that
+/// `wholearm render` and `wholearm plan --render` write. A plan that
 /// declares an uncertainty also gets `robust.svg` ([`robust::robust_svg_of`]).
 /// Precondition: `plan` validated ([`Plan::validate`]).
 pub fn render_verified(plan: &Plan, options: &RenderOptions) -> Result<Vec<RenderedFile>, RenderError> {
