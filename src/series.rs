@@ -30,8 +30,12 @@ pub struct ContactSample {
     pub mode: String,
     /// Normal force f_N, N.
     pub f_n_n: f64,
-    /// Tangential force f_T, N.
+    /// Tangential force f_T, N, along `T` = `normal` turned by +90°.
     pub f_t_n: f64,
+    /// Contact point on the object, world `(x, z)`, m.
+    pub point_m: [f64; 2],
+    /// Inward normal `N` of the object at the point (unit).
+    pub normal: [f64; 2],
 }
 
 /// One step of the rollout.
@@ -43,7 +47,8 @@ pub struct Sample {
     pub object: [f64; 3],
     /// Joint angles (relative), rad, `nθ`.
     pub joint_angles_rad: Vec<f64>,
-    /// The plan's joint torques at this step, N·m, `nθ` (zeros after the last).
+    /// The plan's joint torques at this step, N·m, `nθ` (the final state,
+    /// after the last step, holds the last step's torques).
     pub tau_n_m: Vec<f64>,
     /// Contacts of the forward LCP at this state.
     pub contacts: Vec<ContactSample>,
@@ -87,12 +92,13 @@ pub fn series_of(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> S
     let mu = plan.scenario.friction;
     let mut fw = Forward::new(VerifyModel::new(&plan.scenario));
     let zeros = vec![0.0; plan.initial_state.joint_angles_rad.len()];
+    let hold = plan.tau.last().unwrap_or(&zeros);
     let samples = traj
         .states
         .iter()
         .enumerate()
         .map(|(k, state)| {
-            let tau = plan.tau.get(k).unwrap_or(&zeros);
+            let tau = plan.tau.get(k).unwrap_or(hold);
             let res = fw.instant(StateRef::of(state), tau, &opts, &[], Some(h));
             let contacts: Vec<ContactSample> = res
                 .contacts
@@ -111,6 +117,8 @@ pub fn series_of(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> S
                     .into(),
                     f_n_n: c.f_n,
                     f_t_n: c.f_t,
+                    point_m: c.point_m,
+                    normal: c.normal,
                 })
                 .collect();
             let friction_margin = res

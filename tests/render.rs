@@ -998,3 +998,161 @@ fn png_decoder_reads_a_stored_block_image() {
     let s: HashSet<&[u8]> = img.pixels.chunks(3).collect();
     assert_eq!(s.len(), 2);
 }
+
+#[test]
+fn snapshot_labels_name_the_modes_on_both_sides_and_subgoals_are_not_switches() {
+    // The paper plan: the label at the switching time names the segment
+    // modes before and after it, although the sample drawn (1.000 s) lies
+    // before the switch (1.001 s) and is still in the first mode.
+    let (plan, _, _) = paper();
+    let svg = file(paper_files(), "snapshots.svg");
+    for w in plan.segments.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        assert_ne!(a.mode, b.mode);
+        let label = format!(">{} → {} (switch at {:.3} s)<", a.mode, b.mode, b.t0_s);
+        assert!(svg.contains(&label), "no {label}");
+    }
+    // A boundary between two segments of the same mode is a subgoal.
+    let plan = sequence_plan();
+    let files = render(plan, None, &[], &RenderOptions::default()).unwrap();
+    let svg = file(&files, "snapshots.svg");
+    let same = plan
+        .segments
+        .windows(2)
+        .find(|w| w[0].mode == w[1].mode)
+        .expect("an R1R2 → R1R2 boundary");
+    let label = format!(">{} (subgoal at {:.3} s)<", same[1].mode, same[1].t0_s);
+    assert!(svg.contains(&label), "no {label}");
+    assert!(!svg.contains(&format!("{} → {} (switch", same[0].mode, same[1].mode)));
+}
+
+/// Boxes of the `<text>` elements of a plotters SVG (content on the lines
+/// after the tag), estimated at 0.6 em per character; `dy="0.76em"` puts
+/// the top of the text at `y`.
+fn plot_text_boxes(svg: &str) -> Vec<([f64; 4], String)> {
+    let mut out = Vec::new();
+    let mut rest = svg;
+    while let Some(i) = rest.find("<text ") {
+        rest = &rest[i..];
+        let end = rest.find('>').unwrap();
+        let tag = &rest[..end];
+        let close = rest.find("</text>").unwrap();
+        let content = rest[end + 1..close].trim().to_string();
+        let get = |k: &str| -> f64 {
+            let key = format!(" {k}=\"");
+            let j = tag.find(&key).unwrap() + key.len();
+            tag[j..j + tag[j..].find('"').unwrap()].parse().unwrap()
+        };
+        if !tag.contains("rotate(") {
+            let (x, y, size) = (get("x"), get("y"), get("font-size"));
+            let w = content.chars().count() as f64 * 0.6 * size;
+            let x0 = if tag.contains("text-anchor=\"middle\"") {
+                x - 0.5 * w
+            } else if tag.contains("text-anchor=\"end\"") {
+                x - w
+            } else {
+                x
+            };
+            out.push(([x0, y, x0 + w, y + size], content));
+        }
+        rest = &rest[close..];
+    }
+    out
+}
+
+#[test]
+fn plot_legends_and_labels_cover_no_data() {
+    let svg = file(paper_files(), "plots.svg");
+    // Data lines: the series' colours (not axes, mesh or switching verticals).
+    let data_colours = [
+        "#1F4E9A", "#D9480F", "#2E7D32", "#8E24AA", "#00838F", "#C2185B", "#795548", "#787878",
+    ];
+    let mut points = Vec::new();
+    for line in svg.lines().filter(|l| l.starts_with("<polyline")) {
+        if !data_colours.iter().any(|c| line.contains(&format!("stroke=\"{c}\""))) {
+            continue;
+        }
+        let pts = line.split("points=\"").nth(1).unwrap().split('"').next().unwrap();
+        for p in pts.split_whitespace() {
+            let (x, y) = p.split_once(',').unwrap();
+            points.push((x.parse::<f64>().unwrap(), y.parse::<f64>().unwrap()));
+        }
+    }
+    assert!(points.len() > 1000, "{} data points", points.len());
+    let boxes = plot_text_boxes(svg);
+    for label in ["f_N, plan", "f_N, lemke", "θ 1.1, lemke", "τ finger 1 joint 1"] {
+        assert!(boxes.iter().any(|(_, t)| t == label), "legend entry {label}");
+    }
+    let mut covered = Vec::new();
+    for (b, t) in &boxes {
+        let n = points
+            .iter()
+            .filter(|(x, y)| *x > b[0] && *x < b[2] && *y > b[1] && *y < b[3])
+            .count();
+        if n > 0 {
+            covered.push(format!("{t:?} covers {n} data points"));
+        }
+    }
+    assert!(covered.is_empty(), "{covered:#?}");
+}
+
+#[test]
+fn plots_show_the_rollout_beside_the_plan() {
+    let svg = file(paper_files(), "plots.svg");
+    for title in [
+        "joint angles θ (solid: plan, dashed: rollouts)",
+        "friction margin 1 − max |f_T|/(μ f_N)",
+        "smallest principal minor of A (21), realised mode",
+        "contact forces on the object, finger 1 link 1 (dashed: realised)",
+    ] {
+        assert!(svg.contains(title), "no panel {title}");
+    }
+}
+
+#[test]
+fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
+    let (_, verify, _) = paper();
+    let html = file(paper_files(), "index.html");
+    let start = html.find("id=\"render-data\">").unwrap() + "id=\"render-data\">".len();
+    let end = start + html[start..].find("</script>").unwrap();
+    let data: serde_json::Value = serde_json::from_str(&html[start..end].replace("<\\/", "</")).unwrap();
+    let lemke = data["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["name"] == "lemke")
+        .expect("the lemke view");
+    let frames = lemke["frames"].as_array().unwrap();
+    let contacts = |f: &serde_json::Value| f["c"].as_array().unwrap().clone();
+    // Realised forces are drawn in every frame the rollout has contacts.
+    assert!(
+        frames.iter().all(|f| !contacts(f).is_empty()),
+        "a lemke frame without forces"
+    );
+    // A contact is flagged unplanned exactly when the realised mode has a
+    // contact the planned mode lacks: the palm touches in S1.1S1R2SP.
+    let palm = verify
+        .realised_modes
+        .iter()
+        .find(|m| m.mode.to_string().contains('P'))
+        .expect("the paper rollout touches the palm");
+    let mut flagged = 0;
+    for f in frames {
+        let t = f["t"].as_f64().unwrap();
+        for c in contacts(f) {
+            assert_eq!(c.as_array().unwrap().len(), 7);
+            if c[6] == 1 {
+                flagged += 1;
+                assert!(t >= 1.0, "an unplanned contact at {t} s while the rollout follows R1R2");
+            }
+        }
+    }
+    let inside = frames
+        .iter()
+        .filter(|f| (palm.t0_s..palm.t1_s).contains(&f["t"].as_f64().unwrap()))
+        .count();
+    assert!(
+        inside > 0 && flagged >= inside,
+        "{flagged} flagged, {inside} frames in the palm span"
+    );
+}

@@ -55,6 +55,46 @@ fn frame_json(f: &Frame) -> Value {
     })
 }
 
+/// The plan's contacts at `t`: `f.l` names (1-based) of its mode, `palm`
+/// when the mode has the palm.
+fn plan_contacts(model: &Model, plan: &Plan, t: f64) -> Vec<String> {
+    let mode = super::scene::plan_mode_at(plan, t);
+    let Ok(label) = mode.parse::<ModeLabel>() else {
+        return Vec::new();
+    };
+    let mut names: Vec<String> = super::scene::label_links(model, &label)
+        .into_iter()
+        .map(|(f, l, _)| format!("{}.{}", f + 1, l + 1))
+        .collect();
+    if mode.contains('P') {
+        names.push("palm".into());
+    }
+    names
+}
+
+/// The closed contacts of a realised sample as the page draws them:
+/// `[x, z, F_x, F_z, N_x, N_z, unplanned]` (unplanned 1 when the plan's mode
+/// lacks the contact).
+fn realised_contacts(s: &crate::series::Sample, planned: &[String]) -> Vec<Value> {
+    s.contacts
+        .iter()
+        .filter(|c| c.mode != "open")
+        .map(|c| {
+            let (n, t) = (c.normal, [-c.normal[1], c.normal[0]]);
+            let force = [c.f_n_n * n[0] + c.f_t_n * t[0], c.f_n_n * n[1] + c.f_t_n * t[1]];
+            json!([
+                r5(c.point_m[0]),
+                r5(c.point_m[1]),
+                r5(force[0]),
+                r5(force[1]),
+                r5(n[0]),
+                r5(n[1]),
+                u8::from(!planned.contains(&c.body))
+            ])
+        })
+        .collect()
+}
+
 /// The realised mode of a rollout at `t` from its spans.
 fn rollout_mode(traj: &Trajectory, t: f64) -> ModeLabel {
     traj.modes
@@ -65,7 +105,8 @@ fn rollout_mode(traj: &Trajectory, t: f64) -> ModeLabel {
 }
 
 /// The page's data: frame times and one view per plan/rollout.
-fn data(scene: &Scene, model: &Model, plan: &Plan, rollouts: &[(&str, &Trajectory)], options: &RenderOptions) -> Value {
+fn data(input: &PageInput<'_>) -> Value {
+    let (scene, model, plan, rollouts, options) = (input.scene, input.model, input.plan, input.rollouts, input.options);
     let sample_dt = if scene.frames.len() > 1 {
         scene.frames[1].t_s - scene.frames[0].t_s
     } else {
@@ -82,8 +123,9 @@ fn data(scene: &Scene, model: &Model, plan: &Plan, rollouts: &[(&str, &Trajector
         "note": "planned states (the planner's model) and planned contact forces",
         "frames": plan_frames,
     })];
-    for (name, traj) in rollouts {
+    for (r, (name, traj)) in rollouts.iter().enumerate() {
         let end = traj.states.len() - 1;
+        let realised = input.realised.get(r);
         let frames: Vec<Value> = picks
             .iter()
             .map(|&i| {
@@ -93,12 +135,17 @@ fn data(scene: &Scene, model: &Model, plan: &Plan, rollouts: &[(&str, &Trajector
                 if k < ((t / traj.dt_s).round() as usize) {
                     f.mode = format!("{} (stopped at {:.3} s)", f.mode, end as f64 * traj.dt_s);
                 }
-                frame_json(&f)
+                let sample = realised.and_then(|s| s.samples.get(k));
+                let planned = plan_contacts(model, plan, t);
+                let mut v = frame_json(&f);
+                v["c"] = Value::Array(sample.map(|s| realised_contacts(s, &planned)).unwrap_or_default());
+                v
             })
             .collect();
         views.push(json!({
             "name": name,
-            "note": "rolled out from the plan's torques; link widths from the realised mode",
+            "note": "rolled out from the plan's torques; link widths from the realised mode; arrows: realised \
+                     contact forces (the verifier's LCP); magenta ring: a contact the plan does not have",
             "frames": frames,
         }));
     }
@@ -264,6 +311,10 @@ const PLAYER_JS: &str = r#"
     ctx.closePath();
     ctx.fillStyle = 'rgba(76,175,80,0.18)'; ctx.fill();
     ctx.strokeStyle = '#2e7d32'; ctx.lineWidth = 0.8; ctx.stroke();
+    if (c[6] === 1) {
+      ctx.beginPath(); ctx.arc(o[0], o[1], 9, 0, 2 * Math.PI);
+      ctx.strokeStyle = '#d81b60'; ctx.lineWidth = 2.5; ctx.stroke();
+    }
     var b = pt([p[0] + D.forceScale * c[2], p[1] + D.forceScale * c[3]]);
     var dx = b[0] - o[0], dy = b[1] - o[1], len = Math.sqrt(dx * dx + dy * dy);
     if (len < 1e-6) return;
@@ -343,6 +394,8 @@ pub struct PageInput<'a> {
     pub verify: Option<&'a VerifyReport>,
     /// Named rollouts drawn beside the plan.
     pub rollouts: &'a [(&'a str, &'a Trajectory)],
+    /// Each rollout's realised contacts ([`crate::series`]), in order.
+    pub realised: &'a [crate::series::Series],
     /// Render options.
     pub options: &'a RenderOptions,
     /// Page title.
@@ -351,7 +404,7 @@ pub struct PageInput<'a> {
 
 /// The whole `index.html`, with the three pictures inline.
 pub fn page(input: &PageInput<'_>, [snapshots, graph, plots]: [&String; 3]) -> String {
-    let json = data(input.scene, input.model, input.plan, input.rollouts, input.options).to_string();
+    let json = data(input).to_string();
     // Inside <script>, "</" could end the element early.
     let json = json.replace("</", "<\\/").replace("<!--", "<\\!--");
     let mut s = String::new();

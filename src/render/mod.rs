@@ -123,13 +123,19 @@ pub fn render(
     let graph = graph::Graph::new(plan, search);
     let graph_svg = graph.svg(&title);
     let graph_dot = graph.dot(&title);
-    let plots = plots::plots_svg(&model, plan, rollouts, &title)?;
+    let settings = VerifySettings::default();
+    let realised: Vec<crate::series::Series> = rollouts
+        .iter()
+        .map(|(_, traj)| crate::series::series_of(plan, traj, &settings))
+        .collect();
+    let plots = plots::plots_svg(&model, plan, rollouts, &realised, &title)?;
     let input = html::PageInput {
         scene: &scene,
         model: &model,
         plan,
         verify,
         rollouts,
+        realised: &realised,
         options,
         title: &title,
     };

@@ -95,6 +95,19 @@ pub fn snapshot_frames(scene: &Scene, plan: &Plan, count: usize) -> Vec<(usize, 
     out
 }
 
+/// The label of a segment boundary at `ts`: the modes of the plan's
+/// segments on both sides (not the mode of the sample drawn, which may lie
+/// before `ts`), `switch` when they differ, `subgoal` when the mode stays.
+pub fn boundary_label(plan: &Plan, ts: f64) -> String {
+    let before = plan.segments.iter().rev().find(|s| s.t1_s <= ts + 0.5 * plan.dt_s);
+    let after = plan.segments.iter().find(|s| s.t0_s >= ts - 0.5 * plan.dt_s);
+    match (before, after) {
+        (Some(b), Some(a)) if b.mode == a.mode => format!("{} (subgoal at {})", a.mode, time(ts)),
+        (Some(b), Some(a)) => format!("{} → {} (switch at {})", b.mode, a.mode, time(ts)),
+        _ => super::scene::plan_mode_at(plan, ts),
+    }
+}
+
 /// The whole `snapshots.svg`.
 pub fn snapshots_svg(scene: &Scene, model: &Model, plan: &Plan, options: &RenderOptions, title: &str) -> String {
     let picks = snapshot_frames(scene, plan, options.snapshot_count);
@@ -128,10 +141,7 @@ pub fn snapshots_svg(scene: &Scene, model: &Model, plan: &Plan, options: &Render
         };
         let frame = &scene.frames[i];
         let label = match switch {
-            Some(ts) => {
-                let before = super::scene::plan_mode_at(plan, ts - plan.dt_s);
-                format!("{before} → {} (switch at {})", frame.mode, time(ts))
-            }
+            Some(ts) => boundary_label(plan, ts),
             None => frame.mode.clone(),
         };
         let _ = writeln!(
