@@ -385,7 +385,12 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
         let report = verify_plan(&planned.plan, &settings);
         let elapsed_ms = verify_started.elapsed().as_secs_f64() * 1e3;
         write_output(report_path, &json_text(&report))?;
-        print_verdict(&args.out, &report, elapsed_ms);
+        let name = if is_stdout(&args.out) {
+            Path::new("the plan")
+        } else {
+            args.out.as_path()
+        };
+        print_verdict(name, &report, elapsed_ms);
         if !report.passed {
             code = failed();
         }
