@@ -213,6 +213,49 @@ pub struct Task {
     /// finger order; when absent the planner searches an initial grasp.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_joint_angles_deg: Option<Vec<f64>>,
+    /// Optional via-poses of the object's nominal path `q̃(t)`, strictly
+    /// inside `(0, duration_s)` and in increasing time: the nominal path runs
+    /// from the start through each via-pose to the goal (one minimum-jerk
+    /// piece between consecutive poses). Empty (the default): the straight
+    /// path. A plan made along a path the planner generated carries that
+    /// path here, in its embedded scenario.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub via_poses: Vec<ViaPose>,
+}
+
+/// A pose the object's nominal path passes through at a given time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViaPose {
+    /// Time at which the nominal path passes the pose, s (in `(0, duration_s)`).
+    pub t_s: f64,
+    /// Centre x, m.
+    pub x_m: f64,
+    /// Centre z, m.
+    pub z_m: f64,
+    /// Angle φ, degrees.
+    pub angle_deg: f64,
+}
+
+impl ViaPose {
+    /// The via-pose at time `t_s` with `q = (x, z, φ)`, φ in radians.
+    pub fn from_q(t_s: f64, q: [f64; 3]) -> Self {
+        Self {
+            t_s,
+            x_m: q[0],
+            z_m: q[1],
+            angle_deg: q[2].to_degrees(),
+        }
+    }
+
+    /// The pose part.
+    pub fn pose(&self) -> Pose {
+        Pose {
+            x_m: self.x_m,
+            z_m: self.z_m,
+            angle_deg: self.angle_deg,
+        }
+    }
 }
 
 /// Shape of the nominal object trajectory `q̃(t)` from start to goal.
@@ -283,6 +326,20 @@ pub struct PlannerSettings {
     /// `scenario_digest` (the digest is taken over the written scenario).
     #[serde(skip_serializing_if = "is_default_refine_evaluations")]
     pub refine_evaluations: usize,
+    /// Nominal paths through random via-poses the search tries, one after
+    /// the other, when it finds no complete sequence along the scenario's
+    /// own path (straight, or through `task.via_poses`); 0: only the
+    /// scenario's path [8]. Written only when it differs from the default
+    /// (as `refine_evaluations`).
+    #[serde(skip_serializing_if = "is_default_generated_paths")]
+    pub generated_paths: usize,
+}
+
+/// Default of [`PlannerSettings::generated_paths`].
+pub const DEFAULT_GENERATED_PATHS: usize = 8;
+
+fn is_default_generated_paths(n: &usize) -> bool {
+    *n == DEFAULT_GENERATED_PATHS
 }
 
 /// Default of [`PlannerSettings::refine_evaluations`].
@@ -336,6 +393,7 @@ impl Default for PlannerSettings {
             cost: CostKind::TauSquared,
             touch_tolerance_m: 1e-4,
             refine_evaluations: DEFAULT_REFINE_EVALUATIONS,
+            generated_paths: DEFAULT_GENERATED_PATHS,
         }
     }
 }
@@ -513,6 +571,33 @@ impl Scenario {
             for (j, a) in angles.iter().enumerate() {
                 finite(&format!("task.initial_joint_angles_deg[{j}]"), *a)?;
             }
+        }
+        self.validate_via_poses()
+    }
+
+    /// Via-poses: finite, strictly inside the task's time, increasing in
+    /// time, and clear of the palm.
+    fn validate_via_poses(&self) -> Result<(), FieldError> {
+        let t = &self.task;
+        let mut previous = 0.0;
+        for (i, v) in t.via_poses.iter().enumerate() {
+            let name = format!("task.via_poses[{i}]");
+            finite(&format!("{name}.t_s"), v.t_s)?;
+            if v.t_s <= previous || v.t_s >= t.duration_s {
+                return Err(FieldError::new(
+                    format!("{name}.t_s"),
+                    format!(
+                        "{} s must lie after {} s (the start or the previous via-pose) and before \
+                         task.duration_s = {} s",
+                        v.t_s, previous, t.duration_s
+                    ),
+                ));
+            }
+            previous = v.t_s;
+            finite(&format!("{name}.x_m"), v.x_m)?;
+            finite(&format!("{name}.z_m"), v.z_m)?;
+            finite(&format!("{name}.angle_deg"), v.angle_deg)?;
+            self.check_clear_of_palm(&name, &v.pose())?;
         }
         Ok(())
     }

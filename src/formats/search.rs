@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::mode::ModeLabel;
-use crate::scenario::{CostKind, FieldError};
+use crate::scenario::{CostKind, FieldError, ViaPose};
 
 /// What a subgoal of the graph was reached by: `"start"` in files for a root.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -65,6 +65,12 @@ pub struct GraphNode {
     pub mode: NodeMode,
     /// Parent node, `None` for a root.
     pub parent: Option<usize>,
+    /// Object pose `(x m, z m, φ rad)` at the subgoal: a subgoal is a
+    /// (time, pose) pair. Written when the search ran along a path other
+    /// than the straight one (see [`SearchReport::path`]); on the straight
+    /// path it is `q̃(t_s)` of the straight line.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<[f64; 3]>,
     /// Step index of the subgoal.
     pub step: usize,
     /// Time of the subgoal, s.
@@ -133,6 +139,11 @@ pub struct SearchReport {
     pub graph: SearchGraph,
     /// Initial grasps tried.
     pub grasps_tried: usize,
+    /// The nominal path the graph was grown along, when it is not the
+    /// scenario's straight path or when the scenario's own path failed
+    /// (absent otherwise, as before paths existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathReport>,
     /// Refinement after the selection (31), when it ran (absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refinement: Option<RefinementReport>,
@@ -142,6 +153,19 @@ pub struct SearchReport {
     pub segment_tries: usize,
     /// The complete sequences, in the order found.
     pub sequences: Vec<FoundSequence>,
+}
+
+/// The nominal path of the search (the `search.path` block).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathReport {
+    /// Which path the graph below was grown along: 0 the scenario's own
+    /// (straight, or through `task.via_poses`), `i ≥ 1` the `i`-th generated one.
+    pub attempt: usize,
+    /// Paths searched in all (the scenario's own included).
+    pub paths_tried: usize,
+    /// The via-poses of that path (empty: the straight path).
+    pub via_poses: Vec<ViaPose>,
 }
 
 /// What refinement after the search did (the `search.refinement` block):
@@ -162,6 +186,10 @@ pub struct RefinementReport {
     pub modes: Vec<ModeLabel>,
     /// Its interior switching times, s.
     pub switching_times_s: Vec<f64>,
+    /// The via-poses of the refined plan's path, when it has any (moved by
+    /// the refinement from those of the search's path).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub via_poses: Vec<ViaPose>,
 }
 
 impl SearchReport {
@@ -237,6 +265,7 @@ mod tests {
             id,
             mode,
             parent,
+            pose: None,
             step: id,
             t_s: 0.001 * id as f64,
         };

@@ -780,7 +780,7 @@ pub struct SegmentProblem<'a> {
     /// Each mode contact's side of its link (±1), in the mode's order.
     pub sides: &'a [f64],
     /// The object's rest-to-rest motion (29), (30).
-    pub traj: &'a RestToRest,
+    pub traj: &'a RestToRest<'a>,
     /// First global step index (`t = k0·dt`).
     pub k0: usize,
     /// One past the last step index; the segment ends at `k1·dt`.

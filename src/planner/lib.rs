@@ -63,6 +63,7 @@ pub mod initial_grasp;
 pub mod inverse;
 pub mod model;
 pub mod palm;
+pub mod path;
 pub mod pipeline;
 pub mod planner;
 pub mod pmatrix;

@@ -135,6 +135,19 @@ pub fn plan_scenario(
     request: PlanRequest<'_>,
     progress: impl FnMut(&SearchReport),
 ) -> Result<Planned, PlanFailure> {
+    plan_scenario_within(scenario, request, None, progress)
+}
+
+/// [`plan_scenario`] with a wall-clock `deadline` for the search
+/// ([`planner::plan_within`]): the best plan found by then. The result then
+/// depends on the machine's speed and load; only without a deadline is it
+/// determined by the scenario and seed.
+pub fn plan_scenario_within(
+    scenario: &Scenario,
+    request: PlanRequest<'_>,
+    deadline: Option<Instant>,
+    progress: impl FnMut(&SearchReport),
+) -> Result<Planned, PlanFailure> {
     let model = Model::new(scenario);
     let given = match request {
         PlanRequest::Search => None,
@@ -150,24 +163,28 @@ pub fn plan_scenario(
         e => PlanFailure::NoGrasp(e),
     })?;
     let grasps_s = started.elapsed().as_secs_f64();
-    let (rank, segments, generator, search, search_s) = match given {
-        Some((segments, spec, rank)) => (rank, segments, sequence_generator(spec), None, 0.0),
+    let (rank, segments, generator, search, search_s, along) = match given {
+        Some((segments, spec, rank)) => (rank, segments, sequence_generator(spec), None, 0.0, None),
         None => {
             let started = Instant::now();
-            let (report, chosen) = planner::plan(&model, scenario, &grasps, progress);
+            let (report, chosen) = planner::plan_within(&model, scenario, &grasps, deadline, progress);
             let search_s = started.elapsed().as_secs_f64();
             let Some(chosen) = chosen else {
                 return Err(PlanFailure::NoSequence(Box::new(report)));
             };
+            let along = (chosen.via_poses != scenario.task.via_poses).then(|| chosen.scenario(scenario));
             (
                 chosen.grasp,
                 chosen.segments,
                 search_generator(scenario),
                 Some(report),
                 search_s,
+                along,
             )
         }
     };
+    // A plan made along a generated path carries it in its scenario.
+    let scenario = along.as_ref().unwrap_or(scenario);
     let grasp = grasps.get(rank).ok_or(PlanFailure::NoSuchGrasp {
         rank,
         found: grasps.len(),

@@ -21,20 +21,24 @@
 //! graphs and plan, whatever the thread count.
 
 use std::collections::BTreeMap;
+use std::time::Instant;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use wholearm_formats::plan::Plan;
-use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings, Scenario};
+use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings, Scenario, ViaPose};
 use wholearm_formats::search::NodeMode;
-pub use wholearm_formats::search::{FoundSequence, GraphEdge, GraphNode, RefinementReport, SearchGraph, SearchReport};
+pub use wholearm_formats::search::{
+    FoundSequence, GraphEdge, GraphNode, PathReport, RefinementReport, SearchGraph, SearchReport,
+};
 
 use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
 use crate::model::Model;
+use crate::path::{generated_path, with_via_poses};
 use crate::pipeline::{run_into_plan, search_generator};
 use crate::refine::refine;
 use crate::sequence::{SegmentSpec, SequenceFailure, run_one};
@@ -47,6 +51,16 @@ pub struct Chosen {
     pub grasp: usize,
     /// Its segments.
     pub segments: Vec<SegmentSpec>,
+    /// The via-poses of the nominal path it runs along (empty: straight).
+    pub via_poses: Vec<ViaPose>,
+}
+
+impl Chosen {
+    /// The scenario the sequence runs in: `scenario` with its nominal path
+    /// through [`Chosen::via_poses`].
+    pub fn scenario(&self, scenario: &Scenario) -> Scenario {
+        with_via_poses(scenario, &self.via_poses)
+    }
 }
 
 struct Node {
@@ -165,36 +179,125 @@ struct Tree {
     furthest_time_s: f64,
 }
 
-/// Plan: build the transition graph of each of the best initial grasps in
-/// `grasps` (best first), each collecting up to `itmax` complete sequences,
-/// until `graphs` of them hold one (the paper builds three graphs for
-/// itmax = 2); returns the report and the minimum-cost sequence (31), if any.
+/// Plan: search the scenario's own nominal path ([`search_along`]); when
+/// that finds no complete sequence, the generated paths
+/// ([`crate::path::generated_path`], up to `generated_paths` of them) one
+/// after the other, until one does; then select the minimum-cost sequence
+/// (31) of that path's graphs and refine it ([`crate::refine::refine`]).
+/// Returns the report (of the path that succeeded, or of the scenario's own
+/// path when none did) and the chosen sequence, if any. `progress` sees the
+/// report after each batch of graphs.
+pub fn plan(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    progress: impl FnMut(&SearchReport),
+) -> (SearchReport, Option<Chosen>) {
+    plan_within(model, scenario, grasps, None, progress)
+}
+
+/// [`plan`] with a wall-clock `deadline`: no graph is expanded, no path
+/// started and no refinement candidate run after it; the best sequence
+/// found by then is returned. A deadline makes the result depend on the
+/// machine's speed and load; without one (the evaluation budgets
+/// `max_expansions`, `generated_paths`, `refine_evaluations` only) the same
+/// scenario and seed give the same result at any thread count.
+pub fn plan_within(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    deadline: Option<Instant>,
+    mut progress: impl FnMut(&SearchReport),
+) -> (SearchReport, Option<Chosen>) {
+    let settings = &scenario.planner;
+    let mut own: Option<SearchReport> = None;
+    let mut paths_tried = 0;
+    for attempt in 0..=settings.generated_paths {
+        if attempt > 0 && past(deadline) {
+            break;
+        }
+        let via = if attempt == 0 {
+            scenario.task.via_poses.clone()
+        } else {
+            generated_path(scenario, attempt)
+        };
+        if attempt > 0 && via.is_empty() {
+            continue;
+        }
+        paths_tried += 1;
+        let along = with_via_poses(scenario, &via);
+        let path = (attempt > 0 || !via.is_empty()).then(|| PathReport {
+            attempt,
+            paths_tried,
+            via_poses: via.clone(),
+        });
+        let (mut report, complete) = search_along(model, &along, grasps, path, deadline, &mut progress);
+        let Some(i) = report.chosen else {
+            own.get_or_insert(report);
+            continue;
+        };
+        if let Some(p) = &mut report.path {
+            p.paths_tried = paths_tried;
+        }
+        let chosen = Chosen {
+            grasp: complete[i].0,
+            segments: complete[i].1.clone(),
+            via_poses: via,
+        };
+        let chosen = refine_chosen(model, &along, grasps, &mut report, &complete, chosen, deadline);
+        return (report, Some(chosen));
+    }
+    let mut report = own.expect("the scenario's own path is always searched");
+    if paths_tried > 1 || !scenario.task.via_poses.is_empty() {
+        report.path = Some(PathReport {
+            attempt: 0,
+            paths_tried,
+            via_poses: scenario.task.via_poses.clone(),
+        });
+    }
+    (report, None)
+}
+
+fn past(deadline: Option<Instant>) -> bool {
+    deadline.is_some_and(|d| Instant::now() >= d)
+}
+
+/// Build the transition graph of each of the best initial grasps in
+/// `grasps` (best first) along `scenario`'s nominal path, each collecting
+/// up to `itmax` complete sequences, until `graphs` of them hold one (the
+/// paper builds three graphs for itmax = 2); returns the report, with the
+/// minimum-cost sequence (31) as `chosen` (if any), and every complete
+/// sequence with its grasp rank. `path` goes into the report (and, when
+/// set, each subgoal's pose).
 ///
 /// The trees are grown in parallel, as many at a time as graphs are still
 /// wanted, each with its own random stream (the seed's stream number is the
 /// grasp's rank), and merged in rank order: the result does not depend on
 /// the thread count. `progress` sees the report after each batch.
-pub fn plan(
+pub fn search_along(
     model: &Model,
     scenario: &Scenario,
     grasps: &[GraspCandidate],
+    path: Option<PathReport>,
+    deadline: Option<Instant>,
     mut progress: impl FnMut(&SearchReport),
-) -> (SearchReport, Option<Chosen>) {
+) -> (SearchReport, Vec<(usize, Vec<SegmentSpec>)>) {
     let settings = &scenario.planner;
     let nominal = NominalTrajectory::new(&scenario.task, settings.nominal);
     let mut report = SearchReport {
         seed: settings.seed,
         cost_kind: settings.cost,
+        path,
         ..SearchReport::default()
     };
     let mut complete: Vec<(usize, Vec<SegmentSpec>)> = Vec::new();
     let candidates = grasps.len().min(settings.grasp_candidates);
     let (mut next, mut built) = (0, 0);
-    while built < settings.graphs && next < candidates {
+    while built < settings.graphs && next < candidates && !past(deadline) {
         let end = (next + settings.graphs - built).min(candidates);
         let trees: Vec<Tree> = (next..end)
             .into_par_iter()
-            .map(|g| grow_tree(model, scenario, &nominal, g, &grasps[g]))
+            .map(|g| grow_tree(model, scenario, &nominal, g, &grasps[g], deadline))
             .collect();
         for (g, tree) in (next..end).zip(trees) {
             built += usize::from(!tree.sequences.is_empty());
@@ -204,52 +307,69 @@ pub fn plan(
         next = end;
         progress(&report);
     }
-    let chosen = report
+    if report.path.is_some() {
+        for n in &mut report.graph.nodes {
+            n.pose = Some(nominal.at(n.t_s));
+        }
+    }
+    report.chosen = report
         .sequences
         .iter()
         .enumerate()
         .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)))
         .map(|(i, _)| i);
-    report.chosen = chosen;
-    let chosen = chosen.map(|i| Chosen {
-        grasp: complete[i].0,
-        segments: complete[i].1.clone(),
+    (report, complete)
+}
+
+/// Refinement after the selection (31), kept apart from the search: runs
+/// when `refine_evaluations > 0` and records itself in `report.refinement`.
+fn refine_chosen(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    report: &mut SearchReport,
+    complete: &[(usize, Vec<SegmentSpec>)],
+    chosen: Chosen,
+    deadline: Option<Instant>,
+) -> Chosen {
+    let settings = &scenario.planner;
+    if settings.refine_evaluations == 0 {
+        return chosen;
+    }
+    let found: Vec<(Chosen, f64)> = complete
+        .iter()
+        .zip(&report.sequences)
+        .map(|((g, segs), s)| {
+            let c = Chosen {
+                grasp: *g,
+                segments: segs.clone(),
+                via_poses: chosen.via_poses.clone(),
+            };
+            (c, s.cost)
+        })
+        .collect();
+    let before = report.sequences[report.chosen.expect("chosen is set")].cost;
+    let r = refine(model, scenario, grasps, &found, &chosen, before, deadline);
+    report.refinement = Some(RefinementReport {
+        cost_before: r.cost_before,
+        cost_after: r.cost_after,
+        evaluations: r.evaluations,
+        grasp: r.chosen.grasp,
+        modes: r.chosen.segments.iter().map(|s| s.mode.label(model)).collect(),
+        switching_times_s: r
+            .chosen
+            .segments
+            .iter()
+            .skip(1)
+            .map(|s| s.k0 as f64 * settings.dt_s)
+            .collect(),
+        via_poses: if r.chosen.via_poses == chosen.via_poses {
+            Vec::new()
+        } else {
+            r.chosen.via_poses.clone()
+        },
     });
-    // Refinement after the selection (31): kept apart from the search above.
-    let chosen = match chosen {
-        Some(c) if settings.refine_evaluations > 0 => {
-            let found: Vec<(Chosen, f64)> = complete
-                .iter()
-                .zip(&report.sequences)
-                .map(|((g, segs), s)| {
-                    let c = Chosen {
-                        grasp: *g,
-                        segments: segs.clone(),
-                    };
-                    (c, s.cost)
-                })
-                .collect();
-            let before = report.sequences[report.chosen.expect("chosen is set")].cost;
-            let r = refine(model, scenario, grasps, &found, &c, before);
-            report.refinement = Some(RefinementReport {
-                cost_before: r.cost_before,
-                cost_after: r.cost_after,
-                evaluations: r.evaluations,
-                grasp: r.chosen.grasp,
-                modes: r.chosen.segments.iter().map(|s| s.mode.label(model)).collect(),
-                switching_times_s: r
-                    .chosen
-                    .segments
-                    .iter()
-                    .skip(1)
-                    .map(|s| s.k0 as f64 * settings.dt_s)
-                    .collect(),
-            });
-            Some(r.chosen)
-        }
-        c => c,
-    };
-    (report, chosen)
+    r.chosen
 }
 
 /// Append a tree to the report, its node ids shifted past those already there.
@@ -291,6 +411,7 @@ fn grow_tree(
     nominal: &NominalTrajectory,
     g: usize,
     grasp: &GraspCandidate,
+    deadline: Option<Instant>,
 ) -> Tree {
     let settings = &scenario.planner;
     let dt = settings.dt_s;
@@ -311,7 +432,11 @@ fn grow_tree(
     }];
     tree.nodes.push(graph_node(g, &nodes[0], 0, None, NodeMode::Start, dt));
     let mut open: Vec<usize> = vec![0];
-    while tree.complete.len() < settings.itmax && tree.expansions < settings.max_expansions && !open.is_empty() {
+    while tree.complete.len() < settings.itmax
+        && tree.expansions < settings.max_expansions
+        && !open.is_empty()
+        && !past(deadline)
+    {
         let n = open.swap_remove(pick_open(&nodes, &open));
         tree.expansions += 1;
         // A sliver subgoal (less than `segment_min_s` before the goal) is
@@ -517,8 +642,9 @@ impl Tree {
 }
 
 /// The plan file of a chosen sequence: the sequence is run again from its
-/// grasp (deterministically, so exactly as the search ran it) and written
-/// with the search report embedded.
+/// grasp (deterministically, so exactly as the search ran it) along its
+/// path and written with the search report embedded (the plan's scenario
+/// carries the path as `task.via_poses`).
 pub fn chosen_plan(
     model: &Model,
     scenario: &Scenario,
@@ -529,7 +655,7 @@ pub fn chosen_plan(
     let generator = search_generator(scenario);
     let (plan, _) = run_into_plan(
         model,
-        scenario,
+        &chosen.scenario(scenario),
         &grasps[chosen.grasp],
         grasps.len(),
         &chosen.segments,
@@ -569,6 +695,7 @@ fn graph_node(grasp: usize, node: &Node, id: usize, parent: Option<usize>, mode:
         mode,
         contacts: node.contacts.iter().map(|&l| link_name(l)).collect(),
         parent,
+        pose: None,
         cost: node.cost,
     }
 }

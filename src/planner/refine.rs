@@ -25,6 +25,8 @@
 //! count. At most `refine_evaluations` candidates are run; 0 turns
 //! refinement off. The refined cost is never above the search's.
 
+use std::time::Instant;
+
 use rayon::prelude::*;
 use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
 
@@ -257,6 +259,7 @@ struct Search<'a> {
     best_cost: f64,
     evaluations: usize,
     budget: usize,
+    deadline: Option<Instant>,
 }
 
 impl Search<'_> {
@@ -281,6 +284,7 @@ impl Search<'_> {
                 self.best = Chosen {
                     grasp: batch[i].grasp,
                     segments: r.segments,
+                    via_poses: batch[i].via_poses.clone(),
                 };
                 self.best_cost = r.cost;
                 true
@@ -290,14 +294,15 @@ impl Search<'_> {
     }
 
     fn exhausted(&self) -> bool {
-        self.evaluations >= self.budget
+        self.evaluations >= self.budget || self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 }
 
 /// Refine the search's choice: merge moves on every found sequence, the
 /// grasp move, then the pattern search on the switching times (see the
 /// module doc). `found` holds every complete sequence of the search with its
-/// grasp rank and cost, `chosen` the selection (31) among them.
+/// grasp rank and cost, `chosen` the selection (31) among them, all along
+/// `scenario`'s nominal path. No batch starts after `deadline`.
 pub fn refine(
     model: &Model,
     scenario: &Scenario,
@@ -305,6 +310,7 @@ pub fn refine(
     found: &[(Chosen, f64)],
     chosen: &Chosen,
     cost_before: f64,
+    deadline: Option<Instant>,
 ) -> Refinement {
     let settings = &scenario.planner;
     let mut s = Search {
@@ -316,6 +322,7 @@ pub fn refine(
         best_cost: cost_before,
         evaluations: 0,
         budget: settings.refine_evaluations,
+        deadline,
     };
     // 1. Merge same-mode segments of every found sequence.
     let merged: Vec<Chosen> = found
@@ -323,6 +330,7 @@ pub fn refine(
         .map(|(c, _)| Chosen {
             grasp: c.grasp,
             segments: merge_same_modes(&c.segments),
+            via_poses: c.via_poses.clone(),
         })
         .filter(|c| {
             found
@@ -345,6 +353,7 @@ pub fn refine(
             .map(|g| Chosen {
                 grasp: g,
                 segments: s.best.segments.clone(),
+                via_poses: s.best.via_poses.clone(),
             })
             .collect();
         s.try_batch(batch);
@@ -360,6 +369,7 @@ pub fn refine(
             .map(|segments| Chosen {
                 grasp: s.best.grasp,
                 segments,
+                via_poses: s.best.via_poses.clone(),
             })
             .collect();
         if batch.is_empty() || !s.try_batch(batch) {

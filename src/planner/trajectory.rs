@@ -26,8 +26,14 @@ pub fn min_jerk_derivatives(tau: f64) -> (f64, f64, f64) {
     )
 }
 
-/// The nominal trajectory from the task's start to its goal.
-#[derive(Debug, Clone, Copy)]
+/// The nominal trajectory from the task's start to its goal, through the
+/// task's via-poses (if any).
+///
+/// Without via-poses it is the straight path, timed by `shape`. With
+/// via-poses `(t_i, q_i)` it is one minimum-jerk piece between consecutive
+/// knots `(0, start), (t_1, q_1), …, (t_goal, goal)` whatever `shape` says
+/// (a constant-speed piece would turn at the knots with a jump in velocity).
+#[derive(Debug, Clone, PartialEq)]
 pub struct NominalTrajectory {
     /// Start pose `(x, z, φ)`, φ in rad.
     pub start: [f64; 3],
@@ -35,36 +41,57 @@ pub struct NominalTrajectory {
     pub goal: [f64; 3],
     /// Duration `t_goal`, s.
     pub duration: f64,
-    /// Shape.
+    /// Shape of the straight path.
     pub shape: Nominal,
+    /// Interior knots `(t, q)`, increasing in `t` inside `(0, duration)`;
+    /// empty for the straight path.
+    pub via: Vec<(f64, [f64; 3])>,
 }
 
 impl NominalTrajectory {
-    /// The nominal trajectory of a task.
+    /// The nominal trajectory of a task (through its `via_poses`).
     pub fn new(task: &Task, shape: Nominal) -> Self {
         Self {
             start: task.start.to_q(),
             goal: task.goal.to_q(),
             duration: task.duration_s,
             shape,
+            via: task.via_poses.iter().map(|v| (v.t_s, v.pose().to_q())).collect(),
         }
+    }
+
+    /// Whether the path is the straight line from start to goal.
+    pub fn is_straight(&self) -> bool {
+        self.via.is_empty()
     }
 
     /// `q̃(t)`.
     pub fn at(&self, t: f64) -> [f64; 3] {
-        let tau = (t / self.duration).clamp(0.0, 1.0);
-        let s = match self.shape {
-            Nominal::Linear => tau,
-            Nominal::MinJerk => min_jerk(tau),
-        };
-        std::array::from_fn(|i| self.start[i] + (self.goal[i] - self.start[i]) * s)
+        if self.via.is_empty() {
+            let tau = (t / self.duration).clamp(0.0, 1.0);
+            let s = match self.shape {
+                Nominal::Linear => tau,
+                Nominal::MinJerk => min_jerk(tau),
+            };
+            return std::array::from_fn(|i| self.start[i] + (self.goal[i] - self.start[i]) * s);
+        }
+        // The piece [ta, tb] holding t (the last one past the end).
+        let i = self.via.partition_point(|&(tv, _)| tv <= t);
+        let (ta, qa) = if i == 0 { (0.0, self.start) } else { self.via[i - 1] };
+        let (tb, qb) = self.via.get(i).copied().unwrap_or((self.duration, self.goal));
+        let s = min_jerk((t - ta) / (tb - ta));
+        std::array::from_fn(|k| qa[k] + (qb[k] - qa[k]) * s)
     }
 }
 
-/// A rest-to-rest segment from `q̃(t0)` to `q̃(t1)` with the minimum-jerk
-/// blend: boundary values (29) and zero velocity at both ends (30).
+/// A rest-to-rest segment from `q̃(t0)` to `q̃(t1)`: boundary values (29)
+/// and zero velocity at both ends (30), with the minimum-jerk time law
+/// `s(τ)`. On the straight path the pose is blended straight from `q0` to
+/// `q1`; on a path through via-poses (`along`) the object follows the path
+/// itself, `q(t) = q̃(t0 + (t1 − t0)·s(τ))`, so the segment passes the
+/// via-poses it spans instead of cutting their corner.
 #[derive(Debug, Clone, Copy)]
-pub struct RestToRest {
+pub struct RestToRest<'a> {
     /// Start time, s.
     pub t0: f64,
     /// End time, s.
@@ -73,16 +100,19 @@ pub struct RestToRest {
     pub q0: [f64; 3],
     /// Pose at `t1`.
     pub q1: [f64; 3],
+    /// The path through via-poses the segment follows; `None`: straight.
+    pub along: Option<&'a NominalTrajectory>,
 }
 
-impl RestToRest {
+impl<'a> RestToRest<'a> {
     /// The segment of `nominal` over `[t0, t1]`.
-    pub fn new(nominal: &NominalTrajectory, t0: f64, t1: f64) -> Self {
+    pub fn new(nominal: &'a NominalTrajectory, t0: f64, t1: f64) -> Self {
         Self {
             t0,
             t1,
             q0: nominal.at(t0),
             q1: nominal.at(t1),
+            along: (!nominal.is_straight()).then_some(nominal),
         }
     }
 
@@ -103,7 +133,12 @@ impl RestToRest {
     }
 
     fn blend(&self, s: f64) -> [f64; 3] {
-        std::array::from_fn(|i| self.q0[i] + (self.q1[i] - self.q0[i]) * s)
+        match self.along {
+            None => std::array::from_fn(|i| self.q0[i] + (self.q1[i] - self.q0[i]) * s),
+            Some(_) if s <= 0.0 => self.q0,
+            Some(_) if s >= 1.0 => self.q1,
+            Some(path) => path.at(self.t0 + (self.t1 - self.t0) * s),
+        }
     }
 }
 
@@ -118,6 +153,7 @@ mod tests {
             t1: 0.3,
             q0: [0.0, 0.3, 0.2],
             q1: [0.1, 0.2, 0.0],
+            along: None,
         };
         let n = 300;
         assert_eq!(seg.at_step(0, n), seg.q0);

@@ -56,6 +56,7 @@ pub fn scenario(shape: Shape, mass: f64, inertia: f64, gravity: [f64; 2], mu: f6
             duration_s: 0.5,
             initial_contacts: vec![LinkRef { finger: 0, link: 1 }, LinkRef { finger: 1, link: 1 }],
             initial_joint_angles_deg: None,
+            via_poses: Vec::new(),
         },
         planner: PlannerSettings::default(),
         uncertainty: None,
