@@ -12,7 +12,7 @@ use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_formats::search::SearchReport;
 use wholearm_planner::initial_grasp::{GraspCandidate, GraspError};
-use wholearm_planner::pipeline::{PlanFailure, PlanRequest, Planned, plan_scenario};
+use wholearm_planner::pipeline::{PlanFailure, PlanRequest, Planned, plan_scenario_within};
 use wholearm_reference::{ReferenceSettings, compare};
 use wholearm_verify::{ModeSpan, VerifyReport, VerifySettings, verify_plan};
 
@@ -116,7 +116,13 @@ struct PlanArgs {
     /// animated viewer) into this folder, as `wholearm render` does.
     #[arg(long)]
     report: Option<PathBuf>,
-    /// Print nothing but errors.
+    /// Stop the search after this many seconds of wall time and keep the
+    /// best plan found by then. The result then depends on the machine's
+    /// speed and load; without it the same scenario and seed give the same
+    /// plan (the budgets in `planner` are counts, not times).
+    #[arg(long, value_name = "SECONDS")]
+    time_limit: Option<f64>,
+    /// Print nothing but errors (also no progress line).
     #[arg(long)]
     quiet: bool,
 }
@@ -263,8 +269,17 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
         },
         None => PlanRequest::Search,
     };
+    let deadline = match args.time_limit {
+        Some(t) if t.is_finite() && t > 0.0 => Some(started + std::time::Duration::from_secs_f64(t)),
+        Some(t) => {
+            return Err(BadInput(format!(
+                "--time-limit: must be a finite number of seconds > 0, got {t}"
+            )));
+        }
+        None => None,
+    };
     let spinner = Spinner::new(args.quiet);
-    let planned = plan_scenario(&scenario, request, |r| spinner.show(r));
+    let planned = plan_scenario_within(&scenario, request, deadline, |r| spinner.show(r));
     spinner.finish();
     let planned = match planned {
         Ok(planned) => planned,
@@ -285,34 +300,49 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
     }
 }
 
-/// A spinner on stderr while the search runs, when stderr is a terminal
-/// (and not `--quiet`).
-struct Spinner(Option<indicatif::ProgressBar>);
+/// A progress line on stderr while the search runs (the best cost so far),
+/// shown once the search has taken [`PROGRESS_AFTER`], only when stderr is
+/// a terminal and not `--quiet` (a log or a pipe gets no progress lines).
+struct Spinner(Option<indicatif::ProgressBar>, Instant);
+
+/// A search shorter than this shows no progress line.
+const PROGRESS_AFTER: std::time::Duration = std::time::Duration::from_secs(1);
 
 impl Spinner {
     fn new(quiet: bool) -> Spinner {
-        Spinner((!quiet && std::io::stderr().is_terminal()).then(|| {
-            let bar = indicatif::ProgressBar::new_spinner();
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let bar = indicatif::ProgressBar::hidden();
             bar.set_style(
                 indicatif::ProgressStyle::with_template("{spinner} {elapsed} {msg}")
                     .expect("a valid progress template"),
             );
             bar
-        }))
+        });
+        Spinner(bar, Instant::now())
     }
 
     fn show(&self, r: &SearchReport) {
-        if let Some(bar) = &self.0 {
-            bar.set_message(format!(
-                "grasp {}, {} expansions, {} segment tries, {} sequences, furthest t = {:.3} s",
-                r.grasps_tried,
-                r.expansions,
-                r.segment_tries,
-                r.sequences.len(),
-                r.furthest_time_s
-            ));
-            bar.tick();
+        let Some(bar) = &self.0 else { return };
+        if self.1.elapsed() < PROGRESS_AFTER {
+            return;
         }
+        if bar.is_hidden() {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        }
+        let best = r.sequences.iter().map(|s| s.cost).min_by(f64::total_cmp);
+        let best = best.map_or("none yet".to_string(), |c| format!("{c:.2}"));
+        let path = r
+            .path
+            .as_ref()
+            .map_or(String::new(), |p| format!("path {}, ", p.attempt));
+        bar.set_message(format!(
+            "{path}grasp {}, {} expansions, {} sequences, best cost {best}, furthest t = {:.3} s",
+            r.grasps_tried,
+            r.expansions,
+            r.sequences.len(),
+            r.furthest_time_s
+        ));
+        bar.tick();
     }
 
     fn finish(self) {
@@ -341,6 +371,12 @@ fn plan_failed(failure: &PlanFailure, scenario: &Scenario, args: &PlanArgs) -> R
         PlanFailure::NoSequence(report) => {
             if !args.quiet {
                 print_failures(report);
+                if let Some(p) = &report.path {
+                    out!(
+                        "{} paths searched (the scenario's own and generated ones), none complete; the table is the scenario's own path's",
+                        p.paths_tried
+                    );
+                }
             }
             eprintln!(
                 "infeasible: {failure} of {} s{}",
@@ -354,6 +390,33 @@ fn plan_failed(failure: &PlanFailure, scenario: &Scenario, args: &PlanArgs) -> R
             Ok(failed())
         }
     }
+}
+
+/// Which nominal path the search's plan runs along.
+fn path_line(p: &wholearm_formats::search::PathReport) -> String {
+    let via: Vec<String> = p
+        .via_poses
+        .iter()
+        .map(|v| {
+            format!(
+                "({:.3} s: {:.4} m, {:.4} m, {:.2} deg)",
+                v.t_s, v.x_m, v.z_m, v.angle_deg
+            )
+        })
+        .collect();
+    let which = if p.attempt == 0 {
+        "the scenario's own path".to_string()
+    } else {
+        format!("generated path {} (of {} paths searched)", p.attempt, p.paths_tried)
+    };
+    format!(
+        "nominal path: {which} through {}",
+        if via.is_empty() {
+            "no via-poses".into()
+        } else {
+            via.join(", ")
+        }
+    )
 }
 
 /// What the planner did, on stdout.
@@ -381,6 +444,9 @@ fn print_planned(planned: &Planned) {
                     r.cost_after,
                     r.evaluations
                 );
+            }
+            if let Some(p) = &report.path {
+                out!("{}", path_line(p));
             }
             print_failures(report);
         }

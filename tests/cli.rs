@@ -53,6 +53,36 @@ fn bad_cases() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'stat
             "fingers[1].links[0].mass_kg",
         ),
         (
+            "via-pose after the end",
+            Box::new(|s| s["task"]["via_poses"] = json!([{"t_s": 2.5, "x_m": 0.0, "z_m": 0.25, "angle_deg": 10.0}])),
+            "task.via_poses[0].t_s",
+        ),
+        (
+            "via-poses out of order",
+            Box::new(|s| {
+                s["task"]["via_poses"] = json!([
+                    {"t_s": 1.2, "x_m": 0.0, "z_m": 0.25, "angle_deg": 10.0},
+                    {"t_s": 0.8, "x_m": 0.0, "z_m": 0.25, "angle_deg": 10.0}
+                ])
+            }),
+            "task.via_poses[1].t_s",
+        ),
+        (
+            "via-pose in the palm",
+            Box::new(|s| s["task"]["via_poses"] = json!([{"t_s": 1.0, "x_m": 0.0, "z_m": 0.05, "angle_deg": 0.0}])),
+            "task.via_poses[0]",
+        ),
+        (
+            "via-pose without its angle",
+            Box::new(|s| s["task"]["via_poses"] = json!([{"t_s": 1.0, "x_m": 0.0, "z_m": 0.25}])),
+            "task.via_poses[0]",
+        ),
+        (
+            "via-pose x not a number",
+            Box::new(|s| s["task"]["via_poses"] = json!([{"t_s": 1.0, "x_m": "a", "z_m": 0.25, "angle_deg": 1.0}])),
+            "task.via_poses[0].x_m",
+        ),
+        (
             "zero torque limit",
             Box::new(|s| s["fingers"][1]["links"][1]["max_torque_n_m"] = json!(0.0)),
             "fingers[1].links[1].max_torque_n_m",
@@ -564,4 +594,16 @@ fn render_of_a_plan_with_a_short_state_exits_2_naming_the_field_and_writes_nothi
         );
     }
     assert!(!dir.path().join("pictures").exists(), "render wrote into its folder");
+}
+
+/// `--time-limit` must be a positive, finite number of seconds.
+#[test]
+fn bad_time_limits_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    for bad in ["0", "-1", "inf", "NaN"] {
+        let o = run(&["plan", "--time-limit", bad, "--out", "p.json"], dir.path());
+        assert_eq!(o.status.code(), Some(2), "--time-limit {bad}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--time-limit"), "{bad}: {}", stderr(&o));
+        assert!(!dir.path().join("p.json").exists());
+    }
 }

@@ -93,7 +93,15 @@ fn refinement_from_any_start_never_raises_the_cost() {
             segments: start.segments.clone(),
             via_poses: Vec::new(),
         };
-        let r = refine(&model, &scenario, &grasps, &[(c.clone(), start.cost)], &c, start.cost, None);
+        let r = refine(
+            &model,
+            &scenario,
+            &grasps,
+            &[(c.clone(), start.cost)],
+            &c,
+            start.cost,
+            None,
+        );
         assert!(
             r.cost_after <= start.cost,
             "grasp {g}: {} > {}",

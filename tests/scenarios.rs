@@ -8,7 +8,7 @@ use wholearm_planner::contact_mode::{Mode, allowed_modes};
 use wholearm_planner::initial_grasp::initial_grasps;
 use wholearm_planner::inverse::Failure;
 use wholearm_planner::model::Model;
-use wholearm_planner::planner::{chosen_plan, plan};
+use wholearm_planner::planner::{chosen_plan, plan, search_along};
 use wholearm_planner::sequence::{SegmentSpec, run_one};
 use wholearm_planner::trajectory::NominalTrajectory;
 use wholearm_verify::{VerifySettings, verify_plan};
@@ -23,6 +23,10 @@ enum Feature {
     WholeArm,
     /// A segment with a sliding contact.
     Sliding,
+    /// Planned along a generated path (the straight one fails): the
+    /// search report names a generated path and the plan's scenario
+    /// carries its via-poses.
+    GeneratedPath,
 }
 
 /// Every scenario is planned and its plan passes verification:
@@ -36,6 +40,8 @@ const LIBRARY: &[(&str, Feature)] = &[
     ("three_links.json", Feature::Any),
     ("three_fingers.json", Feature::Any),
     ("turn_back.json", Feature::Any),
+    ("upright_turn.json", Feature::GeneratedPath),
+    ("upright_turn_mu03.json", Feature::GeneratedPath),
 ];
 
 fn load(file: &str) -> Scenario {
@@ -103,6 +109,19 @@ fn library_scenarios_plan_and_verify() {
                 modes.iter().any(|m| m.n_sliding() > 0),
                 "{file}: no sliding in the chosen plan"
             ),
+            Feature::GeneratedPath => {
+                let path = report.path.as_ref().expect("a path block");
+                assert!(path.attempt >= 1, "{file}: planned along the scenario's own path");
+                assert!(!path.via_poses.is_empty());
+                assert_eq!(
+                    p.scenario.task.via_poses, chosen.via_poses,
+                    "{file}: the plan carries its path"
+                );
+                assert!(
+                    report.graph.nodes.iter().all(|n| n.pose.is_some()),
+                    "{file}: subgoal poses"
+                );
+            }
         }
     }
 }
@@ -179,5 +198,35 @@ fn spin_disk_cannot_be_done_by_rolling() {
                 "grasp {g}: a 3-contact mode rolls"
             );
         }
+    }
+}
+
+/// The upright turns cannot be done along the straight path: halfway, at
+/// 90°, the ellipse's lowest point lies below the palm (the straight path
+/// passes through a pose the geometry check rejects, whatever the grasp or
+/// the modes), and the search along it, from every member of the
+/// initial-grasp family, finds no complete sequence.
+#[test]
+fn upright_turns_fail_along_the_straight_path_for_every_grasp() {
+    for file in ["upright_turn.json", "upright_turn_mu03.json"] {
+        let scenario = load(file);
+        assert!(scenario.task.via_poses.is_empty());
+        let nominal = NominalTrajectory::new(&scenario.task, scenario.planner.nominal);
+        let [_, z, phi] = nominal.at(0.5 * scenario.task.duration_s);
+        let (a, b) = scenario.object.shape.semi_axes();
+        let lowest = z - (a * a * phi.sin().powi(2) + b * b * phi.cos().powi(2)).sqrt();
+        assert!(
+            lowest < -5e-4,
+            "{file}: halfway the object is {lowest} m above the palm"
+        );
+        let model = Model::new(&scenario);
+        let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
+        let (report, complete) = search_along(&model, &scenario, &grasps, None, None, |_| {});
+        assert!(
+            complete.is_empty() && report.chosen.is_none(),
+            "{file}: a straight sequence"
+        );
+        assert_eq!(report.grasps_tried, grasps.len().min(scenario.planner.grasp_candidates));
+        assert!(report.furthest_time_s < scenario.task.duration_s);
     }
 }

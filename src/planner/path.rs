@@ -98,8 +98,14 @@ mod tests {
         let paths: Vec<Vec<ViaPose>> = (1..=6).map(|i| generated_path(&scenario, i)).collect();
         for (i, p) in paths.iter().enumerate() {
             assert!(!p.is_empty() && p.len() <= 2, "path {}: {p:?}", i + 1);
-            assert_eq!(*p, generated_path(&scenario, i + 1), "the same seed gives the same path");
-            with_via_poses(&scenario, p).validate().expect("a generated path is a valid scenario");
+            assert_eq!(
+                *p,
+                generated_path(&scenario, i + 1),
+                "the same seed gives the same path"
+            );
+            with_via_poses(&scenario, p)
+                .validate()
+                .expect("a generated path is a valid scenario");
             for v in p {
                 let k = v.t_s / scenario.planner.dt_s;
                 assert!((k - k.round()).abs() < 1e-9, "via time {} off the step grid", v.t_s);

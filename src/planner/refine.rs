@@ -15,6 +15,11 @@
 //! 3. **Switching times**: a pattern search moves each interior switching
 //!    time by ±h steps (h halving from [`PATTERN_START_STEPS`] to 1); every
 //!    segment keeps at least `segment_min_s`.
+//! 4. **Via-poses** (only on a path through via-poses, with as many
+//!    evaluations again): a pattern search moves each via-pose's `x`, `z`
+//!    by ±h ([`VIA_START_M`], halving [`VIA_HALVINGS`] times) and its angle
+//!    by ±h·[`VIA_DEG_PER_M`]; a moved pose must keep the object clear of
+//!    the palm (the scenario validates).
 //!
 //! A candidate is *admissible* when it runs to the goal and every link a
 //! mode adds to the contact set (a whole-arm contact) is within
@@ -28,12 +33,13 @@
 use std::time::Instant;
 
 use rayon::prelude::*;
-use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
+use wholearm_formats::scenario::{CostKind, LinkRef, Scenario, ViaPose};
 
 use crate::geometry::link_object_distance;
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{HandObjectState, SegmentOutcome};
 use crate::model::Model;
+use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
 use crate::sequence::{SegmentSpec, run_one};
 use crate::trajectory::NominalTrajectory;
@@ -41,6 +47,16 @@ use crate::trajectory::NominalTrajectory;
 /// First step of the switching-time pattern search, in time steps (0.128 s
 /// at the default 1 ms).
 pub const PATTERN_START_STEPS: usize = 128;
+
+/// First step of the via-pose pattern search, m.
+pub const VIA_START_M: f64 = 0.016;
+
+/// Halvings of the via-pose step after the first.
+pub const VIA_HALVINGS: usize = 3;
+
+/// Angle step of the via-pose pattern search per metre of position step,
+/// deg/m (4° at the first step).
+pub const VIA_DEG_PER_M: f64 = 250.0;
 
 /// What refinement did.
 #[derive(Debug, Clone, PartialEq)]
@@ -249,6 +265,27 @@ fn shifted(segments: &[SegmentSpec], i: usize, delta: isize, min_steps: usize) -
     Some(out)
 }
 
+/// Every via-pose moved by `±h` in `x`, then `z`, then by
+/// `±h·VIA_DEG_PER_M` in angle, one coordinate at a time, in that order.
+fn via_moves(via: &[ViaPose], h: f64) -> Vec<Vec<ViaPose>> {
+    let mut out = Vec::with_capacity(6 * via.len());
+    for i in 0..via.len() {
+        for coord in 0..3 {
+            for sign in [-1.0, 1.0] {
+                let mut moved = via.to_vec();
+                let v = &mut moved[i];
+                match coord {
+                    0 => v.x_m += sign * h,
+                    1 => v.z_m += sign * h,
+                    _ => v.angle_deg += sign * h * VIA_DEG_PER_M,
+                }
+                out.push(moved);
+            }
+        }
+    }
+    out
+}
+
 /// The refinement's state: the incumbent and the evaluation budget.
 struct Search<'a> {
     model: &'a Model,
@@ -272,7 +309,13 @@ impl Search<'_> {
         let (model, scenario, grasps, nominal) = (self.model, self.scenario, self.grasps, &self.nominal);
         let results: Vec<Option<Evaluated>> = batch
             .par_iter()
-            .map(|c| evaluate(model, scenario, nominal, &grasps[c.grasp], &c.segments).ok())
+            .map(|c| {
+                if c.via_poses == self.best.via_poses {
+                    return evaluate(model, scenario, nominal, &grasps[c.grasp], &c.segments).ok();
+                }
+                let moved = NominalTrajectory::through(&scenario.task, scenario.planner.nominal, &c.via_poses);
+                evaluate(model, scenario, &moved, &grasps[c.grasp], &c.segments).ok()
+            })
             .collect();
         let winner = results
             .into_iter()
@@ -281,6 +324,13 @@ impl Search<'_> {
             .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)));
         match winner {
             Some((i, r)) if r.cost < self.best_cost => {
+                if batch[i].via_poses != self.best.via_poses {
+                    self.nominal = NominalTrajectory::through(
+                        &self.scenario.task,
+                        self.scenario.planner.nominal,
+                        &batch[i].via_poses,
+                    );
+                }
                 self.best = Chosen {
                     grasp: batch[i].grasp,
                     segments: r.segments,
@@ -374,6 +424,27 @@ pub fn refine(
             .collect();
         if batch.is_empty() || !s.try_batch(batch) {
             h /= 2;
+        }
+    }
+    // 4. Pattern search on the via-poses, with a budget of its own.
+    if !s.best.via_poses.is_empty() {
+        s.budget += settings.refine_evaluations;
+        let mut h = VIA_START_M;
+        let mut halvings = 0;
+        while halvings <= VIA_HALVINGS && !s.exhausted() {
+            let batch: Vec<Chosen> = via_moves(&s.best.via_poses, h)
+                .into_iter()
+                .filter(|via| with_via_poses(scenario, via).validate().is_ok())
+                .map(|via_poses| Chosen {
+                    grasp: s.best.grasp,
+                    segments: s.best.segments.clone(),
+                    via_poses,
+                })
+                .collect();
+            if batch.is_empty() || !s.try_batch(batch) {
+                h /= 2.0;
+                halvings += 1;
+            }
         }
     }
     Refinement {

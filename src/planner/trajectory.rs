@@ -1,7 +1,7 @@
 //! The nominal object trajectory `q̃(t)` and the rest-to-rest segments
 //! between its samples (29), (30).
 
-use wholearm_formats::scenario::{Nominal, Task};
+use wholearm_formats::scenario::{Nominal, Task, ViaPose};
 
 /// Minimum-jerk blend `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` on `τ ∈ [0, 1]`, clamped.
 pub fn min_jerk(tau: f64) -> f64 {
@@ -51,12 +51,18 @@ pub struct NominalTrajectory {
 impl NominalTrajectory {
     /// The nominal trajectory of a task (through its `via_poses`).
     pub fn new(task: &Task, shape: Nominal) -> Self {
+        Self::through(task, shape, &task.via_poses)
+    }
+
+    /// The nominal trajectory from the task's start to its goal through
+    /// `via` instead of the task's own via-poses.
+    pub fn through(task: &Task, shape: Nominal, via: &[ViaPose]) -> Self {
         Self {
             start: task.start.to_q(),
             goal: task.goal.to_q(),
             duration: task.duration_s,
             shape,
-            via: task.via_poses.iter().map(|v| (v.t_s, v.pose().to_q())).collect(),
+            via: via.iter().map(|v| (v.t_s, v.pose().to_q())).collect(),
         }
     }
 

@@ -24,6 +24,8 @@ struct Node {
     contacts: Vec<String>,
     parent: Option<usize>,
     cost: f64,
+    /// Object pose `(x, z, φ rad)` of the subgoal, when the search ran off the straight path.
+    pose: Option<[f64; 3]>,
 }
 
 /// A segment between subgoals.
@@ -65,6 +67,7 @@ impl Graph {
                 contacts: g.contacts.clone(),
                 parent: g.parent,
                 cost: g.cost,
+                pose: g.pose,
             })
             .collect();
         let edges = search
@@ -118,6 +121,7 @@ impl Graph {
             contacts: contacts_of(&first),
             parent: None,
             cost: 0.0,
+            pose: None,
         }];
         let mut edges = Vec::new();
         for (i, s) in plan.segments.iter().enumerate() {
@@ -129,6 +133,7 @@ impl Graph {
                 contacts: contacts_of(&s.mode),
                 parent: Some(i),
                 cost: f64::NAN,
+                pose: None,
             });
             edges.push(Edge {
                 from: i,
@@ -151,10 +156,11 @@ impl Graph {
     }
 
     fn node_label(&self, node: &Node) -> String {
-        match &node.mode {
+        let label = match &node.mode {
             NodeMode::Start => format!("grasp {} · 0 s", node.grasp + 1),
             NodeMode::Mode(m) => format!("{m} · {:.3} s", node.t_s),
-        }
+        };
+        label + &pose_text(node.pose, " @ ")
     }
 
     /// Rows of a tidy tree layout: leaves get successive rows, a parent the
@@ -444,10 +450,11 @@ impl Graph {
                 let chosen = self.chosen_nodes.contains(&node.id);
                 let _ = writeln!(
                     s,
-                    "    n{} [label=\"{}\\nt = {:.3} s\\ncontacts {}\"{}];",
+                    "    n{} [label=\"{}\\nt = {:.3} s{}\\ncontacts {}\"{}];",
                     node.id,
                     q(&node.mode.to_string()),
                     node.t_s,
+                    pose_text(node.pose, "\\n"),
                     q(&node.contacts.join(" ")),
                     if chosen {
                         ", color=red, penwidth=2.5, fontcolor=red"
@@ -561,6 +568,13 @@ fn place(id: usize, children: &BTreeMap<usize, Vec<usize>>, rows: &mut BTreeMap<
     };
     rows.insert(id, row);
     row
+}
+
+/// A subgoal's pose as `(x, z) m, φ°` after `sep`; empty without one.
+fn pose_text(pose: Option<[f64; 3]>, sep: &str) -> String {
+    pose.map_or(String::new(), |[x, z, phi]| {
+        format!("{sep}({x:.3}, {z:.3}) m, {:.1}°", phi.to_degrees())
+    })
 }
 
 /// Mode labels joined by arrows: `R1R2 → S1R2`.
