@@ -378,8 +378,11 @@ fn plan_failed(failure: &PlanFailure, scenario: &Scenario, args: &PlanArgs) -> R
                     );
                 }
             }
+            let limit = args
+                .time_limit
+                .map_or(String::new(), |t| format!(" (--time-limit {t} s)"));
             eprintln!(
-                "infeasible: {failure} of {} s{}",
+                "infeasible: {failure} of {} s{}{limit}",
                 scenario.task.duration_s,
                 torque_limit_note(report)
             );

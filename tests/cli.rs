@@ -601,7 +601,8 @@ fn render_of_a_plan_with_a_short_state_exits_2_naming_the_field_and_writes_nothi
 fn bad_time_limits_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     for bad in ["0", "-1", "inf", "NaN"] {
-        let o = run(&["plan", "--time-limit", bad, "--out", "p.json"], dir.path());
+        let flag = format!("--time-limit={bad}");
+        let o = run(&["plan", &flag, "--out", "p.json"], dir.path());
         assert_eq!(o.status.code(), Some(2), "--time-limit {bad}: {}", stderr(&o));
         assert!(stderr(&o).contains("--time-limit"), "{bad}: {}", stderr(&o));
         assert!(!dir.path().join("p.json").exists());

@@ -310,6 +310,10 @@ impl Search<'_> {
         let results: Vec<Option<Evaluated>> = batch
             .par_iter()
             .map(|c| {
+                // Past the deadline the rest of the batch is skipped.
+                if self.deadline.is_some_and(|d| Instant::now() >= d) {
+                    return None;
+                }
                 if c.via_poses == self.best.via_poses {
                     return evaluate(model, scenario, nominal, &grasps[c.grasp], &c.segments).ok();
                 }
