@@ -305,26 +305,30 @@ impl Search<'_> {
     /// when it beats the incumbent. Returns whether it did.
     fn try_batch(&mut self, mut batch: Vec<Chosen>) -> bool {
         batch.truncate(self.budget - self.evaluations);
-        self.evaluations += batch.len();
         let (model, scenario, grasps, nominal) = (self.model, self.scenario, self.grasps, &self.nominal);
-        let results: Vec<Option<Evaluated>> = batch
+        // Outer `None`: skipped, past the deadline (not counted as run).
+        let results: Vec<Option<Option<Evaluated>>> = batch
             .par_iter()
             .map(|c| {
-                // Past the deadline the rest of the batch is skipped.
                 if self.deadline.is_some_and(|d| Instant::now() >= d) {
                     return None;
                 }
                 if c.via_poses == self.best.via_poses {
-                    return evaluate(model, scenario, nominal, &grasps[c.grasp], &c.segments).ok();
+                    return Some(evaluate(model, scenario, nominal, &grasps[c.grasp], &c.segments).ok());
                 }
                 let moved = NominalTrajectory::through(&scenario.task, scenario.planner.nominal, &c.via_poses);
-                evaluate(model, scenario, &moved, &grasps[c.grasp], &c.segments).ok()
+                Some(evaluate(model, scenario, &moved, &grasps[c.grasp], &c.segments).ok())
             })
             .collect();
+        self.evaluations += results.iter().filter(|r| r.is_some()).count();
+        // With the batch cut short the budget is spent.
+        if results.iter().any(Option::is_none) {
+            self.budget = self.evaluations;
+        }
         let winner = results
             .into_iter()
             .enumerate()
-            .filter_map(|(i, r)| r.map(|r| (i, r)))
+            .filter_map(|(i, r)| r.flatten().map(|r| (i, r)))
             .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)));
         match winner {
             Some((i, r)) if r.cost < self.best_cost => {
