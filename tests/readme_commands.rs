@@ -1,15 +1,19 @@
 //! Every `cargo run --release -- …` command in the README's `sh` blocks runs
 //! through the real binary, in order, in a fresh folder holding a copy of
-//! `data/` (as a fresh clone would), and exits 0. A README example that
-//! names a file the repository does not ship, a flag that no longer exists
-//! or a plan that no longer verifies fails here.
+//! `data/` (as a fresh clone would), and exits 0 — or exactly 1 where the
+//! line's comment says `exits 1` (a verdict the README states as failing;
+//! it applies to the line's last command). A README example that names a
+//! file the repository does not ship, a flag that no longer exists, a plan
+//! that no longer verifies, or a stated failure that no longer fails, fails
+//! here.
 
 use std::path::Path;
 use std::process::Command;
 
-/// The README's shell commands that run the binary, as argument lists, in
-/// order; `a && b` gives two, a trailing `# comment` is dropped.
-fn readme_binary_commands() -> Vec<Vec<String>> {
+/// The README's shell commands that run the binary, as argument lists with
+/// the exit code expected, in order; `a && b` gives two, a trailing
+/// `# comment` is dropped (but for `exits 1`, see the module docs).
+fn readme_binary_commands() -> Vec<(Vec<String>, i32)> {
     let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).expect("README.md");
     let mut in_sh = false;
     let mut commands = Vec::new();
@@ -22,11 +26,15 @@ fn readme_binary_commands() -> Vec<Vec<String>> {
         if !in_sh {
             continue;
         }
-        let code = trimmed.split(" #").next().unwrap_or("").trim();
-        for part in code.split("&&") {
+        let (code, comment) = trimmed.split_once(" #").unwrap_or((trimmed, ""));
+        let first = commands.len();
+        for part in code.trim().split("&&") {
             if let Some(args) = part.trim().strip_prefix("cargo run --release --") {
-                commands.push(args.split_whitespace().map(str::to_owned).collect());
+                commands.push((args.split_whitespace().map(str::to_owned).collect(), 0));
             }
+        }
+        if comment.contains("exits 1") && commands.len() > first {
+            commands.last_mut().unwrap().1 = 1;
         }
     }
     commands
@@ -55,7 +63,7 @@ fn readme_commands_run_on_a_fresh_checkout() {
         commands.len()
     );
     assert_eq!(
-        commands[0].first().map(String::as_str),
+        commands[0].0.first().map(String::as_str),
         Some("plan"),
         "the README's first command plans"
     );
@@ -64,15 +72,16 @@ fn readme_commands_run_on_a_fresh_checkout() {
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("data"),
         &dir.path().join("data"),
     );
-    for args in &commands {
+    for (args, expected) in &commands {
         let out = Command::new(env!("CARGO_BIN_EXE_wholearm"))
             .args(args)
             .current_dir(dir.path())
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "README command `wholearm {}` exited {:?}\nstdout:\n{}\nstderr:\n{}",
+        assert_eq!(
+            out.status.code(),
+            Some(*expected),
+            "README command `wholearm {}` exited {:?}, the README says {expected}\nstdout:\n{}\nstderr:\n{}",
             args.join(" "),
             out.status.code(),
             String::from_utf8_lossy(&out.stdout),

@@ -96,9 +96,11 @@ fn monte_carlo_json_is_deterministic_at_any_thread_count() {
     }
     // The nominal verdict is still the report's top level.
     assert!(v["passed"].is_boolean());
-    // Exit 0 or 1 by the closed-loop rate against --min-success.
+    // Exit 0 or 1 by the closed-loop rate against --min-success and the
+    // nominal verdict (which includes the mode verdict).
     let rate = mc["closed_loop"]["success_rate"].as_f64().unwrap();
-    assert_eq!(runs[0].status.code(), Some(if rate >= 0.95 { 0 } else { 1 }));
+    let nominal = v["passed"].as_bool().unwrap();
+    assert_eq!(runs[0].status.code(), Some(if rate >= 0.95 && nominal { 0 } else { 1 }));
 }
 
 #[test]
@@ -116,12 +118,27 @@ fn closed_loop_rate_below_min_success_exits_1() {
     let rate = v["monte_carlo"]["closed_loop"]["success_rate"].as_f64().unwrap();
     assert!(rate < 0.95, "closed-loop success {rate} under 50 % torque noise");
     assert_eq!(o.status.code(), Some(1));
-    // The same plan passes a bar it clears.
+    // The same plan clears a bar of 0: then only the nominal verdict decides.
     let o = run(
-        &["verify", "noisy.plan.json", "--monte-carlo", "8", "--min-success", "0"],
+        &[
+            "verify",
+            "noisy.plan.json",
+            "--monte-carlo",
+            "8",
+            "--min-success",
+            "0",
+            "--json",
+        ],
         dir,
     );
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stdout));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let nominal = v["passed"].as_bool().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(if nominal { 0 } else { 1 }),
+        "{}",
+        text(&o.stderr)
+    );
 }
 
 #[test]
@@ -197,7 +214,8 @@ fn given_world_reports_open_and_closed_loop() {
     assert!((w["parameters"]["initial_offset"][0].as_f64().unwrap() - 0.0005).abs() < 1e-12);
     let closed = w["closed_loop"]["success"].as_bool().unwrap();
     assert!(w["open_loop"]["success"].is_boolean());
-    assert_eq!(o.status.code(), Some(if closed { 0 } else { 1 }));
+    let nominal = v["passed"].as_bool().unwrap();
+    assert_eq!(o.status.code(), Some(if closed && nominal { 0 } else { 1 }));
 }
 
 #[test]

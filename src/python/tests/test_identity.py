@@ -38,8 +38,10 @@ def test_verify_report_is_the_cli_json(cli, paper_plan, tmp_path):
     path = tmp_path / "plan.json"
     paper_plan.save(path)
     o = cli("verify", path, "--json")
-    assert o.returncode == 0, o.stderr
     r = wholearm.verify(paper_plan)
+    # Exit 1 exactly when the verdict fails (the paper plan fails the mode
+    # verdict today: README "Known failures").
+    assert o.returncode == (0 if r.passed else 1), o.stderr
     assert r.json() + "\n" == o.stdout
     assert r.to_dict() == json.loads(o.stdout)
     o = cli("verify", path, "--json", "--substeps", "2", "--position-tolerance-m", "0.001")

@@ -153,7 +153,7 @@ class Report:
     max_joint_deviation_rad: float
     steps: int
     substeps: int
-    failures: list[str]
+    failures: list[dict[str, Any]]  # each with "kind" and "message"
     def __getattr__(self, name: str) -> Any: ...
     def to_dict(self) -> dict[str, Any]: ...
     def json(self) -> str:
