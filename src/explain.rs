@@ -2,7 +2,6 @@
 //! cost, how a plan's initial grasp was chosen, and what to change when the
 //! search finds no plan. No I/O; `src/main.rs` prints these.
 
-use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{CostKind, Scenario};
 use wholearm_formats::search::{NodeMode, SearchReport};
 
@@ -18,44 +17,6 @@ pub fn cost_unit(kind: CostKind) -> &'static str {
 /// A cost with its unit, e.g. `89.4353 N²·m²·s`.
 pub fn cost_text(value: f64, kind: CostKind) -> String {
     format!("{value:.4} {}", cost_unit(kind))
-}
-
-/// The true criterion by which `plan`'s initial grasp, rank `rank` (0-based)
-/// of the family, was chosen: the family is ranked by the static grasp's
-/// friction margin, but a search keeps the grasp of the cheapest sequence
-/// (31), which refinement may move to another rank.
-pub fn grasp_criterion(rank: usize, candidates: usize, search: Option<&SearchReport>) -> String {
-    let family = format!(
-        "rank {rank} (0-based) of {candidates} candidates ranked by the friction margin of the static grasp (rank 0: largest)"
-    );
-    match search {
-        None => format!("{family}, given by --grasp"),
-        Some(r) => {
-            let picked = r.chosen.and_then(|i| r.sequences.get(i)).map(|s| s.grasp);
-            let how = match (&r.refinement, picked) {
-                (Some(f), Some(g)) if f.grasp != g => format!(
-                    "the search's cheapest complete sequence (cost (31)) over the {} best-ranked grasps started from grasp {g}; \
-                     refinement found it cheaper from grasp {}",
-                    r.grasps_tried, f.grasp
-                ),
-                _ => format!(
-                    "the start of the cheapest complete sequence (cost (31)) over the {} best-ranked grasps",
-                    r.grasps_tried
-                ),
-            };
-            format!("{family}: {how}")
-        }
-    }
-}
-
-/// Set `plan.initial_grasp.criterion` to [`grasp_criterion`]: the planner
-/// writes the ranking's criterion, which is not why a searched plan starts
-/// where it does.
-pub fn state_grasp_criterion(plan: &mut Plan, rank: usize) {
-    let search = plan.search.clone();
-    if let Some(g) = plan.initial_grasp.as_mut() {
-        g.criterion = grasp_criterion(rank, g.candidates, search.as_ref());
-    }
 }
 
 /// What a failure-table cause means and what a user could change, from the

@@ -377,11 +377,10 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
     let spinner = Spinner::new(QUIET.load(std::sync::atomic::Ordering::Relaxed));
     let planned = plan_scenario_within(&scenario, request, deadline, |r| spinner.show(r));
     spinner.finish();
-    let mut planned = match planned {
+    let planned = match planned {
         Ok(planned) => planned,
         Err(failure) => return plan_failed(&failure, &scenario, args.time_limit),
     };
-    wholearm::explain::state_grasp_criterion(&mut planned.plan, planned.grasp_rank);
     write_output(&args.out, &json_text(&planned.plan))?;
     print_planned(&planned);
     out!(

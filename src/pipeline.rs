@@ -53,11 +53,7 @@ pub fn plan(scenario: &Scenario, request: &PlanRequest) -> Result<Plan, PlanErro
         None => planner_pipeline::PlanRequest::Search,
     };
     match plan_scenario(&scenario, planner_request, |_| {}) {
-        Ok(planned) => {
-            let mut plan = planned.plan;
-            crate::explain::state_grasp_criterion(&mut plan, planned.grasp_rank);
-            Ok(plan)
-        }
+        Ok(planned) => Ok(planned.plan),
         Err(PlanFailure::Input(e)) => Err(e.into()),
         Err(PlanFailure::BadSequence(e)) => Err(FieldError::new("sequence", e).into()),
         Err(PlanFailure::NoSuchGrasp { rank, found }) => {

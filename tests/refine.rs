@@ -25,8 +25,19 @@ fn the_refined_paper_plan_is_no_dearer_and_verifies() {
     assert!(r.cost_after <= r.cost_before, "{} > {}", r.cost_after, r.cost_before);
     assert!(r.evaluations <= scenario.planner.refine_evaluations);
     let p = chosen_plan(&model, &scenario, &grasps, &report, &chosen).unwrap();
-    // The written plan is the refined one, with the refined cost.
+    // The written plan is the refined one, with the refined cost, and it
+    // states why it starts from its grasp (not only how grasps are ranked).
     assert_eq!(p.cost.value, r.cost_after);
+    let criterion = &p.initial_grasp.as_ref().unwrap().criterion;
+    assert!(
+        criterion.starts_with(&format!("rank {} (0-based)", chosen.grasp)),
+        "{criterion}"
+    );
+    assert!(
+        criterion.contains("refinement found it cheaper")
+            == (r.grasp != report.sequences[report.chosen.unwrap()].grasp),
+        "{criterion}"
+    );
     assert_eq!(p.segments.iter().map(|s| s.mode.clone()).collect::<Vec<_>>(), r.modes);
     let v = verify_plan(&p, &VerifySettings::default());
     // Every check but the mode verdict, which the paper plan fails for the

@@ -191,7 +191,7 @@ pub fn plan_scenario_within(
     })?;
     let searched = search.is_some();
     let started = Instant::now();
-    let (plan, run) =
+    let (mut plan, run) =
         run_into_plan(&model, scenario, grasp, grasps.len(), &segments, generator, search).map_err(|f| {
             if searched {
                 PlanFailure::Rerun(f)
@@ -199,6 +199,7 @@ pub fn plan_scenario_within(
                 PlanFailure::SequenceFails(f)
             }
         })?;
+    state_grasp_criterion(&mut plan, rank);
     Ok(Planned {
         plan,
         grasp: grasp.clone(),
@@ -228,4 +229,42 @@ pub fn run_into_plan(
     let run = run_sequence(model, scenario, grasp, segments)?;
     let plan = build_plan(model, scenario, grasp, candidates, &run, generator, search);
     Ok((plan, run))
+}
+
+/// The true criterion by which `plan`'s initial grasp, rank `rank` (0-based)
+/// of the family, was chosen: the family is ranked by the static grasp's
+/// friction margin, but a search keeps the grasp of the cheapest sequence
+/// (31), which refinement may move to another rank.
+pub fn grasp_criterion(rank: usize, candidates: usize, search: Option<&SearchReport>) -> String {
+    let family = format!(
+        "rank {rank} (0-based) of {candidates} candidates ranked by the friction margin of the static grasp (rank 0: largest)"
+    );
+    match search {
+        None => format!("{family}, given by --grasp"),
+        Some(r) => {
+            let picked = r.chosen.and_then(|i| r.sequences.get(i)).map(|s| s.grasp);
+            let how = match (&r.refinement, picked) {
+                (Some(f), Some(g)) if f.grasp != g => format!(
+                    "the search's cheapest complete sequence (cost (31)) over the {} best-ranked grasps started from grasp {g}; \
+                     refinement found it cheaper from grasp {}",
+                    r.grasps_tried, f.grasp
+                ),
+                _ => format!(
+                    "the start of the cheapest complete sequence (cost (31)) over the {} best-ranked grasps",
+                    r.grasps_tried
+                ),
+            };
+            format!("{family}: {how}")
+        }
+    }
+}
+
+/// Set `plan.initial_grasp.criterion` to [`grasp_criterion`] for the plan's
+/// grasp of rank `rank` (the plan file otherwise says only how the family
+/// is ranked, which is not why a searched plan starts where it does).
+pub fn state_grasp_criterion(plan: &mut Plan, rank: usize) {
+    let search = plan.search.clone();
+    if let Some(g) = plan.initial_grasp.as_mut() {
+        g.criterion = grasp_criterion(rank, g.candidates, search.as_ref());
+    }
 }

@@ -662,6 +662,8 @@ pub fn chosen_plan(
         generator,
         Some(report.clone()),
     )?;
+    let mut plan = plan;
+    crate::pipeline::state_grasp_criterion(&mut plan, chosen.grasp);
     Ok(plan)
 }
 
