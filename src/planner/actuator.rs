@@ -21,13 +21,10 @@
 //! the joint whose limit the unlimited optimum exceeds most (relative to
 //! its limit).
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
-};
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::contact_mode::{ContactKind, Mode};
+use crate::force_qp::{clarabel_qp, cone_rows};
 use crate::inverse::Failure;
 use crate::model::Model;
 
@@ -108,52 +105,16 @@ pub fn forces_qp(
     extra: Vec<(Vec<f64>, f64)>,
 ) -> Result<DVector<f64>, Failure> {
     let k = G_Amu.ncols();
-    let infeasible = || Failure::FrictionCone {
-        link: wholearm_formats::scenario::LinkRef { finger: 0, link: 0 },
-    };
     // Inequalities r·f ≤ b: the friction rows of (14), then `extra`.
-    let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
-    let mut at = 0;
-    for &kind in kinds {
-        let mut r = vec![0.0; k];
-        r[at] = -1.0;
-        rows.push((r, 0.0));
-        if kind == ContactKind::Rolling {
-            for sign in [1.0, -1.0] {
-                let mut r = vec![0.0; k];
-                r[at] = -mu_r;
-                r[at + 1] = sign;
-                rows.push((r, 0.0));
-            }
-            at += 2;
-        } else {
-            at += 1;
-        }
+    let mut rows = cone_rows(kinds, k, mu_r);
+    let mut rhs = vec![0.0; rows.len()];
+    for (r, b) in extra {
+        rows.push(r);
+        rhs.push(b);
     }
-    rows.extend(extra);
-    let mut all: Vec<Vec<f64>> = (0..3).map(|i| G_Amu.row(i).iter().copied().collect()).collect();
-    all.extend(rows.iter().map(|(r, _)| r.clone()));
-    let a = CscMatrix::from(all.iter().map(|r| r.iter()));
-    let mut b = vec![wrench[0], wrench[1], wrench[2]];
-    b.extend(rows.iter().map(|(_, rhs)| *rhs));
-    let p = CscMatrix::identity(k);
-    let cones: [SupportedConeT<f64>; 2] = [ZeroConeT(3), NonnegativeConeT(rows.len())];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .expect("valid clarabel settings");
-    let mut solver =
-        DefaultSolver::new(&p, &vec![0.0; k], &a, &b, &cones, settings).map_err(|e| Failure::QpFailed {
-            status: format!("{e:?}"),
-        })?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(DVector::from_vec(solver.solution.x.clone())),
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(infeasible()),
-        s => Err(Failure::QpFailed {
-            status: format!("{s:?}"),
-        }),
-    }
+    clarabel_qp(G_Amu, wrench, &rows, &rhs)?.ok_or(Failure::FrictionCone {
+        link: wholearm_formats::scenario::LinkRef { finger: 0, link: 0 },
+    })
 }
 
 #[cfg(test)]

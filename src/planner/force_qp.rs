@@ -178,32 +178,55 @@ pub fn contact_forces(
     if eq_residual <= LEAST_NORM_RESIDUAL * (1.0 + wrench.norm()) && violation.iter().all(|&v| v <= 0.0) {
         return Ok(f0);
     }
-    // Inequalities A_in f ≤ 0.
-    let mut rows: Vec<Vec<f64>> = Vec::new();
-    let mut row = 0;
-    for c in &mode.contacts {
+    let kinds: Vec<ContactKind> = mode.contacts.iter().map(|c| c.kind).collect();
+    let rows = cone_rows(&kinds, k, mu_r);
+    match clarabel_qp(G_Amu, wrench, &rows, &vec![0.0; rows.len()])? {
+        Some(x) => Ok(polish(G_Amu, wrench, &rows, x)),
+        None => Err(Failure::FrictionCone {
+            link: mode.contacts[worst_index(&violation)].link,
+        }),
+    }
+}
+
+/// The friction rows (14) as inequalities `r·f ≤ 0` over `f_A` (length `k`),
+/// for contacts of the kinds `kinds` in row order: `−f_N ≤ 0`, and for a
+/// rolling contact `f_T − μ_r f_N ≤ 0`, `−f_T − μ_r f_N ≤ 0`.
+pub(crate) fn cone_rows(kinds: &[ContactKind], k: usize, mu_r: f64) -> Vec<Vec<f64>> {
+    let mut rows = Vec::new();
+    let mut at = 0;
+    for &kind in kinds {
         let mut r = vec![0.0; k];
-        r[row] = -1.0;
+        r[at] = -1.0;
         rows.push(r);
-        if c.kind == ContactKind::Rolling {
-            let mut up = vec![0.0; k];
-            up[row + 1] = 1.0;
-            up[row] = -mu_r;
-            let mut lo = vec![0.0; k];
-            lo[row + 1] = -1.0;
-            lo[row] = -mu_r;
-            rows.push(up);
-            rows.push(lo);
-            row += 2;
+        if kind == ContactKind::Rolling {
+            for sign in [1.0, -1.0] {
+                let mut r = vec![0.0; k];
+                r[at] = -mu_r;
+                r[at + 1] = sign;
+                rows.push(r);
+            }
+            at += 2;
         } else {
-            row += 1;
+            at += 1;
         }
     }
+    rows
+}
+
+/// `min ½ fᵀf` s.t. `G_Amu f = wrench`, `rows[i]·f ≤ rhs[i]`, by clarabel.
+/// `Some(f)` when solved, `None` when (almost) primal infeasible.
+pub(crate) fn clarabel_qp(
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+    rows: &[Vec<f64>],
+    rhs: &[f64],
+) -> Result<Option<DVector<f64>>, Failure> {
+    let k = G_Amu.ncols();
     let mut all: Vec<Vec<f64>> = (0..3).map(|i| G_Amu.row(i).iter().copied().collect()).collect();
     all.extend(rows.iter().cloned());
     let a = CscMatrix::from(all.iter().map(|r| r.iter()));
     let mut b = vec![wrench[0], wrench[1], wrench[2]];
-    b.extend(std::iter::repeat_n(0.0, rows.len()));
+    b.extend_from_slice(rhs);
     let p = CscMatrix::identity(k);
     let cones: [SupportedConeT<f64>; 2] = [ZeroConeT(3), NonnegativeConeT(rows.len())];
     let settings = DefaultSettingsBuilder::default()
@@ -216,13 +239,8 @@ pub fn contact_forces(
         })?;
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {
-            let x = DVector::from_vec(solver.solution.x.clone());
-            Ok(polish(G_Amu, wrench, &rows, x))
-        }
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(Failure::FrictionCone {
-            link: mode.contacts[worst_index(&violation)].link,
-        }),
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(Some(DVector::from_vec(solver.solution.x.clone()))),
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(None),
         s => Err(Failure::QpFailed {
             status: format!("{s:?}"),
         }),
