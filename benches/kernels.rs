@@ -97,11 +97,7 @@ fn workload(c: &mut Criterion) {
     // One instant: a one-step segment at the start of the first segment
     // (pass 1 and pass 2 of the inverse problem for one step).
     let steps = 100;
-    let spec = SegmentSpec {
-        k0: first.k0,
-        k1: first.k0 + steps,
-        mode: first.mode.clone(),
-    };
+    let spec = SegmentSpec::new(first.k0, first.k0 + steps, first.mode.clone());
     c.bench_function("inverse/instant (100-step segment / 100)", |b| {
         b.iter_custom(|iters| {
             let t = std::time::Instant::now();

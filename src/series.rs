@@ -88,6 +88,7 @@ pub fn series_of(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> S
         stick_velocity_m_s: settings.stick_velocity_m_s,
         mode_tolerance: settings.mode_tolerance,
         check_pmatrix: true,
+        open_gap_step_s: h,
     };
     let mu = plan.scenario.friction;
     let mut fw = Forward::new(VerifyModel::new(&plan.scenario));

@@ -211,14 +211,9 @@ fn sabotaged_paper_plans_fail_verification_with_reasons() {
     let good = chosen_plan(&model, &scenario, &grasps, &report, &chosen).expect("the chosen sequence reruns");
     let settings = VerifySettings::default();
     let r = verify_plan(&good, &settings);
-    // Every check but the mode verdict: the paper plan's object touches the
-    // palm 18 ms before its planned arrival there (issue 14, open), so the
-    // sabotages below are asserted to add a failure of another kind.
-    assert!(
-        r.failures.iter().all(|f| f.is_mode()),
-        "the unsabotaged plan fails: {:?}",
-        r.failures
-    );
+    // The unsabotaged plan passes in full (the mode verdict too, issue 14);
+    // each sabotage below must add a failure that is not only a mode one.
+    assert!(r.passed, "the unsabotaged plan fails: {:?}", r.failures);
     let n = good.tau.len();
     let mut rng_state = 0x2545_f491_4f6c_dd1du64;
     let mut noise = move || {

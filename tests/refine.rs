@@ -40,13 +40,7 @@ fn the_refined_paper_plan_is_no_dearer_and_verifies() {
     );
     assert_eq!(p.segments.iter().map(|s| s.mode.clone()).collect::<Vec<_>>(), r.modes);
     let v = verify_plan(&p, &VerifySettings::default());
-    // Every check but the mode verdict, which the paper plan fails for the
-    // palm touch before its planned arrival (issue 14, open).
-    assert!(
-        v.reached && v.failures.iter().all(|f| f.is_mode()),
-        "the refined plan fails verification: {:?}",
-        v.failures
-    );
+    assert!(v.passed, "the refined plan fails verification: {:?}", v.failures);
 }
 
 #[test]
@@ -64,14 +58,7 @@ fn refinement_off_writes_the_search_choice() {
 fn two_segments(model: &Model, k: usize) -> Vec<SegmentSpec> {
     let a = Mode::parse("R1R2", model).unwrap();
     let b = Mode::parse("S1.1S1R2", model).unwrap();
-    vec![
-        SegmentSpec { k0: 0, k1: k, mode: a },
-        SegmentSpec {
-            k0: k,
-            k1: 2000,
-            mode: b,
-        },
-    ]
+    vec![SegmentSpec::new(0, k, a), SegmentSpec::new(k, 2000, b)]
 }
 
 #[test]

@@ -44,6 +44,11 @@ const LIBRARY: &[(&str, Feature)] = &[
     ("upright_turn_mu03.json", Feature::GeneratedPath),
 ];
 
+/// The README's "Known failures": plans that fail the mode verdict alone
+/// (three_links: its sliding segment drifts the open-loop rollout 0.1 mm and
+/// the object touches the palm 14 ms early).
+const KNOWN_MODE_FAILURES: &[&str] = &["three_links.json"];
+
 fn load(file: &str) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(file);
     Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap_or_else(|e| panic!("{file}: {e}"))
@@ -90,14 +95,12 @@ fn library_scenarios_plan_and_verify() {
             r.final_position_error_m,
             r.final_angle_error_deg
         );
-        // A goal on the palm: the open-loop rollout touches the palm some
-        // 20–70 ms before the planned arrival there, which the mode verdict
-        // fails (issue 14, open; README "Known failures"). Such plans must
-        // pass every other check; every other plan passes in full.
-        let ends_on_palm = p.states.last().is_some_and(|s| s.contacts.iter().any(|c| c.is_palm()));
-        if ends_on_palm {
+        // The README's "Known failures" (issue 14): these plans fail the mode
+        // verdict and nothing else; every other plan passes in full. A known
+        // failure that starts to pass must leave this list (and the README).
+        if KNOWN_MODE_FAILURES.contains(&file) {
             assert!(
-                r.failures.iter().all(|f| f.is_mode()),
+                !r.passed && r.failures.iter().all(|f| f.is_mode()),
                 "{file}: verification {:?}",
                 r.failures
             );
@@ -181,11 +184,7 @@ fn spin_disk_cannot_be_done_by_rolling() {
     let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
     assert!(grasps.len() >= 10, "{} grasps", grasps.len());
     let nominal = NominalTrajectory::new(&scenario.task, scenario.planner.nominal);
-    let spec = SegmentSpec {
-        k0: 0,
-        k1: scenario.n_steps(),
-        mode: Mode::parse("R1R2", &model).unwrap(),
-    };
+    let spec = SegmentSpec::new(0, scenario.n_steps(), Mode::parse("R1R2", &model).unwrap());
     for (g, grasp) in grasps.iter().enumerate() {
         let start = grasp.state(scenario.task.start.to_q());
         let f = run_one(&model, &scenario, &nominal, &spec, &start)

@@ -160,7 +160,9 @@ fn a_point_that_panics_or_hangs_is_recorded_and_the_rest_go_on() {
         "{csv}"
     );
 
-    let sweep = small_sweep(dir.path(), r#""point_time_limit_s": 1.5,"#);
+    // The hung point never ends; the limit only has to exceed an honest
+    // point's planning time with room for a loaded machine.
+    let sweep = small_sweep(dir.path(), r#""point_time_limit_s": 5,"#);
     let out = dir.path().join("out_hang");
     run(&sweep, &out, "2", &[("WHOLEARM_SWEEP_FAULT", "hang:2")]);
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();

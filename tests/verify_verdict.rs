@@ -117,18 +117,15 @@ fn the_rapier_verdict_sets_the_exit_code() {
     assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
     assert!(stdout(&o).contains("rapier verdict: PASSED"), "{}", stdout(&o));
     assert!(stdout(&o).contains("slip where the plan rolls: rapier "));
-    // spin_disk (seed 1): the verifier passes it, but in rapier (tracked)
-    // finger 2's first link closes 24 ms after its planned touch at 1.471 s
+    // The paper plan (seed 1): the verifier passes it, but in rapier
+    // (tracked) link 1.1 touches the object 20 ms at 0.925 s, before its
+    // planned touch at 1.001 s, where it grazes the object within microns
     // (measured): a rapier disagreement, exit 1, named.
-    let scenario = data("spin_disk.json");
-    let o = run(
-        &["plan", scenario.to_str().unwrap(), "--out", "spin.json", "--quiet"],
-        dir.path(),
-    );
+    let o = run(&["plan", "--out", "paper.json", "--quiet"], dir.path());
     assert_eq!(o.status.code(), Some(0));
-    let o = run(&["verify", "spin.json"], dir.path());
+    let o = run(&["verify", "paper.json"], dir.path());
     assert_eq!(o.status.code(), Some(0), "the verifier passes it: {}", stdout(&o));
-    let o = run(&["verify", "spin.json", "--reference", "rapier", "--json"], dir.path());
+    let o = run(&["verify", "paper.json", "--reference", "rapier", "--json"], dir.path());
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["passed"], true);
     let verdict = &r["reference"]["verdict"];
@@ -143,13 +140,13 @@ fn the_rapier_verdict_sets_the_exit_code() {
     assert!(
         messages
             .iter()
-            .any(|m| m.contains("planned contact of link 2.1 lost at 1.471")),
+            .any(|m| m.contains("unplanned contact of link 1.1 at 0.925")),
         "{messages:?}"
     );
-    let o = run(&["verify", "spin.json", "--reference", "rapier"], dir.path());
+    let o = run(&["verify", "paper.json", "--reference", "rapier"], dir.path());
     assert_eq!(o.status.code(), Some(1));
     assert!(
-        stdout(&o).contains("spin.json: PASSED") && stdout(&o).contains("rapier verdict: FAILED"),
+        stdout(&o).contains("paper.json: PASSED") && stdout(&o).contains("rapier verdict: FAILED"),
         "{}",
         stdout(&o)
     );

@@ -76,6 +76,18 @@ pub struct Segment {
     pub t1_s: f64,
     /// The mode, e.g. `R1R2` or `S1R2` (syntax: [`crate::mode`]).
     pub mode: ModeLabel,
+    /// How far along the nominal path, in s of path time, the segment's
+    /// start and end poses lie past `t0_s` and `t1_s`; written only when not
+    /// both zero: the planner moves the pose of a whole-arm touch by a
+    /// fraction of a step so that the link meets the object exactly. Read by
+    /// the controller (the planned motion); the verifier ignores it.
+    #[serde(default, skip_serializing_if = "is_zero_shift")]
+    pub pose_shift_s: [f64; 2],
+}
+
+/// Whether both pose shifts are zero (then not written).
+fn is_zero_shift(shift: &[f64; 2]) -> bool {
+    shift == &[0.0, 0.0]
 }
 
 /// A planned state at a time, with the planned contact forces.
@@ -293,6 +305,15 @@ impl Plan {
             }
             if k1 <= k0 {
                 return Err(FieldError::new(format!("{f}.t1_s"), "must be after t0_s"));
+            }
+            if s.pose_shift_s
+                .iter()
+                .any(|x| !x.is_finite() || x.abs() > s.t1_s - s.t0_s)
+            {
+                return Err(FieldError::new(
+                    format!("{f}.pose_shift_s"),
+                    "must be finite and no longer than the segment",
+                ));
             }
             s.mode
                 .check(&lpf)

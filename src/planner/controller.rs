@@ -453,7 +453,8 @@ pub fn planned_object_motion(plan: &Plan) -> Vec<PlannedObjectStep> {
     let mut out = Vec::with_capacity(plan.tau.len());
     for s in &plan.segments {
         let (k0, k1) = ((s.t0_s / dt).round() as usize, (s.t1_s / dt).round() as usize);
-        let traj = RestToRest::new(&nominal, k0 as f64 * dt, k1 as f64 * dt);
+        let (t0, t1) = (k0 as f64 * dt, k1 as f64 * dt);
+        let traj = RestToRest::between_poses(&nominal, t0, t1, [t0 + s.pose_shift_s[0], t1 + s.pose_shift_s[1]]);
         for k in k0..k1 {
             let next = traj.at_step(k + 1 - k0, k1 - k0);
             let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - q[i]) / (dt * dt) - q_dot[i] / dt);

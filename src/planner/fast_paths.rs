@@ -306,7 +306,7 @@ proptest! {
         n in 2usize..400, j in 0usize..400, t0 in 0.0f64..2.0, len in 0.05f64..1.0,
     ) {
         use crate::trajectory::RestToRest;
-        let seg = RestToRest { t0, t1: t0 + len, q0, q1, along: None };
+        let seg = RestToRest { t0, t1: t0 + len, q0, q1, along: None, u: [t0, t0 + len] };
         let j = j % (n + 1);
         let t = t0 + len * (j.min(n - 1) as f64 / (n - 1) as f64);
         let (a, b) = (seg.at_step(j, n), seg.at(t));

@@ -302,8 +302,10 @@ const SLIP_REL: f64 = 1e-2;
 /// See [`SLIP_EPS`]; ten times below the verifier's default stick speed.
 const SLIP_EPS_MAX: f64 = 1e-6;
 /// A contact whose gap exceeds this at a segment's start is closed along the
-/// segment's blend, m (see [`GapSteering`]).
-const OPEN_GAP: f64 = 1e-9;
+/// segment's blend, m (see [`GapSteering`]); at most this, it counts as
+/// closed. A whole-arm touch is closed to within it
+/// ([`crate::sequence::close_touch`]).
+pub const OPEN_GAP: f64 = 1e-9;
 /// Largest slip speed a sliding contact may inherit at a segment's start and
 /// still take its direction from the motion that follows, m/s: the
 /// verifier's default stick speed, below which a contact may stick or slide
@@ -838,6 +840,24 @@ pub fn run_segment(problem: &SegmentProblem, start: &HandObjectState) -> Result<
         run_segment_with::<StackRow>(problem, start)
     } else {
         run_segment_with::<DVector<f64>>(problem, start)
+    }
+}
+
+/// The kinematic pass of [`run_segment`] alone (stage 1: contact
+/// kinematics, geometry checks, joint accelerations (33), integration):
+/// the end state, or the first kinematic failure. Cheaper than the whole
+/// run where only the end pose matters (closing a whole-arm touch,
+/// [`crate::sequence::close_touch`]); the conditions (22)–(28) are not
+/// checked.
+pub fn segment_end_state(problem: &SegmentProblem, start: &HandObjectState) -> Result<HandObjectState, TimedFailure> {
+    fn end<J: JacobianRow>(problem: &SegmentProblem, start: &HandObjectState) -> Result<HandObjectState, TimedFailure> {
+        let mut solver = InverseInstant::<J>::new(problem.model, problem.settings, problem.mode, problem.sides);
+        kinematic_pass(problem, &mut solver, start).map(|(_, end)| end)
+    }
+    if problem.model.n_joints <= StackRow::CAPACITY {
+        end::<StackRow>(problem, start)
+    } else {
+        end::<DVector<f64>>(problem, start)
     }
 }
 

@@ -41,7 +41,7 @@ use crate::model::Model;
 use crate::path::{generated_path, with_via_poses};
 use crate::pipeline::{run_into_plan, search_generator};
 use crate::refine::refine;
-use crate::sequence::{SegmentSpec, SequenceFailure, run_one};
+use crate::sequence::{SegmentSpec, SequenceFailure, close_touch, run_one};
 use crate::trajectory::NominalTrajectory;
 
 /// The chosen sequence, ready to be run into a plan.
@@ -106,10 +106,11 @@ fn try_mode(
     mode: &Mode,
     k1: usize,
 ) -> Try {
+    // The subgoal's pose may lie off the step grid (a closed touch).
+    let start_shift = node.segment.as_ref().map_or(0.0, |s| s.pose_shift_s[1]);
     let spec = SegmentSpec {
-        k0: node.k,
-        k1,
-        mode: mode.clone(),
+        pose_shift_s: [start_shift, 0.0],
+        ..SegmentSpec::new(node.k, k1, mode.clone())
     };
     let first = match run_one(model, scenario, nominal, &spec, &node.state) {
         Ok(out) => return Try::Reached(spec, Box::new(out), None),
@@ -126,9 +127,8 @@ fn try_mode(
     while hi > lo + 1 {
         let mid = (lo + hi) / 2;
         let spec = SegmentSpec {
-            k0: node.k,
             k1: mid,
-            mode: mode.clone(),
+            ..spec.clone()
         };
         match run_one(model, scenario, nominal, &spec, &node.state) {
             Ok(out) => {
@@ -149,6 +149,7 @@ fn try_mode(
         let (k_goal, min_steps) = (scenario.n_steps(), min_segment_steps(&scenario.planner));
         if gap <= scenario.planner.touch_tolerance_m {
             if segment_ends_ok(spec.k0, spec.k1, k_goal, min_steps) {
+                let (spec, out) = close_touch(model, scenario, nominal, spec, out, &node.state, link);
                 return Try::Reached(spec, Box::new(out), Some(link));
             }
             failures.push(TimedFailure {

@@ -41,7 +41,7 @@ use crate::inverse::{HandObjectState, SegmentOutcome};
 use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
-use crate::sequence::{SegmentSpec, run_one};
+use crate::sequence::{SegmentSpec, close_touch, run_one};
 use crate::trajectory::NominalTrajectory;
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
@@ -136,7 +136,10 @@ pub fn evaluate(
     let mut state = grasp.state(scenario.task.start.to_q());
     let mut contacts: Vec<LinkRef> = grasp.links.clone();
     let mut cost = 0.0;
+    // The path time by which the current subgoal's pose is off the grid.
+    let mut shift = 0.0;
     for j in 0..segs.len() {
+        segs[j].pose_shift_s = [shift, 0.0];
         let links = segs[j].mode.links();
         if contacts.iter().any(|l| !links.contains(l)) {
             return Err(Rejection::Infeasible { segment: j });
@@ -162,6 +165,8 @@ pub fn evaluate(
                     .ok_or(Rejection::Infeasible { segment: j })?;
                 segs[j].k1 = k1;
                 segs[j + 1].k0 = k1;
+                let (closed, out) = close_touch(model, scenario, nominal, segs[j].clone(), out, &state, *link);
+                segs[j] = closed;
                 out
             }
             _ => {
@@ -169,6 +174,7 @@ pub fn evaluate(
             }
         };
         cost += segment_cost(scenario.planner.cost, &out);
+        shift = segs[j].pose_shift_s[1];
         state = out.end;
     }
     let (k_goal, min_steps) = (scenario.n_steps(), min_segment_steps(&scenario.planner));
@@ -202,9 +208,9 @@ fn end_at_touch(
     let s = &segs[j];
     let run = |k1: usize| {
         let spec = SegmentSpec {
-            k0: s.k0,
             k1,
-            mode: s.mode.clone(),
+            pose_shift_s: [s.pose_shift_s[0], 0.0],
+            ..s.clone()
         };
         run_one(model, scenario, nominal, &spec, state)
     };
@@ -469,11 +475,7 @@ mod tests {
     use crate::contact_mode::Mode;
 
     fn seg(k0: usize, k1: usize, mode: &Mode) -> SegmentSpec {
-        SegmentSpec {
-            k0,
-            k1,
-            mode: mode.clone(),
-        }
+        SegmentSpec::new(k0, k1, mode.clone())
     }
 
     #[test]

@@ -15,10 +15,12 @@ use wholearm_formats::scenario::{CostKind, LinkRef, Scenario};
 use wholearm_formats::search::SearchReport;
 
 use crate::contact_mode::{ContactKind, Mode};
+use crate::geometry::link_object_distance;
 use crate::geometry::{contact_kinematics, contact_side};
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{
-    Body, Failure, HandObjectState, SegmentOutcome, SegmentProblem, SegmentStats, StepRecord, TimedFailure, run_segment,
+    Body, Failure, HandObjectState, OPEN_GAP, SegmentOutcome, SegmentProblem, SegmentStats, StepRecord, TimedFailure,
+    run_segment, segment_end_state,
 };
 use crate::model::Model;
 use crate::palm::{StaticContact, palm_contact, static_forces, touches_palm};
@@ -37,6 +39,31 @@ pub struct SegmentSpec {
     pub k1: usize,
     /// The mode.
     pub mode: Mode,
+    /// How far along the nominal path, in s of path time, the segment's
+    /// start and end poses lie past `k0·dt` and `k1·dt`: zero, except at a
+    /// whole-arm touch, whose subgoal pose is moved by a fraction of a step
+    /// so that the link meets the object exactly ([`close_touch`]).
+    pub pose_shift_s: [f64; 2],
+}
+
+impl SegmentSpec {
+    /// Steps `k0..k1` in `mode`, with its poses on the step grid.
+    pub fn new(k0: usize, k1: usize, mode: Mode) -> Self {
+        Self {
+            k0,
+            k1,
+            mode,
+            pose_shift_s: [0.0; 2],
+        }
+    }
+
+    /// The path times of its start and end poses, s.
+    pub fn pose_times(&self, dt: f64) -> [f64; 2] {
+        [
+            self.k0 as f64 * dt + self.pose_shift_s[0],
+            self.k1 as f64 * dt + self.pose_shift_s[1],
+        ]
+    }
 }
 
 /// Parse `T0:T1:MODE,…` for `scenario`; times must fall on whole steps,
@@ -83,7 +110,7 @@ pub fn parse_sequence(spec: &str, scenario: &Scenario, model: &Model) -> Result<
         }
         let mode =
             Mode::parse(fields[2], model).map_err(|e| format!("segment {}: mode '{}': {e}", i + 1, fields[2]))?;
-        out.push(SegmentSpec { k0, k1, mode });
+        out.push(SegmentSpec::new(k0, k1, mode));
     }
     match out.last() {
         Some(s) if s.k1 == n => Ok(out),
@@ -133,8 +160,33 @@ pub fn run_one(
     spec: &SegmentSpec,
     start: &HandObjectState,
 ) -> Result<SegmentOutcome, TimedFailure> {
+    with_problem(model, scenario, nominal, spec, start, |p| run_segment(p, start))
+}
+
+/// [`run_one`]'s kinematic pass alone: the end state
+/// ([`segment_end_state`]).
+fn end_state_of(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    spec: &SegmentSpec,
+    start: &HandObjectState,
+) -> Result<HandObjectState, TimedFailure> {
+    with_problem(model, scenario, nominal, spec, start, |p| segment_end_state(p, start))
+}
+
+/// The [`SegmentProblem`] of `spec` from `start` (the contacts' sides from
+/// the state, the object rest-to-rest along the nominal path), given to `f`.
+fn with_problem<T>(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    spec: &SegmentSpec,
+    start: &HandObjectState,
+    f: impl FnOnce(&SegmentProblem) -> T,
+) -> T {
     let dt = scenario.planner.dt_s;
-    let traj = RestToRest::new(nominal, spec.k0 as f64 * dt, spec.k1 as f64 * dt);
+    let traj = RestToRest::between_poses(nominal, spec.k0 as f64 * dt, spec.k1 as f64 * dt, spec.pose_times(dt));
     let sides: Vec<f64> = spec
         .mode
         .links()
@@ -151,7 +203,90 @@ pub fn run_one(
         k0: spec.k0,
         k1: spec.k1,
     };
-    run_segment(&problem, start)
+    f(&problem)
+}
+
+/// The gap a closed whole-arm touch aims at, m: half of [`OPEN_GAP`], so
+/// that the contact counts as closed at the next segment's start and the
+/// link is still clear of the object (gap > 0) in the segment that ends at
+/// the touch.
+const TOUCH_TARGET_GAP_M: f64 = 0.5 * OPEN_GAP;
+
+/// Secant iterations of [`close_touch`] (each one run of the segment).
+const TOUCH_ITERATIONS: usize = 6;
+
+/// Close a whole-arm touch exactly (issue 14). Segment `spec` from `start`
+/// ended, with outcome `out`, where `link` touches the object at rest
+/// within `touch_tolerance_m`, on the step grid; the gap left there (up to
+/// 0.1 mm) would make the next segment plan force on `link` across a gap,
+/// which no forward simulation reproduces: the link would meet the object
+/// only some milliseconds later and the object would drift off the plan.
+/// So the segment's end pose is moved along the nominal path by a fraction
+/// of a step ([`SegmentSpec::pose_shift_s`]), found by the secant method on
+/// the end gap as a function of that pose's path time, until the link ends
+/// within [`OPEN_GAP`] of the object (aiming at [`TOUCH_TARGET_GAP_M`]).
+/// Each trial is a full run of the segment with every check of the search;
+/// a trial that fails (the link touching before the end) is drawn back
+/// halfway to the last feasible one. Returns the moved segment and its
+/// outcome, or `spec` and `out` unchanged when the gap is already closed or
+/// no closed end is found within [`TOUCH_ITERATIONS`] runs.
+pub fn close_touch(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    spec: SegmentSpec,
+    out: SegmentOutcome,
+    start: &HandObjectState,
+    link: LinkRef,
+) -> (SegmentSpec, SegmentOutcome) {
+    let gap = |end: &HandObjectState| link_object_distance(model, link, end.q, &end.theta);
+    let g0 = gap(&out.end);
+    if g0 <= OPEN_GAP || g0 > scenario.planner.touch_tolerance_m {
+        return (spec, out);
+    }
+    let dt = scenario.planner.dt_s;
+    let shifted = |shift: f64| SegmentSpec {
+        pose_shift_s: [spec.pose_shift_s[0], shift],
+        ..spec.clone()
+    };
+    // The end gap at an end-pose shift, from the kinematic pass alone.
+    let end_gap = |shift: f64| end_state_of(model, scenario, nominal, &shifted(shift), start).map(|e| gap(&e));
+    // Two feasible points: the grid end and half a step back along the path.
+    let s_a0 = spec.pose_shift_s[1];
+    let mut a = (s_a0, g0);
+    let Ok(g_b) = end_gap(s_a0 - 0.5 * dt) else {
+        return (spec, out);
+    };
+    let mut b = (s_a0 - 0.5 * dt, g_b);
+    for _ in 0..TOUCH_ITERATIONS {
+        let slope = (a.1 - b.1) / (a.0 - b.0);
+        if !slope.is_finite() || slope == 0.0 {
+            break;
+        }
+        let mut next = (a.0 + (TOUCH_TARGET_GAP_M - a.1) / slope).clamp(s_a0 - 10.0 * dt, s_a0 + 10.0 * dt);
+        let g = match end_gap(next) {
+            Ok(g) => g,
+            // Past the touch: back halfway toward the last feasible end.
+            Err(_) => {
+                next = 0.5 * (next + a.0);
+                match end_gap(next) {
+                    Ok(g) => g,
+                    Err(_) => break,
+                }
+            }
+        };
+        if g > 0.0 && g <= OPEN_GAP {
+            // Closed: the whole run, with every condition of the search.
+            let closed = shifted(next);
+            return match run_one(model, scenario, nominal, &closed, start) {
+                Ok(o) => (closed, o),
+                Err(_) => (spec, out),
+            };
+        }
+        b = a;
+        a = (next, g);
+    }
+    (spec, out)
 }
 
 /// Run `segments` in order from the initial grasp.
@@ -172,7 +307,8 @@ pub fn run_sequence(
         stats: SegmentStats::EMPTY,
     };
     let mut contacts: Vec<LinkRef> = grasp.links.clone();
-    for (i, spec) in segments.iter().enumerate() {
+    for i in 0..segments.len() {
+        let spec = run.segments[i].clone();
         let fail = |failure| SequenceFailure {
             segment: i,
             mode: spec.mode.label(model),
@@ -185,8 +321,19 @@ pub fn run_sequence(
                 failure: Failure::NewContact { link: *missing },
             }));
         }
+        let mut out = run_one(model, scenario, &nominal, &spec, &state).map_err(fail)?;
+        // A touch that the next segment makes a contact is closed exactly
+        // (a no-op for the search's own sequences, which come closed).
+        let added: Vec<LinkRef> = run.segments.get(i + 1).map_or_else(Vec::new, |next| {
+            next.mode.links().into_iter().filter(|l| !links.contains(l)).collect()
+        });
+        if let [link] = added[..] {
+            let (closed, closed_out) = close_touch(model, scenario, &nominal, spec.clone(), out, &state, link);
+            out = closed_out;
+            run.segments[i + 1].pose_shift_s[0] = closed.pose_shift_s[1];
+            run.segments[i] = closed;
+        }
         contacts = links;
-        let out = run_one(model, scenario, &nominal, spec, &state).map_err(fail)?;
         state = out.end.clone();
         run.cost_tau_squared += out.cost_tau_squared;
         run.cost_abs_power += out.cost_abs_power;
@@ -333,6 +480,7 @@ pub fn build_plan(
                 t0_s: s.k0 as f64 * dt,
                 t1_s: s.k1 as f64 * dt,
                 mode: s.mode.label(model),
+                pose_shift_s: s.pose_shift_s,
             })
             .collect(),
         states,

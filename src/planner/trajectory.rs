@@ -108,17 +108,29 @@ pub struct RestToRest<'a> {
     pub q1: [f64; 3],
     /// The path through via-poses the segment follows; `None`: straight.
     pub along: Option<&'a NominalTrajectory>,
+    /// The path times of the end poses, s: `q0 = q̃(u0)`, `q1 = q̃(u1)`
+    /// (used on a path through via-poses). They equal `t0`, `t1` except at
+    /// a whole-arm touch, whose pose lies a fraction of a step along the
+    /// path ([`crate::sequence::SegmentSpec::pose_shift_s`]).
+    pub u: [f64; 2],
 }
 
 impl<'a> RestToRest<'a> {
     /// The segment of `nominal` over `[t0, t1]`.
     pub fn new(nominal: &'a NominalTrajectory, t0: f64, t1: f64) -> Self {
+        Self::between_poses(nominal, t0, t1, [t0, t1])
+    }
+
+    /// The segment over `[t0, t1]` from the path's pose at time `u[0]` to
+    /// its pose at time `u[1]` (a touch's pose off the step grid).
+    pub fn between_poses(nominal: &'a NominalTrajectory, t0: f64, t1: f64, u: [f64; 2]) -> Self {
         Self {
             t0,
             t1,
-            q0: nominal.at(t0),
-            q1: nominal.at(t1),
+            q0: nominal.at(u[0]),
+            q1: nominal.at(u[1]),
             along: (!nominal.is_straight()).then_some(nominal),
+            u,
         }
     }
 
@@ -143,7 +155,7 @@ impl<'a> RestToRest<'a> {
             None => std::array::from_fn(|i| self.q0[i] + (self.q1[i] - self.q0[i]) * s),
             Some(_) if s <= 0.0 => self.q0,
             Some(_) if s >= 1.0 => self.q1,
-            Some(path) => path.at(self.t0 + (self.t1 - self.t0) * s),
+            Some(path) => path.at(self.u[0] + (self.u[1] - self.u[0]) * s),
         }
     }
 }
@@ -160,6 +172,7 @@ mod tests {
             q0: [0.0, 0.3, 0.2],
             q1: [0.1, 0.2, 0.0],
             along: None,
+            u: [0.0, 0.3],
         };
         let n = 300;
         assert_eq!(seg.at_step(0, n), seg.q0);

@@ -144,7 +144,28 @@ pub struct ForwardOptions {
     pub mode_tolerance: f64,
     /// Form `A` (21) of the realised mode and test the P-matrix property [true].
     pub check_pmatrix: bool,
+    /// Step `h` of the rollout, s, for the open-gap rule of the gap
+    /// stabilisation; 0 switches the rule off [0]. An *open* contact (gap
+    /// above [`CLOSED_GAP_M`], and no normal force at the previous instant
+    /// of a warm-started rollout, [`Forward::set_warm_start`]; a contact that
+    /// carries force is a persistent one, its gap held by the Baumgarte law
+    /// alone, as before) whose Baumgarte term `2ω v_N + ω² d` is
+    /// negative (it approaches faster than the critically damped closing)
+    /// would otherwise be pulled shut across its gap: a force before the
+    /// bodies meet. With the rule it gets `s_N = max(2ω v_N + ω² d,
+    /// (d + h v_N)/h²)` instead, so the LCP pushes only when the motion
+    /// would close the gap within the step (`d + h v_N + h² a_N < 0`), and
+    /// then by the softer of the two laws (Baumgarte, or meeting exactly at
+    /// the end of the step).
+    pub open_gap_step_s: f64,
 }
+
+/// A contact whose gap is at most this is *closed* and its gap held by the
+/// Baumgarte stabilisation alone; above it, the open-gap rule of
+/// [`ForwardOptions::open_gap_step_s`] applies, m. A planned closed contact
+/// sits within round-off of zero gap (the planner closes whole-arm touches to
+/// 1 nm); 0.1 µm is far below any gap that a drift of the rollout opens.
+pub const CLOSED_GAP_M: f64 = 1e-7;
 
 impl Default for ForwardOptions {
     fn default() -> Self {
@@ -155,6 +176,7 @@ impl Default for ForwardOptions {
             stick_velocity_m_s: STICK_VELOCITY_M_S,
             mode_tolerance: MODE_TOLERANCE,
             check_pmatrix: true,
+            open_gap_step_s: 0.0,
         }
     }
 }
@@ -304,10 +326,16 @@ impl LcpKind {
 }
 
 /// The stabilisation terms of a contact's LCP rows: `s_N = 2ω v_N + ω² d`
-/// (critically damped gap, Baumgarte) and `s_T = β v_T` (slip velocity), in
-/// m/s²; both zero with the default options.
-fn stabilisation(opts: &ForwardOptions, fr: &ContactFrame) -> (f64, f64) {
-    let sN = opts.gap_omega_rad_s * (2.0 * fr.v_N + opts.gap_omega_rad_s * fr.gap);
+/// (critically damped gap, Baumgarte), for an open contact no less than the
+/// gap's closing within the step, `(d + h v_N)/h²`
+/// ([`ForwardOptions::open_gap_step_s`]), and `s_T = β v_T` (slip
+/// velocity), in m/s²; all zero with the default options.
+fn stabilisation(opts: &ForwardOptions, fr: &ContactFrame, carried: bool) -> (f64, f64) {
+    let mut sN = opts.gap_omega_rad_s * (2.0 * fr.v_N + opts.gap_omega_rad_s * fr.gap);
+    let h = opts.open_gap_step_s;
+    if h > 0.0 && !carried && fr.gap > CLOSED_GAP_M && sN < 0.0 {
+        sN = sN.max((fr.gap + h * fr.v_N) / (h * h));
+    }
     let sT = opts.slip_gain_per_s * fr.v_T;
     (sN, sT)
 }
@@ -730,7 +758,9 @@ impl Forward {
         let (Ls, Ds) = (self.lcp_m.as_mut_slice(), D.as_slice());
         for (ci, &(i, kind)) in self.active.iter().enumerate() {
             let fr = &self.frames[i];
-            let (sN, sT) = stabilisation(opts, fr);
+            // A persistent contact: normal force at the last instant.
+            let carried = self.history[i].is_some_and(|(_, bits)| bits & 1 != 0);
+            let (sN, sT) = stabilisation(opts, fr, carried);
             let r0 = var0[ci];
             let rowN = 2 * ci;
             let rowT = 2 * ci + 1;

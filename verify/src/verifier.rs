@@ -5,8 +5,9 @@
 //! [`rollout`] integrates with semi-implicit Euler (`v += a h; x += v h`),
 //! `h = dt / substeps`; torque row `tau[k]` is held over `[k·dt, (k+1)·dt)`.
 //! At each substep: the LCP with stabilisation (gap Baumgarte `ω`, slip
-//! velocity gain `1/h`) and predictive activation (a body whose gap closes
-//! within `h` joins); a sliding contact whose slip velocity would reverse
+//! velocity gain `1/h`; an open body, not carrying force, is not pulled
+//! across its gap: [`ForwardOptions::open_gap_step_s`]) and predictive
+//! activation (a body whose gap closes within `h` joins); a sliding contact whose slip velocity would reverse
 //! within the step is re-solved as a stick candidate (so it may stick or slide
 //! back, as the LCP says). The paper's `A` (21) of the realised mode is tested
 //! at every substep. Each LCP is first tried on the complementary basis of
@@ -312,6 +313,7 @@ fn rollout_options(settings: &VerifySettings, h: f64) -> ForwardOptions {
         stick_velocity_m_s: settings.stick_velocity_m_s,
         mode_tolerance: settings.mode_tolerance,
         check_pmatrix: settings.check_pmatrix,
+        open_gap_step_s: h,
     }
 }
 

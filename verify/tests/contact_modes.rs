@@ -251,3 +251,41 @@ fn sliding_disk_rollout_follows_coulomb_motion() {
     );
     assert!(traj.max_penetration_m < 1e-6);
 }
+
+/// A free disk (no gravity, fingers down) `gap_m` above the palm, moving
+/// toward it at `speed_m_s`: the palm contact's normal force in one forward
+/// instant with the rollout's gap stabilisation (ω = 50 rad/s), with and
+/// without the open-gap rule over `h` = 1 ms.
+fn palm_force_of_approach(gap_m: f64, speed_m_s: f64, open_gap_rule: bool) -> f64 {
+    let (mut sc, mut state) = disk_on_palm(0.5);
+    sc.gravity_m_s2 = [0.0, 0.0];
+    state.object[1] += gap_m;
+    state.object_velocity[1] = -speed_m_s;
+    let opts = ForwardOptions {
+        gap_omega_rad_s: 50.0,
+        open_gap_step_s: if open_gap_rule { 1e-3 } else { 0.0 },
+        ..ForwardOptions::default()
+    };
+    let r = forward_instant(&sc, &state, &[0.0; 4], &opts);
+    assert_eq!(r.status, LcpStatus::Solved);
+    r.contacts.iter().map(|c| c.f_n).sum()
+}
+
+/// The open-gap rule (issue 14): 50 µm above the palm at 5 mm/s, the disk
+/// does not reach the palm within the 1 ms step (50 µm − 5 µm > 0), so no
+/// force may act. The Baumgarte law alone (`a_N ≥ −2ω v_N − ω² d` =
+/// 0.5 − 0.125 m/s²) pushes it back across the gap with m·0.375 N; the
+/// rule gives zero. 2 µm above it at the same speed, the disk reaches the
+/// palm within the step and the contact pushes with either law (the softer,
+/// Baumgarte's 2ω v − ω² d = 0.495 m/s² here: f_N = 0.495 N for m = 1 kg).
+#[test]
+fn no_force_acts_across_a_gap_that_the_step_does_not_close() {
+    let baumgarte = palm_force_of_approach(5e-5, 5e-3, false);
+    assert!((baumgarte - 0.375).abs() < 1e-9, "Baumgarte alone: f_N {baumgarte}");
+    let rule = palm_force_of_approach(5e-5, 5e-3, true);
+    assert_eq!(rule, 0.0, "open-gap rule: f_N {rule}");
+    let landing = palm_force_of_approach(2e-6, 5e-3, true);
+    assert!((landing - (0.5 - 2500.0 * 2e-6)).abs() < 1e-9, "landing: f_N {landing}");
+    // Receding bodies are left alone by both laws.
+    assert_eq!(palm_force_of_approach(5e-5, -5e-3, true), 0.0);
+}
