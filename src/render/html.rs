@@ -17,7 +17,7 @@ use wholearm_formats::plan::Plan;
 use wholearm_verify::verifier::{Trajectory, VerifyReport};
 
 use super::RenderOptions;
-use super::scene::{Frame, Scene, state_frame};
+use super::scene::{Frame, Scene, fit_width, points_box, state_frame, union};
 use super::snapshots::{FORCE, FREE, ROLLING, SLIDING};
 use super::svg::{esc, inline};
 use wholearm_planner::model::Model;
@@ -72,27 +72,74 @@ fn plan_contacts(model: &Model, plan: &Plan, t: f64) -> Vec<String> {
     names
 }
 
-/// The closed contacts of a realised sample as the page draws them:
-/// `[x, z, F_x, F_z, N_x, N_z, unplanned]` (unplanned 1 when the plan's mode
-/// lacks the contact).
-fn realised_contacts(s: &crate::series::Sample, planned: &[String]) -> Vec<Value> {
+/// A closed contact of a rollout's sample, as the page draws it.
+struct RealisedContact {
+    /// Contact point, world, m.
+    point: [f64; 2],
+    /// Inward normal of the object (unit).
+    normal: [f64; 2],
+    /// Force on the object, world, N.
+    force: [f64; 2],
+    /// The plan's mode lacks this contact.
+    unplanned: bool,
+}
+
+impl RealisedContact {
+    /// `[x, z, F_x, F_z, N_x, N_z, unplanned]` (unplanned 1 or 0).
+    fn json(&self) -> Value {
+        let (p, f, n) = (self.point, self.force, self.normal);
+        json!([
+            r5(p[0]),
+            r5(p[1]),
+            r5(f[0]),
+            r5(f[1]),
+            r5(n[0]),
+            r5(n[1]),
+            u8::from(self.unplanned)
+        ])
+    }
+}
+
+/// The closed contacts of a realised sample; `planned` names the plan's
+/// contacts at that time ([`plan_contacts`]).
+fn realised_contacts(s: &crate::series::Sample, planned: &[String]) -> Vec<RealisedContact> {
     s.contacts
         .iter()
         .filter(|c| c.mode != "open")
         .map(|c| {
             let (n, t) = (c.normal, [-c.normal[1], c.normal[0]]);
-            let force = [c.f_n_n * n[0] + c.f_t_n * t[0], c.f_n_n * n[1] + c.f_t_n * t[1]];
-            json!([
-                r5(c.point_m[0]),
-                r5(c.point_m[1]),
-                r5(force[0]),
-                r5(force[1]),
-                r5(n[0]),
-                r5(n[1]),
-                u8::from(!planned.contains(&c.body))
-            ])
+            RealisedContact {
+                point: c.point_m,
+                normal: n,
+                force: [c.f_n_n * n[0] + c.f_t_n * t[0], c.f_n_n * n[1] + c.f_t_n * t[1]],
+                unplanned: !planned.contains(&c.body),
+            }
         })
         .collect()
+}
+
+/// Width of each animation canvas, px.
+const VIEW_W_PX: f64 = 440.0;
+/// Margin between the drawn contents and a canvas's edge, px.
+const VIEW_MARGIN_PX: f64 = 12.0;
+/// How far a rollout may widen the canvas's box beyond the plan's, as a
+/// fraction of the plan box's width and height on each side (a rollout that
+/// drops the object is clipped rather than shrinking the plan to a dot).
+const ROLLOUT_GROWTH: f64 = 0.5;
+
+/// The box the canvases show: the plan's box `plan_box` widened to hold the
+/// rollouts' `rollout_box`, by at most [`ROLLOUT_GROWTH`] on each side.
+fn view_box(plan_box: [f64; 4], rollout_box: [f64; 4]) -> [f64; 4] {
+    let (gw, gh) = (
+        ROLLOUT_GROWTH * (plan_box[2] - plan_box[0]),
+        ROLLOUT_GROWTH * (plan_box[3] - plan_box[1]),
+    );
+    [
+        rollout_box[0].max(plan_box[0] - gw),
+        rollout_box[1].max(plan_box[1] - gh),
+        rollout_box[2].min(plan_box[2] + gw),
+        rollout_box[3].min(plan_box[3] + gh),
+    ]
 }
 
 /// The realised mode of a rollout at `t` from its spans.
@@ -123,6 +170,9 @@ fn data(input: &PageInput<'_>) -> Value {
         "note": "planned states (the planner's model) and planned contact forces",
         "frames": plan_frames,
     })];
+    let goal = plan.scenario.task.goal;
+    let goal_q = [goal.x_m, goal.z_m, goal.angle_deg.to_radians()];
+    let mut rollout_box = scene.bbox;
     for (r, (name, traj)) in rollouts.iter().enumerate() {
         let end = traj.states.len() - 1;
         let realised = input.realised.get(r);
@@ -137,8 +187,14 @@ fn data(input: &PageInput<'_>) -> Value {
                 }
                 let sample = realised.and_then(|s| s.samples.get(k));
                 let planned = plan_contacts(model, plan, t);
+                let contacts = sample.map(|s| realised_contacts(s, &planned)).unwrap_or_default();
+                rollout_box = union(rollout_box, scene.extent(model, goal_q, &f));
+                for c in &contacts {
+                    let points = scene.contact_points(model, c.point, c.normal, c.force);
+                    rollout_box = union(rollout_box, points_box(&points));
+                }
                 let mut v = frame_json(&f);
-                v["c"] = Value::Array(sample.map(|s| realised_contacts(s, &planned)).unwrap_or_default());
+                v["c"] = Value::Array(contacts.iter().map(RealisedContact::json).collect());
                 v
             })
             .collect();
@@ -149,11 +205,12 @@ fn data(input: &PageInput<'_>) -> Value {
             "frames": frames,
         }));
     }
-    let goal = plan.scenario.task.goal;
+    let (_, bbox) = fit_width(view_box(scene.bbox, rollout_box), VIEW_W_PX, VIEW_MARGIN_PX);
     json!({
         "frameInterval": r5(sample_dt * stride as f64),
         "times": picks.iter().map(|&i| r5(scene.frames[i].t_s)).collect::<Vec<_>>(),
-        "bbox": scene.bbox.map(r5),
+        "bbox": bbox.map(r5),
+        "width": VIEW_W_PX,
         "zDown": scene.z_down,
         "palm": [model.palm[0].map(r5), model.palm[1].map(r5)],
         "axes": [model.object.a, model.object.b],
@@ -268,7 +325,7 @@ const PLAYER_JS: &str = r#"
   slider.max = String(n - 1);
   var frame = 0, played = 0, playing = false, timer = null;
   var bw = D.bbox[2] - D.bbox[0], bh = D.bbox[3] - D.bbox[1];
-  var W = 440, H = Math.round(W * bh / bw), ppm = W / bw;
+  var W = D.width, H = Math.round(W * bh / bw), ppm = W / bw;
   function pt(p) {
     var x = (p[0] - D.bbox[0]) * ppm;
     var y = D.zDown ? (p[1] - D.bbox[1]) * ppm : (D.bbox[3] - p[1]) * ppm;

@@ -85,7 +85,8 @@ pub struct Frame {
 pub struct Scene {
     /// One frame per planned sample.
     pub frames: Vec<Frame>,
-    /// World box `[x_min, z_min, x_max, z_max]` holding every planned pose.
+    /// World box `[x_min, z_min, x_max, z_max]`, m, of everything drawn in
+    /// every planned frame ([`Scene::extent`]), without a margin.
     pub bbox: [f64; 4],
     /// Draw `z` down the page (gravity has `g_z > 0`).
     pub z_down: bool,
@@ -109,42 +110,63 @@ impl Scene {
                 l.kind = p.kind;
             }
         }
-        let (a, b) = (model.object.a, model.object.b);
-        let r = a.max(b);
-        let mut bbox = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        let mut grow = |p: [f64; 2], pad: f64| {
-            bbox[0] = bbox[0].min(p[0] - pad);
-            bbox[1] = bbox[1].min(p[1] - pad);
-            bbox[2] = bbox[2].max(p[0] + pad);
-            bbox[3] = bbox[3].max(p[1] + pad);
-        };
-        for p in model.palm {
-            grow(p, 0.0);
-        }
-        for f in &frames {
-            grow([f.object[0], f.object[1]], r);
-            for l in &f.links {
-                grow(l.from, 0.0);
-                grow(l.to, 0.0);
-            }
-        }
-        let goal = plan.scenario.task.goal;
-        grow([goal.x_m, goal.z_m], r);
-        let pad = BBOX_PAD_M;
-        let bbox = [bbox[0] - pad, bbox[1] - pad, bbox[2] + pad, bbox[3] + pad];
         let max_force = frames
             .iter()
             .flat_map(|f| &f.contacts)
             .map(|c| norm(c.force))
             .fold(0.0, f64::max);
         let force_scale_m_per_n = options.force_scale_m_per_n.unwrap_or_else(|| auto_scale(max_force));
-        Scene {
+        let mut scene = Scene {
             frames,
-            bbox,
+            bbox: [0.0; 4],
             z_down: model.gravity[1] >= 0.0,
             force_scale_m_per_n,
             cone_len_m: (force_scale_m_per_n * max_force).clamp(CONE_LEN_M[0], CONE_LEN_M[1]),
+        };
+        let goal = plan.scenario.task.goal;
+        let goal = [goal.x_m, goal.z_m, goal.angle_deg.to_radians()];
+        scene.bbox = scene
+            .frames
+            .iter()
+            .map(|f| scene.extent(model, goal, f))
+            .reduce(union)
+            .unwrap_or([0.0; 4]);
+        scene
+    }
+
+    /// The corners of what is drawn for a contact at `point` with inward
+    /// normal `normal` (unit) and force `force` (N) on the object: the
+    /// friction cone's apex and corners ([`cone_corners`]) and the force
+    /// arrow's tip at the scene's scale; world, m.
+    pub fn contact_points(&self, model: &Model, point: [f64; 2], normal: [f64; 2], force: [f64; 2]) -> [[f64; 2]; 4] {
+        let [o, left, right] = cone_corners(model.mu, self.cone_len_m, point, normal);
+        let tip = [
+            point[0] + self.force_scale_m_per_n * force[0],
+            point[1] + self.force_scale_m_per_n * force[1],
+        ];
+        [o, left, right, tip]
+    }
+
+    /// World box `[x_min, z_min, x_max, z_max]`, m, of what is drawn for
+    /// `frame` (goal pose `goal` = `(x, z, φ)`): the palm, the goal's and the
+    /// object's ellipses (their exact extents), every link, and each
+    /// contact's friction cone and force arrow at the scene's scales.
+    /// Stroke widths and arrow heads are not included (they are a few
+    /// pixels; the pictures add a margin in pixels).
+    pub fn extent(&self, model: &Model, goal: [f64; 3], frame: &Frame) -> [f64; 4] {
+        let mut points: Vec<[f64; 2]> = model.palm.to_vec();
+        for l in &frame.links {
+            points.push(l.from);
+            points.push(l.to);
         }
+        for c in &frame.contacts {
+            points.extend(self.contact_points(model, c.point, c.normal, c.force));
+        }
+        let mut bbox = points_box(&points);
+        for q in [goal, frame.object] {
+            bbox = union(bbox, ellipse_box(model, q));
+        }
+        bbox
     }
 
     /// Index of the frame nearest to time `t` (frames are in time order).
@@ -164,8 +186,53 @@ impl Scene {
     }
 }
 
-/// Margin around every drawn body in the world box, m.
-const BBOX_PAD_M: f64 = 0.03;
+/// The smallest box `[x_min, z_min, x_max, z_max]` holding `a` and `b`.
+pub fn union(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [a[0].min(b[0]), a[1].min(b[1]), a[2].max(b[2]), a[3].max(b[3])]
+}
+
+/// The smallest box holding `points` (an empty box, min > max, for none).
+pub fn points_box(points: &[[f64; 2]]) -> [f64; 4] {
+    points.iter().fold(
+        [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY],
+        |b, p| union(b, [p[0], p[1], p[0], p[1]]),
+    )
+}
+
+/// The exact box of the object's ellipse at pose `q = (x, z, φ)`: half
+/// extents `√(a² cos²φ + b² sin²φ)` along x and `√(a² sin²φ + b² cos²φ)`
+/// along z.
+fn ellipse_box(model: &Model, q: [f64; 3]) -> [f64; 4] {
+    let (a, b) = (model.object.a, model.object.b);
+    let (s, c) = q[2].sin_cos();
+    let hx = (a * c).hypot(b * s);
+    let hz = (a * s).hypot(b * c);
+    [q[0] - hx, q[1] - hz, q[0] + hx, q[1] + hz]
+}
+
+/// The friction cone drawn at contact point `p` with inward normal `normal`
+/// (unit): its apex `p` and the two corners on its edges, at angle
+/// `± atan μ` from the normal, whose axis is `cone_len` m long; world, m.
+pub fn cone_corners(mu: f64, cone_len: f64, p: [f64; 2], normal: [f64; 2]) -> [[f64; 2]; 3] {
+    let half = mu.atan();
+    let side = |sign: f64| {
+        let (sn, cs) = (sign * half).sin_cos();
+        let d = [normal[0] * cs - normal[1] * sn, normal[0] * sn + normal[1] * cs];
+        [p[0] + cone_len * d[0] / cs, p[1] + cone_len * d[1] / cs]
+    };
+    [p, side(1.0), side(-1.0)]
+}
+
+/// `bbox` grown on every side so that, drawn `width_px` wide, it has
+/// `margin_px` around its contents: the pixels per metre and the grown box.
+/// A degenerate box is drawn 0.1 m wide.
+pub fn fit_width(bbox: [f64; 4], width_px: f64, margin_px: f64) -> (f64, [f64; 4]) {
+    let w = bbox[2] - bbox[0];
+    let ppm = (width_px - 2.0 * margin_px) / if w > 1e-9 { w } else { 0.1 };
+    let pad = margin_px / ppm;
+    (ppm, [bbox[0] - pad, bbox[1] - pad, bbox[2] + pad, bbox[3] + pad])
+}
+
 /// Shortest and longest drawn friction cone axis, m.
 const CONE_LEN_M: [f64; 2] = [0.05, 0.15];
 /// The largest planned force is drawn at most this long, m.

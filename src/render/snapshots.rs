@@ -6,7 +6,7 @@ use std::fmt::Write;
 use wholearm_formats::plan::Plan;
 
 use super::RenderOptions;
-use super::scene::{ContactDraw, Frame, LinkDraw, LinkKind, Scene, norm};
+use super::scene::{ContactDraw, Frame, LinkDraw, LinkKind, Scene, cone_corners, fit_width, norm};
 use super::svg::{arrow, esc, n, open, time};
 use wholearm_planner::model::Model;
 
@@ -19,14 +19,19 @@ pub const FREE: (&str, f64) = ("#888888", 4.0);
 /// Force arrows.
 pub const FORCE: &str = "#c2185b";
 
-/// Width of a snapshot panel's drawing, px.
+/// Width of a snapshot cell (the widest panel), px.
 const PANEL_W: f64 = 280.0;
-/// Label band under each panel, px.
+/// Label band above each panel, px.
 const LABEL_H: f64 = 44.0;
+/// Margin between what a panel draws and the panel's edge, px: strokes and
+/// arrow heads (at most 4 px beyond the geometry) stay inside it.
+pub const MARGIN_PX: f64 = 12.0;
 /// Columns of panels.
 const COLUMNS: usize = 4;
 /// Height of the legend band above the panels, px.
 const LEGEND_H: f64 = 96.0;
+/// The legend's lines need this width, px.
+const LEGEND_MIN_W: f64 = 760.0;
 /// Gap between panels and around them, px.
 const GAP: f64 = 12.0;
 /// Length of a force arrow's head, px.
@@ -108,35 +113,112 @@ pub fn boundary_label(plan: &Plan, ts: f64) -> String {
     }
 }
 
+/// Where the panels go: the common scale, each panel's world box and its
+/// place on the page.
+struct Layout {
+    /// Pixels per metre, the same in every panel.
+    ppm: f64,
+    /// Per panel: the world box drawn (its frame's [`Scene::extent`] grown
+    /// by [`MARGIN_PX`]) and its top-left corner on the page, px.
+    panels: Vec<([f64; 4], [f64; 2])>,
+    /// Per panel: the centre of its cell's label band, px.
+    label_at: Vec<[f64; 2]>,
+    /// The picture's width and height, px.
+    size: [f64; 2],
+}
+
+impl Layout {
+    /// Panels in rows of [`COLUMNS`] cells [`PANEL_W`] wide, one scale for
+    /// all. Each panel is as large as its own frame's contents plus
+    /// [`MARGIN_PX`], placed so that the palm's centre is at the same place
+    /// in every cell of a row (the same x in every column), under the
+    /// cells' label bands; each row is as high as its panels need, and the
+    /// widest reach left and right of the palm fills [`PANEL_W`].
+    /// `title_chars`: the length of the picture's title line.
+    fn new(scene: &Scene, model: &Model, plan: &Plan, picks: &[(usize, Option<f64>)], title_chars: usize) -> Layout {
+        let goal = plan.scenario.task.goal;
+        let goal = [goal.x_m, goal.z_m, goal.angle_deg.to_radians()];
+        let palm = [
+            0.5 * (model.palm[0][0] + model.palm[1][0]),
+            0.5 * (model.palm[0][1] + model.palm[1][1]),
+        ];
+        let raw: Vec<[f64; 4]> = picks
+            .iter()
+            .map(|&(i, _)| scene.extent(model, goal, &scene.frames[i]))
+            .collect();
+        // Reach of the contents from the palm's centre, m: left, right,
+        // up and down the page.
+        let reach = |b: &[f64; 4], pad: f64| {
+            let (above, below) = if scene.z_down {
+                (palm[1] - b[1], b[3] - palm[1])
+            } else {
+                (b[3] - palm[1], palm[1] - b[1])
+            };
+            [palm[0] - b[0] + pad, b[2] - palm[0] + pad, above + pad, below + pad]
+        };
+        let widest = raw
+            .iter()
+            .map(|b| reach(b, 0.0))
+            .fold([0.0f64; 2], |m, r| [m[0].max(r[0]), m[1].max(r[1])]);
+        let (ppm, _) = fit_width([0.0, 0.0, widest[0] + widest[1], 0.0], PANEL_W, MARGIN_PX);
+        let pad = MARGIN_PX / ppm;
+        let left = widest[0] + pad;
+        let cols = COLUMNS.min(picks.len()).max(1);
+        let mut panels = Vec::with_capacity(raw.len());
+        let mut label_at = Vec::with_capacity(raw.len());
+        let mut y = LEGEND_H;
+        for row in raw.chunks(cols) {
+            let reaches: Vec<[f64; 4]> = row.iter().map(|b| reach(b, pad)).collect();
+            let up = reaches.iter().map(|r| r[2]).fold(0.0, f64::max);
+            let down = reaches.iter().map(|r| r[3]).fold(0.0, f64::max);
+            for (c, (b, r)) in row.iter().zip(&reaches).enumerate() {
+                let cell_x = GAP + c as f64 * (PANEL_W + GAP);
+                let bbox = [b[0] - pad, b[1] - pad, b[2] + pad, b[3] + pad];
+                panels.push((bbox, [cell_x + (left - r[0]) * ppm, y + LABEL_H + (up - r[2]) * ppm]));
+                label_at.push([cell_x + 0.5 * PANEL_W, y]);
+            }
+            y += LABEL_H + (up + down) * ppm + GAP;
+        }
+        // As wide as the panels reach, or as the legend's longest line.
+        let right = panels
+            .iter()
+            .map(|(b, o)| o[0] + (b[2] - b[0]) * ppm)
+            .fold(0.0, f64::max);
+        let title_w = 24.0 + 0.6 * 16.0 * title_chars as f64;
+        Layout {
+            ppm,
+            panels,
+            label_at,
+            size: [(right + GAP).max(LEGEND_MIN_W).max(title_w), y],
+        }
+    }
+}
+
 /// The whole `snapshots.svg`.
 pub fn snapshots_svg(scene: &Scene, model: &Model, plan: &Plan, options: &RenderOptions, title: &str) -> String {
     let picks = snapshot_frames(scene, plan, options.snapshot_count);
-    let bw = scene.bbox[2] - scene.bbox[0];
-    let bh = scene.bbox[3] - scene.bbox[1];
-    let ppm = PANEL_W / bw;
-    let panel_h = bh * ppm;
-    let cols = COLUMNS.min(picks.len()).max(1);
-    let rows = picks.len().div_ceil(cols);
-    let width = GAP + cols as f64 * (PANEL_W + GAP);
-    let height = LEGEND_H + rows as f64 * (panel_h + LABEL_H + GAP) + GAP;
+    let heading = title_line(plan, title);
+    let layout = Layout::new(scene, model, plan, &picks, heading.chars().count());
+    let ppm = layout.ppm;
     let extra = format!(
-        " data-px-per-m=\"{ppm}\" data-force-scale-m-per-n=\"{}\" data-z-down=\"{}\"",
+        " data-px-per-m=\"{ppm}\" data-force-scale-m-per-n=\"{}\" data-z-down=\"{}\" data-margin-px=\"{MARGIN_PX}\"",
         scene.force_scale_m_per_n, scene.z_down
     );
-    let mut s = open(width, height, "snapshots", &extra);
+    let mut s = open(layout.size[0], layout.size[1], "snapshots", &extra);
     let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
-    legend(&mut s, scene, model, plan, title);
+    let _ = writeln!(
+        s,
+        "<text x=\"12\" y=\"22\" font-size=\"16\" font-weight=\"bold\">{}</text>",
+        esc(&heading)
+    );
+    legend(&mut s, scene, model, ppm);
     for (slot, &(i, switch)) in picks.iter().enumerate() {
         let is_switch = switch.is_some();
-        let (r, c) = (slot / cols, slot % cols);
-        let origin = [
-            GAP + c as f64 * (PANEL_W + GAP),
-            LEGEND_H + r as f64 * (panel_h + LABEL_H + GAP),
-        ];
+        let (bbox, origin) = layout.panels[slot];
         let view = View {
             origin,
             ppm,
-            bbox: scene.bbox,
+            bbox,
             z_down: scene.z_down,
         };
         let frame = &scene.frames[i];
@@ -157,24 +239,25 @@ pub fn snapshots_svg(scene: &Scene, model: &Model, plan: &Plan, options: &Render
              stroke-width=\"{}\"/>",
             n(origin[0]),
             n(origin[1]),
-            n(PANEL_W),
-            n(panel_h + LABEL_H),
+            n((bbox[2] - bbox[0]) * ppm),
+            n((bbox[3] - bbox[1]) * ppm),
             if is_switch { "#d9480f" } else { "#cccccc" },
             if is_switch { 2 } else { 1 }
         );
         draw_frame(&mut s, &view, model, plan, frame, scene);
+        let [cx, label_y] = layout.label_at[slot];
         let _ = writeln!(
             s,
             "<text x=\"{}\" y=\"{}\" font-size=\"14\" text-anchor=\"middle\">t = {}</text>",
-            n(origin[0] + 0.5 * PANEL_W),
-            n(origin[1] + panel_h + 18.0),
+            n(cx),
+            n(label_y + 18.0),
             time(frame.t_s)
         );
         let _ = writeln!(
             s,
             "<text x=\"{}\" y=\"{}\" font-size=\"13\" text-anchor=\"middle\" fill=\"#333\">{}</text>",
-            n(origin[0] + 0.5 * PANEL_W),
-            n(origin[1] + panel_h + 36.0),
+            n(cx),
+            n(label_y + 36.0),
             esc(&label)
         );
         s.push_str("</g>\n");
@@ -265,14 +348,8 @@ fn draw_link(s: &mut String, view: &View, l: &LinkDraw) {
 /// scene's scale), titled with its components.
 fn draw_contact(s: &mut String, view: &View, model: &Model, scene: &Scene, c: &ContactDraw) {
     let (force_scale, cone_len) = (scene.force_scale_m_per_n, scene.cone_len_m);
-    let half = model.mu.atan();
     let p = c.point;
-    let side = |sign: f64| {
-        let (sn, cs) = (sign * half).sin_cos();
-        let d = [c.normal[0] * cs - c.normal[1] * sn, c.normal[0] * sn + c.normal[1] * cs];
-        view.pt([p[0] + cone_len * d[0] / cs, p[1] + cone_len * d[1] / cs])
-    };
-    let (o, l, r) = (view.pt(p), side(1.0), side(-1.0));
+    let [o, l, r] = cone_corners(model.mu, cone_len, p, c.normal).map(|q| view.pt(q));
     let _ = writeln!(
         s,
         "<path class=\"cone\" d=\"M{} {} L{} {} L{} {} Z\" fill=\"#4caf50\" fill-opacity=\"0.18\" \
@@ -319,19 +396,20 @@ fn ellipse(s: &mut String, view: &View, model: &Model, q: [f64; 3], class: &str,
     );
 }
 
-fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str) {
-    let _ = writeln!(
-        s,
-        "<text x=\"12\" y=\"22\" font-size=\"16\" font-weight=\"bold\">{} — snapshots of the plan ({} segments: {})</text>",
-        esc(title),
+/// The picture's heading: the title, the number of segments and their modes.
+fn title_line(plan: &Plan, title: &str) -> String {
+    format!(
+        "{title} — snapshots of the plan ({} segments: {})",
         plan.segments.len(),
-        esc(&plan
-            .segments
+        plan.segments
             .iter()
             .map(|g| g.mode.to_string())
             .collect::<Vec<_>>()
-            .join(" → "))
-    );
+            .join(" → ")
+    )
+}
+
+fn legend(s: &mut String, scene: &Scene, model: &Model, ppm: f64) {
     let _ = writeln!(s, "<g class=\"legend\" font-size=\"12\">");
     let mut x = 12.0;
     let y = 46.0;
@@ -352,7 +430,6 @@ fn legend(s: &mut String, scene: &Scene, model: &Model, plan: &Plan, title: &str
         x += 150.0;
     }
     // Force scale bar: a round force whose arrow is about SCALE_BAR_PX long.
-    let ppm = PANEL_W / (scene.bbox[2] - scene.bbox[0]);
     let px_per_n = scene.force_scale_m_per_n * ppm;
     let bar_n = round_down_125(SCALE_BAR_PX / px_per_n);
     let s_len = bar_n * px_per_n;
