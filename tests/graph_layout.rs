@@ -3,11 +3,15 @@
 //! plan and a plan of a given sequence (issue 16, item 1: sequences 3–6 of
 //! the paper plan were drawn on one line, labels near t = 2 s collided).
 //!
+//! When refinement ran, the plan written is the refined one: the graph
+//! draws it as its own labelled row (its modes, times and cost), and still
+//! marks the search's choice.
+//!
 //! Text extents are estimated from the font size and the character count
 //! alone (0.6 em per character, 0.75 em above the baseline to 0.2 em below),
 //! independently of the renderer's own estimate.
 
-use std::path::Path;
+mod common;
 
 use wholearm::render::{RenderOptions, render};
 use wholearm_formats::plan::Plan;
@@ -119,20 +123,10 @@ fn the_checker_sees_an_overlap() {
 
 #[test]
 fn graph_texts_never_overlap_for_any_data_plan() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("data");
-    let mut scenarios: Vec<(String, Scenario)> = vec![("default".into(), Scenario::paper())];
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    files.sort();
-    for p in files {
-        let text = std::fs::read_to_string(&p).unwrap();
-        scenarios.push((p.display().to_string(), Scenario::from_json(&text).unwrap()));
-    }
+    let scenarios = common::data_scenarios();
     let mut bad = Vec::new();
     let mut drawn = 0;
+    let mut refined = 0;
     for (name, scenario) in &scenarios {
         let Ok(planned) = plan_scenario(scenario, PlanRequest::Search, |_| {}) else {
             continue; // an infeasible scenario draws no graph
@@ -141,9 +135,92 @@ fn graph_texts_never_overlap_for_any_data_plan() {
         let svg = graph_svg(&planned.plan);
         assert!(text_boxes(&svg).len() > 10, "{name}: the graph has its texts");
         bad.extend(collisions(&svg).into_iter().map(|c| format!("{name}: {c}")));
+        bad.extend(
+            refined_plan_misses(&planned.plan, &svg)
+                .into_iter()
+                .map(|c| format!("{name}: {c}")),
+        );
+        refined += usize::from(planned.plan.search.as_ref().is_some_and(|s| s.refinement.is_some()));
     }
     assert!(drawn >= 6, "only {drawn} scenarios planned");
-    assert!(bad.is_empty(), "{} collisions:\n{}", bad.len(), bad.join("\n"));
+    assert!(refined >= 6, "only {refined} plans were refined");
+    assert!(bad.is_empty(), "{} problems:\n{}", bad.len(), bad.join("\n"));
+}
+
+/// The `<g>` or `<line>` opening tags of class `class` in `svg`.
+fn tags_of_class<'a>(svg: &'a str, class: &str) -> Vec<&'a str> {
+    let key = format!("class=\"{class}\"");
+    svg.match_indices(&key)
+        .map(|(i, _)| {
+            let start = svg[..i].rfind('<').unwrap();
+            &svg[start..i + svg[i..].find('>').unwrap()]
+        })
+        .collect()
+}
+
+/// What the graph of `plan` gets wrong about the plan written: with a
+/// refinement report, the refined row must have a dot at the start and at
+/// the end of each of the plan's segments (the segment's mode and end
+/// time), a line per segment, and a header naming its modes, grasp and
+/// cost; the search's chosen sequence stays marked (its header line and
+/// its nodes).
+fn refined_plan_misses(plan: &Plan, svg: &str) -> Vec<String> {
+    let Some(search) = &plan.search else {
+        return Vec::new();
+    };
+    let mut bad = Vec::new();
+    if let Some(chosen) = search.chosen {
+        let marked = tags_of_class(svg, "graph-node chosen").len();
+        if marked != search.sequences[chosen].nodes.len() {
+            bad.push(format!(
+                "{marked} chosen nodes, sequence {chosen} has {}",
+                search.sequences[chosen].nodes.len()
+            ));
+        }
+        if !svg.contains(&format!("sequence {chosen}: ")) || !svg.contains("class=\"sequence chosen\"") {
+            bad.push("the search's choice is not named".into());
+        }
+    }
+    let Some(r) = &search.refinement else {
+        if svg.contains("refined") {
+            bad.push("a refined row without a refinement".into());
+        }
+        return bad;
+    };
+    let nodes = tags_of_class(svg, "refined-node");
+    let edges = tags_of_class(svg, "refined-edge");
+    if nodes.len() != plan.segments.len() + 1 || edges.len() != plan.segments.len() {
+        bad.push(format!(
+            "refined row: {} dots and {} lines for {} segments",
+            nodes.len(),
+            edges.len(),
+            plan.segments.len()
+        ));
+        return bad;
+    }
+    for (tag, seg) in nodes[1..].iter().zip(&plan.segments) {
+        let t: f64 = attr(tag, "data-t-s").unwrap().parse().unwrap();
+        if (t - seg.t1_s).abs() > 1e-9 || attr(tag, "data-mode") != Some(&seg.mode.to_string()) {
+            bad.push(format!(
+                "refined dot {tag} for segment {} ending at {}",
+                seg.mode, seg.t1_s
+            ));
+        }
+    }
+    let modes: Vec<String> = plan.segments.iter().map(|s| s.mode.to_string()).collect();
+    let header = format!(
+        "refined plan (the plan written): {} from grasp {}, cost {:.2} N²m²s",
+        modes.join(" → "),
+        r.grasp,
+        plan.cost.value
+    );
+    if !text_boxes(svg).iter().any(|b| b.text.starts_with(&header)) {
+        bad.push(format!("no header line {header:?}"));
+    }
+    if !text_boxes(svg).iter().any(|b| b.text == "refined plan") {
+        bad.push("the refined row is not labelled".into());
+    }
+    bad
 }
 
 #[test]

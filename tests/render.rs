@@ -450,7 +450,11 @@ fn graph_has_one_node_per_subgoal() {
         .lines()
         .filter(|l| l.trim_start().starts_with('n') && l.contains("[label="))
         .count();
-    let dot_edges = dot.lines().filter(|l| l.contains(" -> ")).count();
+    // The search's edges (the refined plan's row, `r0 -> r1 …`, is apart).
+    let dot_edges = dot
+        .lines()
+        .filter(|l| l.contains(" -> ") && l.trim_start().starts_with('n'))
+        .count();
     assert_eq!(dot_nodes - dot_edges, search.graph.nodes.len());
     assert_eq!(dot_edges, search.graph.edges.len());
 }

@@ -1,7 +1,11 @@
 //! `graph.svg` and `graph.dot`: the contact-mode transition graph (the
-//! paper's Fig. 10) from the plan's search report, the chosen sequence
-//! highlighted. Without a search report (`plan --sequence`) the graph is the
-//! plan's own chain of segments.
+//! paper's Fig. 10) from the plan's search report, the search's chosen
+//! sequence highlighted in red. When refinement ran (`search.refinement`),
+//! the plan the file holds is the refined one, whose subgoals need not be
+//! nodes of the graph: it is drawn in blue as a row of its own under the
+//! search's tree (classes `refined-row`, `refined-node`, `refined-edge`) and
+//! named in the header. Without a search report (`plan --sequence`) the
+//! graph is the plan's own chain of segments.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write;
@@ -36,6 +40,20 @@ struct Edge {
     new_contact: bool,
 }
 
+/// The refined plan, when refinement ran after the search: the plan the file
+/// holds, whose subgoals need not be nodes of the search's graph.
+struct Refined {
+    /// Rank (0-based) of its initial grasp.
+    grasp: usize,
+    /// Its segments: mode, start and end time, s.
+    segments: Vec<(ModeLabel, f64, f64)>,
+    /// Cost (31) of the search's choice and of the refined plan.
+    cost_before: f64,
+    cost_after: f64,
+    /// Candidate sequences the refinement ran.
+    evaluations: usize,
+}
+
 /// The graph ready to be drawn.
 pub struct Graph {
     nodes: Vec<Node>,
@@ -44,6 +62,8 @@ pub struct Graph {
     chosen_edges: BTreeSet<(usize, usize)>,
     /// Complete sequences: label, cost, chosen.
     sequences: Vec<(String, f64, bool)>,
+    /// The refined plan, drawn as a row of its own under the search's tree.
+    refined: Option<Refined>,
     duration_s: f64,
     from_search: bool,
 }
@@ -93,12 +113,20 @@ impl Graph {
             .enumerate()
             .map(|(i, s)| (join_modes(&s.modes), s.cost, search.chosen == Some(i)))
             .collect();
+        let refined = search.refinement.as_ref().map(|r| Refined {
+            grasp: r.grasp,
+            segments: plan.segments.iter().map(|s| (s.mode.clone(), s.t0_s, s.t1_s)).collect(),
+            cost_before: r.cost_before,
+            cost_after: r.cost_after,
+            evaluations: r.evaluations,
+        });
         Graph {
             nodes,
             edges,
             chosen_nodes,
             chosen_edges,
             sequences,
+            refined,
             duration_s,
             from_search: true,
         }
@@ -150,6 +178,7 @@ impl Graph {
             nodes,
             edges,
             sequences: vec![(label, plan.cost.value, true)],
+            refined: None,
             duration_s: plan.scenario.task.duration_s,
             from_search: false,
         }
@@ -238,7 +267,7 @@ impl Graph {
     /// One layout with rows `row_h` px apart.
     fn draw(&self, title: &str, row_h: f64) -> Drawing {
         let mut texts = Placer::default();
-        let header_lines = self.sequences.len().max(1);
+        let header_lines = self.sequences.len().max(1) + usize::from(self.refined.is_some());
         let top = SEQUENCE_Y + SEQUENCE_DY * header_lines as f64 + 16.0;
         let layout = Layout::new(self, top, row_h);
         let mut body = String::new();
@@ -253,11 +282,20 @@ impl Graph {
             let (ex, ey) = layout.edge_middle(self, e);
             texts.add(TextBox::around(ex, ey, 7.0));
         }
+        if let Some(r) = &self.refined {
+            texts.add(TextBox::around(layout.x_of(0.0), layout.refined_y(), 9.0));
+            for &(_, _, t1) in &r.segments {
+                texts.add(TextBox::around(layout.x_of(t1), layout.refined_y(), 9.0));
+            }
+        }
         for e in &self.edges {
             self.svg_edge(&mut body, &mut texts, &layout, e);
         }
         for node in &self.nodes {
             self.svg_node(&mut body, &mut texts, &layout, node);
+        }
+        if let Some(r) = &self.refined {
+            self.svg_refined(&mut body, &mut texts, &layout, r);
         }
         let legend_y = layout.axis_y() + 48.0;
         for (i, line) in LEGEND.iter().enumerate() {
@@ -295,10 +333,12 @@ impl Graph {
         texts.add(label.bbox());
         let _ = writeln!(s, "{}", label.svg(""));
         for (i, (modes, cost, chosen)) in self.sequences.iter().enumerate() {
-            let line = format!(
-                "sequence {i}: {modes}, cost {cost:.2} N²m²s{}",
-                if *chosen { " (chosen, in red)" } else { "" }
-            );
+            let note = match (chosen, self.refined.is_some()) {
+                (false, _) => "",
+                (true, false) => " (chosen, in red: the plan)",
+                (true, true) => " (the search's choice, in red; refined below)",
+            };
+            let line = format!("sequence {i}: {modes}, cost {cost:.2} N²m²s{note}");
             let label = Label::new(12.0, SEQUENCE_Y + SEQUENCE_DY * i as f64, 12.0, Anchor::Start, &line);
             texts.add(label.bbox());
             let _ = writeln!(
@@ -311,6 +351,102 @@ impl Graph {
                 ))
             );
         }
+        if let Some(r) = &self.refined {
+            self.svg_refined_header(s, texts, r);
+        }
+    }
+
+    /// The header line of the refined plan, under the sequences' lines.
+    fn svg_refined_header(&self, s: &mut String, texts: &mut Placer, r: &Refined) {
+        let modes: Vec<ModeLabel> = r.segments.iter().map(|(m, _, _)| m.clone()).collect();
+        let line = format!(
+            "refined plan (the plan written): {} from grasp {}, cost {:.2} N²m²s (from {:.2}; {} candidates run), in blue",
+            join_modes(&modes),
+            r.grasp,
+            r.cost_after,
+            r.cost_before,
+            r.evaluations
+        );
+        let y = SEQUENCE_Y + SEQUENCE_DY * self.sequences.len() as f64;
+        let label = Label::new(12.0, y, 12.0, Anchor::Start, &line).bold();
+        texts.add(label.bbox());
+        let _ = writeln!(
+            s,
+            "{}",
+            label.svg(&format!("class=\"sequence refined-plan\" fill=\"{REFINED}\""))
+        );
+    }
+
+    /// The refined plan's row: a dot at its start and at the end of each of
+    /// its segments, joined by thick straight lines, each dot labelled with
+    /// the mode of the segment reaching it and its time; `refined plan`
+    /// left of the start.
+    fn svg_refined(&self, s: &mut String, texts: &mut Placer, layout: &Layout, r: &Refined) {
+        let y = layout.refined_y();
+        let mut times = vec![0.0];
+        times.extend(r.segments.iter().map(|&(_, _, t1)| t1));
+        let _ = writeln!(s, "<g class=\"refined-row\" data-grasp=\"{}\">", r.grasp);
+        for (k, w) in times.windows(2).enumerate() {
+            let _ = writeln!(
+                s,
+                "<line class=\"refined-edge\" data-segment=\"{k}\" x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" \
+                 stroke=\"{REFINED}\" stroke-width=\"3\"/>",
+                n(layout.x_of(w[0])),
+                n(y),
+                n(layout.x_of(w[1])),
+                n(y)
+            );
+        }
+        for (k, &t) in times.iter().enumerate() {
+            let x = layout.x_of(t);
+            let goal = (t - self.duration_s).abs() < SAME_TIME_S;
+            let (text, mode) = match k {
+                0 => (format!("grasp {}", r.grasp), String::new()),
+                _ => {
+                    let m = r.segments[k - 1].0.to_string();
+                    (format!("{m} · {t:.3} s"), m)
+                }
+            };
+            let _ = writeln!(
+                s,
+                "<g class=\"refined-node\" data-t-s=\"{t}\" data-mode=\"{}\">{}\
+                 <circle cx=\"{}\" cy=\"{}\" r=\"5.5\" fill=\"{REFINED}\" stroke=\"{REFINED}\" stroke-width=\"1.5\"/>",
+                esc(&mode),
+                if goal {
+                    format!(
+                        "<circle cx=\"{}\" cy=\"{}\" r=\"9\" fill=\"none\" stroke=\"{REFINED}\" stroke-width=\"1.5\"/>",
+                        n(x),
+                        n(y)
+                    )
+                } else {
+                    String::new()
+                },
+                n(x),
+                n(y)
+            );
+            let candidates = [
+                (4.0, 21.0, Anchor::End),
+                (-4.0, 21.0, Anchor::Start),
+                (4.0, -11.0, Anchor::End),
+                (-4.0, -11.0, Anchor::Start),
+                (4.0, 34.0, Anchor::End),
+                (-4.0, 34.0, Anchor::Start),
+            ];
+            let label = texts.place(x, y, 11.0, &text, &candidates);
+            let _ = writeln!(
+                s,
+                "{}</g>",
+                label.svg(&format!(
+                    "fill=\"{REFINED}\" stroke=\"white\" stroke-width=\"3\" paint-order=\"stroke\""
+                ))
+            );
+        }
+        let label = texts.place(layout.x_of(0.0), y, 11.0, "refined plan", &[(-12.0, 4.0, Anchor::End)]);
+        let _ = writeln!(
+            s,
+            "{}</g>",
+            label.svg(&format!("fill=\"{REFINED}\" font-weight=\"bold\""))
+        );
     }
 
     /// The time axis under the graph, a tick every [`TICK_S`].
@@ -537,6 +673,34 @@ impl Graph {
                 if e.new_contact { ", style=dashed" } else { "" }
             );
         }
+        if let Some(r) = &self.refined {
+            let modes: Vec<ModeLabel> = r.segments.iter().map(|(m, _, _)| m.clone()).collect();
+            let _ = writeln!(s, "  subgraph cluster_refined {{");
+            let _ = writeln!(
+                s,
+                "    label=\"refined plan (the plan written): {}, cost {:.2} (search's choice {:.2})\"; color=blue; fontcolor=blue;",
+                q(&join_modes(&modes)),
+                r.cost_after,
+                r.cost_before
+            );
+            let _ = writeln!(
+                s,
+                "    r0 [label=\"grasp {}\\nt = 0 s\", color=blue, fontcolor=blue];",
+                r.grasp
+            );
+            for (k, (m, _, t1)) in r.segments.iter().enumerate() {
+                let _ = writeln!(
+                    s,
+                    "    r{} [label=\"{}\\nt = {t1:.3} s\", color=blue, fontcolor=blue];",
+                    k + 1,
+                    q(&m.to_string())
+                );
+            }
+            for k in 0..r.segments.len() {
+                let _ = writeln!(s, "    r{k} -> r{} [color=blue, penwidth=2.5];", k + 1);
+            }
+            let _ = writeln!(s, "  }}");
+        }
         let _ = writeln!(s, "}}");
         s
     }
@@ -544,6 +708,8 @@ impl Graph {
 
 /// Colour of the chosen sequence.
 const CHOSEN: &str = "#c62828";
+/// Colour of the refined plan.
+const REFINED: &str = "#1565c0";
 /// Height of one row of the tree layout before any relayout, px.
 const ROW_H: f64 = 40.0;
 /// Margin left of the time axis (root labels), px.
@@ -703,6 +869,8 @@ impl Placer {
 /// Where the graph's rows and times are drawn.
 struct Layout {
     rows: BTreeMap<usize, f64>,
+    /// Row of the refined plan (below the tree's rows).
+    refined_row: f64,
     n_rows: f64,
     duration_s: f64,
     /// Top of the first row, px.
@@ -712,11 +880,19 @@ struct Layout {
 }
 
 impl Layout {
+    /// The refined plan's row, when there is one, goes half a row below
+    /// the tree's last and has room for a label under it.
     fn new(graph: &Graph, top: f64, row_h: f64) -> Layout {
         let (rows, n_rows) = graph.rows();
+        let refined_row = n_rows.max(1.0) + 0.5;
         Layout {
             rows,
-            n_rows: n_rows.max(1.0),
+            refined_row,
+            n_rows: if graph.refined.is_some() {
+                refined_row + 1.5
+            } else {
+                n_rows.max(1.0)
+            },
             duration_s: graph.duration_s,
             top,
             row_h,
@@ -733,6 +909,11 @@ impl Layout {
 
     fn y_of(&self, id: usize) -> f64 {
         self.top + self.rows.get(&id).copied().unwrap_or(0.0) * self.row_h + 0.5 * self.row_h
+    }
+
+    /// The y of the refined plan's row, px.
+    fn refined_y(&self) -> f64 {
+        self.top + self.refined_row * self.row_h + 0.5 * self.row_h
     }
 
     /// The middle of edge `e`, where its switching order is drawn.
