@@ -19,6 +19,17 @@ pub fn cost_text(value: f64, kind: CostKind) -> String {
     format!("{value:.4} {}", cost_unit(kind))
 }
 
+/// Interior switching times in words: `switching at 0.677, 0.919 s`, or
+/// `one segment, no switch` (never `switching at []`).
+pub fn switching_text(t: &[f64]) -> String {
+    if t.is_empty() {
+        "one segment, no switch".into()
+    } else {
+        let times: Vec<String> = t.iter().map(|t| format!("{t:.3}")).collect();
+        format!("switching at {} s", times.join(", "))
+    }
+}
+
 /// What a failure-table cause means and what a user could change, from the
 /// cause's text (the planner's `Failure::cause`).
 fn remedy(cause: &str) -> (&'static str, &'static str) {

@@ -577,7 +577,7 @@ fn print_planned(planned: &Planned) {
                     ""
                 },
                 join(&s.modes, " -> "),
-                switching(&s.switching_times_s),
+                wholearm::explain::switching_text(&s.switching_times_s),
                 cost(s.cost)
             );
         }
@@ -585,7 +585,7 @@ fn print_planned(planned: &Planned) {
             out!(
                 "refined: {} ({}) from grasp {}, cost {} -> {} in {} evaluations",
                 join(&r.modes, " -> "),
-                switching(&r.switching_times_s),
+                wholearm::explain::switching_text(&r.switching_times_s),
                 r.grasp,
                 cost(r.cost_before),
                 cost(r.cost_after),
@@ -601,7 +601,7 @@ fn print_planned(planned: &Planned) {
     out!(
         "plan: {} ({}) from initial grasp {}, cost {}",
         join(plan.segments.iter().map(|s| &s.mode), " -> "),
-        switching(&switches),
+        wholearm::explain::switching_text(&switches),
         planned.grasp_rank,
         cost(plan.cost.value)
     );
@@ -668,16 +668,6 @@ fn print_failures(report: &SearchReport) {
 /// Items joined by `sep`.
 fn join<T: std::fmt::Display>(items: impl IntoIterator<Item = T>, sep: &str) -> String {
     items.into_iter().map(|x| x.to_string()).collect::<Vec<_>>().join(sep)
-}
-
-/// Interior switching times in words: `switching at 0.677, 0.919 s`, or
-/// `one segment, no switch`.
-fn switching(t: &[f64]) -> String {
-    if t.is_empty() {
-        "one segment, no switch".into()
-    } else {
-        format!("switching at {} s", join(t.iter().map(|t| format!("{t:.3}")), ", "))
-    }
 }
 
 // ---------------------------------------------------------------- verify

@@ -209,10 +209,11 @@ fn refined_plan_misses(plan: &Plan, svg: &str) -> Vec<String> {
     }
     let modes: Vec<String> = plan.segments.iter().map(|s| s.mode.to_string()).collect();
     let header = format!(
-        "refined plan (the plan written): {} from grasp {}, cost {:.2} N²m²s",
+        "refined plan (the plan written): {} from grasp {}, cost {:.2} {}",
         modes.join(" → "),
         r.grasp,
-        plan.cost.value
+        plan.cost.value,
+        wholearm::explain::cost_unit(plan.cost.kind)
     );
     if !text_boxes(svg).iter().any(|b| b.text.starts_with(&header)) {
         bad.push(format!("no header line {header:?}"));

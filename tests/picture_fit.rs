@@ -25,9 +25,10 @@ const MARGIN_PX: f64 = 12.0;
 /// The snapshots' gap between panels and around them, px.
 const GAP_PX: f64 = 12.0;
 
-/// Every scenario's rendered files, named by the scenario.
-fn rendered() -> &'static Vec<(String, Vec<RenderedFile>)> {
-    static ALL: OnceLock<Vec<(String, Vec<RenderedFile>)>> = OnceLock::new();
+/// Every scenario's rendered files, named by the scenario, with its number
+/// of segments.
+fn rendered() -> &'static Vec<(String, Vec<RenderedFile>, usize)> {
+    static ALL: OnceLock<Vec<(String, Vec<RenderedFile>, usize)>> = OnceLock::new();
     ALL.get_or_init(|| {
         let scenarios = common::data_scenarios();
         let out: Vec<_> = scenarios
@@ -35,7 +36,7 @@ fn rendered() -> &'static Vec<(String, Vec<RenderedFile>)> {
             .filter_map(|(name, scenario)| {
                 let planned = plan_scenario(scenario, PlanRequest::Search, |_| {}).ok()?;
                 let files = render_verified(&planned.plan, &RenderOptions::default()).expect("renders");
-                Some((name.clone(), files))
+                Some((name.clone(), files, planned.plan.segments.len()))
             })
             .collect();
         assert!(out.len() >= 8, "only {} scenarios planned", out.len());
@@ -271,7 +272,7 @@ fn the_checkers_see_a_misfit() {
 #[test]
 fn snapshot_panels_fit_their_contents_for_every_data_plan() {
     let mut bad = Vec::new();
-    for (name, files) in rendered() {
+    for (name, files, _) in rendered() {
         let svg = file(files, "snapshots.svg");
         bad.extend(snapshot_misfits(svg).into_iter().map(|m| format!("{name}: {m}")));
     }
@@ -281,11 +282,38 @@ fn snapshot_panels_fit_their_contents_for_every_data_plan() {
 #[test]
 fn animation_canvases_fit_every_frame_for_every_data_plan() {
     let mut bad = Vec::new();
-    for (name, files) in rendered() {
+    for (name, files, _) in rendered() {
         let html = file(files, "index.html");
         let views = page_data(html)["views"].as_array().unwrap().len();
         assert!(views >= 2, "{name}: the plan and the rollout are animated");
         bad.extend(canvas_misfits(html).into_iter().map(|m| format!("{name}: {m}")));
     }
     assert!(bad.is_empty(), "{} misfits:\n{}", bad.len(), bad.join("\n"));
+}
+
+/// The page's line on the plan gives the cost with its unit and the
+/// switching times in words: "one segment, no switch" for a plan of one
+/// segment, never "switching at []" (issue 16, item 6).
+#[test]
+fn page_states_cost_units_and_switches_in_words() {
+    let mut one_segment = 0;
+    for (name, files, segments) in rendered() {
+        let html = file(files, "index.html");
+        let start = html.find("<p class=\"meta\">").expect("a meta line");
+        let meta = &html[start..start + html[start..].find("</p>").unwrap()];
+        assert!(meta.contains(" N²·m²·s"), "{name}: {meta}");
+        assert!(!meta.contains("[]"), "{name}: {meta}");
+        if *segments == 1 {
+            one_segment += 1;
+            assert!(meta.contains("one segment, no switch"), "{name}: {meta}");
+        } else {
+            assert!(meta.contains("switching at "), "{name}: {meta}");
+        }
+        let graph = file(files, "graph.svg");
+        assert!(
+            !graph.contains("N²m²s") && graph.contains(" N²·m²·s"),
+            "{name}: graph costs"
+        );
+    }
+    assert!(one_segment >= 1, "no data/ plan of one segment");
 }

@@ -64,6 +64,8 @@ pub struct Graph {
     sequences: Vec<(String, f64, bool)>,
     /// The refined plan, drawn as a row of its own under the search's tree.
     refined: Option<Refined>,
+    /// The unit of the costs (31) shown.
+    cost_unit: &'static str,
     duration_s: f64,
     from_search: bool,
 }
@@ -127,6 +129,7 @@ impl Graph {
             chosen_edges,
             sequences,
             refined,
+            cost_unit: crate::explain::cost_unit(plan.cost.kind),
             duration_s,
             from_search: true,
         }
@@ -179,6 +182,7 @@ impl Graph {
             edges,
             sequences: vec![(label, plan.cost.value, true)],
             refined: None,
+            cost_unit: crate::explain::cost_unit(plan.cost.kind),
             duration_s: plan.scenario.task.duration_s,
             from_search: false,
         }
@@ -338,7 +342,7 @@ impl Graph {
                 (true, false) => " (chosen, in red: the plan)",
                 (true, true) => " (the search's choice, in red; refined below)",
             };
-            let line = format!("sequence {i}: {modes}, cost {cost:.2} N²m²s{note}");
+            let line = format!("sequence {i}: {modes}, cost {cost:.2} {}{note}", self.cost_unit);
             let label = Label::new(12.0, SEQUENCE_Y + SEQUENCE_DY * i as f64, 12.0, Anchor::Start, &line);
             texts.add(label.bbox());
             let _ = writeln!(
@@ -360,10 +364,11 @@ impl Graph {
     fn svg_refined_header(&self, s: &mut String, texts: &mut Placer, r: &Refined) {
         let modes: Vec<ModeLabel> = r.segments.iter().map(|(m, _, _)| m.clone()).collect();
         let line = format!(
-            "refined plan (the plan written): {} from grasp {}, cost {:.2} N²m²s (from {:.2}; {} candidates run), in blue",
+            "refined plan (the plan written): {} from grasp {}, cost {:.2} {} (from {:.2}; {} candidates run), in blue",
             join_modes(&modes),
             r.grasp,
             r.cost_after,
+            self.cost_unit,
             r.cost_before,
             r.evaluations
         );

@@ -515,22 +515,16 @@ fn meta_line(s: &mut String, plan: &Plan) {
         .map(|s| s.mode.to_string())
         .collect::<Vec<_>>()
         .join(" → ");
-    let switches = plan
-        .segments
-        .iter()
-        .skip(1)
-        .map(|s| format!("{:.3}", s.t0_s))
-        .collect::<Vec<_>>()
-        .join(", ");
+    let switches: Vec<f64> = plan.segments.iter().skip(1).map(|s| s.t0_s).collect();
     let _ = writeln!(
         s,
-        "<p class=\"meta\">{} · seed {} · cost ({}) {:.4} · segments {} · switching at [{}] s · step {} s</p>",
+        "<p class=\"meta\">{} · seed {} · cost ({}) {} · segments {} · {} · step {} s</p>",
         esc(&plan.generator),
         plan.seed,
         esc(plan.cost.kind.name()),
-        plan.cost.value,
+        esc(&crate::explain::cost_text(plan.cost.value, plan.cost.kind)),
         esc(&modes),
-        switches,
+        crate::explain::switching_text(&switches),
         plan.dt_s
     );
 }
