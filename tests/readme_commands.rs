@@ -5,7 +5,9 @@
 //! it applies to the line's last command). A README example that names a
 //! file the repository does not ship, a flag that no longer exists, a plan
 //! that no longer verifies, or a stated failure that no longer fails, fails
-//! here.
+//! here. Everything the commands write is ignored by the repository's
+//! `.gitignore` (issue 16, item 8), so following the README leaves a clean
+//! `git status`.
 
 use std::path::Path;
 use std::process::Command;
@@ -88,4 +90,33 @@ fn readme_commands_run_on_a_fresh_checkout() {
             String::from_utf8_lossy(&out.stderr)
         );
     }
+    let written: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap())
+        .map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if e.file_type().unwrap().is_dir() {
+                name + "/"
+            } else {
+                name
+            }
+        })
+        .filter(|name| name != "data/")
+        .collect();
+    assert!(written.len() >= 3, "the README's commands wrote only {written:?}");
+    let ignore = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(".gitignore")).expect(".gitignore");
+    let patterns: Vec<&str> = ignore.lines().map(str::trim).collect();
+    let unignored: Vec<&String> = written
+        .iter()
+        .filter(|name| {
+            let bare = name.trim_end_matches('/');
+            !patterns
+                .iter()
+                .any(|p| *p == format!("/{name}") || *p == format!("/{bare}") || *p == name.as_str())
+        })
+        .collect();
+    assert!(
+        unignored.is_empty(),
+        "the README's commands write {unignored:?}, which .gitignore does not ignore"
+    );
 }
