@@ -92,6 +92,10 @@ pub fn series_of(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> S
     };
     let mu = plan.scenario.friction;
     let mut fw = Forward::new(VerifyModel::new(&plan.scenario));
+    // The samples are solved in time order, warm-started like the rollout,
+    // so a contact that carries force keeps its stabilisation law
+    // ([`ForwardOptions::open_gap_step_s`]) as in the rollout.
+    fw.set_warm_start(true);
     let zeros = vec![0.0; plan.initial_state.joint_angles_rad.len()];
     let hold = plan.tau.last().unwrap_or(&zeros);
     let samples = traj

@@ -1113,10 +1113,9 @@ fn plots_show_the_rollout_beside_the_plan() {
     }
 }
 
-#[test]
-fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
-    let (_, verify, _) = paper();
-    let html = file(paper_files(), "index.html");
+/// The lemke view's frames of a rendered plan.
+fn lemke_frames(files: &[RenderedFile]) -> Vec<serde_json::Value> {
+    let html = file(files, "index.html");
     let start = html.find("id=\"render-data\">").unwrap() + "id=\"render-data\">".len();
     let end = start + html[start..].find("</script>").unwrap();
     let data: serde_json::Value = serde_json::from_str(&html[start..end].replace("<\\/", "</")).unwrap();
@@ -1125,38 +1124,51 @@ fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
         .unwrap()
         .iter()
         .find(|v| v["name"] == "lemke")
-        .expect("the lemke view");
-    let frames = lemke["frames"].as_array().unwrap();
+        .expect("the lemke view")
+        .clone();
+    lemke["frames"].as_array().unwrap().clone()
+}
+
+#[test]
+fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
     let contacts = |f: &serde_json::Value| f["c"].as_array().unwrap().clone();
-    // Realised forces are drawn in every frame the rollout has contacts.
+    // Realised forces are drawn in every frame the rollout has contacts; the
+    // paper plan realises its planned modes: nothing is flagged.
+    let frames = lemke_frames(paper_files());
     assert!(
         frames.iter().all(|f| !contacts(f).is_empty()),
         "a lemke frame without forces"
     );
-    // A contact is flagged unplanned exactly when the realised mode has a
-    // contact the planned mode lacks: the palm touches in S1.1S1R2SP.
-    let palm = verify
-        .realised_modes
-        .iter()
-        .find(|m| m.mode.to_string().contains('P'))
-        .expect("the paper rollout touches the palm");
-    let mut flagged = 0;
-    for f in frames {
+    assert!(frames.iter().flat_map(contacts).all(|c| c[6] == 0));
+    // three_links (README "Known failures"): its rollout touches the palm
+    // before the planned arrival. A contact is flagged unplanned exactly in
+    // the frames of the verifier's unplanned intervals.
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/three_links.json")).unwrap();
+    let plan = plan_scenario(&Scenario::from_json(&text).unwrap(), PlanRequest::Search, |_| {})
+        .expect("three_links plans")
+        .plan;
+    let settings = VerifySettings::default();
+    let verify = verify_plan(&plan, &settings);
+    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
+    let files = render(&plan, Some(&verify), &[("lemke", &traj)], &RenderOptions::default()).expect("renders");
+    let unplanned = &verify.modes.as_ref().expect("a mode verdict").unplanned_contacts;
+    assert!(!unplanned.is_empty(), "three_links realises an unplanned contact");
+    let inside = |t: f64| unplanned.iter().any(|u| (u.t0_s..u.t1_s).contains(&t));
+    let (mut flagged, mut frames_inside) = (0, 0);
+    for f in lemke_frames(&files) {
         let t = f["t"].as_f64().unwrap();
-        for c in contacts(f) {
+        frames_inside += usize::from(inside(t));
+        for c in contacts(&f) {
             assert_eq!(c.as_array().unwrap().len(), 7);
             if c[6] == 1 {
                 flagged += 1;
-                assert!(t >= 1.0, "an unplanned contact at {t} s while the rollout follows R1R2");
+                let near = unplanned.iter().any(|u| t >= u.t0_s - 0.01 && t <= u.t1_s + 0.01);
+                assert!(near, "an unplanned contact flagged at {t} s, outside {unplanned:?}");
             }
         }
     }
-    let inside = frames
-        .iter()
-        .filter(|f| (palm.t0_s..palm.t1_s).contains(&f["t"].as_f64().unwrap()))
-        .count();
     assert!(
-        inside > 0 && flagged >= inside,
-        "{flagged} flagged, {inside} frames in the palm span"
+        frames_inside > 0 && flagged >= frames_inside,
+        "{flagged} flagged, {frames_inside} frames in the unplanned intervals"
     );
 }
