@@ -5,7 +5,7 @@ use std::sync::OnceLock;
 
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{Scenario, Shape, Uncertainty};
-use wholearm_planner::controller::{ControllerGains, PlanController, planned_object_motion};
+use wholearm_planner::controller::{ControllerGains, PlanController, planned_joint_motion, planned_object_motion};
 use wholearm_planner::initial_grasp::initial_grasps;
 use wholearm_planner::model::Model;
 use wholearm_planner::planner;
@@ -198,6 +198,7 @@ fn closed_loop_in_the_nominal_world_stays_on_the_open_loop() {
     let closed = execute(plan, &world, Some(&mut c), &settings);
     let outcome = judge_world(plan, &world, &closed, &settings);
     assert!(outcome.success, "{:?}", outcome.report.failures);
+    assert_eq!((c.stats.feedforward, c.stats.early_touches), (0, 0), "{:?}", c.stats);
     let open_dev = verify_plan(plan, &settings).max_object_deviation_m;
     let diff = open
         .states
@@ -285,4 +286,95 @@ fn robust_pictures_show_every_world() {
     let mut exact = plan.clone();
     exact.scenario.uncertainty = None;
     assert!(robust_svg_of(&exact, "paper").is_none());
+}
+
+fn data_plan(file: &str) -> Plan {
+    let path = format!("{}/data/{file}", env!("CARGO_MANIFEST_DIR"));
+    let scenario = Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    plan_of(&scenario)
+}
+
+/// The planned joint motion passes through the plan's samples (angles and
+/// velocities exactly) and its velocity is the derivative of its angles.
+#[test]
+fn planned_joint_motion_passes_through_the_plans_samples() {
+    let plan = paper_plan();
+    let joints = planned_joint_motion(plan);
+    assert_eq!(joints.len(), plan.tau.len());
+    let mut checked = 0;
+    for s in &plan.states {
+        let k = (s.t_s / plan.dt_s).round() as usize;
+        let Some((theta, theta_dot)) = joints.get(k) else {
+            continue;
+        };
+        for j in 0..theta.len() {
+            assert!((theta[j] - s.state.joint_angles_rad[j]).abs() <= 1e-12, "t = {}", s.t_s);
+            assert!(
+                (theta_dot[j] - s.state.joint_velocities_rad_s[j]).abs() <= 1e-9,
+                "t = {}",
+                s.t_s
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked > 100);
+    // The trapezoid rule on one step is exact to `dt³ θ⃛ / 12` (a cubic piece;
+    // θ⃛ of the pieces reaches ~140 rad/s³: 1.2e-8 rad). A wrong derivative
+    // formula would be off by ~dt·θ̇ (1e-4 rad).
+    for k in 0..joints.len() - 1 {
+        for j in 0..joints[k].0.len() {
+            let step = joints[k + 1].0[j] - joints[k].0[j];
+            let trapezoid = 0.5 * plan.dt_s * (joints[k].1[j] + joints[k + 1].1[j]);
+            assert!(
+                (step - trapezoid).abs() <= 1e-7,
+                "step {k} joint {j}: {step} vs {trapezoid}"
+            );
+        }
+    }
+}
+
+/// `spin_disk` (a whole-arm touch of link 2.1 at the last switch, then two
+/// sliding contacts): the pose estimate's noise no longer makes the
+/// controller drop held contacts (it fell back to the feed-forward rows in
+/// 550–700 of 2000 steps), and where the touch comes early the controller
+/// enters the touching mode at once, so the link lands without pushing into
+/// the object (before: 0.38 mm of penetration in world 0, whose touch came
+/// 50 ms early at about 0.1 m/s). Every one of the first 8 worlds passes.
+#[test]
+fn spin_disk_worlds_hold_their_contacts_and_land_early_touches() {
+    let plan = data_plan("spin_disk.json");
+    let settings = VerifySettings::default();
+    let worlds = sample_worlds(&plan, plan.scenario.uncertainty.as_ref().unwrap(), 8, 1);
+    let mut early = 0;
+    for w in &worlds {
+        let mut c = PlanController::new(&plan, ControllerGains::default()).unwrap();
+        let traj = execute(&plan, w, Some(&mut c), &settings);
+        let outcome = judge_world(&plan, w, &traj, &settings);
+        assert!(outcome.success, "world {}: {:?}", w.index, outcome.report.failures);
+        assert_eq!(c.stats.feedforward, 0, "world {}", w.index);
+        assert!(
+            outcome.report.max_penetration_m <= 1e-4,
+            "world {}: {} m",
+            w.index,
+            outcome.report.max_penetration_m
+        );
+        early += c.stats.early_touches;
+    }
+    assert!(early >= 1, "no world touched early");
+}
+
+/// `three_links` (three joints per finger: the modes leave null-space
+/// motion): with the posture term the fingers return to the planned
+/// posture, and the first 10 worlds pass (half failed without it).
+#[test]
+fn three_links_worlds_keep_the_planned_posture() {
+    let plan = data_plan("three_links.json");
+    let settings = VerifySettings::default();
+    let worlds = sample_worlds(&plan, plan.scenario.uncertainty.as_ref().unwrap(), 10, 1);
+    for w in &worlds {
+        let mut c = PlanController::new(&plan, ControllerGains::default()).unwrap();
+        let traj = execute(&plan, w, Some(&mut c), &settings);
+        let outcome = judge_world(&plan, w, &traj, &settings);
+        assert!(outcome.success, "world {}: {:?}", w.index, outcome.report.failures);
+    }
 }

@@ -19,6 +19,21 @@
 //!    when even the plan's own acceleration is infeasible at the estimated
 //!    state, or the state is singular, the plan's feed-forward row is used.
 //!
+//! Contacts and posture:
+//! - a contact the mode carries over from the previous segment (or the
+//!   initial grasp) is held closed whatever gap the estimated pose shows
+//!   (the estimate's noise is of the size of the activation gap); only a
+//!   planned touch (a contact new in its segment) is open until it is seen
+//!   within the activation gap, and an open one is brought to the object
+//!   without overshoot and carries no force;
+//! - a touch of the next segment that comes early (imminent at the
+//!   estimated state while not at the planned one) switches to the next
+//!   segment's mode at once, so that the link lands on the object in the
+//!   mode that has the contact instead of hitting it in one that ignores it;
+//! - in redundant modes the null-space term of (33) also pulls the joints
+//!   to the planned posture ([`planned_joint_motion`]), critically damped
+//!   at `nullspace_damping / 2`.
+//!
 //! The controller knows only the plan's (nominal) model; the true world it
 //! runs in may differ within the declared uncertainty. It implements
 //! [`wholearm_formats::control::Controller`], the contract through which the
@@ -84,6 +99,9 @@ struct ControlSegment {
     /// Sliding signs `σ` per mode contact (0 for rolling ones), from the
     /// plan's sampled sliding forces (`f_T = −μ σ f_N`).
     sigma: Vec<f64>,
+    /// Per mode contact: the plan makes it at this segment's start (its link
+    /// is not in the previous segment's mode: a whole-arm touch).
+    touches: Vec<bool>,
 }
 
 /// The planned object motion at a step: pose, velocity, acceleration.
@@ -133,10 +151,20 @@ pub struct PlanController {
     gains: ControllerGains,
     segments: Vec<ControlSegment>,
     reference: Vec<PlannedObjectStep>,
+    /// The planned joint angles and velocities per step ([`planned_joint_motion`]).
+    joint_reference: std::sync::Arc<Vec<(Vec<f64>, Vec<f64>)>>,
     /// Estimated object pose and velocity after the last call.
     estimate: Option<([f64; 3], [f64; 3])>,
     /// First step of the current segment and its contacts' start gaps.
     start_gaps: Option<(usize, Vec<f64>)>,
+    /// A segment entered before its planned start, because one of its
+    /// touches came early ([`PlanController::active_segment`]).
+    early: Option<usize>,
+    /// Per step: bit `j` set when the `j`-th touch of the next segment is
+    /// imminent at the planned state ([`touch_imminent`]).
+    planned_touches: std::sync::Arc<Vec<u64>>,
+    /// The segment whose touches were seen closed, and which were.
+    touched: (usize, Vec<bool>),
     scratch: Scratch,
     /// What the control law did so far.
     pub stats: ControlStats,
@@ -151,6 +179,9 @@ pub struct ControlStats {
     pub scaled: usize,
     /// Steps that fell back to the plan's feed-forward row.
     pub feedforward: usize,
+    /// Segments entered before their planned start because a touch came
+    /// early ([`PlanController::control`]).
+    pub early_touches: usize,
 }
 
 impl PlanController {
@@ -159,7 +190,7 @@ impl PlanController {
         let scenario = &plan.scenario;
         let model = Model::new(scenario);
         let dt = plan.dt_s;
-        let mut segments = Vec::with_capacity(plan.segments.len());
+        let mut segments: Vec<ControlSegment> = Vec::with_capacity(plan.segments.len());
         for (i, s) in plan.segments.iter().enumerate() {
             let mode =
                 Mode::from_label(&s.mode, &model).map_err(|reason| ControllerError::Mode { segment: i, reason })?;
@@ -184,10 +215,25 @@ impl PlanController {
                         .map_or(1.0, |pc| -pc.f_t.signum())
                 })
                 .collect();
-            segments.push(ControlSegment { k0, k1, mode, sigma });
+            let touches = match segments.last() {
+                None => vec![false; mode.contacts.len()],
+                Some(prev) => mode
+                    .contacts
+                    .iter()
+                    .map(|c| prev.mode.contacts.iter().all(|p| p.link != c.link))
+                    .collect(),
+            };
+            segments.push(ControlSegment {
+                k0,
+                k1,
+                mode,
+                sigma,
+                touches,
+            });
         }
         let reference = planned_object_motion(plan);
-        Ok(Self {
+        let joint_reference = std::sync::Arc::new(planned_joint_motion(plan));
+        let mut controller = Self {
             mu_r: scenario.planner.rolling_friction_margin * planning_friction(scenario),
             mu_correction: correction_friction(scenario),
             settings: scenario.planner.clone(),
@@ -195,8 +241,12 @@ impl PlanController {
             gains,
             segments,
             reference,
+            joint_reference,
             estimate: None,
             start_gaps: None,
+            early: None,
+            planned_touches: std::sync::Arc::new(Vec::new()),
+            touched: (usize::MAX, Vec::new()),
             stats: ControlStats::default(),
             scratch: Scratch {
                 frames: Frames::default(),
@@ -205,7 +255,45 @@ impl PlanController {
                 coriolis: DMatrix::zeros(0, 0),
                 ga: DVector::zeros(0),
             },
-        })
+        };
+        controller.planned_touches = std::sync::Arc::new(controller.planned_touches());
+        Ok(controller)
+    }
+
+    /// The touches of segment `i + 1` (its contacts whose links segment `i`
+    /// does not have), as a mode; `None` when there is none.
+    fn next_touches(&self, i: usize) -> Option<Mode> {
+        let next = self.segments.get(i + 1)?;
+        let contacts: Vec<_> = next
+            .mode
+            .contacts
+            .iter()
+            .zip(&next.touches)
+            .filter(|(_, t)| **t)
+            .map(|(c, _)| *c)
+            .collect();
+        (!contacts.is_empty()).then_some(Mode { contacts })
+    }
+
+    /// Which touches of the next segment are imminent at each planned state
+    /// ([`touch_imminent`]): a bit mask per step.
+    fn planned_touches(&mut self) -> Vec<u64> {
+        let joints = std::sync::Arc::clone(&self.joint_reference);
+        (0..self.reference.len())
+            .map(|k| {
+                let i = self.planned_segment(k);
+                let (Some(touching), Some((theta, theta_dot))) = (self.next_touches(i), joints.get(k)) else {
+                    return 0;
+                };
+                let r = self.reference[k];
+                let w = self.settings.stabilisation_omega;
+                self.kinematics(&touching, r.q, r.q_dot, theta, theta_dot)
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| touch_imminent(c, w))
+                    .fold(0u64, |m, (j, _)| m | (1 << j.min(63)))
+            })
+            .collect()
     }
 
     /// The planned object motion, one entry per step.
@@ -213,11 +301,53 @@ impl PlanController {
         &self.reference
     }
 
-    fn segment_at(&self, k: usize) -> &ControlSegment {
+    /// The index of the segment planned at step `k`.
+    fn planned_segment(&self, k: usize) -> usize {
         self.segments
             .iter()
-            .find(|s| k >= s.k0 && k < s.k1)
-            .unwrap_or_else(|| self.segments.last().expect("a plan has segments"))
+            .position(|s| k >= s.k0 && k < s.k1)
+            .unwrap_or(self.segments.len() - 1)
+    }
+
+    /// The segment run at step `k`: the planned one, or the next one entered early.
+    fn current_segment(&self, k: usize) -> usize {
+        let i = self.planned_segment(k);
+        self.early.filter(|&e| e == i + 1).unwrap_or(i)
+    }
+
+    /// The segment the controller runs at step `k`, at the estimated state:
+    /// the planned one, or the next one when a touch the next one plans
+    /// comes early — it is imminent at the estimated state
+    /// ([`touch_imminent`]) and not at the planned state of this step. The
+    /// physics makes that contact whatever the plan says; the next segment's
+    /// mode is the one with it, and in it the approaching contact is brought
+    /// to rest on the object ([`PlanController::inverse_torque`]). Once
+    /// entered, the next segment stays until its planned end.
+    fn active_segment(&mut self, k: usize, state: ([f64; 3], [f64; 3], &[f64], &[f64])) -> usize {
+        let i = self.planned_segment(k);
+        if self.early.is_some_and(|e| e <= i) {
+            self.early = None;
+        }
+        if let Some(e) = self.early {
+            return e;
+        }
+        let Some(touching) = self.next_touches(i) else {
+            return i;
+        };
+        let planned = self.planned_touches.get(k).copied().unwrap_or(0);
+        let (q, q_dot, theta, theta_dot) = state;
+        let w = self.settings.stabilisation_omega;
+        let early = self
+            .kinematics(&touching, q, q_dot, theta, theta_dot)
+            .iter()
+            .enumerate()
+            .any(|(j, c)| touch_imminent(c, w) && planned & (1 << j.min(63)) == 0);
+        if early {
+            self.stats.early_touches += 1;
+            self.early = Some(i + 1);
+            return i + 1;
+        }
+        i
     }
 
     /// The contacts' kinematics of `mode` at `(q, q̇, θ, θ̇)` (frames into the scratch).
@@ -257,7 +387,19 @@ impl PlanController {
     /// measured pose and joint state.
     pub fn estimate(&mut self, measured: &Measurement<'_>) -> ([f64; 3], [f64; 3]) {
         let k = measured.step;
-        let mode = self.segment_at(k).mode.clone();
+        let index = self.current_segment(k);
+        let seg = &self.segments[index];
+        // The contacts known closed: a touch not yet seen closed constrains nothing.
+        let mode = Mode {
+            contacts: seg
+                .mode
+                .contacts
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| !seg.touches[i] || (self.touched.0 == index && self.touched.1[i]))
+                .map(|(_, c)| *c)
+                .collect(),
+        };
         let (th, thd) = (measured.joint_angles_rad, measured.joint_velocities_rad_s);
         let Some((q_prev, v_prev)) = self.estimate else {
             // First call: the pose as measured, the velocity from the joints.
@@ -290,8 +432,12 @@ impl PlanController {
         tau: &mut [f64],
     ) -> Option<()> {
         let (q, q_dot, theta, theta_dot) = state;
-        let seg = self.segment_at(k).clone();
+        let index = self.current_segment(k);
+        let seg = self.segments[index].clone();
         let kin = self.kinematics(&seg.mode, q, q_dot, theta, theta_dot);
+        if self.touched.0 != index {
+            self.touched = (index, vec![false; kin.len()]);
+        }
         // A planned contact that is open here (a whole-arm touch that has not
         // happened yet, or a contact that came loose) is closed gently, at
         // `APPROACH_OMEGA` instead of the stabilisation's rate, and carries
@@ -299,7 +445,16 @@ impl PlanController {
         // A contact that starts the segment slightly open (within the
         // activation gap) has its gap steered to zero along the segment's
         // blend, as the planner does ([`crate::inverse::run_segment`]).
-        let open: Vec<bool> = kin.iter().map(|c| c.gap > OPEN_CONTACT_GAP_M).collect();
+        // Only a touch can be open: a contact the mode carries over from the
+        // previous segment (or the initial grasp) is closed in the world; a
+        // gap at the estimated state is the estimate's error (its noise is
+        // of the size of the activation gap), so it keeps its force. A touch
+        // counts as closed from the first step its gap is within the
+        // activation gap.
+        for ((seen, c), &t) in self.touched.1.iter_mut().zip(&kin).zip(&seg.touches) {
+            *seen |= !t || c.gap <= OPEN_CONTACT_GAP_M;
+        }
+        let open: Vec<bool> = self.touched.1.iter().map(|&seen| !seen).collect();
         if self.start_gaps.as_ref().is_none_or(|(s0, _)| *s0 != seg.k0) {
             let gaps = kin
                 .iter()
@@ -314,14 +469,21 @@ impl PlanController {
             self.start_gaps = Some((seg.k0, gaps));
         }
         let start_gaps = &self.start_gaps.as_ref().expect("set above").1;
-        let (w, wc) = (self.settings.stabilisation_omega, APPROACH_OMEGA);
+        let w = self.settings.stabilisation_omega;
         let dt = self.settings.dt_s;
         let duration = (seg.k1 - seg.k0) as f64 * dt;
-        let (b, b1, b2) = min_jerk_derivatives((k - seg.k0) as f64 * dt / duration);
+        let (b, b1, b2) = min_jerk_derivatives(k.saturating_sub(seg.k0) as f64 * dt / duration);
         let (d, dd, ddd) = (1.0 - b, -b1 / duration, -b2 / (duration * duration));
         let mut reference = Vec::with_capacity(seg.mode.k());
         for (((c, kc), &is_open), &d0) in seg.mode.contacts.iter().zip(&kin).zip(&open).zip(start_gaps) {
             let r = if is_open {
+                // Critically damped at `ωc`, fast enough not to overshoot:
+                // `ġ + ωc g ≥ 0` at the start keeps `g > 0` until it closes.
+                let wc = if kc.v_n < 0.0 {
+                    APPROACH_OMEGA.max(-kc.v_n / kc.gap.max(OPEN_CONTACT_GAP_M)).min(w)
+                } else {
+                    APPROACH_OMEGA
+                };
                 (w * w - wc * wc) * kc.gap + 2.0 * (w - wc) * kc.v_n
             } else {
                 d0 * (ddd + 2.0 * w * dd + w * w * d)
@@ -332,8 +494,24 @@ impl PlanController {
             }
         }
         constraint_matrices_into(&mut self.scratch.g, &seg.mode, &kin);
-        let theta_ddot =
-            joint_accelerations_fast(&self.settings, &self.scratch.g, &reference, q_ddot, theta_dot).ok()?;
+        // Null-space tracking of the planned joint motion: (33)'s null-space
+        // term `−c θ̇` becomes `−c θ̇ + kθ (θ_k − θ)` with `kθ = c²/4`
+        // (critically damped at `c/2`, c = `nullspace_damping`), passed to
+        // (33) as the velocity it damps, `θ̇ − kθ (θ_k − θ)/c`. A redundant
+        // finger then returns to its planned posture instead of keeping
+        // whatever posture the world's start and the corrections gave it; at
+        // the planned state the term is (33)'s own.
+        let c = self.settings.nullspace_damping;
+        let damped: Vec<f64> = match self.joint_reference.get(k) {
+            Some((theta_k, _)) if c > 0.0 => {
+                let k_theta = 0.25 * c * c;
+                (0..theta.len())
+                    .map(|j| theta_dot[j] - k_theta * (theta_k[j] - theta[j]) / c)
+                    .collect()
+            }
+            _ => theta_dot.to_vec(),
+        };
+        let theta_ddot = joint_accelerations_fast(&self.settings, &self.scratch.g, &reference, q_ddot, &damped).ok()?;
         let model = &self.model;
         let wrench = model.object_mass_matrix() * Vector3::from(q_ddot) - model.object_gravity();
         let f = if open.iter().any(|&o| o) {
@@ -394,6 +572,7 @@ impl PlanController {
             self.gains.kp * e + self.gains.kd * (r.q_dot[i] - v[i])
         });
         self.stats.steps += 1;
+        self.active_segment(k, (q, v, joints.0, joints.1));
         for scale in [1.0, 0.5, 0.25, 0.125, 0.0] {
             let q_ddot: [f64; 3] = std::array::from_fn(|i| r.q_ddot[i] + scale * correction[i]);
             if self
@@ -417,6 +596,14 @@ impl Controller for PlanController {
     }
 }
 
+/// A contact that is not yet in the mode is touching or about to: within the
+/// activation gap, or closing so fast that it would close within `1/ω` (the
+/// gap stabilisation's time constant, `planner.stabilisation_omega`):
+/// `g + v_N/ω ≤ 0`.
+fn touch_imminent(c: &ContactKinematics, w: f64) -> bool {
+    c.gap <= OPEN_CONTACT_GAP_M || c.gap + c.v_n / w <= 0.0
+}
+
 /// The friction coefficient of the rolling cones a correction may use when
 /// the planned cone (`rolling_friction_margin · μ_min`) cannot hold it: half
 /// way from the planned cone to the smallest μ of the declared set,
@@ -438,6 +625,52 @@ fn dense_contact_forces(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>
         QpOutcome::Solved(f) => Some(f[..mode.k()].to_vec()),
         QpOutcome::Infeasible | QpOutcome::Undecided => None,
     }
+}
+
+/// The planned joint angles and velocities of `plan` at every step: the
+/// plan's samples (every `planner.sample_every` steps) joined by cubic
+/// Hermite pieces through their angles and velocities. One entry per torque
+/// row; empty when the plan has fewer than two samples.
+pub fn planned_joint_motion(plan: &Plan) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let dt = plan.dt_s;
+    let samples = &plan.states;
+    if samples.len() < 2 {
+        return Vec::new();
+    }
+    let mut out = Vec::with_capacity(plan.tau.len());
+    let mut i = 0;
+    for k in 0..plan.tau.len() {
+        let t = k as f64 * dt;
+        while i + 2 < samples.len() && samples[i + 1].t_s <= t {
+            i += 1;
+        }
+        let (a, b) = (&samples[i], &samples[i + 1]);
+        let h = b.t_s - a.t_s;
+        let s = ((t - a.t_s) / h).clamp(0.0, 1.0);
+        let (s2, s3) = (s * s, s * s * s);
+        let (h00, h10, h01, h11) = (
+            2.0 * s3 - 3.0 * s2 + 1.0,
+            s3 - 2.0 * s2 + s,
+            -2.0 * s3 + 3.0 * s2,
+            s3 - s2,
+        );
+        let (d00, d10, d01, d11) = (
+            6.0 * s2 - 6.0 * s,
+            3.0 * s2 - 4.0 * s + 1.0,
+            -6.0 * s2 + 6.0 * s,
+            3.0 * s2 - 2.0 * s,
+        );
+        let (pa, pb) = (&a.state.joint_angles_rad, &b.state.joint_angles_rad);
+        let (va, vb) = (&a.state.joint_velocities_rad_s, &b.state.joint_velocities_rad_s);
+        let theta = (0..pa.len())
+            .map(|j| h00 * pa[j] + h10 * h * va[j] + h01 * pb[j] + h11 * h * vb[j])
+            .collect();
+        let theta_dot = (0..pa.len())
+            .map(|j| (d00 * pa[j] + d01 * pb[j]) / h + d10 * va[j] + d11 * vb[j])
+            .collect();
+        out.push((theta, theta_dot));
+    }
+    out
 }
 
 /// The planned object motion of `plan`, step by step, integrated exactly as
