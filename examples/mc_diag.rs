@@ -3,7 +3,8 @@
 //! `cargo run --release --example mc_diag -- PLAN.json N [verifier|rapier] [i,j,...]`
 //!
 //! Executes the plan closed loop in worlds `0..N` of seed 1 (the plan's
-//! uncertainty; `ZERO=1`: none) in the verifier or in rapier and prints,
+//! uncertainty; `ZERO=1`: none; `DEFAULT=1`: the default one, also for a
+//! plan of the exact model) in the verifier or in rapier and prints,
 //! per failed world (per listed world when `i,j,...` is given), its
 //! parameters, the failed checks but the mode verdict, the controller's
 //! counts and when the object first left the planned motion by 1 mm or
@@ -52,6 +53,7 @@ fn main() {
         .get(4)
         .map(|s| s.split(',').map(|x| x.parse().expect("world index")).collect());
     let u = match (&plan.scenario.uncertainty, std::env::var("ZERO").is_ok()) {
+        _ if std::env::var("DEFAULT").is_ok() => Uncertainty::default(),
         (Some(u), false) => u.clone(),
         _ => Uncertainty::zero(),
     };
