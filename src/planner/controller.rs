@@ -102,6 +102,9 @@ struct ControlSegment {
     /// Per mode contact: the plan makes it at this segment's start (its link
     /// is not in the previous segment's mode: a whole-arm touch).
     touches: Vec<bool>,
+    /// The touches of the next segment (its contacts whose links this
+    /// segment does not have) as a mode; `None` when it has none.
+    next_touches: Option<Mode>,
 }
 
 /// The planned object motion at a step: pose, velocity, acceleration.
@@ -229,7 +232,20 @@ impl PlanController {
                 mode,
                 sigma,
                 touches,
+                next_touches: None,
             });
+        }
+        for i in 1..segments.len() {
+            let next = &segments[i];
+            let contacts: Vec<_> = next
+                .mode
+                .contacts
+                .iter()
+                .zip(&next.touches)
+                .filter(|(_, t)| **t)
+                .map(|(c, _)| *c)
+                .collect();
+            segments[i - 1].next_touches = (!contacts.is_empty()).then_some(Mode { contacts });
         }
         let reference = planned_object_motion(plan);
         let joint_reference = std::sync::Arc::new(planned_joint_motion(plan));
@@ -260,19 +276,22 @@ impl PlanController {
         Ok(controller)
     }
 
-    /// The touches of segment `i + 1` (its contacts whose links segment `i`
-    /// does not have), as a mode; `None` when there is none.
-    fn next_touches(&self, i: usize) -> Option<Mode> {
-        let next = self.segments.get(i + 1)?;
-        let contacts: Vec<_> = next
-            .mode
-            .contacts
+    /// Which touches of the next segment are imminent at `state`, a bit
+    /// per touch ([`touch_imminent`]); 0 when the segment `i` after has none.
+    fn imminent_touches(&mut self, i: usize, state: ([f64; 3], [f64; 3], &[f64], &[f64])) -> u64 {
+        let Some(touching) = self.segments[i].next_touches.take() else {
+            return 0;
+        };
+        let (q, q_dot, theta, theta_dot) = state;
+        let w = self.settings.stabilisation_omega;
+        let mask = self
+            .kinematics(&touching, q, q_dot, theta, theta_dot)
             .iter()
-            .zip(&next.touches)
-            .filter(|(_, t)| **t)
-            .map(|(c, _)| *c)
-            .collect();
-        (!contacts.is_empty()).then_some(Mode { contacts })
+            .enumerate()
+            .filter(|(_, c)| touch_imminent(c, w))
+            .fold(0u64, |m, (j, _)| m | (1 << j.min(63)));
+        self.segments[i].next_touches = Some(touching);
+        mask
     }
 
     /// Which touches of the next segment are imminent at each planned state
@@ -282,16 +301,11 @@ impl PlanController {
         (0..self.reference.len())
             .map(|k| {
                 let i = self.planned_segment(k);
-                let (Some(touching), Some((theta, theta_dot))) = (self.next_touches(i), joints.get(k)) else {
+                let Some((theta, theta_dot)) = joints.get(k) else {
                     return 0;
                 };
                 let r = self.reference[k];
-                let w = self.settings.stabilisation_omega;
-                self.kinematics(&touching, r.q, r.q_dot, theta, theta_dot)
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, c)| touch_imminent(c, w))
-                    .fold(0u64, |m, (j, _)| m | (1 << j.min(63)))
+                self.imminent_touches(i, (r.q, r.q_dot, theta, theta_dot))
             })
             .collect()
     }
@@ -331,18 +345,8 @@ impl PlanController {
         if let Some(e) = self.early {
             return e;
         }
-        let Some(touching) = self.next_touches(i) else {
-            return i;
-        };
         let planned = self.planned_touches.get(k).copied().unwrap_or(0);
-        let (q, q_dot, theta, theta_dot) = state;
-        let w = self.settings.stabilisation_omega;
-        let early = self
-            .kinematics(&touching, q, q_dot, theta, theta_dot)
-            .iter()
-            .enumerate()
-            .any(|(j, c)| touch_imminent(c, w) && planned & (1 << j.min(63)) == 0);
-        if early {
+        if self.imminent_touches(i, state) & !planned != 0 {
             self.stats.early_touches += 1;
             self.early = Some(i + 1);
             return i + 1;
