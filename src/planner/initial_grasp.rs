@@ -93,6 +93,9 @@ pub struct GraspCandidate {
     pub forces: Vec<[f64; 2]>,
     /// Friction margin `1 − max |f_T|/(μ f_N)`.
     pub friction_margin: f64,
+    /// How each contact finger is placed (same order as `links`); empty for
+    /// a grasp given by `task.initial_joint_angles_deg`.
+    pub placements: Vec<Placement>,
 }
 
 /// Angle wrapped to `(−π, π]`.
@@ -106,9 +109,31 @@ fn wrap(a: f64) -> f64 {
     x
 }
 
-/// Candidate joint angles of one finger with a contact on link `l.link ≥ 1`.
-/// Returns full-length θ vectors in which only this finger's joints are set.
-fn finger_candidates(model: &Model, settings_margin: f64, l: LinkRef, q: [f64; 3]) -> Vec<(Vec<f64>, f64)> {
+/// Where one contact finger touches the object: the continuous and discrete
+/// choices that, with the finger's own inverse kinematics
+/// ([`place_finger`]), fix its joint angles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placement {
+    /// Boundary parameter `ψ` of the contact point `c + a cos ψ u + b sin ψ v`, rad.
+    pub psi: f64,
+    /// Direction of the contact link along the boundary's tangent (±1).
+    pub dir: f64,
+    /// Which of the two positions of the contact link's joint: 0 for the
+    /// contact nearer that joint (`s = e·d − √disc`), 1 for the farther.
+    pub branch: usize,
+    /// Angles of the finger's joints before the contact link's previous one
+    /// (joints `0..link − 1`; empty for a contact on the second link), rad.
+    pub earlier: Vec<f64>,
+}
+
+/// Joint angles of link `l`'s finger (`l.link ≥ 1`) that put `l` on the
+/// object at pose `q` as `pl` says: the earlier joints as given, then the
+/// two joints before the contact link solved for the contact point at
+/// boundary parameter `ψ` with the link along the tangent. Returns a
+/// full-length θ vector in which only this finger's joints are set, and
+/// the contact position along the link (m), or `None` when the link cannot
+/// reach that point or the contact is within `margin` (m) of a link end.
+pub fn place_finger(model: &Model, margin: f64, l: LinkRef, q: [f64; 3], pl: &Placement) -> Option<(Vec<f64>, f64)> {
     let finger = &model.fingers[l.finger];
     let k = l.link;
     let (a, b) = (model.object.a, model.object.b);
@@ -118,56 +143,82 @@ fn finger_candidates(model: &Model, settings_margin: f64, l: LinkRef, q: [f64; 3
     let r = finger.links[k].radius;
     let lk = finger.links[k].length;
     let l_prev = finger.links[k - 1].length;
-    // Earlier joints (0..k-1) sampled when k ≥ 2.
-    let n_sampled = k - 1;
+    let mut theta = vec![0.0; model.n_joints];
+    let mut p = finger.base;
+    let mut alpha = 0.0;
+    for (j, &th) in pl.earlier.iter().enumerate().take(k - 1) {
+        theta[finger.offset + j] = th;
+        alpha += th;
+        p = [
+            p[0] + finger.links[j].length * alpha.cos(),
+            p[1] + finger.links[j].length * alpha.sin(),
+        ];
+    }
+    let (sp, cp) = pl.psi.sin_cos();
+    let x_o = [
+        q[0] + a * cp * u[0] + b * sp * v[0],
+        q[1] + a * cp * u[1] + b * sp * v[1],
+    ];
+    let no = [(cp / a) * u[0] + (sp / b) * v[0], (cp / a) * u[1] + (sp / b) * v[1]];
+    let nn = (no[0] * no[0] + no[1] * no[1]).sqrt();
+    let n_out = [no[0] / nn, no[1] / nn];
+    let x_line = [x_o[0] + r * n_out[0], x_o[1] + r * n_out[1]];
+    // e_k along the tangent.
+    let e = [-n_out[1] * pl.dir, n_out[0] * pl.dir];
+    let d = [x_line[0] - p[0], x_line[1] - p[1]];
+    let de = d[0] * e[0] + d[1] * e[1];
+    let disc = de * de - (d[0] * d[0] + d[1] * d[1]) + l_prev * l_prev;
+    if disc < 0.0 {
+        return None;
+    }
+    let s = if pl.branch == 0 {
+        de - disc.sqrt()
+    } else {
+        de + disc.sqrt()
+    };
+    if s < margin || s > lk - margin {
+        return None;
+    }
+    let pk = [x_line[0] - s * e[0], x_line[1] - s * e[1]];
+    let alpha_prev = (pk[1] - p[1]).atan2(pk[0] - p[0]);
+    let alpha_k = e[1].atan2(e[0]);
+    theta[finger.offset + k - 1] = wrap(alpha_prev - alpha);
+    theta[finger.offset + k] = wrap(alpha_k - alpha_prev);
+    Some((theta, s))
+}
+
+/// Candidate placements of one finger with a contact on link `l.link ≥ 1`
+/// ([`place_finger`] over [`BOUNDARY_SAMPLES`] values of `ψ`, both
+/// directions and both branches; the earlier joints of a contact on link
+/// `k ≥ 2` sampled, [`JOINT_SAMPLES`] values each). Returns full-length θ
+/// vectors in which only this finger's joints are set, the contact
+/// position along the link, and the placement.
+fn finger_candidates(model: &Model, settings_margin: f64, l: LinkRef, q: [f64; 3]) -> Vec<(Vec<f64>, f64, Placement)> {
+    let n_sampled = l.link - 1;
     let combos = JOINT_SAMPLES.pow(n_sampled as u32);
     let mut out = Vec::new();
     for combo in 0..combos {
-        let mut theta = vec![0.0; model.n_joints];
         let mut idx = combo;
-        let mut p = finger.base;
-        let mut alpha = 0.0;
-        for j in 0..n_sampled {
-            let th = -PI + 2.0 * PI * ((idx % JOINT_SAMPLES) as f64 + 0.5) / JOINT_SAMPLES as f64;
-            idx /= JOINT_SAMPLES;
-            theta[finger.offset + j] = th;
-            alpha += th;
-            p = [
-                p[0] + finger.links[j].length * alpha.cos(),
-                p[1] + finger.links[j].length * alpha.sin(),
-            ];
-        }
+        let earlier: Vec<f64> = (0..n_sampled)
+            .map(|_| {
+                let th = -PI + 2.0 * PI * ((idx % JOINT_SAMPLES) as f64 + 0.5) / JOINT_SAMPLES as f64;
+                idx /= JOINT_SAMPLES;
+                th
+            })
+            .collect();
         for i in 0..BOUNDARY_SAMPLES {
             let psi = 2.0 * PI * i as f64 / BOUNDARY_SAMPLES as f64;
-            let (sp, cp) = psi.sin_cos();
-            let x_o = [
-                q[0] + a * cp * u[0] + b * sp * v[0],
-                q[1] + a * cp * u[1] + b * sp * v[1],
-            ];
-            let no = [(cp / a) * u[0] + (sp / b) * v[0], (cp / a) * u[1] + (sp / b) * v[1]];
-            let nn = (no[0] * no[0] + no[1] * no[1]).sqrt();
-            let n_out = [no[0] / nn, no[1] / nn];
-            let x_line = [x_o[0] + r * n_out[0], x_o[1] + r * n_out[1]];
             for dir in [1.0, -1.0] {
-                // e_k along the tangent.
-                let e = [-n_out[1] * dir, n_out[0] * dir];
-                let d = [x_line[0] - p[0], x_line[1] - p[1]];
-                let de = d[0] * e[0] + d[1] * e[1];
-                let disc = de * de - (d[0] * d[0] + d[1] * d[1]) + l_prev * l_prev;
-                if disc < 0.0 {
-                    continue;
-                }
-                for s in [de - disc.sqrt(), de + disc.sqrt()] {
-                    if s < settings_margin || s > lk - settings_margin {
-                        continue;
+                for branch in 0..2 {
+                    let pl = Placement {
+                        psi,
+                        dir,
+                        branch,
+                        earlier: earlier.clone(),
+                    };
+                    if let Some((th, s)) = place_finger(model, settings_margin, l, q, &pl) {
+                        out.push((th, s, pl));
                     }
-                    let pk = [x_line[0] - s * e[0], x_line[1] - s * e[1]];
-                    let alpha_prev = (pk[1] - p[1]).atan2(pk[0] - p[0]);
-                    let alpha_k = e[1].atan2(e[0]);
-                    let mut th = theta.clone();
-                    th[finger.offset + k - 1] = wrap(alpha_prev - alpha);
-                    th[finger.offset + k] = wrap(alpha_k - alpha_prev);
-                    out.push((th, s));
                 }
             }
         }
@@ -454,23 +505,11 @@ fn finger_placements(
     link_end_margin: f64,
     l: LinkRef,
     q: [f64; 3],
-) -> Result<Vec<(Vec<f64>, f64)>, GraspError> {
-    let finger = &model.fingers[l.finger];
-    let cands: Vec<(Vec<f64>, f64)> = finger_candidates(model, link_end_margin, l, q)
+) -> Result<Vec<(Vec<f64>, Placement)>, GraspError> {
+    let cands: Vec<(Vec<f64>, Placement)> = finger_candidates(model, link_end_margin, l, q)
         .into_iter()
-        .filter(|(th, _)| {
-            (0..finger.links.len()).filter(|&j| j != l.link).all(|j| {
-                link_object_distance(
-                    model,
-                    LinkRef {
-                        finger: l.finger,
-                        link: j,
-                    },
-                    q,
-                    th,
-                ) > 0.0
-            })
-        })
+        .filter(|(th, _, _)| others_clear(model, l, q, th))
+        .map(|(th, _, pl)| (th, pl))
         .collect();
     if cands.is_empty() {
         return Err(FieldError::new(
@@ -485,6 +524,24 @@ fn finger_placements(
     Ok(cands)
 }
 
+/// Whether every link of `l`'s finger other than `l` is off the object
+/// (positive distance) at pose `q` with joint angles `theta`.
+fn others_clear(model: &Model, l: LinkRef, q: [f64; 3], theta: &[f64]) -> bool {
+    (0..model.fingers[l.finger].links.len())
+        .filter(|&j| j != l.link)
+        .all(|j| {
+            link_object_distance(
+                model,
+                LinkRef {
+                    finger: l.finger,
+                    link: j,
+                },
+                q,
+                theta,
+            ) > 0.0
+        })
+}
+
 /// Every combination of one placement per contact finger over the parked
 /// hand `base`, evaluated ([`evaluate`]): the candidates with the required
 /// friction margin, and how many combinations touched without penetration.
@@ -493,7 +550,7 @@ fn evaluate_combinations(
     scenario: &Scenario,
     links: &[LinkRef],
     base: &[f64],
-    per_finger: &[Vec<(Vec<f64>, f64)>],
+    per_finger: &[Vec<(Vec<f64>, Placement)>],
 ) -> (Vec<GraspCandidate>, usize) {
     let required = 1.0 - scenario.planner.rolling_friction_margin;
     let mut found = Vec::new();
@@ -508,9 +565,10 @@ fn evaluate_combinations(
             theta[off..off + n].copy_from_slice(&th[off..off + n]);
         }
         match evaluate(model, scenario, links, theta, SEARCH_GAP_TOL) {
-            Ok(c) => {
+            Ok(mut c) => {
                 touching += 1;
                 if c.friction_margin >= required {
+                    c.placements = (0..links.len()).map(|i| per_finger[i][idx[i]].1.clone()).collect();
                     found.push(c);
                 }
             }
@@ -570,7 +628,43 @@ fn evaluate(
         links: links.to_vec(),
         forces: (0..links.len()).map(|i| [f[2 * i], f[2 * i + 1]]).collect(),
         friction_margin: 1.0 - rho,
+        placements: Vec::new(),
     })
+}
+
+/// The grasp `incumbent` (a searched one) with its contact fingers placed
+/// as `placements` say ([`place_finger`], one per contact link, in its
+/// order) and every other joint kept: `Some` when it passes every check
+/// of the searched family — the contact inside the link, the finger's
+/// other links off the object, zero gap, geometry, static equilibrium
+/// within the grip budget with the friction margin
+/// `1 − rolling_friction_margin` — else `None`. Refinement moves the
+/// grasp continuously with it.
+pub fn placed_grasp(
+    model: &Model,
+    scenario: &Scenario,
+    incumbent: &GraspCandidate,
+    placements: &[Placement],
+) -> Option<GraspCandidate> {
+    if placements.len() != incumbent.links.len() {
+        return None;
+    }
+    let q = scenario.task.start.to_q();
+    let mut theta = incumbent.theta.clone();
+    for (&l, pl) in incumbent.links.iter().zip(placements) {
+        let (th, _) = place_finger(model, scenario.planner.link_end_margin_m, l, q, pl)?;
+        if !others_clear(model, l, q, &th) {
+            return None;
+        }
+        let f = &model.fingers[l.finger];
+        theta[f.offset..f.offset + f.links.len()].copy_from_slice(&th[f.offset..f.offset + f.links.len()]);
+    }
+    let mut c = evaluate(model, scenario, &incumbent.links, theta, SEARCH_GAP_TOL).ok()?;
+    if c.friction_margin < 1.0 - scenario.planner.rolling_friction_margin {
+        return None;
+    }
+    c.placements = placements.to_vec();
+    Some(c)
 }
 
 /// The scenario's fixed initial joint angles, checked (gaps to [`GIVEN_GAP_TOL`]).

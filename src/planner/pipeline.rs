@@ -16,6 +16,7 @@ use wholearm_formats::search::SearchReport;
 use crate::initial_grasp::{GraspCandidate, GraspError, initial_grasps};
 use crate::model::Model;
 use crate::planner;
+use crate::refine::{GRASP_BUDGET_DIVISOR, refine_grasp};
 use crate::sequence::{SegmentSpec, SequenceFailure, SequenceRun, build_plan, parse_sequence, run_sequence};
 
 /// What to plan.
@@ -163,16 +164,25 @@ pub fn plan_scenario_within(
         e => PlanFailure::NoGrasp(e),
     })?;
     let grasps_s = started.elapsed().as_secs_f64();
+    let mut moved: Option<GraspCandidate> = None;
     let (rank, segments, generator, search, search_s, along) = match given {
         Some((segments, spec, rank)) => (rank, segments, sequence_generator(spec), None, 0.0, None),
         None => {
             let started = Instant::now();
-            let (report, chosen) = planner::plan_within(&model, scenario, &grasps, deadline, progress);
-            let search_s = started.elapsed().as_secs_f64();
-            let Some(chosen) = chosen else {
+            let (mut report, chosen) = planner::plan_within(&model, scenario, &grasps, deadline, progress);
+            let Some(mut chosen) = chosen else {
                 return Err(PlanFailure::NoSequence(Box::new(report)));
             };
             let along = (chosen.via_poses != scenario.task.via_poses).then(|| chosen.scenario(scenario));
+            moved = move_grasp(
+                &model,
+                along.as_ref().unwrap_or(scenario),
+                &grasps,
+                &mut report,
+                &mut chosen,
+                deadline,
+            );
+            let search_s = started.elapsed().as_secs_f64();
             (
                 chosen.grasp,
                 chosen.segments,
@@ -185,10 +195,13 @@ pub fn plan_scenario_within(
     };
     // A plan made along a generated path carries it in its scenario.
     let scenario = along.as_ref().unwrap_or(scenario);
-    let grasp = grasps.get(rank).ok_or(PlanFailure::NoSuchGrasp {
-        rank,
-        found: grasps.len(),
-    })?;
+    let grasp = match &moved {
+        Some(g) => g,
+        None => grasps.get(rank).ok_or(PlanFailure::NoSuchGrasp {
+            rank,
+            found: grasps.len(),
+        })?,
+    };
     let searched = search.is_some();
     let started = Instant::now();
     let (mut plan, run) =
@@ -200,6 +213,9 @@ pub fn plan_scenario_within(
             }
         })?;
     state_grasp_criterion(&mut plan, rank);
+    if let (Some(g), Some(c)) = (&moved, plan.initial_grasp.as_mut()) {
+        c.criterion = format!("{}; {}", c.criterion, moved_note(&grasps[rank], g));
+    }
     Ok(Planned {
         plan,
         grasp: grasp.clone(),
@@ -212,6 +228,67 @@ pub fn plan_scenario_within(
             run_s: started.elapsed().as_secs_f64(),
         },
     })
+}
+
+/// The continuous move of the chosen initial grasp after the refinement
+/// ([`refine_grasp`], with `refine_evaluations / GRASP_BUDGET_DIVISOR`
+/// evaluations more): when it finds a cheaper start, `chosen` takes the
+/// segments as run from it, `report.refinement` its cost, evaluations and
+/// switching times, and the moved grasp is returned. `scenario` is the one
+/// the sequence runs in. Nothing when refinement is off.
+fn move_grasp(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    report: &mut SearchReport,
+    chosen: &mut planner::Chosen,
+    deadline: Option<Instant>,
+) -> Option<GraspCandidate> {
+    let budget = scenario.planner.refine_evaluations / GRASP_BUDGET_DIVISOR;
+    let refinement = report.refinement.as_mut()?;
+    if budget == 0 || deadline.is_some_and(|d| Instant::now() >= d) {
+        return None;
+    }
+    let r = refine_grasp(
+        model,
+        scenario,
+        &grasps[chosen.grasp],
+        &chosen.segments,
+        refinement.cost_after,
+        budget,
+        deadline,
+    );
+    refinement.evaluations += r.evaluations;
+    let grasp = r.grasp?;
+    refinement.cost_after = r.cost;
+    refinement.switching_times_s = r
+        .segments
+        .iter()
+        .skip(1)
+        .map(|s| s.k0 as f64 * scenario.planner.dt_s)
+        .collect();
+    chosen.segments = r.segments;
+    Some(grasp)
+}
+
+/// How the grasp `moved` lies from the ranked grasp `from` it was moved
+/// from: each contact's boundary parameter `ψ` (and earlier joints), deg.
+fn moved_note(from: &GraspCandidate, moved: &GraspCandidate) -> String {
+    let deg = |g: &GraspCandidate| -> Vec<String> {
+        g.placements
+            .iter()
+            .map(|p| {
+                let mut v = vec![format!("{:.2}", p.psi.to_degrees())];
+                v.extend(p.earlier.iter().map(|e| format!("{:.2}", e.to_degrees())));
+                v.join("/")
+            })
+            .collect()
+    };
+    format!(
+        "then moved continuously by refinement: contact boundary parameters ψ [{}] deg (from [{}] deg)",
+        deg(moved).join(", "),
+        deg(from).join(", ")
+    )
 }
 
 /// Run `segments` from `grasp` (one of `candidates`) and write the plan

@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use wholearm_formats::scenario::{CostKind, LinkRef, Scenario, ViaPose};
 
 use crate::geometry::link_object_distance;
-use crate::initial_grasp::GraspCandidate;
+use crate::initial_grasp::{GraspCandidate, Placement, placed_grasp};
 use crate::inverse::{HandObjectState, SegmentOutcome};
 use crate::model::Model;
 use crate::path::with_via_poses;
@@ -57,6 +57,20 @@ pub const VIA_HALVINGS: usize = 3;
 /// Angle step of the via-pose pattern search per metre of position step,
 /// deg/m (4° at the first step).
 pub const VIA_DEG_PER_M: f64 = 250.0;
+
+/// First step of the initial-grasp pattern search, rad (2°: the ranked
+/// family samples `ψ` every 1.5°).
+pub const GRASP_START_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+
+/// Halvings of the initial-grasp step after the first (the last step is
+/// 0.125°, about 0.2 mm along the boundary of the paper's object).
+pub const GRASP_HALVINGS: usize = 4;
+
+/// The continuous move of the initial grasp runs up to
+/// `refine_evaluations / GRASP_BUDGET_DIVISOR` candidates after the other
+/// moves (24 by default; on the paper task it gains nearly all it can in
+/// about 20).
+pub const GRASP_BUDGET_DIVISOR: usize = 2;
 
 /// What refinement did.
 #[derive(Debug, Clone, PartialEq)]
@@ -131,6 +145,32 @@ pub fn evaluate(
     grasp: &GraspCandidate,
     segments: &[SegmentSpec],
 ) -> Result<Evaluated, Rejection> {
+    evaluate_with(model, scenario, nominal, grasp, segments, Bracket::Bisect)
+}
+
+/// How [`end_at_touch`] brackets a touch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bracket {
+    /// Bisection between the segment's start and the proposed end (or one
+    /// step before the next segment's end): about log₂ of the segment's
+    /// steps runs wherever the touch is.
+    Bisect,
+    /// Galloping from the proposed end (steps 1, 2, 4, … down while
+    /// touched, up while not), then bisection: a few runs when the touch
+    /// moved little, as after a small move of the grasp.
+    Gallop,
+}
+
+/// [`evaluate`] with the touches bracketed as `bracket` says (the same
+/// touch step whenever "touched by this end" is monotone in the end).
+pub fn evaluate_with(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    grasp: &GraspCandidate,
+    segments: &[SegmentSpec],
+    bracket: Bracket,
+) -> Result<Evaluated, Rejection> {
     let tol = scenario.planner.touch_tolerance_m;
     let mut segs = segments.to_vec();
     let mut state = grasp.state(scenario.task.start.to_q());
@@ -161,7 +201,7 @@ pub fn evaluate(
             .unwrap_or_default();
         let out = match added.as_slice() {
             [link] => {
-                let (k1, out) = end_at_touch(model, scenario, nominal, &segs, j, &state, *link)
+                let (k1, out) = end_at_touch(model, scenario, nominal, &segs, j, &state, *link, bracket)
                     .ok_or(Rejection::Infeasible { segment: j })?;
                 segs[j].k1 = k1;
                 segs[j + 1].k0 = k1;
@@ -194,7 +234,10 @@ pub fn evaluate(
 /// segment's first step and its proposed end (or, when the link has not
 /// touched by the proposed end, one step before the next segment's end).
 /// The end taken is the first touched one; it must run feasibly with the
-/// link within the tolerance. Returns the end step and the outcome.
+/// link within the tolerance. With [`Bracket::Gallop`] the bisection's
+/// bracket is first narrowed around the proposed end. Returns the end step
+/// and the outcome.
+#[allow(clippy::too_many_arguments)]
 fn end_at_touch(
     model: &Model,
     scenario: &Scenario,
@@ -203,6 +246,7 @@ fn end_at_touch(
     j: usize,
     state: &HandObjectState,
     link: LinkRef,
+    bracket: Bracket,
 ) -> Option<(usize, SegmentOutcome)> {
     let tol = scenario.planner.touch_tolerance_m;
     let s = &segs[j];
@@ -225,14 +269,18 @@ fn end_at_touch(
             Err(_) => Ok(None),
         }
     };
-    let mut hi = s.k1;
-    let mut at_hi = touched(hi);
-    if at_hi.is_err() {
-        hi = segs[j + 1].k1 - 1;
-        at_hi = touched(hi);
-    }
-    let mut at_hi = at_hi.ok()?;
-    let mut lo = s.k0;
+    let (mut lo, mut hi, mut at_hi) = match bracket {
+        Bracket::Bisect => {
+            let mut hi = s.k1;
+            let mut at_hi = touched(hi);
+            if at_hi.is_err() {
+                hi = segs[j + 1].k1 - 1;
+                at_hi = touched(hi);
+            }
+            (s.k0, hi, at_hi.ok()?)
+        }
+        Bracket::Gallop => gallop_to_touch(&touched, s.k0, s.k1, segs[j + 1].k1 - 1)?,
+    };
     while hi > lo + 1 {
         let mid = (lo + hi) / 2;
         match touched(mid) {
@@ -244,6 +292,72 @@ fn end_at_touch(
         }
     }
     at_hi.map(|out| (hi, out))
+}
+
+/// A bracket `(lo, hi, outcome at hi)` of the first touched end step, by
+/// galloping from the proposed end `k1` (steps 1, 2, 4, … down to `k0`
+/// while touched; up to `limit` while not): `lo` is not touched (or is
+/// `k0`), `hi` is touched. `None` when nothing up to `limit` touches.
+fn gallop_to_touch(
+    touched: &dyn Fn(usize) -> Result<Option<SegmentOutcome>, ()>,
+    k0: usize,
+    k1: usize,
+    limit: usize,
+) -> Option<(usize, usize, Option<SegmentOutcome>)> {
+    let mut step = 1;
+    match touched(k1) {
+        Ok(mut at_hi) => {
+            let mut hi = k1;
+            while hi > k0 + step {
+                let k = hi - step;
+                match touched(k) {
+                    Ok(r) => (hi, at_hi) = (k, r),
+                    Err(()) => return Some((k, hi, at_hi)),
+                }
+                step *= 2;
+            }
+            Some((k0, hi, at_hi))
+        }
+        Err(()) => {
+            let mut lo = k1;
+            while lo < limit {
+                let k = (lo + step).min(limit);
+                if let Ok(r) = touched(k) {
+                    return Some((lo, k, r));
+                }
+                lo = k;
+                step *= 2;
+            }
+            None
+        }
+    }
+}
+
+/// Whether `next`'s mode adds exactly one link to `seg`'s contact set: the
+/// switching time between them is that link's touch, which [`evaluate`]
+/// re-finds wherever it is proposed (moving it is no move).
+fn ends_at_touch(seg: &SegmentSpec, next: &SegmentSpec) -> bool {
+    let links = seg.mode.links();
+    next.mode.links().iter().filter(|l| !links.contains(l)).count() == 1
+}
+
+/// One segment per contact set: each run of consecutive segments with the
+/// same contact set collapsed into one segment of the run's first mode
+/// (e.g. R1R2 → S1R2 → R1R2 → S1.1S1R2 becomes R1R2 → S1.1S1R2).
+pub fn one_mode_per_contact_set(segments: &[SegmentSpec]) -> Vec<SegmentSpec> {
+    let set = |s: &SegmentSpec| {
+        let mut l = s.mode.links();
+        l.sort();
+        l
+    };
+    let mut out: Vec<SegmentSpec> = Vec::with_capacity(segments.len());
+    for s in segments {
+        match out.last_mut() {
+            Some(last) if set(last) == set(s) => last.k1 = s.k1,
+            _ => out.push(s.clone()),
+        }
+    }
+    out
 }
 
 /// Consecutive segments of the same mode collapsed into one.
@@ -292,6 +406,17 @@ fn via_moves(via: &[ViaPose], h: f64) -> Vec<Vec<ViaPose>> {
     out
 }
 
+/// The cheapest admissible result of a batch with its index (ties: the
+/// lowest index), whatever order the batch ran in; `None` entries were
+/// skipped, `Some(None)` rejected.
+fn cheapest(results: Vec<Option<Option<Evaluated>>>) -> Option<(usize, Evaluated)> {
+    results
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, r)| r.flatten().map(|r| (i, r)))
+        .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)))
+}
+
 /// The refinement's state: the incumbent and the evaluation budget.
 struct Search<'a> {
     model: &'a Model,
@@ -331,11 +456,7 @@ impl Search<'_> {
         if results.iter().any(Option::is_none) {
             self.budget = self.evaluations;
         }
-        let winner = results
-            .into_iter()
-            .enumerate()
-            .filter_map(|(i, r)| r.flatten().map(|r| (i, r)))
-            .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)));
+        let winner = cheapest(results);
         match winner {
             Some((i, r)) if r.cost < self.best_cost => {
                 if batch[i].via_poses != self.best.via_poses {
@@ -388,13 +509,16 @@ pub fn refine(
         budget: settings.refine_evaluations,
         deadline,
     };
-    // 1. Merge same-mode segments of every found sequence.
+    // 1. Merge same-mode segments of every found sequence, and collapse
+    // each to one mode per contact set.
     let merged: Vec<Chosen> = found
         .iter()
-        .map(|(c, _)| Chosen {
-            grasp: c.grasp,
-            segments: merge_same_modes(&c.segments),
-            via_poses: c.via_poses.clone(),
+        .flat_map(|(c, _)| {
+            [merge_same_modes(&c.segments), one_mode_per_contact_set(&c.segments)].map(|segments| Chosen {
+                grasp: c.grasp,
+                segments,
+                via_poses: c.via_poses.clone(),
+            })
         })
         .filter(|c| {
             found
@@ -427,7 +551,9 @@ pub fn refine(
     let mut h = PATTERN_START_STEPS;
     while h >= 1 && !s.exhausted() {
         let n = s.best.segments.len();
+        let segs = &s.best.segments;
         let batch: Vec<Chosen> = (0..n.saturating_sub(1))
+            .filter(|&i| !ends_at_touch(&segs[i], &segs[i + 1]))
             .flat_map(|i| [-(h as isize), h as isize].map(|d| (i, d)))
             .filter_map(|(i, d)| shifted(&s.best.segments, i, d, min_steps))
             .map(|segments| Chosen {
@@ -467,6 +593,124 @@ pub fn refine(
         cost_after: s.best_cost,
         evaluations: s.evaluations,
     }
+}
+
+/// What the continuous move of the initial grasp did ([`refine_grasp`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspRefinement {
+    /// The moved grasp, when one was cheaper (`None`: the incumbent stays).
+    pub grasp: Option<GraspCandidate>,
+    /// The segments as run from the result's grasp (touch switching times
+    /// re-found).
+    pub segments: Vec<SegmentSpec>,
+    /// Cost (31) from the result's grasp (≤ the incumbent's).
+    pub cost: f64,
+    /// Candidate sequences run (grasps that fail their own checks are not
+    /// run and not counted).
+    pub evaluations: usize,
+}
+
+/// `placements` with each coordinate moved by `offsets[c] · unit` (rad):
+/// coordinates run over the contacts, for each its boundary parameter `ψ`
+/// and then its earlier joints.
+fn offset_placements(placements: &[Placement], offsets: &[i64], unit: f64) -> Vec<Placement> {
+    let mut out = placements.to_vec();
+    let mut c = 0;
+    for pl in &mut out {
+        pl.psi += offsets[c] as f64 * unit;
+        c += 1;
+        for e in &mut pl.earlier {
+            *e += offsets[c] as f64 * unit;
+            c += 1;
+        }
+    }
+    out
+}
+
+/// Continuous refinement of the initial grasp (issue 15): a pattern search
+/// on where each contact finger touches the object — its boundary
+/// parameter `ψ` and, for a contact on a third link or later, the earlier
+/// joints — with the joint angles following from the finger's own inverse
+/// kinematics ([`placed_grasp`]; the direction along the tangent and the
+/// elbow branch stay those of `grasp`). Each coordinate is moved by ±h (h
+/// from [`GRASP_START_RAD`], halved [`GRASP_HALVINGS`] times when no move
+/// is cheaper). A moved grasp must pass every check of the ranked family
+/// (contact inside the link, no penetration, static equilibrium with the
+/// required friction margin), and the sequence `segments` from it is judged
+/// by [`evaluate`] (the search's segment runner, conditions (22)–(28), the
+/// touch rule with touch switching times re-found). Batches run in parallel
+/// and are reduced in index order, so the result does not depend on the
+/// thread count. At most `budget` sequences are run, none started after
+/// `deadline`; `cost` is the incumbent's. `scenario` is the one the
+/// sequence runs in (its via-poses included).
+pub fn refine_grasp(
+    model: &Model,
+    scenario: &Scenario,
+    grasp: &GraspCandidate,
+    segments: &[SegmentSpec],
+    cost: f64,
+    budget: usize,
+    deadline: Option<Instant>,
+) -> GraspRefinement {
+    let nominal = NominalTrajectory::new(&scenario.task, scenario.planner.nominal);
+    let mut best = GraspRefinement {
+        grasp: None,
+        segments: segments.to_vec(),
+        cost,
+        evaluations: 0,
+    };
+    // The grasp lives on a lattice of the smallest step around `grasp`;
+    // a lattice point is run at most once.
+    let unit = GRASP_START_RAD / (1u64 << GRASP_HALVINGS) as f64;
+    let coords: usize = grasp.placements.iter().map(|p| 1 + p.earlier.len()).sum();
+    let mut at = vec![0i64; coords];
+    let mut visited = std::collections::BTreeSet::from([at.clone()]);
+    let mut step = 1i64 << GRASP_HALVINGS;
+    while coords > 0 && step >= 1 && best.evaluations < budget {
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            break;
+        }
+        let mut lattice = Vec::new();
+        let mut moved = Vec::new();
+        for c in 0..coords {
+            for d in [-step, step] {
+                let mut p = at.clone();
+                p[c] += d;
+                if moved.len() < budget - best.evaluations && visited.insert(p.clone()) {
+                    if let Some(g) =
+                        placed_grasp(model, scenario, grasp, &offset_placements(&grasp.placements, &p, unit))
+                    {
+                        lattice.push(p);
+                        moved.push(g);
+                    }
+                }
+            }
+        }
+        let results: Vec<Option<Option<Evaluated>>> = moved
+            .par_iter()
+            .map(|g| {
+                if deadline.is_some_and(|d| Instant::now() >= d) {
+                    return None;
+                }
+                Some(evaluate_with(model, scenario, &nominal, g, &best.segments, Bracket::Gallop).ok())
+            })
+            .collect();
+        best.evaluations += results.iter().filter(|r| r.is_some()).count();
+        let winner = cheapest(results);
+        match winner {
+            Some((i, r)) if r.cost < best.cost => {
+                at = lattice[i].clone();
+                best = GraspRefinement {
+                    grasp: Some(moved[i].clone()),
+                    segments: r.segments,
+                    cost: r.cost,
+                    evaluations: best.evaluations,
+                };
+            }
+            _ => step /= 2,
+        }
+    }
+    best
 }
 
 #[cfg(test)]
