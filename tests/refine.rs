@@ -4,10 +4,11 @@
 
 use wholearm_formats::scenario::Scenario;
 use wholearm_planner::contact_mode::Mode;
-use wholearm_planner::initial_grasp::initial_grasps;
+use wholearm_planner::initial_grasp::{initial_grasps, placed_grasp};
 use wholearm_planner::model::Model;
+use wholearm_planner::pipeline::{PlanRequest, plan_scenario};
 use wholearm_planner::planner::{Chosen, chosen_plan, plan};
-use wholearm_planner::refine::{Rejection, evaluate, refine};
+use wholearm_planner::refine::{Bracket, Rejection, evaluate, evaluate_with, refine, refine_grasp};
 use wholearm_planner::sequence::SegmentSpec;
 use wholearm_planner::trajectory::NominalTrajectory;
 use wholearm_verify::{VerifySettings, verify_plan};
@@ -115,5 +116,100 @@ fn refinement_from_any_start_never_raises_the_cost() {
         // The refined sequence reruns to exactly its reported cost.
         let e = evaluate(&model, &scenario, &nominal, &grasps[r.chosen.grasp], &r.chosen.segments).unwrap();
         assert_eq!(e.cost, r.cost_after);
+    }
+}
+
+#[test]
+fn placing_a_ranked_grasp_again_gives_it_back() {
+    // The ranked family is built with place_finger; placing each member from
+    // its own placements reproduces it bit for bit (theta, forces, margin).
+    for scenario in [Scenario::paper(), three_links()] {
+        let model = Model::new(&scenario);
+        let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
+        for g in &grasps {
+            assert_eq!(g.placements.len(), g.links.len());
+            assert_eq!(placed_grasp(&model, &scenario, g, &g.placements).as_ref(), Some(g));
+        }
+    }
+}
+
+fn three_links() -> Scenario {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/three_links.json")).unwrap();
+    Scenario::from_json(&text).unwrap()
+}
+
+#[test]
+fn a_moved_grasp_keeps_every_check_of_the_family() {
+    // Moving a contact along the boundary keeps it on the object (zero gap)
+    // with the other links clear and the static margin required; a move
+    // off the reachable set is refused, not clamped.
+    let scenario = Scenario::paper();
+    let model = Model::new(&scenario);
+    let grasps = initial_grasps(&model, &scenario, 24).unwrap();
+    let g = &grasps[5];
+    let mut p = g.placements.clone();
+    p[0].psi += 0.5f64.to_radians();
+    let moved = placed_grasp(&model, &scenario, g, &p).expect("a half-degree move stays a grasp");
+    assert_ne!(moved.theta, g.theta);
+    assert!(moved.friction_margin >= 1.0 - scenario.planner.rolling_friction_margin);
+    let q = scenario.task.start.to_q();
+    for (&l, &s) in moved.links.iter().zip(&moved.contact_s) {
+        assert!(wholearm_planner::geometry::link_object_distance(&model, l, q, &moved.theta).abs() < 1e-9);
+        assert!(s > 0.0);
+    }
+    // Half a turn away the link would have to reach through the object.
+    p[0].psi += std::f64::consts::PI;
+    assert_eq!(placed_grasp(&model, &scenario, g, &p), None);
+}
+
+#[test]
+fn the_grasp_move_never_raises_the_cost_and_reruns_exactly() {
+    let scenario = Scenario::paper();
+    let model = Model::new(&scenario);
+    let grasps = initial_grasps(&model, &scenario, 24).unwrap();
+    let nominal = NominalTrajectory::new(&scenario.task, scenario.planner.nominal);
+    let start = evaluate(&model, &scenario, &nominal, &grasps[5], &two_segments(&model, 1200)).unwrap();
+    let r = refine_grasp(&model, &scenario, &grasps[5], &start.segments, start.cost, 12, None);
+    assert!(r.evaluations <= 12);
+    assert!(r.cost <= start.cost, "{} > {}", r.cost, start.cost);
+    let moved = r.grasp.expect("the paper's grasp 5 moves to a cheaper start");
+    assert!(r.cost < start.cost);
+    // The touch is re-found from the moved grasp, and both brackets agree.
+    for bracket in [Bracket::Bisect, Bracket::Gallop] {
+        let e = evaluate_with(
+            &model,
+            &scenario,
+            &nominal,
+            &moved,
+            &two_segments(&model, 1200),
+            bracket,
+        )
+        .unwrap();
+        assert_eq!(e.segments, r.segments);
+        assert_eq!(e.cost, r.cost);
+    }
+}
+
+#[test]
+fn issue_15_targets_of_the_exact_paper_task() {
+    // The exact model (no uncertainty block): default settings at most the
+    // grid's best 80.24, friction margin 1.0 at most 75.5; both plans reach
+    // the goal with every check but the mode verdict (issue 14: the palm
+    // touch before the planned arrival) passing.
+    let mut scenario = Scenario::paper();
+    scenario.uncertainty = None;
+    for (margin, target) in [(0.9, 80.24), (1.0, 75.5)] {
+        scenario.planner.rolling_friction_margin = margin;
+        let planned = plan_scenario(&scenario, PlanRequest::Search, |_| {}).unwrap();
+        let cost = planned.plan.cost.value;
+        assert!(cost <= target, "margin {margin}: cost {cost} > {target}");
+        let r = planned.plan.search.as_ref().unwrap().refinement.clone().unwrap();
+        assert_eq!(r.cost_after, cost);
+        let v = verify_plan(&planned.plan, &VerifySettings::default());
+        assert!(
+            v.reached && v.failures.iter().all(|f| f.is_mode()),
+            "margin {margin}: {:?}",
+            v.failures
+        );
     }
 }

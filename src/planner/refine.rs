@@ -757,4 +757,60 @@ mod tests {
             Some(vec![seg(0, 1800, &a), seg(1800, 2000, &a)])
         );
     }
+
+    #[test]
+    fn one_mode_per_contact_set_keeps_each_sets_first_mode() {
+        let scenario = Scenario::paper();
+        let model = Model::new(&scenario);
+        let m = |l: &str| Mode::parse(l, &model).expect("mode");
+        let segs = vec![
+            seg(0, 200, &m("R1R2")),
+            seg(200, 500, &m("S1R2")),
+            seg(500, 1300, &m("R1R2")),
+            seg(1300, 1600, &m("S1.1S1R2")),
+            seg(1600, 2000, &m("S1.1S1S2")),
+        ];
+        assert_eq!(
+            one_mode_per_contact_set(&segs),
+            vec![seg(0, 1300, &m("R1R2")), seg(1300, 2000, &m("S1.1S1R2"))]
+        );
+        assert!(ends_at_touch(&segs[2], &segs[3]));
+        assert!(!ends_at_touch(&segs[0], &segs[1]));
+    }
+
+    #[test]
+    fn galloping_brackets_the_first_touched_end() {
+        // "Touched by end k" is k ≥ t; from any proposed end the bracket has
+        // lo untouched (or the segment's start) and hi touched.
+        for t in [101, 102, 150, 990, 1000, 1001, 1500, 1998] {
+            for k1 in [101, 150, 999, 1000, 1001, 1003, 1200, 1998] {
+                let touched = |k: usize| if k >= t { Ok(None) } else { Err(()) };
+                let (lo, hi, _) = gallop_to_touch(&touched, 100, k1, 1998).expect("a touch before the limit");
+                assert!(lo < hi && hi >= t && (lo < t || lo == 100), "t {t} k1 {k1}: {lo}..{hi}");
+            }
+        }
+        let never = |_: usize| Err(());
+        assert!(gallop_to_touch(&never, 100, 500, 1998).is_none());
+    }
+
+    #[test]
+    fn placements_move_on_the_lattice_one_coordinate_each() {
+        let p = vec![
+            Placement {
+                psi: 1.0,
+                dir: 1.0,
+                branch: 0,
+                earlier: vec![0.5],
+            },
+            Placement {
+                psi: 2.0,
+                dir: -1.0,
+                branch: 1,
+                earlier: Vec::new(),
+            },
+        ];
+        let moved = offset_placements(&p, &[1, -2, 3], 0.25);
+        assert_eq!((moved[0].psi, moved[0].earlier[0], moved[1].psi), (1.25, 0.0, 2.75));
+        assert_eq!((moved[1].dir, moved[1].branch), (-1.0, 1));
+    }
 }
