@@ -1006,8 +1006,8 @@ fn png_decoder_reads_a_stored_block_image() {
 #[test]
 fn snapshot_labels_name_the_modes_on_both_sides_and_subgoals_are_not_switches() {
     // The paper plan: the label at the switching time names the segment
-    // modes before and after it, although the sample drawn (1.000 s) lies
-    // before the switch (1.001 s) and is still in the first mode.
+    // modes before and after it, even when the sample drawn lies just
+    // before the switch and is still in the first mode.
     let (plan, _, _) = paper();
     let svg = file(paper_files(), "snapshots.svg");
     for w in plan.segments.windows(2) {

@@ -676,13 +676,13 @@ pub fn refine_grasp(
             for d in [-step, step] {
                 let mut p = at.clone();
                 p[c] += d;
-                if moved.len() < budget - best.evaluations && visited.insert(p.clone()) {
-                    if let Some(g) =
+                if moved.len() < budget - best.evaluations
+                    && visited.insert(p.clone())
+                    && let Some(g) =
                         placed_grasp(model, scenario, grasp, &offset_placements(&grasp.placements, &p, unit))
-                    {
-                        lattice.push(p);
-                        moved.push(g);
-                    }
+                {
+                    lattice.push(p);
+                    moved.push(g);
                 }
             }
         }

@@ -54,7 +54,7 @@ def test_arrays_hold_the_plan_files_numbers(paper_plan):
 def test_paper_plan_is_the_readme_one(paper_plan):
     p = paper_plan
     # The search's choice refined (README): one rolling segment, then the
-    # whole-arm contact of link 1.1 from the touch at 1.001 s.
+    # whole-arm contact of link 1.1 from the touch (1.137 s from the moved grasp).
     assert [m for _, _, m in p.mode_spans] == ["R1R2", "S1.1S1R2"]
     assert p.mode_spans[0][0] == 0.0 and p.mode_spans[-1][1] == pytest.approx(2.0)
     assert p.seed == 1 and p.cost_kind == "tau_squared"
