@@ -68,9 +68,10 @@ pub const GRASP_HALVINGS: usize = 4;
 
 /// The continuous move of the initial grasp runs up to
 /// `refine_evaluations / GRASP_BUDGET_DIVISOR` candidates after the other
-/// moves (24 by default; on the paper task it gains nearly all it can in
-/// about 20).
-pub const GRASP_BUDGET_DIVISOR: usize = 2;
+/// moves (12 by default, a quarter more than the other moves' budget; on
+/// the exact paper task they take the cost from 80.24 to 79.68, and at
+/// friction margin 1.0 from 75.55 to 75.48).
+pub const GRASP_BUDGET_DIVISOR: usize = 4;
 
 /// What refinement did.
 #[derive(Debug, Clone, PartialEq)]
