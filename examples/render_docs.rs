@@ -9,27 +9,19 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use wholearm::render::{RenderOptions, render};
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::Scenario;
-use wholearm_planner::initial_grasp::initial_grasps;
-use wholearm_planner::model::Model;
-use wholearm_planner::planner;
+use wholearm_planner::pipeline::{PlanRequest, plan_scenario};
 use wholearm_verify::verifier::rollout;
 use wholearm_verify::{VerifySettings, verify_plan};
 
 fn paper_plan() -> Result<Plan> {
-    let scenario = Scenario::paper();
-    let model = Model::new(&scenario);
-    let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates)
-        .map_err(|e| anyhow::anyhow!("initial grasp: {e}"))?;
-    let (report, chosen) = planner::plan(&model, &scenario, &grasps, |_| {});
-    let Some(chosen) = chosen else {
-        bail!("the planner found no sequence");
-    };
-    planner::chosen_plan(&model, &scenario, &grasps, &report, &chosen)
-        .map_err(|f| anyhow::anyhow!("the chosen sequence does not rerun: {}", f.failure))
+    // The CLI's own pipeline (search, refinement, the continuous grasp move).
+    plan_scenario(&Scenario::paper(), PlanRequest::Search, |_| {})
+        .map(|planned| planned.plan)
+        .map_err(|e| anyhow::anyhow!("the paper task: {e}"))
 }
 
 fn main() -> Result<()> {

@@ -1153,22 +1153,28 @@ fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
     let files = render(&plan, Some(&verify), &[("lemke", &traj)], &RenderOptions::default()).expect("renders");
     let unplanned = &verify.modes.as_ref().expect("a mode verdict").unplanned_contacts;
     assert!(!unplanned.is_empty(), "three_links realises an unplanned contact");
-    let inside = |t: f64| unplanned.iter().any(|u| (u.t0_s..u.t1_s).contains(&t));
-    let (mut flagged, mut frames_inside) = (0, 0);
+    // Per unplanned interval: frames inside it, and flagged frames (a frame
+    // samples one instant: one on an interval's edge may fall either side).
+    let mut frames_inside = vec![0usize; unplanned.len()];
+    let mut flagged = vec![0usize; unplanned.len()];
     for f in lemke_frames(&files) {
         let t = f["t"].as_f64().unwrap();
-        frames_inside += usize::from(inside(t));
+        for (i, u) in unplanned.iter().enumerate() {
+            frames_inside[i] += usize::from((u.t0_s..u.t1_s).contains(&t));
+        }
         for c in contacts(&f) {
             assert_eq!(c.as_array().unwrap().len(), 7);
             if c[6] == 1 {
-                flagged += 1;
-                let near = unplanned.iter().any(|u| t >= u.t0_s - 0.01 && t <= u.t1_s + 0.01);
-                assert!(near, "an unplanned contact flagged at {t} s, outside {unplanned:?}");
+                let near = unplanned.iter().position(|u| t >= u.t0_s - 0.01 && t <= u.t1_s + 0.01);
+                let Some(i) = near else {
+                    panic!("an unplanned contact flagged at {t} s, outside {unplanned:?}");
+                };
+                flagged[i] += 1;
             }
         }
     }
     assert!(
-        frames_inside > 0 && flagged >= frames_inside,
-        "{flagged} flagged, {frames_inside} frames in the unplanned intervals"
+        frames_inside.iter().any(|&n| n > 0) && frames_inside.iter().zip(&flagged).all(|(&n, &f)| n == 0 || f > 0),
+        "flagged {flagged:?}, frames inside {frames_inside:?}, per unplanned interval"
     );
 }

@@ -117,15 +117,18 @@ fn the_rapier_verdict_sets_the_exit_code() {
     assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
     assert!(stdout(&o).contains("rapier verdict: PASSED"), "{}", stdout(&o));
     assert!(stdout(&o).contains("slip where the plan rolls: rapier "));
-    // The paper plan (seed 1): the verifier passes it, but in rapier
-    // (tracked) link 1.1 touches the object 20 ms at 0.925 s, before its
-    // planned touch at 1.001 s, where it grazes the object within microns
-    // (measured): a rapier disagreement, exit 1, named.
-    let o = run(&["plan", "--out", "paper.json", "--quiet"], dir.path());
+    // heavy_low_friction (seed 1): the verifier passes it, but in rapier
+    // (tracked) link 1.1 closes some 60 ms after its planned touch at rest
+    // (measured 1.207–1.269 s): a rapier disagreement, exit 1, named.
+    let scenario = data("heavy_low_friction.json");
+    let o = run(
+        &["plan", scenario.to_str().unwrap(), "--out", "heavy.json", "--quiet"],
+        dir.path(),
+    );
     assert_eq!(o.status.code(), Some(0));
-    let o = run(&["verify", "paper.json"], dir.path());
+    let o = run(&["verify", "heavy.json"], dir.path());
     assert_eq!(o.status.code(), Some(0), "the verifier passes it: {}", stdout(&o));
-    let o = run(&["verify", "paper.json", "--reference", "rapier", "--json"], dir.path());
+    let o = run(&["verify", "heavy.json", "--reference", "rapier", "--json"], dir.path());
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["passed"], true);
     let verdict = &r["reference"]["verdict"];
@@ -140,13 +143,13 @@ fn the_rapier_verdict_sets_the_exit_code() {
     assert!(
         messages
             .iter()
-            .any(|m| m.contains("unplanned contact of link 1.1 at 0.925")),
+            .any(|m| m.starts_with("rapier (tracked): planned contact of link 1.1 lost at ")),
         "{messages:?}"
     );
-    let o = run(&["verify", "paper.json", "--reference", "rapier"], dir.path());
+    let o = run(&["verify", "heavy.json", "--reference", "rapier"], dir.path());
     assert_eq!(o.status.code(), Some(1));
     assert!(
-        stdout(&o).contains("paper.json: PASSED") && stdout(&o).contains("rapier verdict: FAILED"),
+        stdout(&o).contains("heavy.json: PASSED") && stdout(&o).contains("rapier verdict: FAILED"),
         "{}",
         stdout(&o)
     );
