@@ -17,7 +17,7 @@ use std::fmt::Write;
 use serde::Serialize;
 use wholearm_formats::plan::Plan;
 use wholearm_verify::forward::{ContactMode, Forward, ForwardOptions, StateRef};
-use wholearm_verify::verifier::{Trajectory, VerifySettings, rollout};
+use wholearm_verify::verifier::{Trajectory, VerifySettings, rollout, rollout_options};
 use wholearm_verify::world::Model as VerifyModel;
 
 /// One contact at one step.
@@ -81,14 +81,10 @@ pub fn rollout_series(plan: &Plan, settings: &VerifySettings) -> Series {
 /// Sample the rollout `traj` of `plan` (made with `settings`).
 pub fn series_of(plan: &Plan, traj: &Trajectory, settings: &VerifySettings) -> Series {
     let h = traj.dt_s / traj.substeps.max(1) as f64;
+    // The rollout's own options; `A` (21) is always formed for the series.
     let opts = ForwardOptions {
-        gap_omega_rad_s: settings.gap_omega_rad_s,
-        slip_gain_per_s: 1.0 / h,
-        activation_gap_m: settings.activation_gap_m,
-        stick_velocity_m_s: settings.stick_velocity_m_s,
-        mode_tolerance: settings.mode_tolerance,
         check_pmatrix: true,
-        open_gap_step_s: h,
+        ..rollout_options(settings, h)
     };
     let mu = plan.scenario.friction;
     let mut fw = Forward::new(VerifyModel::new(&plan.scenario));

@@ -212,7 +212,7 @@ fn with_problem<T>(
 /// the touch.
 const TOUCH_TARGET_GAP_M: f64 = 0.5 * OPEN_GAP;
 
-/// Secant iterations of [`close_touch`] (each one run of the segment).
+/// Secant iterations of [`close_touch`] (each one or two kinematic passes).
 const TOUCH_ITERATIONS: usize = 6;
 
 /// Close a whole-arm touch exactly (issue 14). Segment `spec` from `start`
@@ -225,11 +225,14 @@ const TOUCH_ITERATIONS: usize = 6;
 /// of a step ([`SegmentSpec::pose_shift_s`]), found by the secant method on
 /// the end gap as a function of that pose's path time, until the link ends
 /// within [`OPEN_GAP`] of the object (aiming at [`TOUCH_TARGET_GAP_M`]).
-/// Each trial is a full run of the segment with every check of the search;
-/// a trial that fails (the link touching before the end) is drawn back
-/// halfway to the last feasible one. Returns the moved segment and its
-/// outcome, or `spec` and `out` unchanged when the gap is already closed or
-/// no closed end is found within [`TOUCH_ITERATIONS`] runs.
+/// Each trial is the segment's kinematic pass alone (its geometry checks
+/// included, [`segment_end_state`]); a trial that fails (the link touching
+/// before the end) is drawn back halfway to the last feasible one. The
+/// closed end is then run in full, with every check of the search. Returns
+/// the moved segment and its outcome, or `spec` and `out` unchanged when
+/// the gap is already closed or beyond `touch_tolerance_m`, when no closed
+/// end is found within [`TOUCH_ITERATIONS`] trials, or when the full run of
+/// the closed end fails.
 pub fn close_touch(
     model: &Model,
     scenario: &Scenario,
@@ -328,7 +331,7 @@ pub fn run_sequence(
             next.mode.links().into_iter().filter(|l| !links.contains(l)).collect()
         });
         if let [link] = added[..] {
-            let (closed, closed_out) = close_touch(model, scenario, &nominal, spec.clone(), out, &state, link);
+            let (closed, closed_out) = close_touch(model, scenario, &nominal, spec, out, &state, link);
             out = closed_out;
             run.segments[i + 1].pose_shift_s[0] = closed.pose_shift_s[1];
             run.segments[i] = closed;

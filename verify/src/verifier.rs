@@ -304,8 +304,9 @@ pub fn rollout_with_state_feedback(
 }
 
 /// The forward options of a rollout with substep `h`: the settings'
-/// stabilisation and tolerances, slip-velocity gain `1/h`.
-fn rollout_options(settings: &VerifySettings, h: f64) -> ForwardOptions {
+/// stabilisation and tolerances, slip-velocity gain `1/h`, the open-gap
+/// rule over `h`.
+pub fn rollout_options(settings: &VerifySettings, h: f64) -> ForwardOptions {
     ForwardOptions {
         gap_omega_rad_s: settings.gap_omega_rad_s,
         slip_gain_per_s: 1.0 / h,
