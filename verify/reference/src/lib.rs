@@ -72,8 +72,11 @@ pub struct ReferenceSettings {
     pub contact_natural_frequency_hz: f64,
     /// Damping ratio of rapier's soft contact constraint [5] (rapier's default: 10).
     pub contact_damping_ratio: f64,
-    /// A contact slips when its relative tangential velocity exceeds this, m/s [1e-3].
-    /// rapier's sticking contacts creep, so this is larger than the verifier's
+    /// A contact slips when its relative tangential velocity exceeds this, m/s [1e-3],
+    /// or, however slowly, when its friction force is on the cone's edge and
+    /// opposes the slip (rapier clamped it: Coulomb's sliding). rapier's
+    /// sticking contacts creep (up to about 6e-5 m/s inside the cone on the
+    /// paper plan), so this is larger than the verifier's
     /// [`wholearm_verify::forward::STICK_VELOCITY_M_S`].
     pub slip_velocity_m_s: f64,
     /// Gains of the tracked execution in [`compare`] [`Tracking::default`].
@@ -128,7 +131,8 @@ pub struct ReferenceContact {
     pub friction_ratio: f64,
     /// Relative tangential velocity (object minus link) at the contact, m/s, after the step.
     pub v_t: f64,
-    /// `|v_T|` above [`ReferenceSettings::slip_velocity_m_s`].
+    /// `|v_T|` above [`ReferenceSettings::slip_velocity_m_s`], or the friction
+    /// force on the cone's edge (`friction_ratio` ≥ 1 − 1e-6) against a nonzero slip.
     pub slipping: bool,
     /// Smallest signed distance of the contact's points, m (negative: penetration).
     pub gap_m: f64,

@@ -271,20 +271,31 @@ impl Scene {
         let v_link = other_body.map_or(Vector::ZERO, |h| self.world.bodies[h].velocity_at_point(pv));
         let t = [-normal[1], normal[0]];
         let v_t = (v_obj.x - v_link.x) * t[0] + (v_obj.y - v_link.y) * t[1];
+        let friction_ratio = if f_n > 0.0 { f_t.abs() / (self.mu * f_n) } else { 0.0 };
         Some(super::ReferenceContact {
             finger: None,
             link: None,
             f_n,
             f_t,
-            friction_ratio: if f_n > 0.0 { f_t.abs() / (self.mu * f_n) } else { 0.0 },
+            friction_ratio,
             v_t,
-            slipping: v_t.abs() > slip_velocity_m_s,
+            slipping: slips(v_t, f_t, friction_ratio, slip_velocity_m_s),
             gap_m: gap,
             point_m: p,
             normal,
         })
     }
 }
+
+/// Whether a contact slides: its slip speed exceeds `slip_velocity_m_s`, or
+/// its friction force is on the cone's edge (rapier clamped it) and opposes
+/// the slip (Coulomb's sliding, however slow).
+fn slips(v_t: f64, f_t: f64, friction_ratio: f64, slip_velocity_m_s: f64) -> bool {
+    v_t.abs() > slip_velocity_m_s || (friction_ratio >= 1.0 - CONE_EDGE && v_t * f_t < 0.0)
+}
+
+/// A friction ratio within this of 1 is on the cone's edge.
+const CONE_EDGE: f64 = 1e-6;
 
 /// rapier's integration parameters for our settings: step `dt_s`, substeps,
 /// contact softness on every contact (also those with the fixed palm), no
@@ -443,4 +454,26 @@ fn insert_object(
         Some(object),
     );
     (object, object_collider)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::slips;
+
+    #[test]
+    fn a_contact_slides_when_fast_or_on_the_cone_edge_against_its_slip() {
+        // Faster than the threshold: sliding, wherever the force is.
+        assert!(slips(2e-3, -0.1, 0.5, 1e-3));
+        assert!(slips(-2e-3, 0.0, 0.0, 1e-3));
+        // Slow, but the friction force is clamped on the cone and opposes the slip: Coulomb sliding.
+        assert!(slips(3e-6, -0.4, 1.0, 1e-3));
+        assert!(slips(-3e-6, 0.4, 1.0 + 1e-12, 1e-3));
+        // Slow and inside the cone: a sticking contact that creeps.
+        assert!(!slips(6e-5, -1.8, 0.69, 1e-3));
+        assert!(!slips(3e-6, -0.4, 1.0 - 1e-3, 1e-3));
+        // On the edge but the force does not oppose the slip: not a slide of this contact.
+        assert!(!slips(3e-6, 0.4, 1.0, 1e-3));
+        // At rest on the edge: no slip.
+        assert!(!slips(0.0, 0.4, 1.0, 1e-3));
+    }
 }
