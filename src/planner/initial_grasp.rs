@@ -16,6 +16,7 @@
 use std::f64::consts::PI;
 
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use wholearm_formats::scenario::{FieldError, LinkRef, Scenario};
 
 use crate::geometry::{contact_kinematics, contact_side, link_object_distance};
@@ -553,18 +554,40 @@ fn evaluate_combinations(
     per_finger: &[Vec<(Vec<f64>, Placement)>],
 ) -> (Vec<GraspCandidate>, usize) {
     let required = 1.0 - scenario.planner.rolling_friction_margin;
-    let mut found = Vec::new();
-    let mut touching = 0;
+    // Every combination of the per-finger lists, the first finger's index
+    // running fastest.
+    let mut combinations = Vec::new();
     let mut idx = vec![0usize; links.len()];
     'outer: loop {
-        let mut theta = base.to_vec();
-        for (i, &l) in links.iter().enumerate() {
-            let (th, _) = &per_finger[i][idx[i]];
-            let off = model.fingers[l.finger].offset;
-            let n = model.fingers[l.finger].links.len();
-            theta[off..off + n].copy_from_slice(&th[off..off + n]);
+        combinations.push(idx.clone());
+        for i in 0..links.len() {
+            idx[i] += 1;
+            if idx[i] < per_finger[i].len() {
+                continue 'outer;
+            }
+            idx[i] = 0;
         }
-        match evaluate(model, scenario, links, theta, SEARCH_GAP_TOL) {
+        break;
+    }
+    // Checked in parallel, gathered in that order (the same family at any
+    // thread count).
+    let checked: Vec<Result<GraspCandidate, EvalError>> = combinations
+        .par_iter()
+        .map(|idx| {
+            let mut theta = base.to_vec();
+            for (i, &l) in links.iter().enumerate() {
+                let (th, _) = &per_finger[i][idx[i]];
+                let off = model.fingers[l.finger].offset;
+                let n = model.fingers[l.finger].links.len();
+                theta[off..off + n].copy_from_slice(&th[off..off + n]);
+            }
+            evaluate(model, scenario, links, theta, SEARCH_GAP_TOL)
+        })
+        .collect();
+    let mut found = Vec::new();
+    let mut touching = 0;
+    for (idx, c) in combinations.iter().zip(checked) {
+        match c {
             Ok(mut c) => {
                 touching += 1;
                 if c.friction_margin >= required {
@@ -575,15 +598,6 @@ fn evaluate_combinations(
             Err(EvalError::Equilibrium) => touching += 1,
             Err(EvalError::Geometry(_)) => {}
         }
-        // Next combination.
-        for i in 0..links.len() {
-            idx[i] += 1;
-            if idx[i] < per_finger[i].len() {
-                continue 'outer;
-            }
-            idx[i] = 0;
-        }
-        break;
     }
     (found, touching)
 }

@@ -835,41 +835,70 @@ pub fn integrate(s: &HandObjectState, q_ddot: [f64; 3], theta_ddot: &[f64], dt: 
 /// 3. `dynamic_pass`: per step the conditions (22)–(28), the forces (32),
 ///    the torques (13) and the cost (31).
 pub fn run_segment(problem: &SegmentProblem, start: &HandObjectState) -> Result<SegmentOutcome, TimedFailure> {
-    // Jacobian rows on the stack when they fit (the same numbers either way).
-    if problem.model.n_joints <= StackRow::CAPACITY {
-        run_segment_with::<StackRow>(problem, start)
-    } else {
-        run_segment_with::<DVector<f64>>(problem, start)
-    }
+    finish_segment(problem, segment_kinematics(problem, start)?)
 }
 
 /// The kinematic pass of [`run_segment`] alone (stage 1: contact
-/// kinematics, geometry checks, joint accelerations (33), integration):
-/// the end state, or the first kinematic failure. Cheaper than the whole
-/// run where only the end pose matters (closing a whole-arm touch,
-/// [`crate::sequence::close_touch`]); the conditions (22)–(28) are not
-/// checked.
-pub fn segment_end_state(problem: &SegmentProblem, start: &HandObjectState) -> Result<HandObjectState, TimedFailure> {
-    fn end<J: JacobianRow>(problem: &SegmentProblem, start: &HandObjectState) -> Result<HandObjectState, TimedFailure> {
+/// kinematics, geometry checks, joint accelerations (33), integration), its
+/// steps kept: [`KinematicRun::end`] is the end state, and
+/// [`finish_segment`] runs stages 2 and 3 on it, giving exactly what
+/// [`run_segment`] gives. Cheaper than the whole run where only the end
+/// pose matters (closing a whole-arm touch,
+/// [`crate::sequence::close_touch`], or bracketing one,
+/// [`crate::refine::evaluate`]); the conditions (22)–(28) are not checked.
+pub fn segment_kinematics(problem: &SegmentProblem, start: &HandObjectState) -> Result<KinematicRun, TimedFailure> {
+    fn pass<J: JacobianRow>(
+        problem: &SegmentProblem,
+        start: &HandObjectState,
+    ) -> Result<(Vec<KinematicStep<J>>, HandObjectState), TimedFailure> {
         let mut solver = InverseInstant::<J>::new(problem.model, problem.settings, problem.mode, problem.sides);
-        kinematic_pass(problem, &mut solver, start).map(|(_, end)| end)
+        kinematic_pass(problem, &mut solver, start)
     }
-    if problem.model.n_joints <= StackRow::CAPACITY {
-        end::<StackRow>(problem, start)
+    Ok(if problem.model.n_joints <= StackRow::CAPACITY {
+        let (steps, end) = pass::<StackRow>(problem, start)?;
+        KinematicRun {
+            steps: KinematicSteps::Stack(steps),
+            end,
+        }
     } else {
-        end::<DVector<f64>>(problem, start)
-    }
+        let (steps, end) = pass::<DVector<f64>>(problem, start)?;
+        KinematicRun {
+            steps: KinematicSteps::Heap(steps),
+            end,
+        }
+    })
 }
 
-/// [`run_segment`] with the contacts' Jacobian rows stored as `J`.
-fn run_segment_with<J: JacobianRow>(
-    problem: &SegmentProblem,
-    start: &HandObjectState,
-) -> Result<SegmentOutcome, TimedFailure> {
-    let mut solver = InverseInstant::<J>::new(problem.model, problem.settings, problem.mode, problem.sides);
-    let (steps, end) = kinematic_pass(problem, &mut solver, start)?;
-    let sigma = sliding_directions(problem, &steps)?;
-    dynamic_pass(problem, &mut solver, steps, end, &sigma)
+/// A segment's kinematic pass ([`segment_kinematics`]): its steps and end state.
+pub struct KinematicRun {
+    steps: KinematicSteps,
+    /// The state at the segment's end.
+    pub end: HandObjectState,
+}
+
+/// The kinematic pass's steps, with the Jacobian rows [`run_segment`] picks.
+enum KinematicSteps {
+    Stack(Vec<KinematicStep<StackRow>>),
+    Heap(Vec<KinematicStep<DVector<f64>>>),
+}
+
+/// Stages 2 and 3 of [`run_segment`] (sliding directions, then conditions
+/// (22)–(28), forces, torques and cost) on the kinematic pass `run` of the
+/// same `problem`: the same outcome as [`run_segment`].
+pub fn finish_segment(problem: &SegmentProblem, run: KinematicRun) -> Result<SegmentOutcome, TimedFailure> {
+    fn finish<J: JacobianRow>(
+        problem: &SegmentProblem,
+        steps: Vec<KinematicStep<J>>,
+        end: HandObjectState,
+    ) -> Result<SegmentOutcome, TimedFailure> {
+        let mut solver = InverseInstant::<J>::new(problem.model, problem.settings, problem.mode, problem.sides);
+        let sigma = sliding_directions(problem, &steps)?;
+        dynamic_pass(problem, &mut solver, steps, end, &sigma)
+    }
+    match run.steps {
+        KinematicSteps::Stack(steps) => finish(problem, steps, run.end),
+        KinematicSteps::Heap(steps) => finish(problem, steps, run.end),
+    }
 }
 
 /// Everything the kinematic pass stores for one step.

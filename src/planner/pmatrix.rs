@@ -107,9 +107,9 @@ impl Minima {
 
 /// Determinant of the principal submatrix of `a` (n×n) on the indices of
 /// the bit mask `alpha`, by Gaussian elimination with partial pivoting.
-/// Returns the determinant and the order `|α|`.
-fn principal_minor(a: &DMatrix<f64>, alpha: usize) -> (f64, usize) {
-    const N: usize = EXHAUSTIVE_MAX_N;
+/// Returns the determinant and the order `|α|`. `N` (≥ n) sizes the
+/// scratch on the stack; the arithmetic does not depend on it.
+fn principal_minor<const N: usize>(a: &DMatrix<f64>, alpha: usize) -> (f64, usize) {
     let mut idx = [0usize; N];
     let mut k = 0;
     for (i, slot) in (0..a.nrows()).filter(|i| alpha >> i & 1 == 1).zip(0..) {
@@ -151,11 +151,20 @@ fn principal_minor(a: &DMatrix<f64>, alpha: usize) -> (f64, usize) {
     (det, k)
 }
 
+/// Largest `A` whose minors [`principal_minor`] computes on a 4×4 scratch.
+const SMALL_N: usize = 4;
+
 /// The minima over all `2ⁿ − 1` principal minors of `a = A / s`.
 fn minima_exhaustive(a: &DMatrix<f64>, s: f64) -> Minima {
+    // Scratch of the size needed (the paper's modes have n ≤ 4).
+    let minor = if a.nrows() <= SMALL_N {
+        principal_minor::<SMALL_N>
+    } else {
+        principal_minor::<EXHAUSTIVE_MAX_N>
+    };
     (1..1usize << a.nrows())
         .map(|alpha| {
-            let (minor, order) = principal_minor(a, alpha);
+            let (minor, order) = minor(a, alpha);
             Minima {
                 scaled: minor,
                 raw: minor * s.powi(order as i32),

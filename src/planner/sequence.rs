@@ -19,8 +19,8 @@ use crate::geometry::link_object_distance;
 use crate::geometry::{contact_kinematics, contact_side};
 use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{
-    Body, Failure, HandObjectState, OPEN_GAP, SegmentOutcome, SegmentProblem, SegmentStats, StepRecord, TimedFailure,
-    run_segment, segment_end_state,
+    Body, Failure, HandObjectState, KinematicRun, OPEN_GAP, SegmentOutcome, SegmentProblem, SegmentStats, StepRecord,
+    TimedFailure, finish_segment, run_segment, segment_kinematics,
 };
 use crate::model::Model;
 use crate::palm::{StaticContact, palm_contact, static_forces, touches_palm};
@@ -163,16 +163,30 @@ pub fn run_one(
     with_problem(model, scenario, nominal, spec, start, |p| run_segment(p, start))
 }
 
-/// [`run_one`]'s kinematic pass alone: the end state
-/// ([`segment_end_state`]).
-fn end_state_of(
+/// [`run_one`]'s kinematic pass alone ([`segment_kinematics`]): the end
+/// state, and the steps that [`finish_one`] completes into [`run_one`]'s
+/// outcome.
+pub fn kinematics_of(
     model: &Model,
     scenario: &Scenario,
     nominal: &NominalTrajectory,
     spec: &SegmentSpec,
     start: &HandObjectState,
-) -> Result<HandObjectState, TimedFailure> {
-    with_problem(model, scenario, nominal, spec, start, |p| segment_end_state(p, start))
+) -> Result<KinematicRun, TimedFailure> {
+    with_problem(model, scenario, nominal, spec, start, |p| segment_kinematics(p, start))
+}
+
+/// [`run_one`] of `spec` from `start` completed from its kinematic pass
+/// `run` ([`kinematics_of`] of the same `spec` and `start`): the same outcome.
+pub fn finish_one(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    spec: &SegmentSpec,
+    start: &HandObjectState,
+    run: KinematicRun,
+) -> Result<SegmentOutcome, TimedFailure> {
+    with_problem(model, scenario, nominal, spec, start, |p| finish_segment(p, run))
 }
 
 /// The [`SegmentProblem`] of `spec` from `start` (the contacts' sides from
@@ -226,9 +240,10 @@ const TOUCH_ITERATIONS: usize = 6;
 /// the end gap as a function of that pose's path time, until the link ends
 /// within [`OPEN_GAP`] of the object (aiming at [`TOUCH_TARGET_GAP_M`]).
 /// Each trial is the segment's kinematic pass alone (its geometry checks
-/// included, [`segment_end_state`]); a trial that fails (the link touching
+/// included, [`kinematics_of`]); a trial that fails (the link touching
 /// before the end) is drawn back halfway to the last feasible one. The
-/// closed end is then run in full, with every check of the search. Returns
+/// closed end's run is then completed ([`finish_one`]), with every check
+/// of the search. Returns
 /// the moved segment and its outcome, or `spec` and `out` unchanged when
 /// the gap is already closed or beyond `touch_tolerance_m`, when no closed
 /// end is found within [`TOUCH_ITERATIONS`] trials, or when the full run of
@@ -252,12 +267,17 @@ pub fn close_touch(
         pose_shift_s: [spec.pose_shift_s[0], shift],
         ..spec.clone()
     };
-    // The end gap at an end-pose shift, from the kinematic pass alone.
-    let end_gap = |shift: f64| end_state_of(model, scenario, nominal, &shifted(shift), start).map(|e| gap(&e));
+    // The kinematic pass at an end-pose shift, and its end gap.
+    let end_gap = |shift: f64| {
+        kinematics_of(model, scenario, nominal, &shifted(shift), start).map(|run| {
+            let g = gap(&run.end);
+            (run, g)
+        })
+    };
     // Two feasible points: the grid end and half a step back along the path.
     let s_a0 = spec.pose_shift_s[1];
     let mut a = (s_a0, g0);
-    let Ok(g_b) = end_gap(s_a0 - 0.5 * dt) else {
+    let Ok((_, g_b)) = end_gap(s_a0 - 0.5 * dt) else {
         return (spec, out);
     };
     let mut b = (s_a0 - 0.5 * dt, g_b);
@@ -267,13 +287,13 @@ pub fn close_touch(
             break;
         }
         let mut next = (a.0 + (TOUCH_TARGET_GAP_M - a.1) / slope).clamp(s_a0 - 10.0 * dt, s_a0 + 10.0 * dt);
-        let g = match end_gap(next) {
-            Ok(g) => g,
+        let (run, g) = match end_gap(next) {
+            Ok(r) => r,
             // Past the touch: back halfway toward the last feasible end.
             Err(_) => {
                 next = 0.5 * (next + a.0);
                 match end_gap(next) {
-                    Ok(g) => g,
+                    Ok(r) => r,
                     Err(_) => break,
                 }
             }
@@ -281,7 +301,7 @@ pub fn close_touch(
         if g > 0.0 && g <= OPEN_GAP {
             // Closed: the whole run, with every condition of the search.
             let closed = shifted(next);
-            return match run_one(model, scenario, nominal, &closed, start) {
+            return match finish_one(model, scenario, nominal, &closed, start, run) {
                 Ok(o) => (closed, o),
                 Err(_) => (spec, out),
             };
