@@ -123,6 +123,13 @@ struct PlanArgs {
     /// ignored when the scenario fixes the joint angles.
     #[arg(long, short = 'g', default_value_t = 0)]
     grasp: usize,
+    /// Place that grasp's contacts at these object-boundary parameters ψ
+    /// (deg, one per contact, comma-separated; `PSI/EARLIER...` for a contact
+    /// on a third link or later), as refinement's continuous grasp move
+    /// does: `plan` prints the values that reproduce its plan. Needs
+    /// `--sequence`.
+    #[arg(long, value_name = "PSI,PSI")]
+    grasp_psi: Option<String>,
     /// Also verify the plan, print the verdict and write the verifier's
     /// JSON report to FILE (`-`: stdout), as `wholearm verify --report` does.
     #[arg(long, value_name = "FILE")]
@@ -362,7 +369,13 @@ fn cmd_plan(args: &PlanArgs) -> Result<ExitCode, BadInput> {
         Some(spec) => PlanRequest::Sequence {
             spec,
             grasp: args.grasp,
+            grasp_psi: args.grasp_psi.as_deref(),
         },
+        None if args.grasp_psi.is_some() => {
+            return Err(BadInput(
+                "--grasp-psi: places the grasp a --sequence starts from; give --sequence too".into(),
+            ));
+        }
         None => PlanRequest::Search,
     };
     let deadline = match args.time_limit {
@@ -472,6 +485,7 @@ impl Spinner {
 fn plan_failed(failure: &PlanFailure, scenario: &Scenario, time_limit: Option<f64>) -> Result<ExitCode, BadInput> {
     match failure {
         PlanFailure::BadSequence(e) => Err(BadInput(format!("--sequence: {e}"))),
+        PlanFailure::BadGraspPsi(e) => Err(BadInput(format!("--grasp-psi: {e}"))),
         PlanFailure::NoSuchGrasp { rank, found } => Err(BadInput(format!(
             "--grasp {rank}: only {found} initial grasps were found (numbered 0 to {})",
             found.saturating_sub(1)
@@ -612,9 +626,36 @@ fn print_planned(planned: &Planned) {
         stats.max_gap
     );
     print_grasp(planned);
+    if plan.search.is_some() {
+        print_reproduction(planned);
+    }
     if let Some(report) = &plan.search {
         print_failures(report);
     }
+}
+
+/// The `plan` options that run the searched plan's sequence again from its
+/// grasp (moved grasps included), for the plan's scenario (which carries a
+/// generated path, if any, as `task.via_poses`).
+fn print_reproduction(planned: &Planned) {
+    let plan = &planned.plan;
+    let decimal = |t: f64| {
+        let s = format!("{t:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    let sequence: Vec<String> = plan
+        .segments
+        .iter()
+        .map(|s| format!("{}:{}:{}", decimal(s.t0_s), decimal(s.t1_s), s.mode))
+        .collect();
+    let psi = wholearm_planner::pipeline::grasp_psi_arg(&planned.grasp)
+        .filter(|_| planned.moved)
+        .map_or(String::new(), |p| format!(" --grasp-psi {p}"));
+    out!(
+        "reproduce: --sequence {} --grasp {}{psi}",
+        sequence.join(","),
+        planned.grasp_rank
+    );
 }
 
 /// The plan's initial grasp and the true reason it was chosen.

@@ -21,6 +21,9 @@ pub struct PlanRequest {
     pub sequence: Option<String>,
     /// Rank of the initial grasp a `sequence` starts from (0: the best) [0].
     pub grasp: usize,
+    /// That grasp's contacts placed at these boundary parameters, deg
+    /// (`wholearm plan --grasp-psi`) [None].
+    pub grasp_psi: Option<String>,
 }
 
 /// Why [`plan`] returned no plan.
@@ -49,13 +52,22 @@ pub fn plan(scenario: &Scenario, request: &PlanRequest) -> Result<Plan, PlanErro
         Some(spec) => planner_pipeline::PlanRequest::Sequence {
             spec,
             grasp: request.grasp,
+            grasp_psi: request.grasp_psi.as_deref(),
         },
+        None if request.grasp_psi.is_some() => {
+            return Err(FieldError::new(
+                "grasp_psi",
+                "places the grasp a sequence starts from; give sequence too",
+            )
+            .into());
+        }
         None => planner_pipeline::PlanRequest::Search,
     };
     match plan_scenario(&scenario, planner_request, |_| {}) {
         Ok(planned) => Ok(planned.plan),
         Err(PlanFailure::Input(e)) => Err(e.into()),
         Err(PlanFailure::BadSequence(e)) => Err(FieldError::new("sequence", e).into()),
+        Err(PlanFailure::BadGraspPsi(e)) => Err(FieldError::new("grasp_psi", e).into()),
         Err(PlanFailure::NoSuchGrasp { rank, found }) => {
             Err(FieldError::new("grasp", format!("{rank}: only {found} initial grasps were found")).into())
         }

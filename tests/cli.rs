@@ -608,3 +608,75 @@ fn bad_time_limits_exit_2() {
         assert!(!dir.path().join("p.json").exists());
     }
 }
+
+/// Issue 15: a searched plan whose grasp refinement moved off the ranked
+/// family is reproduced by the options `plan` prints (`--sequence … --grasp
+/// N --grasp-psi ψ,ψ`), to the same cost; bad placements exit 2 naming the
+/// option.
+#[test]
+fn the_printed_grasp_psi_reproduces_a_moved_grasp() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut exact = paper_json();
+    exact.as_object_mut().unwrap().remove("uncertainty");
+    std::fs::write(dir.path().join("exact.json"), exact.to_string()).unwrap();
+    let o = run(&["plan", "exact.json", "--out", "searched.json"], dir.path());
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    let line = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("reproduce: "))
+        .unwrap_or_else(|| panic!("no reproduce line in {stdout}"));
+    assert!(line.contains("--grasp-psi"), "the paper plan's grasp is moved: {line}");
+    let mut args = vec!["plan", "exact.json", "--out", "given.json", "--quiet"];
+    args.extend(line.split_whitespace());
+    let o = run(&args, dir.path());
+    assert_eq!(o.status.code(), Some(0), "{line}: {}", stderr(&o));
+    let read = |f: &str| Plan::from_json(&std::fs::read_to_string(dir.path().join(f)).unwrap()).unwrap();
+    let (searched, given) = (read("searched.json"), read("given.json"));
+    let (a, b) = (searched.cost.value, given.cost.value);
+    assert!((a - b).abs() <= 1e-9 * a, "searched {a} vs reproduced {b}");
+    assert_eq!(
+        searched.segments.iter().map(|s| (s.t0_s, &s.mode)).collect::<Vec<_>>(),
+        given.segments.iter().map(|s| (s.t0_s, &s.mode)).collect::<Vec<_>>()
+    );
+    let angles = |p: &Plan| p.initial_grasp.as_ref().unwrap().joint_angles_deg.clone();
+    for (x, y) in angles(&searched).iter().zip(angles(&given)) {
+        assert!(
+            (x - y).abs() < 1e-9,
+            "joint angles {:?} vs {:?}",
+            angles(&searched),
+            angles(&given)
+        );
+    }
+    let criterion = &given.initial_grasp.as_ref().unwrap().criterion;
+    assert!(criterion.contains("placed by --grasp-psi"), "{criterion}");
+    // Bad placements: wrong count, not a number, an earlier joint the
+    // placement lacks, a grasp that fails the family's checks, no sequence.
+    let sequence = line.split_whitespace().nth(1).unwrap();
+    for psi in ["134", "134,x", "134,11/3", "134,inf", "0,0"] {
+        let o = run(
+            &[
+                "plan",
+                "exact.json",
+                "--sequence",
+                sequence,
+                "--grasp",
+                "5",
+                "--grasp-psi",
+                psi,
+                "--out",
+                "bad.json",
+            ],
+            dir.path(),
+        );
+        assert_eq!(o.status.code(), Some(2), "{psi}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--grasp-psi"), "{psi}: {}", stderr(&o));
+        assert!(!dir.path().join("bad.json").exists());
+    }
+    let o = run(
+        &["plan", "exact.json", "--grasp-psi", "134,11", "--out", "bad.json"],
+        dir.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--grasp-psi"), "{}", stderr(&o));
+}

@@ -22,6 +22,7 @@ fn plan(sequence: &str, rank: usize) -> Plan {
     let request = PlanRequest::Sequence {
         spec: sequence,
         grasp: rank,
+        grasp_psi: None,
     };
     plan_scenario(&scenario, request, |_| {})
         .expect("the test sequence is feasible")

@@ -233,6 +233,7 @@ fn graph_of_a_given_sequence_has_no_overlapping_texts() {
     let request = PlanRequest::Sequence {
         spec: "0:0.599:S1R2,0.599:1.201:R1R2,1.201:1.95:R1R2,1.95:1.98:R1R2,1.98:2:R1R2",
         grasp: 8,
+        grasp_psi: None,
     };
     let plan = plan_scenario(&scenario, request, |_| {})
         .expect("the sequence runs")

@@ -69,6 +69,7 @@ fn every_key_of_a_real_plan_is_documented() {
             PlanRequest::Sequence {
                 spec: "0:1:R1R2,1:2:R1R2",
                 grasp: 3,
+                grasp_psi: None,
             },
             |_| {},
         ),

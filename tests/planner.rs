@@ -85,7 +85,7 @@ fn every_planned_instant_satisfies_the_conditions() {
     let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
     let (_, chosen) = plan(&model, &scenario, &grasps, |_| {});
     let chosen = chosen.expect("the paper task is planned");
-    let run = run_sequence(&model, &scenario, &grasps[chosen.grasp], &chosen.segments).unwrap();
+    let run = run_sequence(&model, &scenario, chosen.start(&grasps), &chosen.segments).unwrap();
     let mu = scenario.friction;
     let mu_r = scenario.planner.rolling_friction_margin * mu;
     let mo = model.object_mass_matrix();

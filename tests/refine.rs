@@ -97,6 +97,7 @@ fn refinement_from_any_start_never_raises_the_cost() {
             grasp: g,
             segments: start.segments.clone(),
             via_poses: Vec::new(),
+            moved: None,
         };
         let r = refine(
             &model,
@@ -212,4 +213,35 @@ fn issue_15_targets_of_the_exact_paper_task() {
             v.failures
         );
     }
+}
+
+#[test]
+fn the_library_plan_is_the_cli_plan_with_the_moved_grasp() {
+    // `planner::plan` + `chosen_plan` (library callers) and `plan_scenario`
+    // (`wholearm plan`) share one path, the continuous grasp move included:
+    // the same plan file, byte for byte, from the moved grasp.
+    let mut scenario = Scenario::paper();
+    scenario.uncertainty = None;
+    let model = Model::new(&scenario);
+    let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates).unwrap();
+    let (report, chosen) = plan(&model, &scenario, &grasps, |_| {});
+    let chosen = chosen.expect("the exact paper task plans");
+    let moved = chosen
+        .moved
+        .clone()
+        .expect("the exact paper task's grasp is moved (issue 15)");
+    assert_ne!(moved.theta, grasps[chosen.grasp].theta);
+    let library = chosen_plan(&model, &scenario, &grasps, &report, &chosen).unwrap();
+    let cli = plan_scenario(&scenario, PlanRequest::Search, |_| {}).unwrap();
+    assert!(cli.moved);
+    assert_eq!(cli.grasp, moved);
+    assert_eq!(
+        serde_json::to_string(&library).unwrap(),
+        serde_json::to_string(&cli.plan).unwrap(),
+        "the library's plan differs from the CLI's"
+    );
+    let joints = &library.initial_grasp.as_ref().unwrap().joint_angles_deg;
+    let from_moved: Vec<f64> = moved.theta.iter().map(|t| t.to_degrees()).collect();
+    assert_eq!(joints, &from_moved);
+    assert_eq!(library.cost.value, report.refinement.as_ref().unwrap().cost_after);
 }

@@ -44,6 +44,7 @@ fn sequence_plan() -> &'static Plan {
         let request = PlanRequest::Sequence {
             spec: "0:0.599:S1R2,0.599:1.201:R1R2,1.201:2:R1R2",
             grasp: 8,
+            grasp_psi: None,
         };
         // The exact model: the sequence was found for it (the file's
         // uncertainty block would plan rolling inside a smaller cone).

@@ -66,6 +66,7 @@ fn a_given_sequence_has_its_touch_closed_too() {
     let request = PlanRequest::Sequence {
         spec: "0:1.001:R1R2,1.001:2:S1.1S1R2",
         grasp: 5,
+        grasp_psi: None,
     };
     let planned = plan_scenario(&Scenario::paper(), request, |_| {}).expect("the sequence runs");
     assert_touches_closed("given sequence", &planned);

@@ -13,10 +13,9 @@ use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{FieldError, Scenario};
 use wholearm_formats::search::SearchReport;
 
-use crate::initial_grasp::{GraspCandidate, GraspError, initial_grasps};
+use crate::initial_grasp::{GraspCandidate, GraspError, Placement, initial_grasps, placed_grasp};
 use crate::model::Model;
 use crate::planner;
-use crate::refine::{GRASP_BUDGET_DIVISOR, refine_grasp};
 use crate::sequence::{SegmentSpec, SequenceFailure, SequenceRun, build_plan, parse_sequence, run_sequence};
 
 /// What to plan.
@@ -31,6 +30,10 @@ pub enum PlanRequest<'a> {
         spec: &'a str,
         /// Rank of the initial grasp to start from (0: the best).
         grasp: usize,
+        /// That grasp's contacts moved to these boundary parameters,
+        /// `PSI[/EARLIER…],…` in degrees ([`parse_grasp_psi`]), as the
+        /// continuous grasp move of refinement places them.
+        grasp_psi: Option<&'a str>,
     },
 }
 
@@ -54,6 +57,9 @@ pub struct Planned {
     pub grasp: GraspCandidate,
     /// Rank of that grasp in the family (0-based).
     pub grasp_rank: usize,
+    /// Whether `grasp` is that ranked grasp moved (by refinement or
+    /// `--grasp-psi`).
+    pub moved: bool,
     /// Candidate initial grasps found.
     pub candidates: usize,
     /// The run of the plan's sequence (steps, costs, extremes).
@@ -71,6 +77,10 @@ pub enum PlanFailure {
     /// The given sequence does not parse for this scenario: bad input.
     #[error("{0}")]
     BadSequence(String),
+    /// The given grasp placement does not parse, or the grasp placed there
+    /// fails the family's checks: bad input.
+    #[error("{0}")]
+    BadGraspPsi(String),
     /// The requested grasp rank is beyond the family found: bad input.
     #[error("only {found} initial grasps were found, rank {rank} was asked for")]
     NoSuchGrasp {
@@ -108,6 +118,7 @@ impl PlanFailure {
             self,
             PlanFailure::Input(_)
                 | PlanFailure::BadSequence(_)
+                | PlanFailure::BadGraspPsi(_)
                 | PlanFailure::NoSuchGrasp { .. }
                 | PlanFailure::Rerun(_)
         )
@@ -152,10 +163,11 @@ pub fn plan_scenario_within(
     let model = Model::new(scenario);
     let given = match request {
         PlanRequest::Search => None,
-        PlanRequest::Sequence { spec, grasp } => Some((
+        PlanRequest::Sequence { spec, grasp, grasp_psi } => Some((
             parse_sequence(spec, scenario, &model).map_err(PlanFailure::BadSequence)?,
             spec,
             grasp,
+            grasp_psi,
         )),
     };
     let started = Instant::now();
@@ -164,61 +176,59 @@ pub fn plan_scenario_within(
         e => PlanFailure::NoGrasp(e),
     })?;
     let grasps_s = started.elapsed().as_secs_f64();
-    let mut moved: Option<GraspCandidate> = None;
-    let (rank, segments, generator, search, search_s, along) = match given {
-        Some((segments, spec, rank)) => (rank, segments, sequence_generator(spec), None, 0.0, None),
+    let (rank, moved, placed, segments, generator, search, search_s, along) = match given {
+        Some((segments, spec, rank, grasp_psi)) => {
+            let g = grasps.get(rank).ok_or(PlanFailure::NoSuchGrasp {
+                rank,
+                found: grasps.len(),
+            })?;
+            let placed = match grasp_psi {
+                Some(text) => Some(place_grasp(&model, scenario, g, text).map_err(PlanFailure::BadGraspPsi)?),
+                None => None,
+            };
+            (rank, None, placed, segments, sequence_generator(spec), None, 0.0, None)
+        }
         None => {
             let started = Instant::now();
-            let (mut report, chosen) = planner::plan_within(&model, scenario, &grasps, deadline, progress);
-            let Some(mut chosen) = chosen else {
+            let (report, chosen) = planner::plan_within(&model, scenario, &grasps, deadline, progress);
+            let Some(chosen) = chosen else {
                 return Err(PlanFailure::NoSequence(Box::new(report)));
             };
             let along = (chosen.via_poses != scenario.task.via_poses).then(|| chosen.scenario(scenario));
-            moved = move_grasp(
-                &model,
-                along.as_ref().unwrap_or(scenario),
-                &grasps,
-                &mut report,
-                &mut chosen,
-                deadline,
-            );
-            let search_s = started.elapsed().as_secs_f64();
             (
                 chosen.grasp,
+                chosen.moved,
+                None,
                 chosen.segments,
                 search_generator(scenario),
                 Some(report),
-                search_s,
+                started.elapsed().as_secs_f64(),
                 along,
             )
         }
     };
     // A plan made along a generated path carries it in its scenario.
     let scenario = along.as_ref().unwrap_or(scenario);
-    let grasp = match &moved {
-        Some(g) => g,
-        None => grasps.get(rank).ok_or(PlanFailure::NoSuchGrasp {
-            rank,
-            found: grasps.len(),
-        })?,
+    let start = match (&moved, &placed) {
+        (Some(g), _) => GraspStart::Moved(g),
+        (_, Some(g)) => GraspStart::Placed(g),
+        _ => GraspStart::Ranked,
     };
     let searched = search.is_some();
     let started = Instant::now();
-    let (mut plan, run) =
-        run_into_plan(&model, scenario, grasp, grasps.len(), &segments, generator, search).map_err(|f| {
-            if searched {
-                PlanFailure::Rerun(f)
-            } else {
-                PlanFailure::SequenceFails(f)
-            }
-        })?;
-    state_grasp_criterion(&mut plan, rank);
-    if let (Some(g), Some(c)) = (&moved, plan.initial_grasp.as_mut()) {
-        c.criterion = format!("{}; {}", c.criterion, moved_note(&grasps[rank], g));
-    }
+    let (plan, run) = plan_file(&model, scenario, &grasps, rank, start, &segments, generator, search).map_err(|f| {
+        if searched {
+            PlanFailure::Rerun(f)
+        } else {
+            PlanFailure::SequenceFails(f)
+        }
+    })?;
+    let is_moved = moved.is_some() || placed.is_some();
+    let grasp = moved.or(placed).unwrap_or_else(|| grasps[rank].clone());
     Ok(Planned {
         plan,
-        grasp: grasp.clone(),
+        moved: is_moved,
+        grasp,
         grasp_rank: rank,
         candidates: grasps.len(),
         run,
@@ -230,65 +240,158 @@ pub fn plan_scenario_within(
     })
 }
 
-/// The continuous move of the chosen initial grasp after the refinement
-/// ([`refine_grasp`], with `refine_evaluations / GRASP_BUDGET_DIVISOR`
-/// evaluations more): when it finds a cheaper start, `chosen` takes the
-/// segments as run from it, `report.refinement` its cost, evaluations and
-/// switching times, and the moved grasp is returned. `scenario` is the one
-/// the sequence runs in. Nothing when refinement is off.
-fn move_grasp(
+/// Where a plan's initial grasp comes from, beside its rank in the family.
+#[derive(Debug, Clone, Copy)]
+pub enum GraspStart<'a> {
+    /// The ranked grasp itself.
+    Ranked,
+    /// The ranked grasp moved continuously by refinement.
+    Moved(&'a GraspCandidate),
+    /// The ranked grasp placed by the user (`--grasp-psi`).
+    Placed(&'a GraspCandidate),
+}
+
+/// The plan file of `segments` run from grasp `rank` of `grasps` (or from
+/// it as `start` moved it) along `scenario`'s path, with `generator` and
+/// the `search` report, if any; the grasp criterion says why it starts
+/// there ([`state_grasp_criterion`], and how the grasp was moved). The one
+/// writer of searched plans, for `wholearm plan` ([`plan_scenario`]) and
+/// library callers ([`planner::chosen_plan`]). Returns the plan and the run.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_file(
     model: &Model,
     scenario: &Scenario,
     grasps: &[GraspCandidate],
-    report: &mut SearchReport,
-    chosen: &mut planner::Chosen,
-    deadline: Option<Instant>,
-) -> Option<GraspCandidate> {
-    let budget = scenario.planner.refine_evaluations / GRASP_BUDGET_DIVISOR;
-    let refinement = report.refinement.as_mut()?;
-    if budget == 0 || deadline.is_some_and(|d| Instant::now() >= d) {
-        return None;
+    rank: usize,
+    start: GraspStart<'_>,
+    segments: &[SegmentSpec],
+    generator: String,
+    search: Option<SearchReport>,
+) -> Result<(Plan, SequenceRun), SequenceFailure> {
+    let grasp = match start {
+        GraspStart::Ranked => &grasps[rank],
+        GraspStart::Moved(g) | GraspStart::Placed(g) => g,
+    };
+    let (mut plan, run) = run_into_plan(model, scenario, grasp, grasps.len(), segments, generator, search)?;
+    state_grasp_criterion(&mut plan, rank);
+    let note = match start {
+        GraspStart::Ranked => None,
+        GraspStart::Moved(g) => Some(moved_note(&grasps[rank], g)),
+        GraspStart::Placed(g) => Some(format!("placed by --grasp-psi at ψ [{}] deg", psi_text(g, 2))),
+    };
+    if let (Some(note), Some(c)) = (note, plan.initial_grasp.as_mut()) {
+        c.criterion = format!("{}; {note}", c.criterion);
     }
-    let r = refine_grasp(
-        model,
-        scenario,
-        &grasps[chosen.grasp],
-        &chosen.segments,
-        refinement.cost_after,
-        budget,
-        deadline,
-    );
-    refinement.evaluations += r.evaluations;
-    let grasp = r.grasp?;
-    refinement.cost_after = r.cost;
-    refinement.switching_times_s = r
-        .segments
-        .iter()
-        .skip(1)
-        .map(|s| s.k0 as f64 * scenario.planner.dt_s)
-        .collect();
-    chosen.segments = r.segments;
-    Some(grasp)
+    Ok((plan, run))
 }
 
 /// How the grasp `moved` lies from the ranked grasp `from` it was moved
 /// from: each contact's boundary parameter `ψ` (and earlier joints), deg.
 fn moved_note(from: &GraspCandidate, moved: &GraspCandidate) -> String {
-    let deg = |g: &GraspCandidate| -> Vec<String> {
-        g.placements
-            .iter()
-            .map(|p| {
-                let mut v = vec![format!("{:.2}", p.psi.to_degrees())];
-                v.extend(p.earlier.iter().map(|e| format!("{:.2}", e.to_degrees())));
-                v.join("/")
-            })
-            .collect()
-    };
     format!(
         "then moved continuously by refinement: contact boundary parameters ψ [{}] deg (from [{}] deg)",
-        deg(moved).join(", "),
-        deg(from).join(", ")
+        psi_text(moved, 2),
+        psi_text(from, 2)
     )
+}
+
+/// Each contact's boundary parameter `ψ` of `g` and its earlier joints, in
+/// degrees with `decimals` decimals: `PSI[/EARLIER…]` per contact, joined
+/// by `", "` (the form [`parse_grasp_psi`] reads, spaces aside).
+fn psi_text(g: &GraspCandidate, decimals: usize) -> String {
+    let deg = |x: f64| format!("{:.*}", decimals, x.to_degrees());
+    g.placements
+        .iter()
+        .map(|p| {
+            let mut v = vec![deg(p.psi)];
+            v.extend(p.earlier.iter().map(|&e| deg(e)));
+            v.join("/")
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The `--grasp-psi` value that places `g`'s contacts where they are (up to
+/// 10⁻⁶°; trailing zeros dropped), e.g. `134,11`; `None` for a grasp given
+/// by joint angles (no placements).
+pub fn grasp_psi_arg(g: &GraspCandidate) -> Option<String> {
+    if g.placements.is_empty() {
+        return None;
+    }
+    let text = psi_text(g, 6);
+    let trim = |v: &str| v.trim_end_matches('0').trim_end_matches('.').to_string();
+    Some(
+        text.split(", ")
+            .map(|c| c.split('/').map(trim).collect::<Vec<_>>().join("/"))
+            .collect::<Vec<_>>()
+            .join(","),
+    )
+}
+
+/// Parse `--grasp-psi` for the ranked grasp `g`: per contact (in `g`'s
+/// order, comma-separated) its boundary parameter `ψ` in degrees, then, for
+/// a contact on a third link or later, the angles of the finger's earlier
+/// joints, `/`-separated (the form the plan's grasp criterion prints):
+/// `134,11` or `115.5/133,12`. The direction along the tangent and the
+/// elbow branch stay `g`'s.
+pub fn parse_grasp_psi(text: &str, g: &GraspCandidate) -> Result<Vec<Placement>, String> {
+    if g.placements.is_empty() {
+        return Err(
+            "the scenario fixes the initial joint angles (task.initial_joint_angles_deg): no contact to place".into(),
+        );
+    }
+    let parts: Vec<&str> = text.split(',').collect();
+    if parts.len() != g.placements.len() {
+        return Err(format!(
+            "'{text}' gives {} contacts, the grasp has {} (one PSI[/EARLIER...] per contact, comma-separated)",
+            parts.len(),
+            g.placements.len()
+        ));
+    }
+    parts
+        .iter()
+        .zip(&g.placements)
+        .enumerate()
+        .map(|(c, (part, pl))| {
+            let values = part
+                .split('/')
+                .map(|v| match v.trim().parse::<f64>() {
+                    Ok(x) if x.is_finite() => Ok(x.to_radians()),
+                    _ => Err(format!(
+                        "contact {}: '{}' is not a finite angle in degrees",
+                        c + 1,
+                        v.trim()
+                    )),
+                })
+                .collect::<Result<Vec<f64>, String>>()?;
+            if values.len() != 1 + pl.earlier.len() {
+                return Err(format!(
+                    "contact {}: '{part}' gives {} angles, its placement has {} (ψ and {} earlier joints)",
+                    c + 1,
+                    values.len(),
+                    1 + pl.earlier.len(),
+                    pl.earlier.len()
+                ));
+            }
+            Ok(Placement {
+                psi: values[0],
+                earlier: values[1..].to_vec(),
+                ..pl.clone()
+            })
+        })
+        .collect()
+}
+
+/// The ranked grasp `g` with its contacts placed as `text` says
+/// ([`parse_grasp_psi`], [`placed_grasp`]: every check of the family).
+fn place_grasp(model: &Model, scenario: &Scenario, g: &GraspCandidate, text: &str) -> Result<GraspCandidate, String> {
+    let placements = parse_grasp_psi(text, g)?;
+    placed_grasp(model, scenario, g, &placements).ok_or_else(|| {
+        format!(
+            "'{text}': the grasp placed there fails the initial grasp's checks (contact inside the link, \
+             the other links clear of the object, static equilibrium with the friction margin)"
+        )
+    })
 }
 
 /// Run `segments` from `grasp` (one of `candidates`) and write the plan

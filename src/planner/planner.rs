@@ -39,8 +39,8 @@ use crate::initial_grasp::GraspCandidate;
 use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
 use crate::model::Model;
 use crate::path::{generated_path, with_via_poses};
-use crate::pipeline::{run_into_plan, search_generator};
-use crate::refine::refine;
+use crate::pipeline::{GraspStart, search_generator};
+use crate::refine::{GRASP_BUDGET_DIVISOR, refine, refine_grasp};
 use crate::sequence::{SegmentSpec, SequenceFailure, close_touch, run_one};
 use crate::trajectory::NominalTrajectory;
 
@@ -53,6 +53,10 @@ pub struct Chosen {
     pub segments: Vec<SegmentSpec>,
     /// The via-poses of the nominal path it runs along (empty: straight).
     pub via_poses: Vec<ViaPose>,
+    /// Grasp `grasp` moved continuously by refinement
+    /// ([`crate::refine::refine_grasp`]), when the sequence is cheaper from
+    /// there: the sequence starts from it (`None`: from `grasp` itself).
+    pub moved: Option<GraspCandidate>,
 }
 
 impl Chosen {
@@ -60,6 +64,12 @@ impl Chosen {
     /// through [`Chosen::via_poses`].
     pub fn scenario(&self, scenario: &Scenario) -> Scenario {
         with_via_poses(scenario, &self.via_poses)
+    }
+
+    /// The initial grasp the sequence starts from: [`Chosen::moved`], or
+    /// rank [`Chosen::grasp`] of `grasps` (the family it was chosen from).
+    pub fn start<'a>(&'a self, grasps: &'a [GraspCandidate]) -> &'a GraspCandidate {
+        self.moved.as_ref().unwrap_or(&grasps[self.grasp])
     }
 }
 
@@ -184,7 +194,8 @@ struct Tree {
 /// that finds no complete sequence, the generated paths
 /// ([`crate::path::generated_path`], up to `generated_paths` of them) one
 /// after the other, until one does; then select the minimum-cost sequence
-/// (31) of that path's graphs and refine it ([`crate::refine::refine`]).
+/// (31) of that path's graphs and refine it ([`crate::refine::refine`],
+/// then the continuous move of its initial grasp, [`move_grasp`]).
 /// Returns the report (of the path that succeeded, or of the scenario's own
 /// path when none did) and the chosen sequence, if any. `progress` sees the
 /// report after each batch of graphs.
@@ -244,8 +255,12 @@ pub fn plan_within(
             grasp: complete[i].0,
             segments: complete[i].1.clone(),
             via_poses: via,
+            moved: None,
         };
-        let chosen = refine_chosen(model, &along, grasps, &mut report, &complete, chosen, deadline);
+        let mut chosen = refine_chosen(model, &along, grasps, &mut report, &complete, chosen, deadline);
+        // Along the path refinement left (its via-poses may have moved).
+        let refined_path = chosen.scenario(scenario);
+        chosen.moved = move_grasp(model, &refined_path, grasps, &mut report, &mut chosen, deadline);
         return (report, Some(chosen));
     }
     let mut report = own.expect("the scenario's own path is always searched");
@@ -345,6 +360,7 @@ fn refine_chosen(
                 grasp: *g,
                 segments: segs.clone(),
                 via_poses: chosen.via_poses.clone(),
+                moved: None,
             };
             (c, s.cost)
         })
@@ -643,9 +659,10 @@ impl Tree {
 }
 
 /// The plan file of a chosen sequence: the sequence is run again from its
-/// grasp (deterministically, so exactly as the search ran it) along its
-/// path and written with the search report embedded (the plan's scenario
-/// carries the path as `task.via_poses`).
+/// grasp (moved, if refinement moved it; deterministically, so exactly as
+/// the search ran it) along its path and written with the search report
+/// embedded (the plan's scenario carries the path as `task.via_poses`).
+/// The plan `wholearm plan` writes for the same scenario and seed.
 pub fn chosen_plan(
     model: &Model,
     scenario: &Scenario,
@@ -653,19 +670,62 @@ pub fn chosen_plan(
     report: &SearchReport,
     chosen: &Chosen,
 ) -> Result<Plan, SequenceFailure> {
-    let generator = search_generator(scenario);
-    let (plan, _) = run_into_plan(
+    let start = match &chosen.moved {
+        Some(g) => GraspStart::Moved(g),
+        None => GraspStart::Ranked,
+    };
+    crate::pipeline::plan_file(
         model,
         &chosen.scenario(scenario),
-        &grasps[chosen.grasp],
-        grasps.len(),
+        grasps,
+        chosen.grasp,
+        start,
         &chosen.segments,
-        generator,
+        search_generator(scenario),
         Some(report.clone()),
-    )?;
-    let mut plan = plan;
-    crate::pipeline::state_grasp_criterion(&mut plan, chosen.grasp);
-    Ok(plan)
+    )
+    .map(|(plan, _)| plan)
+}
+
+/// The continuous move of the chosen initial grasp after the refinement
+/// ([`refine_grasp`], with `refine_evaluations / GRASP_BUDGET_DIVISOR`
+/// evaluations more): when it finds a cheaper start, `chosen` takes the
+/// segments as run from it, `report.refinement` its cost, evaluations and
+/// switching times, and the moved grasp is returned. `scenario` is the one
+/// the sequence runs in. Nothing when refinement is off.
+fn move_grasp(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    report: &mut SearchReport,
+    chosen: &mut Chosen,
+    deadline: Option<Instant>,
+) -> Option<GraspCandidate> {
+    let budget = scenario.planner.refine_evaluations / GRASP_BUDGET_DIVISOR;
+    let refinement = report.refinement.as_mut()?;
+    if budget == 0 || past(deadline) {
+        return None;
+    }
+    let r = refine_grasp(
+        model,
+        scenario,
+        &grasps[chosen.grasp],
+        &chosen.segments,
+        refinement.cost_after,
+        budget,
+        deadline,
+    );
+    refinement.evaluations += r.evaluations;
+    let grasp = r.grasp?;
+    refinement.cost_after = r.cost;
+    refinement.switching_times_s = r
+        .segments
+        .iter()
+        .skip(1)
+        .map(|s| s.k0 as f64 * scenario.planner.dt_s)
+        .collect();
+    chosen.segments = r.segments;
+    Some(grasp)
 }
 
 fn path_to(nodes: &[Node], mut i: usize) -> Vec<usize> {

@@ -30,18 +30,21 @@
 //! count. At most `refine_evaluations` candidates are run; 0 turns
 //! refinement off. The refined cost is never above the search's.
 
+use std::collections::HashMap;
+use std::sync::Mutex;
 use std::time::Instant;
 
 use rayon::prelude::*;
 use wholearm_formats::scenario::{CostKind, LinkRef, Scenario, ViaPose};
 
+use crate::contact_mode::Mode;
 use crate::geometry::link_object_distance;
 use crate::initial_grasp::{GraspCandidate, Placement, placed_grasp};
-use crate::inverse::{HandObjectState, SegmentOutcome};
+use crate::inverse::{HandObjectState, KinematicRun, SegmentOutcome};
 use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
-use crate::sequence::{SegmentSpec, close_touch, run_one};
+use crate::sequence::{SegmentSpec, close_touch, finish_one, kinematics_of, run_one};
 use crate::trajectory::NominalTrajectory;
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
@@ -150,7 +153,7 @@ pub fn evaluate(
 }
 
 /// How [`end_at_touch`] brackets a touch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Bracket {
     /// Bisection between the segment's start and the proposed end (or one
     /// step before the next segment's end): about log₂ of the segment's
@@ -171,6 +174,92 @@ pub fn evaluate_with(
     grasp: &GraspCandidate,
     segments: &[SegmentSpec],
     bracket: Bracket,
+) -> Result<Evaluated, Rejection> {
+    evaluate_memo(model, scenario, nominal, grasp, segments, bracket, None)
+}
+
+/// One segment of a candidate as [`evaluate_with`] ran it: the segment (its
+/// end re-found at a touch), its cost (31) and its end state.
+#[derive(Debug, Clone)]
+struct SegmentRun {
+    spec: SegmentSpec,
+    cost: f64,
+    end: HandObjectState,
+}
+
+/// Everything a segment's run in [`evaluate_with`] depends on within one
+/// refinement (the model and scenario fixed): the path (its via-poses), the
+/// start state, the segment as proposed, the link it ends touching with the
+/// next segment's end, and the bracket; floats by their bits.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct MemoKey {
+    path: Vec<u64>,
+    start: Vec<u64>,
+    k: (usize, usize),
+    mode: Mode,
+    pose_shift: [u64; 2],
+    next: Option<(LinkRef, usize)>,
+    bracket: Bracket,
+}
+
+impl MemoKey {
+    fn new(
+        path: &[ViaPose],
+        start: &HandObjectState,
+        seg: &SegmentSpec,
+        next: Option<(LinkRef, usize)>,
+        bracket: Bracket,
+    ) -> Self {
+        let bits = |v: &mut dyn Iterator<Item = f64>| v.map(f64::to_bits).collect::<Vec<u64>>();
+        MemoKey {
+            path: bits(&mut path.iter().flat_map(|v| [v.t_s, v.x_m, v.z_m, v.angle_deg])),
+            start: bits(
+                &mut start
+                    .q
+                    .iter()
+                    .chain(&start.q_dot)
+                    .chain(&start.theta)
+                    .chain(&start.theta_dot)
+                    .copied(),
+            ),
+            k: (seg.k0, seg.k1),
+            mode: seg.mode.clone(),
+            pose_shift: seg.pose_shift_s.map(f64::to_bits),
+            next,
+            bracket,
+        }
+    }
+}
+
+/// Segment runs of one refinement by their inputs ([`MemoKey`]): candidates
+/// that share a start (the same grasp and earlier segments, as the merges
+/// of one grasp's sequences or a switching time moved late in the sequence)
+/// run it once. A run is a function of its key, so what the memo holds
+/// never changes a result, whichever thread ran it first.
+#[derive(Default)]
+struct SegmentMemo(Mutex<HashMap<MemoKey, Option<SegmentRun>>>);
+
+impl SegmentMemo {
+    fn get_or_run(&self, key: MemoKey, run: impl FnOnce() -> Option<SegmentRun>) -> Option<SegmentRun> {
+        if let Some(hit) = self.0.lock().expect("memo lock").get(&key) {
+            return hit.clone();
+        }
+        let done = run();
+        self.0.lock().expect("memo lock").insert(key, done.clone());
+        done
+    }
+}
+
+/// [`evaluate_with`] along the path through `path` (the via-poses of
+/// `nominal`), with the segment runs kept in `memo`, if any.
+fn evaluate_memo(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    grasp: &GraspCandidate,
+    segments: &[SegmentSpec],
+    bracket: Bracket,
+    memo: Option<(&SegmentMemo, &[ViaPose])>,
 ) -> Result<Evaluated, Rejection> {
     let tol = scenario.planner.touch_tolerance_m;
     let mut segs = segments.to_vec();
@@ -200,23 +289,40 @@ pub fn evaluate_with(
             .get(j + 1)
             .map(|n| n.mode.links().into_iter().filter(|l| !contacts.contains(l)).collect())
             .unwrap_or_default();
-        let out = match added.as_slice() {
-            [link] => {
-                let (k1, out) = end_at_touch(model, scenario, nominal, &segs, j, &state, *link, bracket)
-                    .ok_or(Rejection::Infeasible { segment: j })?;
-                segs[j].k1 = k1;
-                segs[j + 1].k0 = k1;
-                let (closed, out) = close_touch(model, scenario, nominal, segs[j].clone(), out, &state, *link);
-                segs[j] = closed;
-                out
-            }
-            _ => {
-                run_one(model, scenario, nominal, &segs[j], &state).map_err(|_| Rejection::Infeasible { segment: j })?
-            }
+        let next = match added.as_slice() {
+            [link] => Some((*link, segs[j + 1].k1)),
+            _ => None,
         };
-        cost += segment_cost(scenario.planner.cost, &out);
+        let run = || -> Option<SegmentRun> {
+            let (spec, out) = match next {
+                Some((link, _)) => {
+                    let (k1, out) = end_at_touch(model, scenario, nominal, &segs, j, &state, link, bracket)?;
+                    let spec = SegmentSpec { k1, ..segs[j].clone() };
+                    close_touch(model, scenario, nominal, spec, out, &state, link)
+                }
+                None => {
+                    let out = run_one(model, scenario, nominal, &segs[j], &state).ok()?;
+                    (segs[j].clone(), out)
+                }
+            };
+            Some(SegmentRun {
+                spec,
+                cost: segment_cost(scenario.planner.cost, &out),
+                end: out.end,
+            })
+        };
+        let done = match memo {
+            Some((m, path)) => m.get_or_run(MemoKey::new(path, &state, &segs[j], next, bracket), run),
+            None => run(),
+        }
+        .ok_or(Rejection::Infeasible { segment: j })?;
+        if let Some(n) = segs.get_mut(j + 1) {
+            n.k0 = done.spec.k1;
+        }
+        segs[j] = done.spec;
+        cost += done.cost;
         shift = segs[j].pose_shift_s[1];
-        state = out.end;
+        state = done.end;
     }
     let (k_goal, min_steps) = (scenario.n_steps(), min_segment_steps(&scenario.planner));
     if let Some(segment) = segs
@@ -236,8 +342,10 @@ pub fn evaluate_with(
 /// touched by the proposed end, one step before the next segment's end).
 /// The end taken is the first touched one; it must run feasibly with the
 /// link within the tolerance. With [`Bracket::Gallop`] the bisection's
-/// bracket is first narrowed around the proposed end. Returns the end step
-/// and the outcome.
+/// bracket is first narrowed around the proposed end. A touched end needs
+/// only its kinematic pass to be told apart (the run is completed at the
+/// end taken); an untouched one is run in full, as a failure there counts
+/// as touched. Returns the end step and the outcome.
 #[allow(clippy::too_many_arguments)]
 fn end_at_touch(
     model: &Model,
@@ -251,22 +359,26 @@ fn end_at_touch(
 ) -> Option<(usize, SegmentOutcome)> {
     let tol = scenario.planner.touch_tolerance_m;
     let s = &segs[j];
-    let run = |k1: usize| {
-        let spec = SegmentSpec {
-            k1,
-            pose_shift_s: [s.pose_shift_s[0], 0.0],
-            ..s.clone()
-        };
-        run_one(model, scenario, nominal, &spec, state)
+    let spec = |k1: usize| SegmentSpec {
+        k1,
+        pose_shift_s: [s.pose_shift_s[0], 0.0],
+        ..s.clone()
     };
-    // Some(outcome) when touched and admissible, None when touched but not
-    // admissible; Err when not touched (and feasible).
-    let touched = |k1: usize| -> Result<Option<SegmentOutcome>, ()> {
-        match run(k1) {
-            Ok(out) if link_object_distance(model, link, out.end.q, &out.end.theta) <= tol => Ok(Some(out)),
-            Ok(_) => Err(()),
-            // A touch of `link`, or another failure, before the end: the
-            // touch (if any) is earlier.
+    // Ok(Some(kinematic pass)) when touched (the segment's run to that end,
+    // admissible or not, is only needed at the end taken: it is completed
+    // there); Ok(None) when touched but not admissible; Err when not touched
+    // (and feasible).
+    let touched = |k1: usize| -> Result<Option<KinematicRun>, ()> {
+        let spec = spec(k1);
+        match kinematics_of(model, scenario, nominal, &spec, state) {
+            Ok(run) if link_object_distance(model, link, run.end.q, &run.end.theta) <= tol => Ok(Some(run)),
+            Ok(run) => match finish_one(model, scenario, nominal, &spec, state, run) {
+                Ok(_) => Err(()),
+                // Another failure before the end: the touch (if any) is
+                // earlier.
+                Err(_) => Ok(None),
+            },
+            // A touch of `link`, or another failure, before the end.
             Err(_) => Ok(None),
         }
     };
@@ -292,19 +404,20 @@ fn end_at_touch(
             Err(()) => lo = mid,
         }
     }
-    at_hi.map(|out| (hi, out))
+    let out = finish_one(model, scenario, nominal, &spec(hi), state, at_hi?).ok()?;
+    Some((hi, out))
 }
 
 /// A bracket `(lo, hi, outcome at hi)` of the first touched end step, by
 /// galloping from the proposed end `k1` (steps 1, 2, 4, … down to `k0`
 /// while touched; up to `limit` while not): `lo` is not touched (or is
 /// `k0`), `hi` is touched. `None` when nothing up to `limit` touches.
-fn gallop_to_touch(
-    touched: &dyn Fn(usize) -> Result<Option<SegmentOutcome>, ()>,
+fn gallop_to_touch<T>(
+    touched: &dyn Fn(usize) -> Result<Option<T>, ()>,
     k0: usize,
     k1: usize,
     limit: usize,
-) -> Option<(usize, usize, Option<SegmentOutcome>)> {
+) -> Option<(usize, usize, Option<T>)> {
     let mut step = 1;
     match touched(k1) {
         Ok(mut at_hi) => {
@@ -429,6 +542,7 @@ struct Search<'a> {
     evaluations: usize,
     budget: usize,
     deadline: Option<Instant>,
+    memo: SegmentMemo,
 }
 
 impl Search<'_> {
@@ -437,7 +551,8 @@ impl Search<'_> {
     /// when it beats the incumbent. Returns whether it did.
     fn try_batch(&mut self, mut batch: Vec<Chosen>) -> bool {
         batch.truncate(self.budget - self.evaluations);
-        let (model, scenario, grasps, nominal) = (self.model, self.scenario, self.grasps, &self.nominal);
+        let (model, scenario, grasps, nominal, memo) =
+            (self.model, self.scenario, self.grasps, &self.nominal, &self.memo);
         // Outer `None`: skipped, past the deadline (not counted as run).
         let results: Vec<Option<Option<Evaluated>>> = batch
             .par_iter()
@@ -445,11 +560,13 @@ impl Search<'_> {
                 if self.deadline.is_some_and(|d| Instant::now() >= d) {
                     return None;
                 }
+                let memo = Some((memo, c.via_poses.as_slice()));
+                let (grasp, bisect) = (&grasps[c.grasp], Bracket::Bisect);
                 if c.via_poses == self.best.via_poses {
-                    return Some(evaluate(model, scenario, nominal, &grasps[c.grasp], &c.segments).ok());
+                    return Some(evaluate_memo(model, scenario, nominal, grasp, &c.segments, bisect, memo).ok());
                 }
                 let moved = NominalTrajectory::through(&scenario.task, scenario.planner.nominal, &c.via_poses);
-                Some(evaluate(model, scenario, &moved, &grasps[c.grasp], &c.segments).ok())
+                Some(evaluate_memo(model, scenario, &moved, grasp, &c.segments, bisect, memo).ok())
             })
             .collect();
         self.evaluations += results.iter().filter(|r| r.is_some()).count();
@@ -471,6 +588,7 @@ impl Search<'_> {
                     grasp: batch[i].grasp,
                     segments: r.segments,
                     via_poses: batch[i].via_poses.clone(),
+                    moved: None,
                 };
                 self.best_cost = r.cost;
                 true
@@ -509,6 +627,7 @@ pub fn refine(
         evaluations: 0,
         budget: settings.refine_evaluations,
         deadline,
+        memo: SegmentMemo::default(),
     };
     // 1. Merge same-mode segments of every found sequence, and collapse
     // each to one mode per contact set.
@@ -519,6 +638,7 @@ pub fn refine(
                 grasp: c.grasp,
                 segments,
                 via_poses: c.via_poses.clone(),
+                moved: None,
             })
         })
         .filter(|c| {
@@ -543,6 +663,7 @@ pub fn refine(
                 grasp: g,
                 segments: s.best.segments.clone(),
                 via_poses: s.best.via_poses.clone(),
+                moved: None,
             })
             .collect();
         s.try_batch(batch);
@@ -561,6 +682,7 @@ pub fn refine(
                 grasp: s.best.grasp,
                 segments,
                 via_poses: s.best.via_poses.clone(),
+                moved: None,
             })
             .collect();
         if batch.is_empty() || !s.try_batch(batch) {
@@ -580,6 +702,7 @@ pub fn refine(
                     grasp: s.best.grasp,
                     segments: s.best.segments.clone(),
                     via_poses,
+                    moved: None,
                 })
                 .collect();
             if batch.is_empty() || !s.try_batch(batch) {
@@ -717,7 +840,6 @@ pub fn refine_grasp(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::contact_mode::Mode;
 
     fn seg(k0: usize, k1: usize, mode: &Mode) -> SegmentSpec {
         SegmentSpec::new(k0, k1, mode.clone())
@@ -785,12 +907,12 @@ mod tests {
         // lo untouched (or the segment's start) and hi touched.
         for t in [101, 102, 150, 990, 1000, 1001, 1500, 1998] {
             for k1 in [101, 150, 999, 1000, 1001, 1003, 1200, 1998] {
-                let touched = |k: usize| if k >= t { Ok(None) } else { Err(()) };
+                let touched = |k: usize| if k >= t { Ok(None::<()>) } else { Err(()) };
                 let (lo, hi, _) = gallop_to_touch(&touched, 100, k1, 1998).expect("a touch before the limit");
                 assert!(lo < hi && hi >= t && (lo < t || lo == 100), "t {t} k1 {k1}: {lo}..{hi}");
             }
         }
-        let never = |_: usize| Err(());
+        let never = |_: usize| Err::<Option<()>, ()>(());
         assert!(gallop_to_touch(&never, 100, 500, 1998).is_none());
     }
 

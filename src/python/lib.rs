@@ -594,7 +594,12 @@ fn plan(
     sequence: Option<String>,
     grasp: usize,
 ) -> PyResult<Plan> {
-    let request = PlanRequest { seed, sequence, grasp };
+    let request = PlanRequest {
+        seed,
+        sequence,
+        grasp,
+        grasp_psi: None,
+    };
     let scenario = &scenario.inner;
     py.detach(|| pipeline::plan(scenario, &request))
         .map(|inner| Plan { inner })
