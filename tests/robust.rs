@@ -257,20 +257,119 @@ fn given_world_keeps_the_topology() {
     assert_eq!(given_world(plan, &disk).unwrap_err().field, "object.shape.type");
 }
 
-/// A correction may use rolling cones half way from the planned cone to the
-/// smallest μ of the declared set (0.95 μ_min by default), never beyond it.
+/// The rolling cones (crate::robust): planned inside `m μ_min`; a
+/// correction may use the cone half way to `μ_min` (0.95 μ_min by
+/// default), never beyond it. In a mode with a sliding contact the planned
+/// forces may fall back to the nominal world's cone `m μ` (its worlds at the
+/// ends of the set are checked instead), and a correction to `½ (1 + m) μ`.
 #[test]
-fn correction_cone_lies_between_the_planned_cone_and_the_smallest_friction() {
+fn correction_cone_lies_between_the_planned_cone_and_the_friction_it_is_built_on() {
+    use wholearm_planner::contact_mode::Mode;
+    use wholearm_planner::robust::{correction_rolling_cone, planned_rolling_cones};
     let scenario = Scenario::paper();
     let u = scenario
         .uncertainty
         .clone()
         .expect("the paper scenario declares an uncertainty");
-    let mu_min = u.min_friction(scenario.friction);
-    let planned = scenario.planner.rolling_friction_margin * mu_min;
-    let c = wholearm_planner::controller::correction_friction(&scenario);
-    assert!(planned < c && c < mu_min, "{planned} < {c} < {mu_min}");
+    let model = Model::new(&scenario);
+    let (mu, mu_min) = (scenario.friction, u.min_friction(scenario.friction));
+    let m = scenario.planner.rolling_friction_margin;
+    let rolling = Mode::parse("R1R2", &model).unwrap();
+    let (cones, n) = planned_rolling_cones(&model, &rolling, m);
+    assert_eq!((cones[0], n), (m * mu_min, 1));
+    let c = correction_rolling_cone(&model, &rolling, m);
+    assert!(cones[0] < c && c < mu_min, "{} < {c} < {mu_min}", cones[0]);
     assert!((c - 0.95 * mu_min).abs() < 1e-15);
+    let sliding = Mode::parse("S1.1S1R2", &model).unwrap();
+    let (cones, n) = planned_rolling_cones(&model, &sliding, m);
+    assert_eq!((cones, n), ([m * mu_min, m * mu], 2));
+    let c = correction_rolling_cone(&model, &sliding, m);
+    assert!(m * mu < c && c < mu);
+    // Without an uncertainty block: the nominal cones, one of them.
+    let mut exact = scenario.clone();
+    exact.uncertainty = None;
+    let model = Model::new(&exact);
+    assert_eq!(planned_rolling_cones(&model, &sliding, m), ([m * mu, m * mu], 1));
+    assert!((correction_rolling_cone(&model, &sliding, m) - 0.95 * mu).abs() < 1e-15);
+}
+
+/// In a mode with a sliding contact the forces depend on the world's μ,
+/// the one coefficient every contact shares; robust planning checks such a
+/// mode in the worlds at both ends of the friction set (sliding at `μ'`,
+/// rolling inside `m μ'` and inside the widest cone the controller
+/// commands), not the nominal slide against the cone of `μ_min`, a
+/// combination no world has. So a sliding sequence that plans under the
+/// declared uncertainty also plans in the exact worlds at `μ_min` and
+/// `μ_max` (the upright turn's R1R2 → S1R2 → R1R2 through its generated
+/// path), and one that fails in the world at `μ_max` fails under the
+/// uncertainty, no later (the turn at μ = 0.3's R1R2 → S1R2 through the
+/// path it has without the block: it plans at `μ_min` = 0.24 and fails at
+/// `μ_max` = 0.36; under the uncertainty the controller's bound, ½ (1 + m) μ
+/// = 0.285 below m μ_max = 0.324, stops it earlier).
+#[test]
+fn sliding_modes_are_planned_in_the_worlds_at_the_ends_of_the_friction_set() {
+    use wholearm_formats::scenario::ViaPose;
+    use wholearm_planner::sequence::{parse_sequence, run_sequence};
+    let run = |scenario: &Scenario, sequence: &str, grasp: usize| {
+        let model = Model::new(scenario);
+        let grasps = initial_grasps(&model, scenario, scenario.planner.grasp_candidates).expect("a grasp");
+        let segments = parse_sequence(sequence, scenario, &model).unwrap();
+        run_sequence(&model, scenario, &grasps[grasp], &segments)
+            .map(|_| ())
+            .map_err(|f| f.failure)
+    };
+    let worlds = |file: &str, via: &[[f64; 4]]| {
+        let path = format!("{}/data/{file}", env!("CARGO_MANIFEST_DIR"));
+        let mut robust = Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        robust.task.via_poses = via
+            .iter()
+            .map(|&[t_s, x_m, z_m, angle_deg]| ViaPose {
+                t_s,
+                x_m,
+                z_m,
+                angle_deg,
+            })
+            .collect();
+        let u = robust
+            .uncertainty
+            .clone()
+            .expect("the data file declares an uncertainty");
+        assert_eq!(u.friction_rel, Uncertainty::default().friction_rel);
+        let at = |mu: f64| {
+            let mut s = robust.clone();
+            s.friction = mu;
+            s.uncertainty = None;
+            s
+        };
+        let ends = [at(u.min_friction(robust.friction)), at(u.max_friction(robust.friction))];
+        (robust, ends)
+    };
+    let (robust, [low, high]) = worlds(
+        "upright_turn.json",
+        &[[0.5, -0.012642274018433507, 0.19265409890442686, 95.28387175456788]],
+    );
+    let sequence = "0:0.994:R1R2,0.994:1.59:S1R2,1.59:2:R1R2";
+    for s in [&robust, &low, &high] {
+        run(s, sequence, 7).unwrap_or_else(|f| panic!("μ = {}: {f}", s.friction));
+    }
+    let (robust, [low, high]) = worlds(
+        "upright_turn_mu03.json",
+        &[
+            [0.788, -0.014353752112060567, 0.19714393158118806, 93.22775016023245],
+            [1.532, 0.011511415220041982, 0.24048369390285373, 102.13096879772374],
+        ],
+    );
+    let sequence = "0:1.64:R1R2,1.64:2:S1R2";
+    run(&low, sequence, 5).expect("the sequence plans at μ_min");
+    let at_high = run(&high, sequence, 5).expect_err("the sequence fails at μ_max");
+    let robust_failure = run(&robust, sequence, 5).expect_err("the sequence fails under the uncertainty");
+    for f in [&at_high, &robust_failure] {
+        assert!(
+            matches!(f.failure, wholearm_planner::inverse::Failure::FrictionCone { .. }),
+            "{f}"
+        );
+    }
+    assert!(robust_failure.t <= at_high.t, "{robust_failure} / {at_high}");
 }
 
 /// `robust.svg` draws one dot per world and parameter and one line per world
@@ -340,9 +439,25 @@ fn planned_joint_motion_passes_through_the_plans_samples() {
 /// enters the touching mode at once, so the link lands without pushing into
 /// the object (before: 0.38 mm of penetration in world 0, whose touch came
 /// 50 ms early at about 0.1 m/s). Every one of the first 8 worlds passes.
+/// (The plan with that touch, R1R2 → R1R2 → R1S2.1S2 switching at 0.974
+/// and 1.471 s from grasp 10, was the search's until sliding modes were
+/// checked in the worlds at the ends of the friction set; the search now
+/// finds a cheaper one without a touch, so the sequence is given.)
 #[test]
 fn spin_disk_worlds_hold_their_contacts_and_land_early_touches() {
-    let plan = data_plan("spin_disk.json");
+    let path = format!("{}/data/spin_disk.json", env!("CARGO_MANIFEST_DIR"));
+    let scenario = Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let request = wholearm::pipeline::PlanRequest {
+        sequence: Some("0:0.974:R1R2,0.974:1.471:R1R2,1.471:2:R1S2.1S2".into()),
+        grasp: 10,
+        ..Default::default()
+    };
+    let plan = wholearm::pipeline::plan(&scenario, &request).expect("the sequence plans");
+    assert!(
+        plan.segments[2].mode.to_string().contains("S2.1"),
+        "{}",
+        plan.segments[2].mode
+    );
     let settings = VerifySettings::default();
     let worlds = sample_worlds(&plan, plan.scenario.uncertainty.as_ref().unwrap(), 8, 1);
     let mut early = 0;

@@ -106,10 +106,12 @@ fn monte_carlo_json_is_deterministic_at_any_thread_count() {
 #[test]
 fn closed_loop_rate_below_min_success_exits_1() {
     let dir = planned();
-    // A declared torque noise of 50 % of the RMS torque every step: no
-    // controller keeps the object within the tolerances.
+    // A declared torque noise of 100 % of the RMS torque every step: no
+    // controller keeps the object within the tolerances. (At 50 % the
+    // controller kept 8 of 8 worlds once sliding modes could use the
+    // nominal world's rolling cone, crate::robust.)
     let mut s = paper_json();
-    s["uncertainty"]["torque_noise_rel"] = serde_json::json!(0.5);
+    s["uncertainty"]["torque_noise_rel"] = serde_json::json!(1.0);
     let scenario = write_json(dir, "noisy.json", &s);
     let o = run(&["plan", &scenario, "--out", "noisy.plan.json", "--quiet"], dir);
     assert!(o.status.success(), "{}", text(&o.stderr));

@@ -69,6 +69,14 @@ fn every_data_file_is_listed() {
     assert_eq!(names, listed, "data/ and the scenario table differ");
 }
 
+/// Issue 13: every data/ scenario declares its uncertainty explicitly.
+#[test]
+fn every_data_file_declares_an_uncertainty() {
+    for &(file, _) in LIBRARY {
+        assert!(load(file).uncertainty.is_some(), "{file}: no uncertainty block");
+    }
+}
+
 #[test]
 fn library_scenarios_plan_and_verify() {
     for &(file, feature) in LIBRARY {

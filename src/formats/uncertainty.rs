@@ -103,6 +103,11 @@ impl Uncertainty {
         mu * (1.0 - self.friction_rel)
     }
 
+    /// The largest friction coefficient in the set, `μ (1 + friction_rel)`.
+    pub fn max_friction(&self, mu: f64) -> f64 {
+        mu * (1.0 + self.friction_rel)
+    }
+
     /// Check every field (`prefix` is the block's JSON path, `uncertainty`);
     /// `duration_s` is the task's.
     pub fn validate(&self, prefix: &str, duration_s: f64) -> Result<(), FieldError> {

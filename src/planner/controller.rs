@@ -50,7 +50,7 @@ use crate::geometry::{ContactKinematics, contact_kinematics_at, contact_side};
 use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into};
 use crate::inverse::joint_accelerations_fast;
 use crate::model::{Frames, Model};
-use crate::robust::planning_friction;
+use crate::robust::{correction_rolling_cone, planned_rolling_cones};
 use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
 
 /// A planned contact whose gap exceeds this at the estimated state is open:
@@ -147,10 +147,6 @@ struct Scratch {
 pub struct PlanController {
     model: Model,
     settings: wholearm_formats::scenario::PlannerSettings,
-    mu_r: f64,
-    /// The wider cone a correction may use when the planned one cannot
-    /// hold it ([`correction_friction`]).
-    mu_correction: f64,
     gains: ControllerGains,
     segments: Vec<ControlSegment>,
     reference: Vec<PlannedObjectStep>,
@@ -250,8 +246,6 @@ impl PlanController {
         let reference = planned_object_motion(plan);
         let joint_reference = std::sync::Arc::new(planned_joint_motion(plan));
         let mut controller = Self {
-            mu_r: scenario.planner.rolling_friction_margin * planning_friction(scenario),
-            mu_correction: correction_friction(scenario),
             settings: scenario.planner.clone(),
             model,
             gains,
@@ -534,12 +528,10 @@ impl PlanController {
                 return None;
             }
             grasp_matrices_into(&mut self.scratch.g, &closed, &kin_closed, &sigma, model.mu);
-            dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_r)
-                .or_else(|| dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_correction))?
+            controller_forces(model, &self.settings, &closed, &self.scratch.g.G_Amu, &wrench)?
         } else {
             grasp_matrices_into(&mut self.scratch.g, &seg.mode, &kin, &seg.sigma, model.mu);
-            dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_r)
-                .or_else(|| dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_correction))?
+            controller_forces(model, &self.settings, &seg.mode, &self.scratch.g.G_Amu, &wrench)?
         };
         let s = &mut self.scratch;
         model.mass_matrix_into(&s.frames, &mut s.ma);
@@ -608,14 +600,25 @@ fn touch_imminent(c: &ContactKinematics, w: f64) -> bool {
     c.gap <= OPEN_CONTACT_GAP_M || c.gap + c.v_n / w <= 0.0
 }
 
-/// The friction coefficient of the rolling cones a correction may use when
-/// the planned cone (`rolling_friction_margin · μ_min`) cannot hold it: half
-/// way from the planned cone to the smallest μ of the declared set,
-/// `½ (1 + margin) μ_min` (0.95 μ_min by default), so that even a corrected
-/// rolling force sticks in every world of the set with a margin. The
-/// planner keeps the room between the two for the controller.
-pub fn correction_friction(scenario: &wholearm_formats::scenario::Scenario) -> f64 {
-    0.5 * (1.0 + scenario.planner.rolling_friction_margin) * planning_friction(scenario)
+/// The contact forces the controller applies in `mode` for `wrench` (12):
+/// QP (32) in the planned rolling cones, in the planner's order (so that at
+/// the planned states they are the planned forces), then in the wider cone
+/// a correction may use ([`crate::robust::correction_rolling_cone`]: the
+/// planner keeps the room between them for the controller). `None` when
+/// none holds.
+fn controller_forces(
+    model: &Model,
+    settings: &wholearm_formats::scenario::PlannerSettings,
+    mode: &Mode,
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+) -> Option<Vec<f64>> {
+    let margin = settings.rolling_friction_margin;
+    let (cones, n) = planned_rolling_cones(model, mode, margin);
+    cones[..n]
+        .iter()
+        .chain(std::iter::once(&correction_rolling_cone(model, mode, margin)))
+        .find_map(|&mu_r| dense_contact_forces(mode, G_Amu, wrench, mu_r))
 }
 
 /// The contact forces of QP (32) by the dense active-set solver alone

@@ -36,6 +36,7 @@ use crate::grasp::{
     ConditionFailure, ConditionMargins, GraspMatrices, check_conditions, constraint_matrices_into, grasp_matrices_into,
 };
 use crate::model::{Frames, Model, joint_torques_fast};
+use crate::robust::{checks_friction_worlds, correction_rolling_cone, planned_rolling_cones};
 use crate::trajectory::{RestToRest, min_jerk_derivatives};
 
 /// Object and hand state.
@@ -685,8 +686,12 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
     /// `sigma`, one per mode contact, ignored for rolling ones): the grasp
     /// matrices, `Ma(θ)⁻¹`, the conditions (22)–(28) ([`check_conditions`]),
     /// the contact forces (32) for the wrench (12) of `q_ddot`
-    /// ([`contact_forces_fast`]) and the torques (13) with `theta_ddot`
-    /// ([`joint_torques_fast`]).
+    /// ([`contact_forces_fast`], in the first of the planned rolling cones
+    /// that holds, [`planned_rolling_cones`]) and the torques (13) with
+    /// `theta_ddot` ([`joint_torques_fast`]). In a mode with sliding
+    /// contacts and a declared friction set, the conditions and the
+    /// feasibility of (32) are first checked in the worlds at the set's
+    /// ends ([`crate::robust`]).
     pub fn dynamics(
         &mut self,
         s: &HandObjectState,
@@ -697,14 +702,37 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
     ) -> Result<InstantDynamics, Failure> {
         let (model, settings, mode) = (self.model, self.settings, self.mode);
         let ws = &mut self.ws;
-        grasp_matrices_into(&mut ws.g, mode, kin, sigma, model.mu);
         model.update_frames(&mut ws.frames, s.q, s.q_dot, &s.theta, &s.theta_dot);
         model.mass_matrix_into(&ws.frames, &mut ws.ma);
         invert_mass_matrix(&ws.ma, &mut ws.ma_inv)?;
+        let wrench = model.required_contact_wrench(q_ddot);
+        let margin = settings.rolling_friction_margin;
+        if checks_friction_worlds(model, mode) {
+            // The worlds at the ends of the friction set (crate::robust):
+            // sliding at their μ', rolling inside m μ' and inside the widest
+            // cone the controller commands.
+            let widest = correction_rolling_cone(model, mode, margin);
+            for mu in model.mu_set {
+                grasp_matrices_into(&mut ws.g, mode, kin, sigma, mu);
+                check_conditions(model, mode, &ws.g, &ws.ma_inv, settings.rank_tolerance, &mut ws.a)
+                    .map_err(condition_failure)?;
+                contact_forces_fast(mode, &ws.g.G_Amu, &wrench, (margin * mu).min(widest))?;
+            }
+        }
+        grasp_matrices_into(&mut ws.g, mode, kin, sigma, model.mu);
         let margins = check_conditions(model, mode, &ws.g, &ws.ma_inv, settings.rank_tolerance, &mut ws.a)
             .map_err(condition_failure)?;
-        let mu_r = settings.rolling_friction_margin * model.mu;
-        let f_A = contact_forces_fast(mode, &ws.g.G_Amu, &model.required_contact_wrench(q_ddot), mu_r)?;
+        // The planned forces: the first of the planned rolling cones that holds.
+        let (cones, n) = planned_rolling_cones(model, mode, margin);
+        let mut mu_r = cones[0];
+        let mut f_A = contact_forces_fast(mode, &ws.g.G_Amu, &wrench, mu_r);
+        for &wider in &cones[1..n] {
+            if matches!(f_A, Err(Failure::FrictionCone { .. })) {
+                mu_r = wider;
+                f_A = contact_forces_fast(mode, &ws.g.G_Amu, &wrench, mu_r);
+            }
+        }
+        let f_A = f_A?;
         model.bias_torques_into(&ws.frames, &s.theta_dot, &mut ws.coriolis, &mut ws.ga);
         let mut f_A = f_A;
         let mut tau = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &f_A, &ws.ga);
@@ -716,7 +744,6 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         {
             // The limits bind: (32) again with them as constraints (crate::actuator).
             let tau0 = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &DVector::zeros(f_A.len()), &ws.ga);
-            let wrench = model.required_contact_wrench(q_ddot);
             f_A = limited_contact_forces(mode, &ws.g.G_Amu, &wrench, mu_r, &ws.g.J_Amu, &tau0, limits, &tau)?;
             tau = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &f_A, &ws.ga);
             if let Some((joint, _)) = worst_excess(&tau, limits) {

@@ -66,8 +66,13 @@ pub struct Model {
     pub n_joints: usize,
     /// Gravity `(g_x, g_z)`, m/s².
     pub gravity: [f64; 2],
-    /// Friction coefficient μ.
+    /// Friction coefficient μ (nominal).
     pub mu: f64,
+    /// The smallest and the largest μ of the scenario's declared uncertainty
+    /// set (issue 13; `[μ, μ]` without an `uncertainty` block): the range
+    /// the planner makes its friction conditions hold over
+    /// ([`crate::robust`]).
+    pub mu_set: [f64; 2],
     /// Palm segment ends.
     pub palm: [[f64; 2]; 2],
 }
@@ -115,6 +120,7 @@ impl Model {
             n_joints: offset,
             gravity: scenario.gravity_m_s2,
             mu: scenario.friction,
+            mu_set: crate::robust::friction_set(scenario),
             palm: [scenario.palm.from_m, scenario.palm.to_m],
         }
     }

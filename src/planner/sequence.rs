@@ -193,10 +193,9 @@ fn with_problem<T>(
         .iter()
         .map(|&l| contact_side(model, l, start.q, &start.theta))
         .collect();
-    let settings = crate::robust::segment_settings(scenario);
     let problem = SegmentProblem {
         model,
-        settings: &settings,
+        settings: &scenario.planner,
         mode: &spec.mode,
         sides: &sides,
         traj: &traj,
