@@ -493,3 +493,30 @@ fn three_links_worlds_keep_the_planned_posture() {
         assert!(outcome.success, "world {}: {:?}", w.index, outcome.report.failures);
     }
 }
+
+/// `three_links` in rapier: world 27 of seed 1 ended 1.96° off the goal
+/// while infeasible corrections were halved (up to three times): in its
+/// final R1R2 segment link 2.3's rolling force rides the planned cone's edge
+/// with about 5 N of normal force, so most corrections do not fit the
+/// controller's cone and half of one often fits neither. Using the largest
+/// fraction that fits (bisection) it reaches the goal; its corrections are
+/// still cut in some steps, which is what this world exercises.
+#[test]
+fn three_links_rapier_world_uses_the_largest_feasible_correction() {
+    use wholearm_reference::ReferenceSettings;
+    use wholearm_reference::closed_loop::rapier_execute;
+    // The plan `wholearm plan` writes (search, refinement, grasp move).
+    let path = format!("{}/data/three_links.json", env!("CARGO_MANIFEST_DIR"));
+    let scenario = Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let plan = wholearm::pipeline::plan(&scenario, &Default::default()).expect("three_links plans");
+    let worlds = sample_worlds(&plan, plan.scenario.uncertainty.as_ref().unwrap(), 28, 1);
+    let w = &worlds[27];
+    let mut c = PlanController::new(&plan, ControllerGains::default()).unwrap();
+    let traj = rapier_execute(&plan, w, Some(&mut c), &ReferenceSettings::default());
+    let outcome = judge_world(&plan, w, &traj, &VerifySettings::default());
+    assert!(outcome.success, "world 27: {:?}", outcome.report.failures);
+    assert!(
+        c.stats.scaled > 0,
+        "no correction was cut: the world no longer exercises it"
+    );
+}

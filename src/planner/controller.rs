@@ -15,7 +15,8 @@
 //!    estimated state in the planned mode — joint accelerations (33),
 //!    contact forces (32) against the planner's friction cone, torques (13).
 //!    When the QP is infeasible (the correction asks for a force outside the
-//!    cones), the correction is halved, up to three times, then dropped;
+//!    cones), the largest fraction of it that is feasible is found by
+//!    bisection (to 1/64), else it is dropped;
 //!    when even the plan's own acceleration is infeasible at the estimated
 //!    state, or the state is singular, the plan's feed-forward row is used.
 //!
@@ -569,18 +570,45 @@ impl PlanController {
         });
         self.stats.steps += 1;
         self.active_segment(k, (q, v, joints.0, joints.1));
-        for scale in [1.0, 0.5, 0.25, 0.125, 0.0] {
+        let state = (q, v, joints.0, joints.1);
+        let solve = |c: &mut Self, scale: f64, tau: &mut [f64]| {
             let q_ddot: [f64; 3] = std::array::from_fn(|i| r.q_ddot[i] + scale * correction[i]);
-            if self
-                .inverse_torque(k, (q, v, joints.0, joints.1), q_ddot, tau)
-                .is_some()
-            {
-                self.stats.scaled += usize::from(scale < 1.0);
-                return;
+            c.inverse_torque(k, state, q_ddot, tau).is_some()
+        };
+        if solve(self, 1.0, tau) {
+            return;
+        }
+        // The largest fraction of the correction the cones hold, to
+        // 1/2^CORRECTION_BISECTIONS, by bisection on [0, 1].
+        let (mut held, mut refused) = (None, 1.0);
+        let mut last_held = false;
+        for _ in 0..CORRECTION_BISECTIONS {
+            let scale = 0.5 * (held.unwrap_or(0.0) + refused);
+            last_held = solve(self, scale, tau);
+            if last_held {
+                held = Some(scale);
+            } else {
+                refused = scale;
             }
         }
-        self.stats.feedforward += 1;
-        tau.copy_from_slice(feedforward);
+        let scale = match held {
+            Some(scale) => scale,
+            None if solve(self, 0.0, tau) => {
+                last_held = true;
+                0.0
+            }
+            None => {
+                self.stats.feedforward += 1;
+                tau.copy_from_slice(feedforward);
+                return;
+            }
+        };
+        if !last_held {
+            // `tau` holds a refused try: solve the held fraction again.
+            let again = solve(self, scale, tau);
+            debug_assert!(again, "a held correction holds again");
+        }
+        self.stats.scaled += 1;
     }
 }
 
@@ -591,6 +619,10 @@ impl Controller for PlanController {
         self.control(measured.step, estimate, joints, feedforward, tau);
     }
 }
+
+/// Bisections of [`PlanController::control`] for the largest fraction of
+/// a correction the friction cones hold (to 1/64 of it).
+const CORRECTION_BISECTIONS: usize = 6;
 
 /// A contact that is not yet in the mode is touching or about to: within the
 /// activation gap, or closing so fast that it would close within `1/ω` (the
