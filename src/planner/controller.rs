@@ -149,7 +149,8 @@ pub struct PlanController {
     model: Model,
     settings: wholearm_formats::scenario::PlannerSettings,
     gains: ControllerGains,
-    segments: Vec<ControlSegment>,
+    /// The plan's segments (shared by the clones: one per execution).
+    segments: std::sync::Arc<[ControlSegment]>,
     reference: Vec<PlannedObjectStep>,
     /// The planned joint angles and velocities per step ([`planned_joint_motion`]).
     joint_reference: std::sync::Arc<Vec<(Vec<f64>, Vec<f64>)>>,
@@ -250,7 +251,7 @@ impl PlanController {
             settings: scenario.planner.clone(),
             model,
             gains,
-            segments,
+            segments: segments.into(),
             reference,
             joint_reference,
             estimate: None,
@@ -274,19 +275,17 @@ impl PlanController {
     /// Which touches of the next segment are imminent at `state`, a bit
     /// per touch ([`touch_imminent`]); 0 when the segment `i` after has none.
     fn imminent_touches(&mut self, i: usize, state: ([f64; 3], [f64; 3], &[f64], &[f64])) -> u64 {
-        let Some(touching) = self.segments[i].next_touches.take() else {
+        let segments = std::sync::Arc::clone(&self.segments);
+        let Some(touching) = &segments[i].next_touches else {
             return 0;
         };
         let (q, q_dot, theta, theta_dot) = state;
         let w = self.settings.stabilisation_omega;
-        let mask = self
-            .kinematics(&touching, q, q_dot, theta, theta_dot)
+        self.kinematics(touching, q, q_dot, theta, theta_dot)
             .iter()
             .enumerate()
             .filter(|(_, c)| touch_imminent(c, w))
-            .fold(0u64, |m, (j, _)| m | (1 << j.min(63)));
-        self.segments[i].next_touches = Some(touching);
-        mask
+            .fold(0u64, |m, (j, _)| m | (1 << j.min(63)))
     }
 
     /// Which touches of the next segment are imminent at each planned state
@@ -432,7 +431,8 @@ impl PlanController {
     ) -> Option<()> {
         let (q, q_dot, theta, theta_dot) = state;
         let index = self.current_segment(k);
-        let seg = self.segments[index].clone();
+        let segments = std::sync::Arc::clone(&self.segments);
+        let seg = &segments[index];
         let kin = self.kinematics(&seg.mode, q, q_dot, theta, theta_dot);
         if self.touched.0 != index {
             self.touched = (index, vec![false; kin.len()]);
