@@ -15,7 +15,8 @@
 //!    estimated state in the planned mode — joint accelerations (33),
 //!    contact forces (32) against the planner's friction cone, torques (13).
 //!    When the QP is infeasible (the correction asks for a force outside the
-//!    cones), the correction is halved, up to three times, then dropped;
+//!    cones), the largest fraction of it that is feasible is found by
+//!    bisection (to 1/64), else it is dropped;
 //!    when even the plan's own acceleration is infeasible at the estimated
 //!    state, or the state is singular, the plan's feed-forward row is used.
 //!
@@ -50,7 +51,7 @@ use crate::geometry::{ContactKinematics, contact_kinematics_at, contact_side};
 use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into};
 use crate::inverse::joint_accelerations_fast;
 use crate::model::{Frames, Model};
-use crate::robust::planning_friction;
+use crate::robust::{correction_rolling_cone, planned_rolling_cones};
 use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
 
 /// A planned contact whose gap exceeds this at the estimated state is open:
@@ -147,12 +148,9 @@ struct Scratch {
 pub struct PlanController {
     model: Model,
     settings: wholearm_formats::scenario::PlannerSettings,
-    mu_r: f64,
-    /// The wider cone a correction may use when the planned one cannot
-    /// hold it ([`correction_friction`]).
-    mu_correction: f64,
     gains: ControllerGains,
-    segments: Vec<ControlSegment>,
+    /// The plan's segments (shared by the clones: one per execution).
+    segments: std::sync::Arc<[ControlSegment]>,
     reference: Vec<PlannedObjectStep>,
     /// The planned joint angles and velocities per step ([`planned_joint_motion`]).
     joint_reference: std::sync::Arc<Vec<(Vec<f64>, Vec<f64>)>>,
@@ -250,12 +248,10 @@ impl PlanController {
         let reference = planned_object_motion(plan);
         let joint_reference = std::sync::Arc::new(planned_joint_motion(plan));
         let mut controller = Self {
-            mu_r: scenario.planner.rolling_friction_margin * planning_friction(scenario),
-            mu_correction: correction_friction(scenario),
             settings: scenario.planner.clone(),
             model,
             gains,
-            segments,
+            segments: segments.into(),
             reference,
             joint_reference,
             estimate: None,
@@ -279,19 +275,17 @@ impl PlanController {
     /// Which touches of the next segment are imminent at `state`, a bit
     /// per touch ([`touch_imminent`]); 0 when the segment `i` after has none.
     fn imminent_touches(&mut self, i: usize, state: ([f64; 3], [f64; 3], &[f64], &[f64])) -> u64 {
-        let Some(touching) = self.segments[i].next_touches.take() else {
+        let segments = std::sync::Arc::clone(&self.segments);
+        let Some(touching) = &segments[i].next_touches else {
             return 0;
         };
         let (q, q_dot, theta, theta_dot) = state;
         let w = self.settings.stabilisation_omega;
-        let mask = self
-            .kinematics(&touching, q, q_dot, theta, theta_dot)
+        self.kinematics(touching, q, q_dot, theta, theta_dot)
             .iter()
             .enumerate()
             .filter(|(_, c)| touch_imminent(c, w))
-            .fold(0u64, |m, (j, _)| m | (1 << j.min(63)));
-        self.segments[i].next_touches = Some(touching);
-        mask
+            .fold(0u64, |m, (j, _)| m | (1 << j.min(63)))
     }
 
     /// Which touches of the next segment are imminent at each planned state
@@ -437,7 +431,8 @@ impl PlanController {
     ) -> Option<()> {
         let (q, q_dot, theta, theta_dot) = state;
         let index = self.current_segment(k);
-        let seg = self.segments[index].clone();
+        let segments = std::sync::Arc::clone(&self.segments);
+        let seg = &segments[index];
         let kin = self.kinematics(&seg.mode, q, q_dot, theta, theta_dot);
         if self.touched.0 != index {
             self.touched = (index, vec![false; kin.len()]);
@@ -534,12 +529,10 @@ impl PlanController {
                 return None;
             }
             grasp_matrices_into(&mut self.scratch.g, &closed, &kin_closed, &sigma, model.mu);
-            dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_r)
-                .or_else(|| dense_contact_forces(&closed, &self.scratch.g.G_Amu, &wrench, self.mu_correction))?
+            controller_forces(model, &self.settings, &closed, &self.scratch.g.G_Amu, &wrench)?
         } else {
             grasp_matrices_into(&mut self.scratch.g, &seg.mode, &kin, &seg.sigma, model.mu);
-            dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_r)
-                .or_else(|| dense_contact_forces(&seg.mode, &self.scratch.g.G_Amu, &wrench, self.mu_correction))?
+            controller_forces(model, &self.settings, &seg.mode, &self.scratch.g.G_Amu, &wrench)?
         };
         let s = &mut self.scratch;
         model.mass_matrix_into(&s.frames, &mut s.ma);
@@ -577,18 +570,45 @@ impl PlanController {
         });
         self.stats.steps += 1;
         self.active_segment(k, (q, v, joints.0, joints.1));
-        for scale in [1.0, 0.5, 0.25, 0.125, 0.0] {
+        let state = (q, v, joints.0, joints.1);
+        let solve = |c: &mut Self, scale: f64, tau: &mut [f64]| {
             let q_ddot: [f64; 3] = std::array::from_fn(|i| r.q_ddot[i] + scale * correction[i]);
-            if self
-                .inverse_torque(k, (q, v, joints.0, joints.1), q_ddot, tau)
-                .is_some()
-            {
-                self.stats.scaled += usize::from(scale < 1.0);
-                return;
+            c.inverse_torque(k, state, q_ddot, tau).is_some()
+        };
+        if solve(self, 1.0, tau) {
+            return;
+        }
+        // The largest fraction of the correction the cones hold, to
+        // 1/2^CORRECTION_BISECTIONS, by bisection on [0, 1].
+        let (mut held, mut refused) = (None, 1.0);
+        let mut last_held = false;
+        for _ in 0..CORRECTION_BISECTIONS {
+            let scale = 0.5 * (held.unwrap_or(0.0) + refused);
+            last_held = solve(self, scale, tau);
+            if last_held {
+                held = Some(scale);
+            } else {
+                refused = scale;
             }
         }
-        self.stats.feedforward += 1;
-        tau.copy_from_slice(feedforward);
+        let scale = match held {
+            Some(scale) => scale,
+            None if solve(self, 0.0, tau) => {
+                last_held = true;
+                0.0
+            }
+            None => {
+                self.stats.feedforward += 1;
+                tau.copy_from_slice(feedforward);
+                return;
+            }
+        };
+        if !last_held {
+            // `tau` holds a refused try: solve the held fraction again.
+            let again = solve(self, scale, tau);
+            debug_assert!(again, "a held correction holds again");
+        }
+        self.stats.scaled += 1;
     }
 }
 
@@ -600,6 +620,10 @@ impl Controller for PlanController {
     }
 }
 
+/// Bisections of [`PlanController::control`] for the largest fraction of
+/// a correction the friction cones hold (to 1/64 of it).
+const CORRECTION_BISECTIONS: usize = 6;
+
 /// A contact that is not yet in the mode is touching or about to: within the
 /// activation gap, or closing so fast that it would close within `1/ω` (the
 /// gap stabilisation's time constant, `planner.stabilisation_omega`):
@@ -608,14 +632,25 @@ fn touch_imminent(c: &ContactKinematics, w: f64) -> bool {
     c.gap <= OPEN_CONTACT_GAP_M || c.gap + c.v_n / w <= 0.0
 }
 
-/// The friction coefficient of the rolling cones a correction may use when
-/// the planned cone (`rolling_friction_margin · μ_min`) cannot hold it: half
-/// way from the planned cone to the smallest μ of the declared set,
-/// `½ (1 + margin) μ_min` (0.95 μ_min by default), so that even a corrected
-/// rolling force sticks in every world of the set with a margin. The
-/// planner keeps the room between the two for the controller.
-pub fn correction_friction(scenario: &wholearm_formats::scenario::Scenario) -> f64 {
-    0.5 * (1.0 + scenario.planner.rolling_friction_margin) * planning_friction(scenario)
+/// The contact forces the controller applies in `mode` for `wrench` (12):
+/// QP (32) in the planned rolling cones, in the planner's order (so that at
+/// the planned states they are the planned forces), then in the wider cone
+/// a correction may use ([`crate::robust::correction_rolling_cone`]: the
+/// planner keeps the room between them for the controller). `None` when
+/// none holds.
+fn controller_forces(
+    model: &Model,
+    settings: &wholearm_formats::scenario::PlannerSettings,
+    mode: &Mode,
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+) -> Option<Vec<f64>> {
+    let margin = settings.rolling_friction_margin;
+    let (cones, n) = planned_rolling_cones(model, mode, margin);
+    cones[..n]
+        .iter()
+        .chain(std::iter::once(&correction_rolling_cone(model, mode, margin)))
+        .find_map(|&mu_r| dense_contact_forces(mode, G_Amu, wrench, mu_r))
 }
 
 /// The contact forces of QP (32) by the dense active-set solver alone
