@@ -639,10 +639,7 @@ fn print_planned(planned: &Planned) {
 /// generated path, if any, as `task.via_poses`).
 fn print_reproduction(planned: &Planned) {
     let plan = &planned.plan;
-    let decimal = |t: f64| {
-        let s = format!("{t:.6}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    };
+    let decimal = |t: f64| wholearm_planner::pipeline::trimmed_decimal(t, 6);
     let sequence: Vec<String> = plan
         .segments
         .iter()

@@ -277,7 +277,7 @@ pub fn plan_file(
     let note = match start {
         GraspStart::Ranked => None,
         GraspStart::Moved(g) => Some(moved_note(&grasps[rank], g)),
-        GraspStart::Placed(g) => Some(format!("placed by --grasp-psi at ψ [{}] deg", psi_text(g, 2))),
+        GraspStart::Placed(g) => Some(format!("placed by --grasp-psi at ψ [{}] deg", psi_note(g))),
     };
     if let (Some(note), Some(c)) = (note, plan.initial_grasp.as_mut()) {
         c.criterion = format!("{}; {note}", c.criterion);
@@ -290,42 +290,48 @@ pub fn plan_file(
 fn moved_note(from: &GraspCandidate, moved: &GraspCandidate) -> String {
     format!(
         "then moved continuously by refinement: contact boundary parameters ψ [{}] deg (from [{}] deg)",
-        psi_text(moved, 2),
-        psi_text(from, 2)
+        psi_note(moved),
+        psi_note(from)
     )
 }
 
 /// Each contact's boundary parameter `ψ` of `g` and its earlier joints, in
-/// degrees with `decimals` decimals: `PSI[/EARLIER…]` per contact, joined
-/// by `", "` (the form [`parse_grasp_psi`] reads, spaces aside).
-fn psi_text(g: &GraspCandidate, decimals: usize) -> String {
-    let deg = |x: f64| format!("{:.*}", decimals, x.to_degrees());
+/// degrees as `deg` writes them: `PSI[/EARLIER…]` per contact, joined by
+/// `sep` (with `","`, the form [`parse_grasp_psi`] reads).
+fn psi_text(g: &GraspCandidate, deg: impl Fn(f64) -> String, sep: &str) -> String {
     g.placements
         .iter()
         .map(|p| {
-            let mut v = vec![deg(p.psi)];
-            v.extend(p.earlier.iter().map(|&e| deg(e)));
+            let mut v = vec![deg(p.psi.to_degrees())];
+            v.extend(p.earlier.iter().map(|&e| deg(e.to_degrees())));
             v.join("/")
         })
         .collect::<Vec<_>>()
-        .join(", ")
+        .join(sep)
+}
+
+/// `g`'s placement for a grasp criterion: two decimals, `", "`-separated.
+fn psi_note(g: &GraspCandidate) -> String {
+    psi_text(g, |x| format!("{x:.2}"), ", ")
+}
+
+/// `x` with `decimals` decimals, trailing zeros and a bare point dropped:
+/// `1.088`, `2` (the form of `--sequence` times and `--grasp-psi` values
+/// that `plan` prints to reproduce a plan).
+pub fn trimmed_decimal(x: f64, decimals: usize) -> String {
+    let s = format!("{x:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
 }
 
 /// The `--grasp-psi` value that places `g`'s contacts where they are (up to
 /// 10⁻⁶°; trailing zeros dropped), e.g. `134,11`; `None` for a grasp given
 /// by joint angles (no placements).
 pub fn grasp_psi_arg(g: &GraspCandidate) -> Option<String> {
-    if g.placements.is_empty() {
-        return None;
-    }
-    let text = psi_text(g, 6);
-    let trim = |v: &str| v.trim_end_matches('0').trim_end_matches('.').to_string();
-    Some(
-        text.split(", ")
-            .map(|c| c.split('/').map(trim).collect::<Vec<_>>().join("/"))
-            .collect::<Vec<_>>()
-            .join(","),
-    )
+    (!g.placements.is_empty()).then(|| psi_text(g, |x| trimmed_decimal(x, 6), ","))
 }
 
 /// Parse `--grasp-psi` for the ranked grasp `g`: per contact (in `g`'s
