@@ -296,7 +296,10 @@ fn bench_monte_carlo(plan: &wholearm_formats::plan::Plan, fig: &mut PaperFigures
     let Ok(factory) = crate::robust::planner_controller(plan, Default::default()) else {
         return;
     };
-    let settings = VerifySettings::default();
+    let settings = VerifySettings {
+        substeps: wholearm_verify::monte_carlo::MONTE_CARLO_SUBSTEPS,
+        ..VerifySettings::default()
+    };
     let started = Instant::now();
     let worlds = sample_worlds(plan, &uncertainty, 200, 1);
     let closed = execute_all(plan, &worlds, Some(&factory), &settings);

@@ -169,9 +169,10 @@ struct VerifyArgs {
     /// Goal angle tolerance, degrees.
     #[arg(long, default_value_t = 0.5)]
     angle_tolerance_deg: f64,
-    /// Integration substeps per plan step.
-    #[arg(long, default_value_t = 1)]
-    substeps: usize,
+    /// Integration substeps per plan step [default: 16 for the verdict, 1
+    /// for the worlds of --monte-carlo and --world].
+    #[arg(long)]
+    substeps: Option<usize>,
     /// Also replay the torques in a second, independent simulator and
     /// compare (open loop and with joint PD tracking). Only `rapier`.
     #[arg(long, value_name = "SIMULATOR")]
@@ -725,6 +726,7 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
             min_success: args.min_success,
             world: args.world.as_deref(),
             reference: args.reference.as_deref(),
+            substeps: args.substeps,
         };
         return robust_cli::cmd_verify_robust(&args.plan, args.json, args.report.as_deref(), &settings, &robust);
     }
@@ -777,13 +779,13 @@ fn verify_settings(args: &VerifyArgs) -> Result<VerifySettings, BadInput> {
     if !(args.angle_tolerance_deg > 0.0 && args.angle_tolerance_deg.is_finite()) {
         return Err(BadInput("--angle-tolerance-deg: must be a finite number > 0".into()));
     }
-    if args.substeps == 0 {
+    if args.substeps == Some(0) {
         return Err(BadInput("--substeps: must be at least 1".into()));
     }
     Ok(VerifySettings {
         position_tolerance_m: args.position_tolerance_m,
         angle_tolerance_deg: args.angle_tolerance_deg,
-        substeps: args.substeps,
+        substeps: args.substeps.unwrap_or(wholearm_verify::verifier::DEFAULT_SUBSTEPS),
         ..VerifySettings::default()
     })
 }

@@ -10,7 +10,9 @@ use wholearm_formats::scenario::Uncertainty;
 use wholearm_planner::controller::ControllerGains;
 use wholearm_reference::ReferenceSettings;
 use wholearm_reference::closed_loop::{rapier_closed_loop, rapier_execute};
-use wholearm_verify::monte_carlo::{ExecutionSummary, MonteCarloReport, execute, judge_world, monte_carlo};
+use wholearm_verify::monte_carlo::{
+    ExecutionSummary, MONTE_CARLO_SUBSTEPS, MonteCarloReport, execute, judge_world, monte_carlo,
+};
 use wholearm_verify::world_sampling::given_world;
 use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 
@@ -28,6 +30,9 @@ pub struct RobustArgs<'a> {
     pub world: Option<&'a Path>,
     /// `--reference rapier`: also the closed loop in rapier.
     pub reference: Option<&'a str>,
+    /// `--substeps`, if given: the worlds' substeps (default
+    /// [`MONTE_CARLO_SUBSTEPS`]; the nominal verdict has its own).
+    pub substeps: Option<usize>,
 }
 
 /// Check the flags before any work.
@@ -65,6 +70,10 @@ pub fn cmd_verify_robust(
     let factory = wholearm::robust::planner_controller(&plan, ControllerGains::default())
         .map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
     let nominal = verify_plan(&plan, settings);
+    let settings = &VerifySettings {
+        substeps: args.substeps.unwrap_or(MONTE_CARLO_SUBSTEPS),
+        ..settings.clone()
+    };
     let mut value = serde_json::to_value(&nominal).expect("reports serialise");
     let started = Instant::now();
     let (passed, lines) = if let Some(world_path) = args.world {

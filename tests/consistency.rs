@@ -1,16 +1,21 @@
 //! Forward/inverse consistency between the planner and the independent
 //! verifier, and sabotaged plans that the verifier must reject.
 
-use wholearm_formats::plan::Plan;
+use wholearm_formats::plan::{Plan, State};
 use wholearm_formats::scenario::Scenario;
 use wholearm_planner::initial_grasp::initial_grasps;
 use wholearm_planner::model::Model;
-use wholearm_planner::pipeline::{PlanRequest, plan_scenario};
+use wholearm_planner::pipeline::{PlanRequest, Planned, plan_scenario};
 use wholearm_planner::planner::chosen_plan;
 use wholearm_verify::{ForwardOptions, VerifySettings, forward_instant, verify_plan};
 
 /// A plan of the `lift_only` scenario for `sequence`, with the `rank`-th grasp.
 fn plan(sequence: &str, rank: usize) -> Plan {
+    planned(sequence, rank).plan
+}
+
+/// [`plan`] with the planner's run (every step, with its mid-step state).
+fn planned(sequence: &str, rank: usize) -> Planned {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/lift_only.json")).unwrap();
     let mut scenario = Scenario::from_json(&text).unwrap();
     // The grasp ranks below are of a family of 64 candidates.
@@ -24,21 +29,22 @@ fn plan(sequence: &str, rank: usize) -> Plan {
         grasp: rank,
         grasp_psi: None,
     };
-    plan_scenario(&scenario, request, |_| {})
-        .expect("the test sequence is feasible")
-        .plan
+    plan_scenario(&scenario, request, |_| {}).expect("the test sequence is feasible")
 }
 
 fn rel(a: f64, b: f64, scale: f64) -> f64 {
     (a - b).abs() / scale
 }
 
-/// At every sampled instant, the verifier's contact LCP at the planned state,
-/// fed the planned torque, returns the planned accelerations and forces.
+/// At every sampled instant, the verifier's contact LCP at the state where
+/// the planner solved the instant (mid-step, `t + dt/2`: the plan file keeps
+/// the states at the steps, the planner's run the mid-step ones), fed the
+/// planned torque, returns the planned accelerations and forces.
 /// The planned accelerations include the planner's stabilisation
 /// (`a* = −2ω v − ω² d` with ω = planner.stabilisation_omega), so the forward
 /// problem is asked for the same law: gap ω equal, tangential gain 2ω.
-fn assert_forward_matches_inverse(plan: &Plan) {
+fn assert_forward_matches_inverse(planned: &Planned) {
+    let plan = &planned.plan;
     let omega = plan.scenario.planner.stabilisation_omega;
     let opts = ForwardOptions {
         gap_omega_rad_s: omega,
@@ -57,7 +63,14 @@ fn assert_forward_matches_inverse(plan: &Plan) {
     {
         let k = (sample.t_s / plan.dt_s).round() as usize;
         assert_eq!(k % every, 0);
-        let r = forward_instant(&plan.scenario, &sample.state, &plan.tau[k], &opts);
+        let mid = &planned.run.steps[k].mid;
+        let mid = State {
+            object: mid.q,
+            object_velocity: mid.q_dot,
+            joint_angles_rad: mid.theta.clone(),
+            joint_velocities_rad_s: mid.theta_dot.clone(),
+        };
+        let r = forward_instant(&plan.scenario, &mid, &plan.tau[k], &opts);
         let acc_scale = 1.0 + sample.object_acceleration.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         for i in 0..3 {
             let e = rel(r.object_acceleration[i], sample.object_acceleration[i], acc_scale);
@@ -118,12 +131,12 @@ fn assert_forward_matches_inverse(plan: &Plan) {
 
 #[test]
 fn forward_matches_inverse_rolling() {
-    assert_forward_matches_inverse(&plan("0:2:R1R2", 0));
+    assert_forward_matches_inverse(&planned("0:2:R1R2", 0));
 }
 
 #[test]
 fn forward_matches_inverse_with_sliding() {
-    assert_forward_matches_inverse(&plan("0:1:R1R2,1:2:R1S2", 1));
+    assert_forward_matches_inverse(&planned("0:1:R1R2,1:2:R1S2", 1));
 }
 
 #[test]

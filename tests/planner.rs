@@ -92,7 +92,9 @@ fn every_planned_instant_satisfies_the_conditions() {
     let go = model.object_gravity();
     let mut worst_minor = f64::INFINITY;
     for step in &run.steps {
-        let st = &step.state;
+        // The instant is solved at mid-step (the planner's `inverse` module):
+        // its forces and accelerations are those of the mid-step state.
+        let st = &step.mid;
         let nr = step.contacts.iter().filter(|c| c.kind == ContactKind::Rolling).count();
         let ns = step.contacts.len() - nr;
         let k = 2 * nr + ns;

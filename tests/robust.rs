@@ -359,7 +359,7 @@ fn sliding_modes_are_planned_in_the_worlds_at_the_ends_of_the_friction_set() {
             [1.532, 0.011511415220041982, 0.24048369390285373, 102.13096879772374],
         ],
     );
-    let sequence = "0:1.64:R1R2,1.64:2:S1R2";
+    let sequence = "0:1.63:R1R2,1.63:2:S1R2";
     run(&low, sequence, 5).expect("the sequence plans at μ_min");
     let at_high = run(&high, sequence, 5).expect_err("the sequence fails at μ_max");
     let robust_failure = run(&robust, sequence, 5).expect_err("the sequence fails under the uncertainty");

@@ -62,9 +62,9 @@ fn the_paper_plan_closes_its_touch_and_realises_its_modes() {
 #[test]
 fn a_given_sequence_has_its_touch_closed_too() {
     // The paper plan's sequence, given by hand: from grasp 5, link 1.1
-    // touches within the touch tolerance at 1.001 s.
+    // touches within the touch tolerance at 1.003 s.
     let request = PlanRequest::Sequence {
-        spec: "0:1.001:R1R2,1.001:2:S1.1S1R2",
+        spec: "0:1.003:R1R2,1.003:2:S1.1S1R2",
         grasp: 5,
         grasp_psi: None,
     };

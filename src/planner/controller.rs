@@ -49,7 +49,7 @@ use crate::dense_qp::QpOutcome;
 use crate::force_qp::force_qp;
 use crate::geometry::{ContactKinematics, contact_kinematics_at, contact_side};
 use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into};
-use crate::inverse::joint_accelerations_fast;
+use crate::inverse::{HandObjectState, integrate, joint_accelerations_fast};
 use crate::model::{Frames, Model};
 use crate::robust::{correction_rolling_cone, planned_rolling_cones};
 use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
@@ -418,10 +418,13 @@ impl PlanController {
         (q, v)
     }
 
-    /// Step 3: the inverse problem at `(q, q̇, θ, θ̇)` for the object
-    /// acceleration `q_ddot` in the mode planned at step `k`: joint
-    /// accelerations (33), contact forces (32), torques (13) into `tau`.
-    /// `None` when the QP is infeasible or a stage is singular.
+    /// Step 3: the inverse problem over step `k` from `(q, q̇, θ, θ̇)` for
+    /// the object acceleration `q_ddot` in the mode planned at step `k`,
+    /// solved at mid-step as the planner does
+    /// ([`crate::inverse::InverseInstant::mid_step`]): joint accelerations
+    /// (33) at the state predict the mid-step state; there the joint
+    /// accelerations again, the contact forces (32) and the torques (13)
+    /// into `tau`. `None` when the QP is infeasible or a stage is singular.
     pub fn inverse_torque(
         &mut self,
         k: usize,
@@ -467,50 +470,35 @@ impl PlanController {
                 .collect();
             self.start_gaps = Some((seg.k0, gaps));
         }
-        let start_gaps = &self.start_gaps.as_ref().expect("set above").1;
-        let w = self.settings.stabilisation_omega;
-        let dt = self.settings.dt_s;
-        let duration = (seg.k1 - seg.k0) as f64 * dt;
-        let (b, b1, b2) = min_jerk_derivatives(k.saturating_sub(seg.k0) as f64 * dt / duration);
-        let (d, dd, ddd) = (1.0 - b, -b1 / duration, -b2 / (duration * duration));
-        let mut reference = Vec::with_capacity(seg.mode.k());
-        for (((c, kc), &is_open), &d0) in seg.mode.contacts.iter().zip(&kin).zip(&open).zip(start_gaps) {
-            let r = if is_open {
-                // Critically damped at `ωc`, fast enough not to overshoot:
-                // `ġ + ωc g ≥ 0` at the start keeps `g > 0` until it closes.
-                let wc = if kc.v_n < 0.0 {
-                    APPROACH_OMEGA.max(-kc.v_n / kc.gap.max(OPEN_CONTACT_GAP_M)).min(w)
-                } else {
-                    APPROACH_OMEGA
-                };
-                (w * w - wc * wc) * kc.gap + 2.0 * (w - wc) * kc.v_n
-            } else {
-                d0 * (ddd + 2.0 * w * dd + w * w * d)
-            };
-            reference.push(r);
-            if c.kind == ContactKind::Rolling {
-                reference.push(0.0);
-            }
-        }
-        constraint_matrices_into(&mut self.scratch.g, &seg.mode, &kin);
         // Null-space tracking of the planned joint motion: (33)'s null-space
         // term `−c θ̇` becomes `−c θ̇ + kθ (θ_k − θ)` with `kθ = c²/4`
         // (critically damped at `c/2`, c = `nullspace_damping`), passed to
         // (33) as the velocity it damps, `θ̇ − kθ (θ_k − θ)/c`. A redundant
         // finger then returns to its planned posture instead of keeping
         // whatever posture the world's start and the corrections gave it; at
-        // the planned state the term is (33)'s own.
+        // the planned state the term is (33)'s own. The pull is the step's
+        // (from the state at `k`), at both the state and mid-step.
         let c = self.settings.nullspace_damping;
-        let damped: Vec<f64> = match self.joint_reference.get(k) {
+        let pull: Vec<f64> = match self.joint_reference.get(k) {
             Some((theta_k, _)) if c > 0.0 => {
                 let k_theta = 0.25 * c * c;
                 (0..theta.len())
-                    .map(|j| theta_dot[j] - k_theta * (theta_k[j] - theta[j]) / c)
+                    .map(|j| k_theta * (theta_k[j] - theta[j]) / c)
                     .collect()
             }
-            _ => theta_dot.to_vec(),
+            _ => vec![0.0; theta.len()],
         };
-        let theta_ddot = joint_accelerations_fast(&self.settings, &self.scratch.g, &reference, q_ddot, &damped).ok()?;
+        let dt = self.settings.dt_s;
+        let predicted = self.joint_accelerations(seg, (k, 0.0), &kin, &open, q_ddot, theta_dot, &pull)?;
+        let start = HandObjectState {
+            q,
+            q_dot,
+            theta: theta.to_vec(),
+            theta_dot: theta_dot.to_vec(),
+        };
+        let mid = integrate(&start, q_ddot, &predicted, 0.5 * dt);
+        let kin = self.kinematics(&seg.mode, mid.q, mid.q_dot, &mid.theta, &mid.theta_dot);
+        let theta_ddot = self.joint_accelerations(seg, (k, 0.5 * dt), &kin, &open, q_ddot, &mid.theta_dot, &pull)?;
         let model = &self.model;
         let wrench = model.object_mass_matrix() * Vector3::from(q_ddot) - model.object_gravity();
         let f = if open.iter().any(|&o| o) {
@@ -536,7 +524,7 @@ impl PlanController {
         };
         let s = &mut self.scratch;
         model.mass_matrix_into(&s.frames, &mut s.ma);
-        model.bias_torques_into(&s.frames, theta_dot, &mut s.coriolis, &mut s.ga);
+        model.bias_torques_into(&s.frames, &mid.theta_dot, &mut s.coriolis, &mut s.ga);
         let n = model.n_joints;
         for (i, t) in tau.iter_mut().enumerate().take(n) {
             let m_a: f64 = (0..n).map(|j| s.ma[(i, j)] * theta_ddot[j]).sum();
@@ -544,6 +532,53 @@ impl PlanController {
             *t = m_a + j_f + s.ga[i];
         }
         tau.iter().all(|x| x.is_finite()).then_some(())
+    }
+
+    /// The joint accelerations (33) of segment `seg` at `at.1` seconds into
+    /// step `at.0`, for contacts `kin` (the `open` ones approached, the
+    /// others held closed with the segment's gap steering), the object
+    /// acceleration `q_ddot`, the joint velocities `theta_dot` and the
+    /// posture pull `pull` (see [`PlanController::inverse_torque`]).
+    #[allow(clippy::too_many_arguments)]
+    fn joint_accelerations(
+        &mut self,
+        seg: &ControlSegment,
+        at: (usize, f64),
+        kin: &[ContactKinematics],
+        open: &[bool],
+        q_ddot: [f64; 3],
+        theta_dot: &[f64],
+        pull: &[f64],
+    ) -> Option<Vec<f64>> {
+        let start_gaps = &self.start_gaps.as_ref().expect("set by inverse_torque").1;
+        let w = self.settings.stabilisation_omega;
+        let dt = self.settings.dt_s;
+        let duration = (seg.k1 - seg.k0) as f64 * dt;
+        let elapsed = at.0.saturating_sub(seg.k0) as f64 * dt + at.1;
+        let (b, b1, b2) = min_jerk_derivatives(elapsed / duration);
+        let (d, dd, ddd) = (1.0 - b, -b1 / duration, -b2 / (duration * duration));
+        let mut reference = Vec::with_capacity(seg.mode.k());
+        for (((c, kc), &is_open), &d0) in seg.mode.contacts.iter().zip(kin).zip(open).zip(start_gaps) {
+            let r = if is_open {
+                // Critically damped at `ωc`, fast enough not to overshoot:
+                // `ġ + ωc g ≥ 0` at the start keeps `g > 0` until it closes.
+                let wc = if kc.v_n < 0.0 {
+                    APPROACH_OMEGA.max(-kc.v_n / kc.gap.max(OPEN_CONTACT_GAP_M)).min(w)
+                } else {
+                    APPROACH_OMEGA
+                };
+                (w * w - wc * wc) * kc.gap + 2.0 * (w - wc) * kc.v_n
+            } else {
+                d0 * (ddd + 2.0 * w * dd + w * w * d)
+            };
+            reference.push(r);
+            if c.kind == ContactKind::Rolling {
+                reference.push(0.0);
+            }
+        }
+        constraint_matrices_into(&mut self.scratch.g, &seg.mode, kin);
+        let damped: Vec<f64> = theta_dot.iter().zip(pull).map(|(v, p)| v - p).collect();
+        joint_accelerations_fast(&self.settings, &self.scratch.g, &reference, q_ddot, &damped).ok()
     }
 
     /// The full control law at step `k` for an estimated object state
@@ -714,9 +749,9 @@ pub fn planned_joint_motion(plan: &Plan) -> Vec<(Vec<f64>, Vec<f64>)> {
 
 /// The planned object motion of `plan`, step by step, integrated exactly as
 /// the planner does ([`crate::inverse::run_segment`]): along each segment's
-/// rest-to-rest blend, `q̈_k = (q̃_{k+1} − q_k)/dt² − q̇_k/dt`,
-/// `q̇_{k+1} = q̇_k + dt q̈_k`, `q_{k+1} = q_k + dt q̇_{k+1}`. One entry per
-/// torque row.
+/// rest-to-rest blend, `q̈_k` lands the velocity on the blend's
+/// ([`RestToRest::acceleration_at_step`]) and
+/// [`crate::inverse::integrate`] advances the pose. One entry per torque row.
 pub fn planned_object_motion(plan: &Plan) -> Vec<PlannedObjectStep> {
     let scenario = &plan.scenario;
     let dt = plan.dt_s;
@@ -728,13 +763,16 @@ pub fn planned_object_motion(plan: &Plan) -> Vec<PlannedObjectStep> {
         let (t0, t1) = (k0 as f64 * dt, k1 as f64 * dt);
         let traj = RestToRest::between_poses(&nominal, t0, t1, [t0 + s.pose_shift_s[0], t1 + s.pose_shift_s[1]]);
         for k in k0..k1 {
-            let next = traj.at_step(k + 1 - k0, k1 - k0);
-            let q_ddot: [f64; 3] = std::array::from_fn(|i| (next[i] - q[i]) / (dt * dt) - q_dot[i] / dt);
+            let q_ddot = traj.acceleration_at_step(k - k0, k1 - k0, dt, q_dot);
             out.push(PlannedObjectStep { q, q_dot, q_ddot });
-            for i in 0..3 {
-                q_dot[i] += dt * q_ddot[i];
-                q[i] += dt * q_dot[i];
-            }
+            let object = HandObjectState {
+                q,
+                q_dot,
+                theta: Vec::new(),
+                theta_dot: Vec::new(),
+            };
+            let next = integrate(&object, q_ddot, &[], dt);
+            (q, q_dot) = (next.q, next.q_dot);
         }
     }
     out

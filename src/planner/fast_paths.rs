@@ -297,20 +297,33 @@ proptest! {
         prop_assert_eq!(v.re(), [v_f.x.re, v_f.z.re]);
     }
 
-    /// (29), (30): the discrete schedule of a rest-to-rest segment is the
-    /// continuous blend at the step times, stretched so that the end pose
-    /// is reached one step early (to round-off: 1e-14 relative).
+    /// (29), (30): a rest-to-rest segment's velocity is the derivative of its
+    /// pose (central differences, straight or along a via-pose path), and it
+    /// vanishes at both ends.
     #[test]
-    fn discrete_rest_to_rest_is_the_blend_at_step_times(
+    fn rest_to_rest_velocity_is_the_derivative_of_the_pose(
         q0 in prop::array::uniform3(-1.0f64..1.0), q1 in prop::array::uniform3(-1.0f64..1.0),
-        n in 2usize..400, j in 0usize..400, t0 in 0.0f64..2.0, len in 0.05f64..1.0,
+        via in prop::array::uniform3(-1.0f64..1.0), x in 0.001f64..0.999, t0 in 0.0f64..1.0, len in 0.05f64..1.0,
+        along in any::<bool>(),
     ) {
-        use crate::trajectory::RestToRest;
-        let seg = RestToRest { t0, t1: t0 + len, q0, q1, along: None, u: [t0, t0 + len] };
-        let j = j % (n + 1);
-        let t = t0 + len * (j.min(n - 1) as f64 / (n - 1) as f64);
-        let (a, b) = (seg.at_step(j, n), seg.at(t));
-        prop_assert!(rel_diff(&a, &b) <= 1e-14, "{:?} vs {:?}", a, b);
+        use crate::trajectory::{NominalTrajectory, RestToRest};
+        use wholearm_formats::scenario::Nominal;
+        let path = NominalTrajectory {
+            start: q0, goal: q1, duration: 2.0, shape: Nominal::MinJerk, via: vec![(1.0, via)],
+        };
+        let t1 = t0 + len;
+        let seg = if along {
+            RestToRest::new(&path, t0, t1)
+        } else {
+            RestToRest { t0, t1, q0, q1, along: None, u: [t0, t1] }
+        };
+        let (t, h) = (t0 + x * len, 1e-6 * len);
+        let (a, b) = (seg.at(t + h), seg.at(t - h));
+        let fd: [f64; 3] = std::array::from_fn(|i| (a[i] - b[i]) / (2.0 * h));
+        let v = seg.velocity(t);
+        prop_assert!(rel_diff(&v, &fd) <= 1e-6, "{:?} vs {:?}", v, fd);
+        prop_assert_eq!(seg.velocity(t0), [0.0; 3]);
+        prop_assert_eq!(seg.velocity(t1), [0.0; 3]);
     }
 
     /// The dense QP of (32) in the smallest stack buffers that fit gives the
@@ -356,7 +369,7 @@ fn force_like_qp<const K: usize, const R: usize, const A: usize>(
 
 /// The per-instant API reproduces the segment runner: at every planned
 /// state of the paper's first segment (both contacts rolling, closed),
-/// [`crate::inverse::InverseInstant::solve`] for the planned object
+/// [`crate::inverse::InverseInstant::solve_step`] for the planned object
 /// acceleration gives the planned `θ̈`, forces and torques, bit for bit, with
 /// either storage of the Jacobian rows.
 #[test]
@@ -395,10 +408,10 @@ fn inverse_instant_reproduces_the_segment_runner() {
     let mut on_heap = InverseInstant::<DVector<f64>>::new(&model, &scenario.planner, &mode, &sides);
     for step in &outcome.steps {
         let a = on_stack
-            .solve(&step.state, step.q_ddot, &sigma)
+            .solve_step(&step.state, step.q_ddot, &sigma, dt)
             .expect("feasible instant");
         let b = on_heap
-            .solve(&step.state, step.q_ddot, &sigma)
+            .solve_step(&step.state, step.q_ddot, &sigma, dt)
             .expect("feasible instant");
         for x in [&a.theta_ddot, &b.theta_ddot] {
             assert_eq!(bits(x), bits(&step.theta_ddot), "t = {}", step.t);

@@ -13,13 +13,19 @@
 //!   in the stages `kinematic_pass`, `sliding_directions` and
 //!   `dynamic_pass`.
 //!
-//! Discretisation (shared with the verifier's semi-implicit Euler, so that a
-//! forward rollout with the same step reproduces the plan): at step `k` the
-//! state is `(q_k, q̇_k, θ_k, θ̇_k)`; the object's acceleration is chosen so
-//! that `q_{k+1} = q_k + dt (q̇_k + dt q̈_k)` lands on the segment's pose at
-//! `t_{k+1}` ([`SegmentProblem::object_acceleration`]); the hand integrates
-//! `θ̇_{k+1} = θ̇_k + dt θ̈_k`, `θ_{k+1} = θ_k + dt θ̇_{k+1}` ([`integrate`]);
-//! the torque `τ_k` is held over the step.
+//! Discretisation: the plan holds each step's accelerations and torque over
+//! the step, and is meant to be consistent with the continuous-time
+//! dynamics under those held torques, to second order in `dt`. At step `k`
+//! the state is `(q_k, q̇_k, θ_k, θ̇_k)`; the object's acceleration `q̈_k`
+//! lands its velocity on the segment's blend at `t_{k+1}`
+//! ([`SegmentProblem::object_acceleration`]); the instant is solved at
+//! mid-step (the midpoint rule): `θ̈` (33) at the state predicts the
+//! mid-step state, and the kinematics, `θ̈`, forces and torque there are the
+//! step's ([`InverseInstant::mid_step`]); positions and velocities advance
+//! exactly for the held accelerations ([`integrate`]). The verifier's
+//! semi-implicit Euler is first order in its substep: its rollout of the
+//! plan converges to the plan as its substeps grow (measured on the paper
+//! plan: 103 / 55 / 29 / 13 / 6.3 µm at 1 / 2 / 4 / 8 / 16 substeps).
 
 use std::fmt;
 use std::marker::PhantomData;
@@ -238,6 +244,10 @@ pub struct StepRecord {
     pub t: f64,
     /// State at `t`.
     pub state: HandObjectState,
+    /// State at mid-step, `t + dt/2`, where the step's instant was solved
+    /// ([`InverseInstant::mid_step`]): the accelerations, forces and torques
+    /// below are those of this state.
+    pub mid: HandObjectState,
     /// Object acceleration over the step.
     pub q_ddot: [f64; 3],
     /// Joint accelerations over the step.
@@ -586,7 +596,17 @@ pub struct InstantDynamics {
     pub margins: ConditionMargins,
 }
 
-/// One instant's inverse problem solved whole ([`InverseInstant::solve`]).
+/// A step's instant at mid-step ([`InverseInstant::mid_step`]).
+pub struct MidStep<J> {
+    /// The state at mid-step.
+    pub state: HandObjectState,
+    /// Its contact kinematics.
+    pub kin: Vec<ContactKinematics<J>>,
+    /// The joint accelerations (33) there, held over the step.
+    pub theta_ddot: Vec<f64>,
+}
+
+/// One instant's inverse problem solved whole ([`InverseInstant::solve_step`]).
 #[derive(Debug, Clone)]
 pub struct InstantSolution<J = DVector<f64>> {
     /// The contacts' kinematics (15)–(20), one per mode contact.
@@ -603,7 +623,7 @@ pub struct InstantSolution<J = DVector<f64>> {
 /// Built once per mode (`sides`: each mode contact's side of its link, ±1,
 /// in the mode's order) and called instant by instant; the scratch (frames,
 /// grasp matrices, `Ma`, `A`) is reused. The stages, callable one by one or
-/// together by [`InverseInstant::solve`]:
+/// together by [`InverseInstant::solve_step`]:
 /// 1. [`InverseInstant::contact_kinematics`]: frames and contact kinematics
 ///    (15)–(20) at the state;
 /// 2. [`InverseInstant::check_geometry`]: the state's geometry
@@ -682,6 +702,39 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         Ok(theta_ddot)
     }
 
+    /// Stages 1 and 3 over a step of `dt` from state `s` (kinematics
+    /// `start_kin`, from the last [`InverseInstant::contact_kinematics`]
+    /// call) under the object acceleration `q_ddot` held over it, solved at
+    /// mid-step so that the accelerations held over the step give the
+    /// continuous-time motion to second order (the midpoint rule): `θ̈` (33)
+    /// at `s` predicts the mid-step state ([`integrate`] over `dt/2`), and
+    /// the kinematics and `θ̈` at that state are the step's. `fill(r, at)`
+    /// writes into `r` the gap references at `at` seconds into the step
+    /// (`0`, then `dt/2`). Returns the mid-step state, its kinematics and
+    /// `θ̈`; stage 4 ([`InverseInstant::dynamics`]) is then called at the
+    /// mid-step state with them.
+    pub fn mid_step(
+        &mut self,
+        s: &HandObjectState,
+        start_kin: &[ContactKinematics<J>],
+        q_ddot: [f64; 3],
+        dt: f64,
+        fill: impl Fn(&mut [f64], f64),
+        reference: &mut [f64],
+    ) -> Result<MidStep<J>, Failure> {
+        fill(reference, 0.0);
+        let predicted = self.joint_accelerations(start_kin, q_ddot, &s.theta_dot, reference)?;
+        let mid = integrate(s, q_ddot, &predicted, 0.5 * dt);
+        let kin = self.contact_kinematics(&mid);
+        fill(reference, 0.5 * dt);
+        let theta_ddot = self.joint_accelerations(&kin, q_ddot, &mid.theta_dot, reference)?;
+        Ok(MidStep {
+            state: mid,
+            kin,
+            theta_ddot,
+        })
+    }
+
     /// Stage 4 at state `s` (contact kinematics `kin`, sliding directions
     /// `sigma`, one per mode contact, ignored for rolling ones): the grasp
     /// matrices, `Ma(θ)⁻¹`, the conditions (22)–(28) ([`check_conditions`]),
@@ -753,20 +806,27 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         Ok(InstantDynamics { f_A, tau, margins })
     }
 
-    /// The whole instant: stages 1–4 at state `s` for the desired object
+    /// The whole step of `dt` from state `s` as the segment runner solves
+    /// it: stages 1–4 at mid-step ([`InverseInstant::mid_step`], then
+    /// [`InverseInstant::dynamics`] at the mid-step state) for the object
     /// acceleration `q_ddot` and sliding directions `sigma`, every gap held
-    /// at zero.
-    pub fn solve(
+    /// at zero. The solution's kinematics are the mid-step state's.
+    pub fn solve_step(
         &mut self,
         s: &HandObjectState,
         q_ddot: [f64; 3],
         sigma: &[f64],
+        dt: f64,
     ) -> Result<InstantSolution<J>, Failure> {
-        let kin = self.contact_kinematics(s);
-        self.check_geometry(&kin, &s.theta)?;
-        let reference = vec![0.0; self.mode.k()];
-        let theta_ddot = self.joint_accelerations(&kin, q_ddot, &s.theta_dot, &reference)?;
-        let dynamics = self.dynamics(s, &kin, sigma, q_ddot, &theta_ddot)?;
+        let start_kin = self.contact_kinematics(s);
+        self.check_geometry(&start_kin, &s.theta)?;
+        let mut reference = vec![0.0; self.mode.k()];
+        let MidStep {
+            state: mid,
+            kin,
+            theta_ddot,
+        } = self.mid_step(s, &start_kin, q_ddot, dt, |_, _| {}, &mut reference)?;
+        let dynamics = self.dynamics(&mid, &kin, sigma, q_ddot, &theta_ddot)?;
         Ok(InstantSolution {
             kin,
             theta_ddot,
@@ -822,29 +882,28 @@ impl SegmentProblem<'_> {
         k as f64 * self.settings.dt_s
     }
 
-    /// The object's acceleration over global step `k` from `state`: the
-    /// `q̈` with which semi-implicit Euler lands on the segment's pose
-    /// ([`RestToRest::at_step`]) at step `k + 1`, so that the discrete motion
-    /// meets (29), (30) exactly.
+    /// The object's acceleration held over global step `k` from `state`:
+    /// the `q̈` that lands the velocity on the segment's blend at step
+    /// `k + 1` ([`RestToRest::acceleration_at_step`]), so that the motion
+    /// integrated exactly ([`integrate`]) meets (29), (30).
     pub fn object_acceleration(&self, k: usize, state: &HandObjectState) -> [f64; 3] {
-        let dt = self.settings.dt_s;
-        let next = self.traj.at_step(k + 1 - self.k0, self.k1 - self.k0);
-        std::array::from_fn(|i| (next[i] - state.q[i]) / (dt * dt) - state.q_dot[i] / dt)
+        self.traj
+            .acceleration_at_step(k - self.k0, self.k1 - self.k0, self.settings.dt_s, state.q_dot)
     }
 }
 
-/// One semi-implicit Euler step of `dt` from `s` with the accelerations
-/// `q_ddot`, `theta_ddot`: velocities first, then positions with the new
-/// velocities.
+/// The state `dt` after `s` under the accelerations `q_ddot`, `theta_ddot`
+/// held over the step, integrated exactly: `x += dt ẋ + dt²/2 ẍ`,
+/// `ẋ += dt ẍ`.
 pub fn integrate(s: &HandObjectState, q_ddot: [f64; 3], theta_ddot: &[f64], dt: f64) -> HandObjectState {
     let mut next = s.clone();
     for ((v, x), a) in next.q_dot.iter_mut().zip(next.q.iter_mut()).zip(q_ddot) {
+        *x += dt * *v + 0.5 * dt * dt * a;
         *v += dt * a;
-        *x += dt * *v;
     }
     for ((v, x), a) in next.theta_dot.iter_mut().zip(next.theta.iter_mut()).zip(theta_ddot) {
+        *x += dt * *v + 0.5 * dt * dt * a;
         *v += dt * a;
-        *x += dt * *v;
     }
     next
 }
@@ -932,6 +991,8 @@ pub fn finish_segment(problem: &SegmentProblem, run: KinematicRun) -> Result<Seg
 struct KinematicStep<J> {
     t: f64,
     state: HandObjectState,
+    /// The state at mid-step, where the instant is solved.
+    mid: HandObjectState,
     q_ddot: [f64; 3],
     theta_ddot: Vec<f64>,
     kin: Vec<ContactKinematics<J>>,
@@ -994,9 +1055,10 @@ impl<'a> GapSteering<'a> {
 /// Stage 1 of [`run_segment`]: per step `k0..k1` the contact kinematics,
 /// the geometry check, the object's acceleration
 /// ([`SegmentProblem::object_acceleration`]), the joint accelerations (33)
-/// with the gap references of [`GapSteering`] and the semi-implicit Euler
-/// step ([`integrate`]); then the end state's geometry. Returns the steps and
-/// the end state.
+/// with the gap references of [`GapSteering`], solved at mid-step
+/// ([`InverseInstant::mid_step`]), and the step's exact integration of the
+/// held accelerations ([`integrate`]); then the end state's geometry.
+/// Returns the steps and the end state.
 fn kinematic_pass<J: JacobianRow>(
     problem: &SegmentProblem,
     solver: &mut InverseInstant<J>,
@@ -1013,17 +1075,28 @@ fn kinematic_pass<J: JacobianRow>(
     for k in problem.k0..problem.k1 {
         let t = problem.time(k);
         let fail = |failure| TimedFailure { t, failure };
-        let kin = start_kin.take().unwrap_or_else(|| solver.contact_kinematics(&state));
-        solver.check_geometry(&kin, &state.theta).map_err(fail)?;
+        let start_kin = start_kin.take().unwrap_or_else(|| solver.contact_kinematics(&state));
+        solver.check_geometry(&start_kin, &state.theta).map_err(fail)?;
         let q_ddot = problem.object_acceleration(k, &state);
-        steering.fill(&mut reference, t);
-        let theta_ddot = solver
-            .joint_accelerations(&kin, q_ddot, &state.theta_dot, &reference)
+        let MidStep {
+            state: mid,
+            kin,
+            theta_ddot,
+        } = solver
+            .mid_step(
+                &state,
+                &start_kin,
+                q_ddot,
+                dt,
+                |r, at| steering.fill(r, t + at),
+                &mut reference,
+            )
             .map_err(fail)?;
         let next = integrate(&state, q_ddot, &theta_ddot, dt);
         steps.push(KinematicStep {
             t,
             state,
+            mid,
             q_ddot,
             theta_ddot,
             kin,
@@ -1113,16 +1186,17 @@ fn dynamic_pass<J: JacobianRow>(
     for step in kinematic_steps {
         let fail = |failure| TimedFailure { t: step.t, failure };
         let dynamics = solver
-            .dynamics(&step.state, &step.kin, sigma, step.q_ddot, &step.theta_ddot)
+            .dynamics(&step.mid, &step.kin, sigma, step.q_ddot, &step.theta_ddot)
             .map_err(fail)?;
         let contacts = contact_records(problem, &step.kin, sigma, &dynamics.f_A, &mut stats);
         note_margins(&mut stats, &dynamics.margins);
-        let theta_dot = &step.state.theta_dot;
+        let theta_dot = &step.mid.theta_dot;
         cost_sq += cost_integrand(CostKind::TauSquared, &dynamics.tau, theta_dot) * dt;
         cost_pow += cost_integrand(CostKind::AbsPower, &dynamics.tau, theta_dot) * dt;
         steps.push(StepRecord {
             t: step.t,
             state: step.state,
+            mid: step.mid,
             q_ddot: step.q_ddot,
             theta_ddot: step.theta_ddot,
             tau: dynamics.tau,

@@ -88,6 +88,31 @@ impl NominalTrajectory {
         let s = min_jerk((t - ta) / (tb - ta));
         std::array::from_fn(|k| qa[k] + (qb[k] - qa[k]) * s)
     }
+
+    /// `dq̃/dt` at `t` (zero outside `[0, duration]`, one-sided at a knot
+    /// of a via-pose path, where both sides are zero).
+    pub fn velocity(&self, t: f64) -> [f64; 3] {
+        let (ta, qa, tb, qb) = if self.via.is_empty() {
+            (0.0, self.start, self.duration, self.goal)
+        } else {
+            let i = self.via.partition_point(|&(tv, _)| tv <= t);
+            let (ta, qa) = if i == 0 { (0.0, self.start) } else { self.via[i - 1] };
+            let (tb, qb) = self.via.get(i).copied().unwrap_or((self.duration, self.goal));
+            (ta, qa, tb, qb)
+        };
+        let tau = (t - ta) / (tb - ta);
+        let ds = match self.shape {
+            Nominal::Linear if self.via.is_empty() => {
+                if (0.0..=1.0).contains(&tau) {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            _ => min_jerk_derivatives(tau).1,
+        } / (tb - ta);
+        std::array::from_fn(|k| (qb[k] - qa[k]) * ds)
+    }
 }
 
 /// A rest-to-rest segment from `q̃(t0)` to `q̃(t1)`: boundary values (29)
@@ -139,15 +164,38 @@ impl<'a> RestToRest<'a> {
         self.blend(min_jerk((t - self.t0) / (self.t1 - self.t0)))
     }
 
-    /// Pose at step `j` of a segment of `n` steps, timed so that the
-    /// semi-implicit Euler velocities `(q_j − q_{j−1})/dt` vanish at both
-    /// ends: the blend reaches the end pose at step `n − 1` and holds it, so
-    /// the object is exactly at rest at the switching times (30).
-    pub fn at_step(&self, j: usize, n: usize) -> [f64; 3] {
-        if n <= 1 {
-            return self.blend(if j == 0 { 0.0 } else { 1.0 });
+    /// Velocity at `t`, `dq/dt` of [`RestToRest::at`] (zero at and beyond
+    /// both ends (30)).
+    pub fn velocity(&self, t: f64) -> [f64; 3] {
+        let duration = self.t1 - self.t0;
+        let (s, ds, _) = min_jerk_derivatives((t - self.t0) / duration);
+        let ds = ds / duration;
+        match self.along {
+            None => std::array::from_fn(|i| (self.q1[i] - self.q0[i]) * ds),
+            Some(path) => {
+                let du = self.u[1] - self.u[0];
+                let v = path.velocity(self.u[0] + du * s);
+                std::array::from_fn(|i| v[i] * du * ds)
+            }
         }
-        self.blend(min_jerk(j.min(n - 1) as f64 / (n - 1) as f64))
+    }
+
+    /// The object's acceleration, held over step `j` of a segment of `n`
+    /// steps of `dt` from the velocity `q_dot`, that lands the velocity on
+    /// the blend's at step `j + 1`: `q̈_j = (q̇(t_{j+1}) − q̇_j)/dt`. With the
+    /// exact integration of held accelerations ([`crate::inverse::integrate`])
+    /// the pose follows the trapezoidal rule on the blend's velocity, which
+    /// lands on the end pose to `O(dt⁴)` (the blend's acceleration vanishes
+    /// at both ends) and the object is exactly at rest at the switching
+    /// times (30).
+    pub fn acceleration_at_step(&self, j: usize, n: usize, dt: f64, q_dot: [f64; 3]) -> [f64; 3] {
+        let t = if j + 1 >= n {
+            self.t1
+        } else {
+            self.t0 + (self.t1 - self.t0) * (j + 1) as f64 / n as f64
+        };
+        let v = self.velocity(t);
+        std::array::from_fn(|i| (v[i] - q_dot[i]) / dt)
     }
 
     fn blend(&self, s: f64) -> [f64; 3] {
@@ -164,24 +212,50 @@ impl<'a> RestToRest<'a> {
 mod tests {
     use super::*;
 
+    /// The held accelerations of [`RestToRest::acceleration_at_step`],
+    /// integrated exactly (`q += dt q̇ + dt²/2 q̈`, `q̇ += dt q̈`), bring the
+    /// object to rest exactly at the segment's end and onto its end pose to
+    /// round-off, and follow the blend on the way to `O(dt²)`.
     #[test]
-    fn discrete_segments_end_exactly_at_rest() {
+    fn held_accelerations_land_at_rest_on_the_end_pose() {
         let seg = RestToRest {
-            t0: 0.0,
-            t1: 0.3,
+            t0: 0.2,
+            t1: 0.5,
             q0: [0.0, 0.3, 0.2],
             q1: [0.1, 0.2, 0.0],
             along: None,
-            u: [0.0, 0.3],
+            u: [0.2, 0.5],
         };
-        let n = 300;
-        assert_eq!(seg.at_step(0, n), seg.q0);
-        assert_eq!(seg.at_step(n, n), seg.q1);
-        // Zero discrete velocity on the last step: the pose holds.
-        assert_eq!(seg.at_step(n - 1, n), seg.at_step(n, n));
-        // Zero velocity after the first step up to the blend's flatness.
-        let first = seg.at_step(1, n);
-        assert!((first[0] - seg.q0[0]).abs() < 1e-7);
+        let (n, dt) = (300, 1e-3);
+        let (mut q, mut v) = (seg.q0, [0.0; 3]);
+        let mut worst = 0.0f64;
+        for j in 0..n {
+            let a = seg.acceleration_at_step(j, n, dt, v);
+            for i in 0..3 {
+                q[i] += dt * v[i] + 0.5 * dt * dt * a[i];
+                v[i] += dt * a[i];
+            }
+            let on = seg.at(seg.t0 + (j + 1) as f64 * dt);
+            worst = worst.max((0..3).map(|i| (q[i] - on[i]).abs()).fold(0.0, f64::max));
+        }
+        assert_eq!(v, [0.0; 3]);
+        // The trapezoidal rule's dt² term vanishes with the blend's end
+        // accelerations; what is left is its dt⁴ term, (dt⁴/720)·Δq·(s⁗(1) −
+        // s⁗(0))/T⁴ with s⁗ = ∓360 at the ends: dt⁴ Δq / T⁴ short of the end.
+        for i in 0..3 {
+            let delta = seg.q1[i] - seg.q0[i];
+            let short = dt.powi(4) * delta / 0.3f64.powi(4);
+            let e = seg.q1[i] - q[i];
+            assert!(
+                (e - short).abs() <= 0.01 * short.abs() + 1e-16,
+                "end pose {q:?} vs {:?}: short by {e:e}, the dt⁴ term {short:e}",
+                seg.q1
+            );
+        }
+        // On the way, the trapezoidal rule's error (dt²/12)·(q̈(t) − q̈(t0)),
+        // at most (dt²/12)·|Δq|·max s″/T² with max s″ = 10/√3.
+        let bound = dt * dt / 12.0 * 0.2 * (10.0 / 3f64.sqrt()) / (0.3 * 0.3);
+        assert!(worst <= 1.001 * bound, "{worst} vs {bound}");
     }
 
     #[test]

@@ -436,6 +436,10 @@ impl Graph {
                 (-4.0, -11.0, Anchor::Start),
                 (4.0, 34.0, Anchor::End),
                 (-4.0, 34.0, Anchor::Start),
+                (4.0, -24.0, Anchor::End),
+                (-4.0, -24.0, Anchor::Start),
+                (4.0, 47.0, Anchor::End),
+                (-4.0, 47.0, Anchor::Start),
             ];
             let label = texts.place(x, y, 11.0, &text, &candidates);
             let _ = writeln!(

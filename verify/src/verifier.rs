@@ -38,6 +38,22 @@ use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{Plan, State};
 use wholearm_formats::scenario::Scenario;
 
+/// Integration substeps per plan step of the verdict, 16 (`h` = 62.5 µs at
+/// the paper's 1 ms step).
+///
+/// The plan holds each torque over its step and its instants are solved at
+/// mid-step, so that the plan is consistent with the continuous-time
+/// dynamics to second order in `dt` (the planner's `inverse` module). The
+/// verifier's semi-implicit Euler is first order in `h`: its own error
+/// halves with every doubling of the substeps (measured on the paper plan:
+/// the object's largest deviation from the plan is 103 / 55 / 29 / 13 / 6.3 µm
+/// at 1 / 2 / 4 / 8 / 16 substeps). At one substep that error, about 0.1 mm,
+/// is already enough to make a link arriving at rest on the object touch it
+/// 50 ms early; at 16 it is a few µm on the rest-to-rest plans (0.15–0.3 mm on
+/// the long slides of `spin_disk` and the upright turns), and a verify takes
+/// about 16 × 5 ms.
+pub const DEFAULT_SUBSTEPS: usize = 16;
+
 /// Settings of the verifier. Every field has a default (in brackets).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VerifySettings {
@@ -45,7 +61,8 @@ pub struct VerifySettings {
     pub position_tolerance_m: f64,
     /// The object's final angle must be within this of the goal, degrees [0.5].
     pub angle_tolerance_deg: f64,
-    /// Integration substeps per plan step (`h = dt / substeps`) [1].
+    /// Integration substeps per plan step (`h = dt / substeps`)
+    /// [[`DEFAULT_SUBSTEPS`]].
     pub substeps: usize,
     /// Natural frequency of the critically damped gap stabilisation, rad/s
     /// [50]. Must satisfy `ω·h ≪ 1`.
@@ -79,7 +96,7 @@ impl Default for VerifySettings {
         VerifySettings {
             position_tolerance_m: 0.002,
             angle_tolerance_deg: 0.5,
-            substeps: 1,
+            substeps: DEFAULT_SUBSTEPS,
             gap_omega_rad_s: 50.0,
             activation_gap_m: wholearm_formats::scenario::CONTACT_ACTIVATION_GAP_M,
             stick_velocity_m_s: STICK_VELOCITY_M_S,

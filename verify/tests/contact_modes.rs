@@ -231,18 +231,21 @@ fn sabotaged_holding_torque_fails_verification() {
 fn sliding_disk_rollout_follows_coulomb_motion() {
     // The non-rolling disk on the tilted palm over 0.2 s: one SP span and
     // x = ½ (g_x − μ|g_z|) t², which semi-implicit Euler gives as
-    // a h² N(N+1)/2 exactly (constant acceleration).
+    // a h² N(N+1)/2 exactly (constant acceleration; N substeps of h).
     let (mut sc, state) = disk_on_palm(10.0);
     sc.task.duration_s = 0.2;
     let tau = vec![vec![0.0; 4]; 200];
-    let traj = rollout(&sc, &state, &tau, 1e-3, &VerifySettings::default());
+    let settings = VerifySettings::default();
+    let traj = rollout(&sc, &state, &tau, 1e-3, &settings);
     assert_eq!(traj.lcp_failures, 0);
     assert_eq!(traj.modes.len(), 1, "{:?}", traj.modes);
     assert_eq!(traj.modes[0].mode, "SP");
     let [gx, gz] = sc.gravity_m_s2;
     let ax = gx + 0.3 * gz;
     let last = traj.states.last().unwrap();
-    let x = ax * 1e-6 * 200.0 * 201.0 / 2.0;
+    let n = (200 * settings.substeps) as f64;
+    let h = 1e-3 / settings.substeps as f64;
+    let x = ax * h * h * n * (n + 1.0) / 2.0;
     assert!((last.object[0] - x).abs() < 1e-9 * x, "x {} vs {x}", last.object[0]);
     assert!(
         (last.object[1] - 0.05).abs() < 1e-6,
