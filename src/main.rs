@@ -169,7 +169,7 @@ struct VerifyArgs {
     /// Goal angle tolerance, degrees.
     #[arg(long, default_value_t = 0.5)]
     angle_tolerance_deg: f64,
-    /// Integration substeps per plan step [default: 16 for the verdict, 1
+    /// Integration substeps per plan step [default: 32 for the verdict, 1
     /// for the worlds of --monte-carlo and --world].
     #[arg(long)]
     substeps: Option<usize>,

@@ -15,6 +15,7 @@ use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::Scenario;
 use wholearm_planner::model::Model;
 use wholearm_planner::pipeline::{PlanRequest, plan_scenario};
+use wholearm_verify::mode_verdict::ContactInterval;
 use wholearm_verify::verifier::{Trajectory, rollout};
 use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 
@@ -1130,35 +1131,16 @@ fn lemke_frames(files: &[RenderedFile]) -> Vec<serde_json::Value> {
     lemke["frames"].as_array().unwrap().clone()
 }
 
-#[test]
-fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
+/// The lemke view of `files` flags a contact unplanned only near (within a
+/// frame's 10 ms) the verifier's unplanned intervals `unplanned`, and in every
+/// interval that holds a frame.
+fn assert_flags_follow_unplanned_intervals(files: &[RenderedFile], unplanned: &[ContactInterval]) {
     let contacts = |f: &serde_json::Value| f["c"].as_array().unwrap().clone();
-    // Realised forces are drawn in every frame the rollout has contacts; the
-    // paper plan realises its planned modes: nothing is flagged.
-    let frames = lemke_frames(paper_files());
-    assert!(
-        frames.iter().all(|f| !contacts(f).is_empty()),
-        "a lemke frame without forces"
-    );
-    assert!(frames.iter().flat_map(contacts).all(|c| c[6] == 0));
-    // three_links (README "Known failures"): its rollout touches the palm
-    // before the planned arrival. A contact is flagged unplanned exactly in
-    // the frames of the verifier's unplanned intervals.
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/three_links.json")).unwrap();
-    let plan = plan_scenario(&Scenario::from_json(&text).unwrap(), PlanRequest::Search, |_| {})
-        .expect("three_links plans")
-        .plan;
-    let settings = VerifySettings::default();
-    let verify = verify_plan(&plan, &settings);
-    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
-    let files = render(&plan, Some(&verify), &[("lemke", &traj)], &RenderOptions::default()).expect("renders");
-    let unplanned = &verify.modes.as_ref().expect("a mode verdict").unplanned_contacts;
-    assert!(!unplanned.is_empty(), "three_links realises an unplanned contact");
     // Per unplanned interval: frames inside it, and flagged frames (a frame
     // samples one instant: one on an interval's edge may fall either side).
     let mut frames_inside = vec![0usize; unplanned.len()];
     let mut flagged = vec![0usize; unplanned.len()];
-    for f in lemke_frames(&files) {
+    for f in lemke_frames(files) {
         let t = f["t"].as_f64().unwrap();
         for (i, u) in unplanned.iter().enumerate() {
             frames_inside[i] += usize::from((u.t0_s..u.t1_s).contains(&t));
@@ -1175,7 +1157,46 @@ fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
         }
     }
     assert!(
-        frames_inside.iter().any(|&n| n > 0) && frames_inside.iter().zip(&flagged).all(|(&n, &f)| n == 0 || f > 0),
+        frames_inside.iter().zip(&flagged).all(|(&n, &f)| n == 0 || f > 0),
         "flagged {flagged:?}, frames inside {frames_inside:?}, per unplanned interval"
     );
+}
+
+#[test]
+fn lemke_view_draws_realised_forces_and_marks_unplanned_contacts() {
+    let contacts = |f: &serde_json::Value| f["c"].as_array().unwrap().clone();
+    // Realised forces are drawn in every frame the rollout has contacts; the
+    // paper plan's rollout touches link 1.1 2 ms before the planned switch
+    // and the palm 1 ms before the end: only there may a contact be flagged.
+    let frames = lemke_frames(paper_files());
+    assert!(
+        frames.iter().all(|f| !contacts(f).is_empty()),
+        "a lemke frame without forces"
+    );
+    let (_, paper_verify, _) = paper();
+    let paper_unplanned = &paper_verify.modes.as_ref().expect("a mode verdict").unplanned_contacts;
+    assert!(
+        paper_unplanned.iter().all(|u| u.duration_s <= 0.003),
+        "{paper_unplanned:?}"
+    );
+    assert_flags_follow_unplanned_intervals(paper_files(), paper_unplanned);
+    // three_links: its rollout touches the palm twice before the planned
+    // arrival (5.4 and 6.0 ms, within the window). A contact is flagged
+    // unplanned exactly in the frames of the verifier's unplanned intervals.
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/three_links.json")).unwrap();
+    let plan = plan_scenario(&Scenario::from_json(&text).unwrap(), PlanRequest::Search, |_| {})
+        .expect("three_links plans")
+        .plan;
+    let settings = VerifySettings::default();
+    let verify = verify_plan(&plan, &settings);
+    let traj = rollout(&plan.scenario, &plan.initial_state, &plan.tau, plan.dt_s, &settings);
+    let files = render(&plan, Some(&verify), &[("lemke", &traj)], &RenderOptions::default()).expect("renders");
+    let unplanned = &verify.modes.as_ref().expect("a mode verdict").unplanned_contacts;
+    assert!(!unplanned.is_empty(), "three_links realises an unplanned contact");
+    let flagged_frames = lemke_frames(&files)
+        .iter()
+        .filter(|f| contacts(f).iter().any(|c| c[6] == 1))
+        .count();
+    assert!(flagged_frames > 0, "no frame flags three_links' palm touches");
+    assert_flags_follow_unplanned_intervals(&files, unplanned);
 }

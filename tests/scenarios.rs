@@ -44,10 +44,11 @@ const LIBRARY: &[(&str, Feature)] = &[
     ("upright_turn_mu03.json", Feature::GeneratedPath),
 ];
 
-/// The README's "Known failures": plans that fail the mode verdict alone
-/// (three_links: its sliding segment drifts the open-loop rollout 0.1 mm and
-/// the object touches the palm 14 ms early).
-const KNOWN_MODE_FAILURES: &[&str] = &["three_links.json"];
+/// The README's "Known failures": plans that fail the mode verdict alone.
+/// None since the plans are solved at mid-step and verified at 32 substeps
+/// (three_links, the last, passes from 32: at 16 the verifier's own error
+/// made the object touch the palm 10.9 ms early).
+const KNOWN_MODE_FAILURES: &[&str] = &[];
 
 fn load(file: &str) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(file);

@@ -32,10 +32,10 @@ use crate::world_sampling::{World, sample_world};
 
 /// Integration substeps per plan step with which the Monte Carlo verdict
 /// rolls out its worlds by default, 1 (the plain verdict's
-/// [`crate::verifier::DEFAULT_SUBSTEPS`] is 16). A world's own deviations
+/// [`crate::verifier::DEFAULT_SUBSTEPS`] is 32). A world's own deviations
 /// (mass, friction, delay, noise) are millimetres, the first-order error of
 /// one substep about 0.1 mm, and the closed loop corrects both; 200 worlds,
-/// open and closed loop, then take about 2 s instead of 30. Measured on the
+/// open and closed loop, then take about 2 s instead of a minute. Measured on the
 /// paper plan, 40 worlds: closed-loop success 1.000 at 1 and at 4 substeps,
 /// median final error 0.12 mm both.
 pub const MONTE_CARLO_SUBSTEPS: usize = 1;

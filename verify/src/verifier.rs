@@ -38,7 +38,7 @@ use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{Plan, State};
 use wholearm_formats::scenario::Scenario;
 
-/// Integration substeps per plan step of the verdict, 16 (`h` = 62.5 µs at
+/// Integration substeps per plan step of the verdict, 32 (`h` = 31.25 µs at
 /// the paper's 1 ms step).
 ///
 /// The plan holds each torque over its step and its instants are solved at
@@ -46,13 +46,15 @@ use wholearm_formats::scenario::Scenario;
 /// dynamics to second order in `dt` (the planner's `inverse` module). The
 /// verifier's semi-implicit Euler is first order in `h`: its own error
 /// halves with every doubling of the substeps (measured on the paper plan:
-/// the object's largest deviation from the plan is 103 / 55 / 29 / 13 / 6.3 µm
-/// at 1 / 2 / 4 / 8 / 16 substeps). At one substep that error, about 0.1 mm,
-/// is already enough to make a link arriving at rest on the object touch it
-/// 50 ms early; at 16 it is a few µm on the rest-to-rest plans (0.15–0.3 mm on
-/// the long slides of `spin_disk` and the upright turns), and a verify takes
-/// about 16 × 5 ms.
-pub const DEFAULT_SUBSTEPS: usize = 16;
+/// the object's largest deviation from the plan is 103 / 55 / 29 / 13 / 6.3 /
+/// 3.1 µm at 1 / 2 / 4 / 8 / 16 / 32 substeps). That error must stay small
+/// against what the mode verdict resolves: an object or link arriving at
+/// rest closes its gap as `τ³`, so tens of µm move a touch by more than the
+/// 10 ms window. At one substep the paper plan's links touch 50 ms early;
+/// at 16 `three_links` (43 µm) still touched the palm 10.9 ms early, at 32
+/// (22 µm) and 64 (9.7 µm) it passes, as every data/ plan does. A verify
+/// then takes about 32 × 5 ms.
+pub const DEFAULT_SUBSTEPS: usize = 32;
 
 /// Settings of the verifier. Every field has a default (in brackets).
 #[derive(Debug, Clone, PartialEq)]
