@@ -583,22 +583,25 @@ impl Rollout {
 ///
 /// `seed` overrides the scenario's `planner.seed`; `sequence`
 /// (`"T0:T1:MODE,..."`) runs that segment sequence from the `grasp`-th
-/// initial grasp instead of searching. Raises `InputError` on bad input
-/// (`field` names it), `InfeasibleError` when no plan is found.
+/// initial grasp instead of searching; `grasp_psi` (`"PSI[/EARLIER...],..."`,
+/// degrees, as `plan --grasp-psi`) places that grasp's contacts first.
+/// Raises `InputError` on bad input (`field` names it), `InfeasibleError`
+/// when no plan is found.
 #[pyfunction]
-#[pyo3(signature = (scenario, seed=None, sequence=None, grasp=0))]
+#[pyo3(signature = (scenario, seed=None, sequence=None, grasp=0, grasp_psi=None))]
 fn plan(
     py: Python<'_>,
     scenario: &Scenario,
     seed: Option<u64>,
     sequence: Option<String>,
     grasp: usize,
+    grasp_psi: Option<String>,
 ) -> PyResult<Plan> {
     let request = PlanRequest {
         seed,
         sequence,
         grasp,
-        grasp_psi: None,
+        grasp_psi,
     };
     let scenario = &scenario.inner;
     py.detach(|| pipeline::plan(scenario, &request))

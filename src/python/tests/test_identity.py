@@ -15,6 +15,7 @@ import wholearm
         ("disk.json", []),
         ("turn_back.json", []),
         ("lift_only.json", ["--sequence", "0:1:R1R2,1:2:R1R2"]),
+        (None, ["--sequence", "0:1.088:R1R2,1.088:2:S1.1S1R2", "--grasp", "5", "--grasp-psi", "134,11"]),
     ],
 )
 def test_plan_file_is_byte_identical_to_the_cli(cli, data_dir, tmp_path, scenario, args):
@@ -28,6 +29,10 @@ def test_plan_file_is_byte_identical_to_the_cli(cli, data_dir, tmp_path, scenari
         kwargs["seed"] = int(args[args.index("--seed") + 1])
     if "--sequence" in args:
         kwargs["sequence"] = args[args.index("--sequence") + 1]
+    if "--grasp" in args:
+        kwargs["grasp"] = int(args[args.index("--grasp") + 1])
+    if "--grasp-psi" in args:
+        kwargs["grasp_psi"] = args[args.index("--grasp-psi") + 1]
     p = wholearm.plan(s, **kwargs)
     mine = tmp_path / "python.json"
     p.save(mine)

@@ -114,6 +114,43 @@ def test_bad_sequence_and_grasp_name_the_option():
     assert e.value.field == "grasp"
 
 
+REFINED = "0:1.088:R1R2,1.088:2:S1.1S1R2"
+
+
+def test_grasp_psi_places_the_grasp_the_sequence_starts_from():
+    # The refined paper sequence runs from grasp 5 placed at ψ 134°, 11°
+    # (where refinement moved it), not from grasp 5 as ranked.
+    p = wholearm.plan(wholearm.Scenario.paper(), sequence=REFINED, grasp=5, grasp_psi="134,11")
+    criterion = p.to_dict()["initial_grasp"]["criterion"]
+    assert criterion.endswith("placed by --grasp-psi at ψ [134.00, 11.00] deg"), criterion
+    with pytest.raises(wholearm.InfeasibleError):
+        wholearm.plan(wholearm.Scenario.paper(), sequence=REFINED, grasp=5)
+
+
+@pytest.mark.parametrize(
+    "kwargs, reason",
+    [
+        ({"sequence": REFINED, "grasp": 5, "grasp_psi": "134"}, "gives 1 contacts, the grasp has 2"),
+        ({"sequence": REFINED, "grasp": 5, "grasp_psi": "x,11"}, "'x' is not a finite angle"),
+        ({"sequence": REFINED, "grasp": 5, "grasp_psi": "inf,11"}, "'inf' is not a finite angle"),
+        ({"sequence": REFINED, "grasp": 5, "grasp_psi": "134/5,11"}, "gives 2 angles, its placement has 1"),
+        ({"sequence": REFINED, "grasp": 5, "grasp_psi": "0,0"}, "fails the initial grasp's checks"),
+        ({"grasp_psi": "134,11"}, "give sequence too"),
+    ],
+)
+def test_bad_grasp_psi_is_a_value_error_naming_it(cli, tmp_path, kwargs, reason):
+    with pytest.raises(ValueError) as e:
+        wholearm.plan(wholearm.Scenario.paper(), **kwargs)
+    assert isinstance(e.value, wholearm.InputError)
+    assert e.value.field == "grasp_psi"
+    assert reason in str(e.value)
+    # The CLI refuses the same value as bad input (exit 2).
+    args = ["plan", "--grasp-psi", kwargs["grasp_psi"], "--out", tmp_path / "p.json", "--quiet"]
+    if "sequence" in kwargs:
+        args += ["--sequence", kwargs["sequence"], "--grasp", kwargs["grasp"]]
+    assert cli(*args).returncode == 2
+
+
 def test_infeasible_plan_raises_infeasible_error_with_the_clis_message(cli, tmp_path):
     # Rolling both distal links for the whole task: finger 2's first link
     # runs into the object (the CLI test infeasible_sequence_exits_1...).

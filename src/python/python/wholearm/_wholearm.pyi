@@ -187,10 +187,13 @@ def plan(
     seed: Optional[int] = None,
     sequence: Optional[str] = None,
     grasp: int = 0,
+    grasp_psi: Optional[str] = None,
 ) -> Plan:
     """Plan as ``wholearm plan`` does (GIL released). ``seed`` overrides
     ``planner.seed``; ``sequence`` ``"T0:T1:MODE,..."`` runs that sequence
-    from the ``grasp``-th initial grasp. Raises ``InputError``, ``InfeasibleError``."""
+    from the ``grasp``-th initial grasp, its contacts placed first at
+    ``grasp_psi`` ``"PSI[/EARLIER...],..."`` (degrees, as ``--grasp-psi``)
+    when given. Raises ``InputError``, ``InfeasibleError``."""
 
 def verify(
     plan: Plan,
