@@ -32,6 +32,7 @@
 
 use std::collections::HashMap;
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -44,7 +45,7 @@ use crate::inverse::{HandObjectState, KinematicRun, SegmentOutcome};
 use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
-use crate::sequence::{SegmentSpec, close_touch, finish_one, kinematics_of, run_one};
+use crate::sequence::{SegmentSpec, close_touch, finish_one, join_if_idle, kinematics_of, run_one};
 use crate::trajectory::NominalTrajectory;
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
@@ -107,6 +108,13 @@ pub enum Rejection {
         /// Its distance to the object at the switching time, m.
         gap_m: f64,
     },
+    /// The candidate's cost (31) over its first segments, up to `segment`
+    /// (0-based), already keeps it from beating the incumbent or the
+    /// cheapest candidate of its batch: it is not run further.
+    Costlier {
+        /// The last segment run.
+        segment: usize,
+    },
     /// A segment (as run, touch switching times re-found) is shorter than
     /// `segment_min_s` or ends less than that before the goal.
     ShortSegment {
@@ -152,7 +160,7 @@ pub fn evaluate(
     evaluate_with(model, scenario, nominal, grasp, segments, Bracket::Bisect)
 }
 
-/// How [`end_at_touch`] brackets a touch.
+/// How [`TouchEnd::end`] brackets a touch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Bracket {
     /// Bisection between the segment's start and the proposed end (or one
@@ -175,7 +183,7 @@ pub fn evaluate_with(
     segments: &[SegmentSpec],
     bracket: Bracket,
 ) -> Result<Evaluated, Rejection> {
-    evaluate_memo(model, scenario, nominal, grasp, segments, bracket, None)
+    evaluate_memo(model, scenario, nominal, grasp, segments, bracket, None, None)
 }
 
 /// One segment of a candidate as [`evaluate_with`] ran it: the segment (its
@@ -187,31 +195,23 @@ struct SegmentRun {
     end: HandObjectState,
 }
 
-/// Everything a segment's run in [`evaluate_with`] depends on within one
-/// refinement (the model and scenario fixed): the path (its via-poses), the
-/// start state, the segment as proposed, the link it ends touching with the
-/// next segment's end, and the bracket; floats by their bits.
+/// What every run of a segment from one start shares within one refinement
+/// (the model and scenario fixed): the path (its via-poses), the start
+/// state, the first step, the mode and the start pose's shift; floats by
+/// their bits.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
-struct MemoKey {
+struct RunBase {
     path: Vec<u64>,
     start: Vec<u64>,
-    k: (usize, usize),
+    k0: usize,
     mode: Mode,
-    pose_shift: [u64; 2],
-    next: Option<(LinkRef, usize)>,
-    bracket: Bracket,
+    shift0: u64,
 }
 
-impl MemoKey {
-    fn new(
-        path: &[ViaPose],
-        start: &HandObjectState,
-        seg: &SegmentSpec,
-        next: Option<(LinkRef, usize)>,
-        bracket: Bracket,
-    ) -> Self {
+impl RunBase {
+    fn new(path: &[ViaPose], start: &HandObjectState, seg: &SegmentSpec) -> Self {
         let bits = |v: &mut dyn Iterator<Item = f64>| v.map(f64::to_bits).collect::<Vec<u64>>();
-        MemoKey {
+        RunBase {
             path: bits(&mut path.iter().flat_map(|v| [v.t_s, v.x_m, v.z_m, v.angle_deg])),
             start: bits(
                 &mut start
@@ -222,36 +222,112 @@ impl MemoKey {
                     .chain(&start.theta_dot)
                     .copied(),
             ),
-            k: (seg.k0, seg.k1),
+            k0: seg.k0,
             mode: seg.mode.clone(),
-            pose_shift: seg.pose_shift_s.map(f64::to_bits),
-            next,
-            bracket,
+            shift0: seg.pose_shift_s[0].to_bits(),
         }
     }
 }
 
-/// Segment runs of one refinement by their inputs ([`MemoKey`]): candidates
-/// that share a start (the same grasp and earlier segments, as the merges
-/// of one grasp's sequences or a switching time moved late in the sequence)
-/// run it once. A run is a function of its key, so what the memo holds
-/// never changes a result, whichever thread ran it first.
-#[derive(Default)]
-struct SegmentMemo(Mutex<HashMap<MemoKey, Option<SegmentRun>>>);
+/// Everything a segment's run in [`evaluate_with`] depends on within one
+/// refinement: its [`RunBase`], the segment's proposed end and end pose
+/// shift, the link it ends touching with the next segment's end, and the
+/// bracket.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct MemoKey {
+    base: RunBase,
+    k1: usize,
+    shift1: u64,
+    next: Option<(LinkRef, usize)>,
+    bracket: Bracket,
+}
 
-impl SegmentMemo {
-    fn get_or_run(&self, key: MemoKey, run: impl FnOnce() -> Option<SegmentRun>) -> Option<SegmentRun> {
-        if let Some(hit) = self.0.lock().expect("memo lock").get(&key) {
-            return hit.clone();
+/// Whether a segment from a [`RunBase`] to an end step has touched its
+/// link by then ([`TouchEnd::end`]'s test, without the kinematic pass).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Probe {
+    /// Not touched, and the segment to that end is feasible.
+    Free,
+    /// Touched, but not admissible there.
+    Fail,
+    /// Touched within `touch_tolerance_m`, its kinematic pass feasible.
+    Touch,
+}
+
+/// Runs of one refinement by their inputs: candidates that share a start
+/// (the same grasp and earlier segments, as the merges of one grasp's
+/// sequences or a switching time moved late in the sequence) run each
+/// segment once ([`MemoKey`]), and candidates whose touch brackets of one
+/// segment meet at the same end step (a segment proposed to end at
+/// different times from one start) test that end ([`Probe`]) and close the
+/// touch there once. Each entry is a function of its key, so what the memo
+/// holds never changes a result, whichever thread ran it first.
+#[derive(Default)]
+struct SegmentMemo {
+    runs: Mutex<HashMap<MemoKey, Option<SegmentRun>>>,
+    probes: Mutex<HashMap<(RunBase, usize, LinkRef), Probe>>,
+    closed: Mutex<HashMap<(RunBase, usize, LinkRef), Option<SegmentRun>>>,
+}
+
+/// The entry of `key` in `map`, run (without holding the lock) and kept
+/// when absent.
+fn memo_get_or_run<K: Eq + std::hash::Hash, V: Clone>(
+    map: &Mutex<HashMap<K, V>>,
+    key: K,
+    run: impl FnOnce() -> V,
+) -> V {
+    if let Some(hit) = map.lock().expect("memo lock").get(&key) {
+        return hit.clone();
+    }
+    let done = run();
+    map.lock().expect("memo lock").insert(key, done.clone());
+    done
+}
+
+/// A segment's entries in the memo: its [`RunBase`] with the memo.
+struct SegmentEntries<'a> {
+    memo: &'a SegmentMemo,
+    base: RunBase,
+}
+
+/// The costs a candidate of a batch must stay under to matter: the
+/// incumbent's (a candidate wins only when strictly cheaper) and the
+/// cheapest admissible candidate of the batch completed so far (ties go to
+/// the lower index, so only a dearer one is out). Costs (31) are sums of
+/// nonnegative segment costs, so a candidate whose cost over its first
+/// segments is already out stops there, and the batch's winner is never
+/// stopped: its result does not depend on which thread ran what first.
+struct CostBound {
+    incumbent: f64,
+    batch: AtomicU64,
+}
+
+impl CostBound {
+    fn new(incumbent: f64) -> Self {
+        CostBound {
+            incumbent,
+            batch: AtomicU64::new(f64::INFINITY.to_bits()),
         }
-        let done = run();
-        self.0.lock().expect("memo lock").insert(key, done.clone());
-        done
+    }
+
+    /// Whether a candidate that has cost `partial` so far cannot win.
+    fn out(&self, partial: f64) -> bool {
+        partial >= self.incumbent || partial > f64::from_bits(self.batch.load(Ordering::Relaxed))
+    }
+
+    /// An admissible candidate of the batch cost `cost`.
+    fn offer(&self, cost: f64) {
+        let _ = self.batch.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |b| {
+            (cost < f64::from_bits(b)).then_some(cost.to_bits())
+        });
     }
 }
 
 /// [`evaluate_with`] along the path through `path` (the via-poses of
-/// `nominal`), with the segment runs kept in `memo`, if any.
+/// `nominal`), with the runs kept in `memo`, if any; with a `bound`, a
+/// candidate out of it ([`CostBound::out`]) stops as
+/// [`Rejection::Costlier`].
+#[allow(clippy::too_many_arguments)]
 fn evaluate_memo(
     model: &Model,
     scenario: &Scenario,
@@ -260,6 +336,7 @@ fn evaluate_memo(
     segments: &[SegmentSpec],
     bracket: Bracket,
     memo: Option<(&SegmentMemo, &[ViaPose])>,
+    bound: Option<&CostBound>,
 ) -> Result<Evaluated, Rejection> {
     let tol = scenario.planner.touch_tolerance_m;
     let mut segs = segments.to_vec();
@@ -293,26 +370,45 @@ fn evaluate_memo(
             [link] => Some((*link, segs[j + 1].k1)),
             _ => None,
         };
+        let entries = memo.map(|(memo, path)| SegmentEntries {
+            memo,
+            base: RunBase::new(path, &state, &segs[j]),
+        });
         let run = || -> Option<SegmentRun> {
-            let (spec, out) = match next {
-                Some((link, _)) => {
-                    let (k1, out) = end_at_touch(model, scenario, nominal, &segs, j, &state, link, bracket)?;
-                    let spec = SegmentSpec { k1, ..segs[j].clone() };
-                    close_touch(model, scenario, nominal, spec, out, &state, link)
+            match next {
+                Some((link, _)) => TouchEnd {
+                    model,
+                    scenario,
+                    nominal,
+                    segs: &segs,
+                    j,
+                    state: &state,
+                    link,
+                    bracket,
+                    entries: entries.as_ref(),
                 }
+                .run(),
                 None => {
                     let out = run_one(model, scenario, nominal, &segs[j], &state).ok()?;
-                    (segs[j].clone(), out)
+                    Some(SegmentRun {
+                        spec: segs[j].clone(),
+                        cost: segment_cost(scenario.planner.cost, &out),
+                        end: out.end,
+                    })
                 }
-            };
-            Some(SegmentRun {
-                spec,
-                cost: segment_cost(scenario.planner.cost, &out),
-                end: out.end,
-            })
+            }
         };
-        let done = match memo {
-            Some((m, path)) => m.get_or_run(MemoKey::new(path, &state, &segs[j], next, bracket), run),
+        let done = match &entries {
+            Some(e) => {
+                let key = MemoKey {
+                    base: e.base.clone(),
+                    k1: segs[j].k1,
+                    shift1: segs[j].pose_shift_s[1].to_bits(),
+                    next,
+                    bracket,
+                };
+                memo_get_or_run(&e.memo.runs, key, run)
+            }
             None => run(),
         }
         .ok_or(Rejection::Infeasible { segment: j })?;
@@ -321,6 +417,9 @@ fn evaluate_memo(
         }
         segs[j] = done.spec;
         cost += done.cost;
+        if bound.is_some_and(|b| b.out(cost)) {
+            return Err(Rejection::Costlier { segment: j });
+        }
         shift = segs[j].pose_shift_s[1];
         state = done.end;
     }
@@ -331,82 +430,200 @@ fn evaluate_memo(
     {
         return Err(Rejection::ShortSegment { segment });
     }
+    if let Some(b) = bound {
+        b.offer(cost);
+    }
     Ok(Evaluated { segments: segs, cost })
 }
 
-/// Segment `j` of `segs` from `state`, ended where `link` touches the
-/// object: the end step is found by bisection on whether the link has
-/// touched by then (the segment to that end fails with a new contact of
-/// `link`, or ends with `link` within `touch_tolerance_m`), between the
-/// segment's first step and its proposed end (or, when the link has not
-/// touched by the proposed end, one step before the next segment's end).
-/// The end taken is the first touched one; it must run feasibly with the
-/// link within the tolerance. With [`Bracket::Gallop`] the bisection's
-/// bracket is first narrowed around the proposed end. A touched end needs
-/// only its kinematic pass to be told apart (the run is completed at the
-/// end taken); an untouched one is run in full, as a failure there counts
-/// as touched. Returns the end step and the outcome.
-#[allow(clippy::too_many_arguments)]
-fn end_at_touch(
-    model: &Model,
-    scenario: &Scenario,
-    nominal: &NominalTrajectory,
-    segs: &[SegmentSpec],
+/// Segment `j` of `segs` from `state`, to be ended where `link` touches
+/// the object, with what its touch bracket needs.
+struct TouchEnd<'a> {
+    model: &'a Model,
+    scenario: &'a Scenario,
+    nominal: &'a NominalTrajectory,
+    segs: &'a [SegmentSpec],
     j: usize,
-    state: &HandObjectState,
+    state: &'a HandObjectState,
     link: LinkRef,
     bracket: Bracket,
-) -> Option<(usize, SegmentOutcome)> {
-    let tol = scenario.planner.touch_tolerance_m;
-    let s = &segs[j];
-    let spec = |k1: usize| SegmentSpec {
-        k1,
-        pose_shift_s: [s.pose_shift_s[0], 0.0],
-        ..s.clone()
-    };
-    // Ok(Some(kinematic pass)) when touched (the segment's run to that end,
-    // admissible or not, is only needed at the end taken: it is completed
-    // there); Ok(None) when touched but not admissible; Err when not touched
-    // (and feasible).
-    let touched = |k1: usize| -> Result<Option<KinematicRun>, ()> {
-        let spec = spec(k1);
-        match kinematics_of(model, scenario, nominal, &spec, state) {
-            Ok(run) if link_object_distance(model, link, run.end.q, &run.end.theta) <= tol => Ok(Some(run)),
-            Ok(run) => match finish_one(model, scenario, nominal, &spec, state, run) {
-                Ok(_) => Err(()),
-                // Another failure before the end: the touch (if any) is
-                // earlier.
-                Err(_) => Ok(None),
-            },
-            // A touch of `link`, or another failure, before the end.
-            Err(_) => Ok(None),
-        }
-    };
-    let (mut lo, mut hi, mut at_hi) = match bracket {
-        Bracket::Bisect => {
-            let mut hi = s.k1;
-            let mut at_hi = touched(hi);
-            if at_hi.is_err() {
-                hi = segs[j + 1].k1 - 1;
-                at_hi = touched(hi);
-            }
-            (s.k0, hi, at_hi.ok()?)
-        }
-        Bracket::Gallop => gallop_to_touch(&touched, s.k0, s.k1, segs[j + 1].k1 - 1)?,
-    };
-    while hi > lo + 1 {
-        let mid = (lo + hi) / 2;
-        match touched(mid) {
-            Ok(r) => {
-                hi = mid;
-                at_hi = r;
-            }
-            Err(()) => lo = mid,
+    /// The memo's entries of the segment, if any.
+    entries: Option<&'a SegmentEntries<'a>>,
+}
+
+impl TouchEnd<'_> {
+    /// The segment ended at step `k1`, its start pose as proposed and its
+    /// end pose on the step grid.
+    fn spec(&self, k1: usize) -> SegmentSpec {
+        let s = &self.segs[self.j];
+        SegmentSpec {
+            k1,
+            pose_shift_s: [s.pose_shift_s[0], 0.0],
+            ..s.clone()
         }
     }
-    let out = finish_one(model, scenario, nominal, &spec(hi), state, at_hi?).ok()?;
-    Some((hi, out))
+
+    /// The segment ended where the link touches ([`TouchEnd::end`]) and the
+    /// touch closed there ([`close_touch`]); the tests of its ends and its
+    /// closed run kept in the memo, if any.
+    fn run(&self) -> Option<SegmentRun> {
+        let Self {
+            model,
+            scenario,
+            nominal,
+            state,
+            link,
+            ..
+        } = *self;
+        let (k1, at) = self.end()?;
+        let spec = self.spec(k1);
+        let close = || -> Option<SegmentRun> {
+            // The kinematic pass at the end taken, run again when the test
+            // of that end came from the memo.
+            let run = match at {
+                Some(run) => run,
+                None => kinematics_of(model, scenario, nominal, &spec, state).ok()?,
+            };
+            let out = finish_one(model, scenario, nominal, &spec, state, run).ok()?;
+            let (spec, out) = close_touch(model, scenario, nominal, spec.clone(), out, state, link);
+            Some(SegmentRun {
+                spec,
+                cost: segment_cost(scenario.planner.cost, &out),
+                end: out.end,
+            })
+        };
+        match self.entries {
+            Some(e) => memo_get_or_run(&e.memo.closed, (e.base.clone(), k1, link), close),
+            None => close(),
+        }
+    }
+
+    /// The end step where the link touches the object: found by bisection
+    /// on whether the link has touched by then (the segment to that end
+    /// fails with a new contact of the link, or ends with it within
+    /// `touch_tolerance_m`), between the segment's first step and its
+    /// proposed end (or, when the link has not touched by the proposed end,
+    /// one step before the next segment's end). The end taken is the first
+    /// touched one; it must run feasibly with the link within the
+    /// tolerance. With [`Bracket::Gallop`] the bisection's bracket is first
+    /// narrowed around the proposed end. A touched end needs only its
+    /// kinematic pass to be told apart (the run is completed at the end
+    /// taken); an untouched one is run in full, as a failure there counts
+    /// as touched. Each end's test is kept in the memo, if any. Returns the
+    /// end step and its kinematic pass (`None` when the end's test came
+    /// from the memo), or `None` when the end taken is not admissible.
+    fn end(&self) -> Option<(usize, Option<KinematicRun>)> {
+        let (segs, j) = (self.segs, self.j);
+        let s = &segs[j];
+        let pending = Mutex::new(None);
+        let touched = |k1: usize| self.touched(k1, None, &pending);
+        let (mut lo, mut hi, mut at_hi) = match self.bracket {
+            Bracket::Bisect => {
+                let (mut hi, limit) = (s.k1, segs[j + 1].k1 - 1);
+                let mut at_hi = self.touched(hi, Some(limit), &pending);
+                if at_hi.is_err() {
+                    hi = limit;
+                    at_hi = touched(hi);
+                }
+                (s.k0, hi, at_hi.ok()?)
+            }
+            Bracket::Gallop => gallop_to_touch(&touched, s.k0, s.k1, segs[j + 1].k1 - 1)?,
+        };
+        while hi > lo + 1 {
+            let mid = (lo + hi) / 2;
+            let ahead = (hi > mid + 1).then_some((mid + hi) / 2);
+            match self.touched(mid, ahead, &pending) {
+                Ok(r) => {
+                    hi = mid;
+                    at_hi = r;
+                }
+                Err(()) => lo = mid,
+            }
+        }
+        Some((hi, at_hi?))
+    }
+
+    /// Whether the link has touched by end step `k1` ([`TouchEnd::end`]):
+    /// `Ok(Some(kinematic pass, when at hand))` when touched, `Ok(None)`
+    /// when touched but not admissible there, `Err` when not touched (and
+    /// feasible). The test comes from the memo or `pending` when there
+    /// ([`TouchEnd::test`] otherwise, testing `ahead` too when a thread is
+    /// idle), and goes into the memo.
+    fn touched(&self, k1: usize, ahead: Option<usize>, pending: &Pending) -> Result<Option<Option<KinematicRun>>, ()> {
+        let early = {
+            let mut p = pending.lock().expect("pending lock");
+            match p.take() {
+                Some((k, test)) if k == k1 => Some(test),
+                other => {
+                    *p = other;
+                    None
+                }
+            }
+        };
+        let key = self.entries.map(|e| (e.base.clone(), k1, self.link));
+        let hit = match (self.entries, &key) {
+            (Some(e), Some(key)) => e.memo.probes.lock().expect("memo lock").get(key).copied(),
+            _ => None,
+        };
+        let (probe, run) = match (hit, early) {
+            (Some(probe), _) => (probe, None),
+            (None, Some(test)) => test,
+            (None, None) => self.test(k1, ahead, pending),
+        };
+        if let (Some(e), Some(key), None) = (self.entries, key, hit) {
+            e.memo.probes.lock().expect("memo lock").insert(key, probe);
+        }
+        match probe {
+            Probe::Free => Err(()),
+            Probe::Fail => Ok(None),
+            Probe::Touch => Ok(Some(run)),
+        }
+    }
+
+    /// The test of end step `k1`, with the kinematic pass when touched (the
+    /// segment's run to that end, admissible or not, is only needed at the
+    /// end taken: it is completed there). While an untouched end is run in
+    /// full, an idle thread tests `ahead`, if any (the end the bisection
+    /// tests next when this one is untouched), into `pending`
+    /// ([`join_if_idle`]: only a thread that would wait otherwise does it,
+    /// and what it finds is what the test there gives, so the result does
+    /// not depend on the thread count).
+    fn test(&self, k1: usize, ahead: Option<usize>, pending: &Pending) -> (Probe, Option<KinematicRun>) {
+        let (model, scenario, nominal, state, link) = (self.model, self.scenario, self.nominal, self.state, self.link);
+        let spec = self.spec(k1);
+        match kinematics_of(model, scenario, nominal, &spec, state) {
+            Ok(run)
+                if link_object_distance(model, link, run.end.q, &run.end.theta)
+                    <= scenario.planner.touch_tolerance_m =>
+            {
+                (Probe::Touch, Some(run))
+            }
+            Ok(run) => {
+                let full = || finish_one(model, scenario, nominal, &spec, state, run).is_ok();
+                let (feasible, next) = match ahead {
+                    Some(n) => join_if_idle(full, || (n, self.test(n, None, pending))),
+                    None => (full(), None),
+                };
+                if let Some(next) = next {
+                    *pending.lock().expect("pending lock") = Some(next);
+                }
+                if feasible {
+                    (Probe::Free, None)
+                } else {
+                    // Another failure before the end: the touch (if any) is
+                    // earlier.
+                    (Probe::Fail, None)
+                }
+            }
+            // A touch of `link`, or another failure, before the end.
+            Err(_) => (Probe::Fail, None),
+        }
+    }
 }
+
+/// A test of one end step that an idle thread ran ahead of the bisection
+/// ([`TouchEnd::test`]).
+type Pending = Mutex<Option<(usize, (Probe, Option<KinematicRun>))>>;
 
 /// A bracket `(lo, hi, outcome at hi)` of the first touched end step, by
 /// galloping from the proposed end `k1` (steps 1, 2, 4, … down to `k0`
@@ -553,6 +770,7 @@ impl Search<'_> {
         batch.truncate(self.budget - self.evaluations);
         let (model, scenario, grasps, nominal, memo) =
             (self.model, self.scenario, self.grasps, &self.nominal, &self.memo);
+        let bound = CostBound::new(self.best_cost);
         // Outer `None`: skipped, past the deadline (not counted as run).
         let results: Vec<Option<Option<Evaluated>>> = batch
             .par_iter()
@@ -562,11 +780,12 @@ impl Search<'_> {
                 }
                 let memo = Some((memo, c.via_poses.as_slice()));
                 let (grasp, bisect) = (&grasps[c.grasp], Bracket::Bisect);
+                let bound = Some(&bound);
                 if c.via_poses == self.best.via_poses {
-                    return Some(evaluate_memo(model, scenario, nominal, grasp, &c.segments, bisect, memo).ok());
+                    return Some(evaluate_memo(model, scenario, nominal, grasp, &c.segments, bisect, memo, bound).ok());
                 }
                 let moved = NominalTrajectory::through(&scenario.task, scenario.planner.nominal, &c.via_poses);
-                Some(evaluate_memo(model, scenario, &moved, grasp, &c.segments, bisect, memo).ok())
+                Some(evaluate_memo(model, scenario, &moved, grasp, &c.segments, bisect, memo, bound).ok())
             })
             .collect();
         self.evaluations += results.iter().filter(|r| r.is_some()).count();
@@ -810,13 +1029,15 @@ pub fn refine_grasp(
                 }
             }
         }
+        let bound = CostBound::new(best.cost);
         let results: Vec<Option<Option<Evaluated>>> = moved
             .par_iter()
             .map(|g| {
                 if deadline.is_some_and(|d| Instant::now() >= d) {
                     return None;
                 }
-                Some(evaluate_with(model, scenario, &nominal, g, &best.segments, Bracket::Gallop).ok())
+                let (segs, gallop) = (&best.segments, Bracket::Gallop);
+                Some(evaluate_memo(model, scenario, &nominal, g, segs, gallop, None, Some(&bound)).ok())
             })
             .collect();
         best.evaluations += results.iter().filter(|r| r.is_some()).count();
@@ -899,6 +1120,20 @@ mod tests {
         );
         assert!(ends_at_touch(&segs[2], &segs[3]));
         assert!(!ends_at_touch(&segs[0], &segs[1]));
+    }
+
+    #[test]
+    fn the_cost_bound_never_stops_the_winner() {
+        // A winner is strictly cheaper than the incumbent and, of the
+        // batch, the cheapest (ties: the lowest index): equal to the batch's
+        // best so far is still in, equal to the incumbent is out.
+        let b = CostBound::new(90.0);
+        assert!(!b.out(89.9) && b.out(90.0));
+        b.offer(80.0);
+        b.offer(85.0);
+        assert!(!b.out(80.0) && b.out(80.5));
+        b.offer(f64::NAN);
+        assert!(!b.out(80.0) && b.out(80.5));
     }
 
     #[test]

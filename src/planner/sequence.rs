@@ -6,6 +6,8 @@
 //! `0:0.6:R1R2,0.6:1.1:S1R2,1.1:2:R1R2`. Each segment moves the object
 //! rest-to-rest between the nominal trajectory's poses at `T0` and `T1`.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{
     Cost, InitialGraspReport, PLAN_FORMAT, Plan, PlannedBody, PlannedContact, PlannedSample, Segment, State,
@@ -219,6 +221,27 @@ fn with_problem<T>(
     f(&problem)
 }
 
+/// `a()`, and `b()` too when another thread is idle while `a` runs: `b` is
+/// offered to the thread pool ([`rayon::join`]) and skipped when no thread
+/// has taken it up by the time `a` is done. For work that `a`'s result may
+/// make useless (a test ahead of a bisection or a secant step): it costs a
+/// busy pool nothing, and whether `b` ran never changes a result when
+/// what `b` computes is a function of its inputs.
+pub(crate) fn join_if_idle<A: Send, B: Send>(
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, Option<B>) {
+    let done = AtomicBool::new(false);
+    rayon::join(
+        || {
+            let r = a();
+            done.store(true, Ordering::Release);
+            r
+        },
+        || (!done.load(Ordering::Acquire)).then(b),
+    )
+}
+
 /// The gap a closed whole-arm touch aims at, m: half of [`OPEN_GAP`], so
 /// that the contact counts as closed at the next segment's start and the
 /// link is still clear of the object (gap > 0) in the segment that ends at
@@ -240,7 +263,8 @@ const TOUCH_ITERATIONS: usize = 6;
 /// within [`OPEN_GAP`] of the object (aiming at [`TOUCH_TARGET_GAP_M`]).
 /// Each trial is the segment's kinematic pass alone (its geometry checks
 /// included, [`kinematics_of`]); a trial that fails (the link touching
-/// before the end) is drawn back halfway to the last feasible one. The
+/// before the end) is drawn back halfway to the last feasible one (that
+/// trial run alongside by an idle thread, [`join_if_idle`]). The
 /// closed end's run is then completed ([`finish_one`]), with every check
 /// of the search. Returns
 /// the moved segment and its outcome, or `spec` and `out` unchanged when
@@ -286,12 +310,15 @@ pub fn close_touch(
             break;
         }
         let mut next = (a.0 + (TOUCH_TARGET_GAP_M - a.1) / slope).clamp(s_a0 - 10.0 * dt, s_a0 + 10.0 * dt);
-        let (run, g) = match end_gap(next) {
+        // The trial halfway back, run ahead by an idle thread.
+        let back = 0.5 * (next + a.0);
+        let (trial, early) = join_if_idle(|| end_gap(next), || end_gap(back));
+        let (run, g) = match trial {
             Ok(r) => r,
             // Past the touch: back halfway toward the last feasible end.
             Err(_) => {
-                next = 0.5 * (next + a.0);
-                match end_gap(next) {
+                next = back;
+                match early.unwrap_or_else(|| end_gap(back)) {
                     Ok(r) => r,
                     Err(_) => break,
                 }
