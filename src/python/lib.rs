@@ -612,15 +612,17 @@ fn plan(
 /// Verify `plan` with the independent forward simulation, as `wholearm
 /// verify --json` does (the GIL is released meanwhile); the report has the
 /// same fields. `reference="rapier"` adds the rapier2d comparison under
-/// `reference`. Raises `InputError` naming a bad option.
+/// `reference`. `substeps` defaults to the CLI's (32,
+/// `wholearm_verify::verifier::DEFAULT_SUBSTEPS`). Raises `InputError`
+/// naming a bad option.
 #[pyfunction]
-#[pyo3(signature = (plan, position_tolerance_m=0.002, angle_tolerance_deg=0.5, substeps=1, reference=None))]
+#[pyo3(signature = (plan, position_tolerance_m=0.002, angle_tolerance_deg=0.5, substeps=None, reference=None))]
 fn verify(
     py: Python<'_>,
     plan: &Plan,
     position_tolerance_m: f64,
     angle_tolerance_deg: f64,
-    substeps: usize,
+    substeps: Option<usize>,
     reference: Option<&str>,
 ) -> PyResult<Report> {
     let rapier = match reference {
@@ -634,7 +636,7 @@ fn verify(
     let settings = VerifySettings {
         position_tolerance_m,
         angle_tolerance_deg,
-        substeps,
+        substeps: substeps.unwrap_or(wholearm_verify::verifier::DEFAULT_SUBSTEPS),
         ..VerifySettings::default()
     };
     pipeline::check_verify_settings(&settings).map_err(|e| input_error(py, &e, None))?;
@@ -646,19 +648,20 @@ fn verify(
 /// Roll out the plan's torques in the verifier's forward dynamics (the GIL
 /// is released meanwhile): open loop, or with `tracking=True` the joint PD
 /// of the rapier comparison, `τ = τ_plan + kp (θ_ref − θ) + kd (θ̇_ref − θ̇)`
-/// evaluated at the start of every substep, `θ_ref` from `Plan.joint_reference`.
+/// evaluated at the start of every substep, `θ_ref` from `Plan.joint_reference`;
+/// `substeps` as in [`verify`].
 #[pyfunction]
-#[pyo3(signature = (plan, tracking=false, kp=None, kd=None, substeps=1))]
+#[pyo3(signature = (plan, tracking=false, kp=None, kd=None, substeps=None))]
 fn rollout(
     py: Python<'_>,
     plan: &Plan,
     tracking: bool,
     kp: Option<f64>,
     kd: Option<f64>,
-    substeps: usize,
+    substeps: Option<usize>,
 ) -> PyResult<Rollout> {
     let settings = VerifySettings {
-        substeps,
+        substeps: substeps.unwrap_or(wholearm_verify::verifier::DEFAULT_SUBSTEPS),
         ..VerifySettings::default()
     };
     pipeline::check_verify_settings(&settings).map_err(|e| input_error(py, &e, None))?;

@@ -9,17 +9,13 @@ import pytest
 import wholearm
 
 
-MODE_FAILURES = {"unplanned_contact", "lost_contact", "mode_disagreement"}
-
-
 def test_paper_plan_verifies(paper_plan):
     r = wholearm.verify(paper_plan)
-    # Every check but the mode verdict, which fails for the palm touch before
-    # the planned arrival on the palm (issue 14, README "Known failures").
+    # Every check, the mode verdict included, at the CLI's default substeps.
     assert r.reached is True and r.pmatrix_held is True
-    assert {f["kind"] for f in r.failures} <= MODE_FAILURES, r.failures
+    assert r.passed is True and r.failures == [], r.failures
     assert r.lcp_failures == 0
-    assert r.steps == 2000 and r.substeps == 1
+    assert r.steps == 2000 and r.substeps == 32
     assert set(dir(r)) >= {"reached", "passed", "realised_modes", "planned_modes", "failures"}
     with pytest.raises(AttributeError):
         r.no_such_field
@@ -28,7 +24,7 @@ def test_paper_plan_verifies(paper_plan):
 def test_search_plan_verifies_to_a_tenth_of_a_millimetre(search_plan):
     r = wholearm.verify(search_plan)
     assert r.reached is True
-    assert {f["kind"] for f in r.failures} <= MODE_FAILURES, r.failures
+    assert r.passed is True and r.failures == [], r.failures
     assert r.final_position_error_m < 1e-4
 
 

@@ -199,21 +199,21 @@ def verify(
     plan: Plan,
     position_tolerance_m: float = 0.002,
     angle_tolerance_deg: float = 0.5,
-    substeps: int = 1,
+    substeps: Optional[int] = None,
     reference: Optional[str] = None,
 ) -> Report:
     """Verify as ``wholearm verify --json`` does (GIL released); ``reference="rapier"``
-    adds the rapier2d comparison."""
+    adds the rapier2d comparison. ``substeps`` defaults to the CLI's, 32."""
 
 def rollout(
     plan: Plan,
     tracking: bool = False,
     kp: Optional[float] = None,
     kd: Optional[float] = None,
-    substeps: int = 1,
+    substeps: Optional[int] = None,
 ) -> Rollout:
     """The verifier's rollout, open loop or with joint PD tracking
-    (defaults kp = 20 N·m/rad, kd = 1 N·m·s/rad). GIL released."""
+    (defaults kp = 20 N·m/rad, kd = 1 N·m·s/rad; substeps as verify's, 32). GIL released."""
 
 def render(plan: Plan, dir: _Path) -> list[Path]:
     """Render into ``dir`` as ``wholearm render`` does; returns the paths."""
