@@ -9,6 +9,13 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
+
+/// The planner allocates small per-step vectors by the million; mimalloc
+/// serves them in fewer instructions than the system allocator (measured on
+/// the exact paper task, one thread: 8.7 % fewer instructions, the plan
+/// byte-identical: an allocator changes no number).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_formats::search::SearchReport;
