@@ -2,22 +2,13 @@
 //! bad input exits 2 naming the field, infeasible plans exit 1 writing
 //! nothing, feasible ones write a valid, deterministic plan file.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 use wholearm_formats::plan::Plan;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_wholearm"))
-}
-
-fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(name)
-}
-
-fn run(args: &[&str], dir: &Path) -> Output {
-    bin().args(args).current_dir(dir).output().expect("the binary runs")
-}
+mod binary;
+use binary::{bin, data, run};
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -1,25 +1,12 @@
 //! `verify --monte-carlo` and `verify --world` and the `uncertainty` block,
 //! through the real binary in a temporary folder.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 use std::sync::OnceLock;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_wholearm"))
-}
-
-fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(name)
-}
-
-fn run(args: &[&str], dir: &Path) -> Output {
-    bin().args(args).current_dir(dir).output().expect("the binary runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
+mod binary;
+use binary::{bin, data, run, text};
 
 /// A folder holding `paper.plan.json`, planned once from data/paper_2002.json.
 fn planned() -> &'static Path {
