@@ -49,7 +49,7 @@ use crate::dense_qp::QpOutcome;
 use crate::force_qp::force_qp;
 use crate::geometry::{ContactKinematics, contact_kinematics_at, contact_side};
 use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into};
-use crate::inverse::{HandObjectState, integrate, joint_accelerations_fast};
+use crate::inverse::{HandObjectState, advance_held, integrate, joint_accelerations_fast};
 use crate::model::{Frames, Model};
 use crate::robust::{correction_rolling_cone, planned_rolling_cones};
 use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
@@ -751,7 +751,7 @@ pub fn planned_joint_motion(plan: &Plan) -> Vec<(Vec<f64>, Vec<f64>)> {
 /// the planner does ([`crate::inverse::run_segment`]): along each segment's
 /// rest-to-rest blend, `q̈_k` lands the velocity on the blend's
 /// ([`RestToRest::acceleration_at_step`]) and
-/// [`crate::inverse::integrate`] advances the pose. One entry per torque row.
+/// [`crate::inverse::advance_held`] advances the pose. One entry per torque row.
 pub fn planned_object_motion(plan: &Plan) -> Vec<PlannedObjectStep> {
     let scenario = &plan.scenario;
     let dt = plan.dt_s;
@@ -765,14 +765,7 @@ pub fn planned_object_motion(plan: &Plan) -> Vec<PlannedObjectStep> {
         for k in k0..k1 {
             let q_ddot = traj.acceleration_at_step(k - k0, k1 - k0, dt, q_dot);
             out.push(PlannedObjectStep { q, q_dot, q_ddot });
-            let object = HandObjectState {
-                q,
-                q_dot,
-                theta: Vec::new(),
-                theta_dot: Vec::new(),
-            };
-            let next = integrate(&object, q_ddot, &[], dt);
-            (q, q_dot) = (next.q, next.q_dot);
+            advance_held(&mut q, &mut q_dot, &q_ddot, dt);
         }
     }
     out

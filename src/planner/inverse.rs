@@ -897,15 +897,18 @@ impl SegmentProblem<'_> {
 /// `ẋ += dt ẍ`.
 pub fn integrate(s: &HandObjectState, q_ddot: [f64; 3], theta_ddot: &[f64], dt: f64) -> HandObjectState {
     let mut next = s.clone();
-    for ((v, x), a) in next.q_dot.iter_mut().zip(next.q.iter_mut()).zip(q_ddot) {
-        *x += dt * *v + 0.5 * dt * dt * a;
-        *v += dt * a;
-    }
-    for ((v, x), a) in next.theta_dot.iter_mut().zip(next.theta.iter_mut()).zip(theta_ddot) {
-        *x += dt * *v + 0.5 * dt * dt * a;
-        *v += dt * a;
-    }
+    advance_held(&mut next.q, &mut next.q_dot, &q_ddot, dt);
+    advance_held(&mut next.theta, &mut next.theta_dot, theta_ddot, dt);
     next
+}
+
+/// Positions `x` and velocities `v` `dt` on under the accelerations `a`
+/// held over the step, exactly: `x += dt v + dt²/2 a`, `v += dt a`.
+pub fn advance_held(x: &mut [f64], v: &mut [f64], a: &[f64], dt: f64) {
+    for ((x, v), a) in x.iter_mut().zip(v.iter_mut()).zip(a) {
+        *x += dt * *v + 0.5 * dt * dt * a;
+        *v += dt * a;
+    }
 }
 
 /// Run the inverse problem over a segment in one mode.
