@@ -83,70 +83,87 @@ fn library_scenarios_plan_and_verify() {
     for &(file, feature) in LIBRARY {
         let scenario = load(file);
         assert!(!scenario.description.is_empty(), "{file}: no description");
-        let model = Model::new(&scenario);
-        let grasps = initial_grasps(&model, &scenario, scenario.planner.grasp_candidates)
-            .unwrap_or_else(|e| panic!("{file}: {e}"));
-        let started = std::time::Instant::now();
-        let (report, chosen) = plan(&model, &scenario, &grasps, |_| {});
-        let chosen = chosen.unwrap_or_else(|| panic!("{file}: no plan; failures {:?}", report.failures));
-        let p = chosen_plan(&model, &scenario, &grasps, &report, &chosen).expect("the chosen sequence reruns");
-        let r = verify_plan(&p, &VerifySettings::default());
-        eprintln!(
-            "{file}: {} in {:.2} s, cost {:.2}; verify {}: final error {:.2e} m, {:.2e} deg",
-            p.segments
-                .iter()
-                .map(|s| s.mode.to_string())
-                .collect::<Vec<_>>()
-                .join(" -> "),
-            started.elapsed().as_secs_f64(),
-            p.cost.value,
-            if r.passed { "passed" } else { "FAILED" },
-            r.final_position_error_m,
-            r.final_angle_error_deg
-        );
-        // The README's "Known failures" (issue 14): these plans fail the mode
-        // verdict and nothing else; every other plan passes in full. A known
-        // failure that starts to pass must leave this list (and the README).
-        if KNOWN_MODE_FAILURES.contains(&file) {
-            assert!(
-                !r.passed && r.failures.iter().all(|f| f.is_mode()),
-                "{file}: verification {:?}",
-                r.failures
-            );
-        } else {
-            assert!(r.passed, "{file}: verification {:?}", r.failures);
-        }
-        segments_keep_segment_min(file, &scenario, &p, &report);
-        let modes: Vec<Mode> = p
-            .segments
+        plans_and_verifies(file, feature, &scenario);
+    }
+}
+
+/// Issue 15's targets are set on the exact model: each data file without
+/// its `uncertainty` block plans and verifies too (the exact `spin_disk`
+/// plan once failed the verifier: a whole-finger slide R1S2.1S2, unstable
+/// open loop, where a slide of finger 2's tip avoids the touch).
+#[test]
+fn library_scenarios_plan_and_verify_for_the_exact_model() {
+    for &(file, feature) in LIBRARY {
+        let mut scenario = load(file);
+        scenario.uncertainty = None;
+        plans_and_verifies(&format!("{file} (exact model)"), feature, &scenario);
+    }
+}
+
+fn plans_and_verifies(file: &str, feature: Feature, scenario: &Scenario) {
+    let model = Model::new(scenario);
+    let grasps =
+        initial_grasps(&model, scenario, scenario.planner.grasp_candidates).unwrap_or_else(|e| panic!("{file}: {e}"));
+    let started = std::time::Instant::now();
+    let (report, chosen) = plan(&model, scenario, &grasps, |_| {});
+    let chosen = chosen.unwrap_or_else(|| panic!("{file}: no plan; failures {:?}", report.failures));
+    let p = chosen_plan(&model, scenario, &grasps, &report, &chosen).expect("the chosen sequence reruns");
+    let r = verify_plan(&p, &VerifySettings::default());
+    eprintln!(
+        "{file}: {} in {:.2} s, cost {:.2}; verify {}: final error {:.2e} m, {:.2e} deg",
+        p.segments
             .iter()
-            .map(|s| Mode::from_label(&s.mode, &model).unwrap())
-            .collect();
-        match feature {
-            Feature::Any => {}
-            Feature::WholeArm => assert!(
-                modes
-                    .iter()
-                    .any(|m| m.contacts.len() > scenario.task.initial_contacts.len()),
-                "{file}: no whole-arm contact in the chosen plan"
-            ),
-            Feature::Sliding => assert!(
-                modes.iter().any(|m| m.n_sliding() > 0),
-                "{file}: no sliding in the chosen plan"
-            ),
-            Feature::GeneratedPath => {
-                let path = report.path.as_ref().expect("a path block");
-                assert!(path.attempt >= 1, "{file}: planned along the scenario's own path");
-                assert!(!path.via_poses.is_empty());
-                assert_eq!(
-                    p.scenario.task.via_poses, chosen.via_poses,
-                    "{file}: the plan carries its path"
-                );
-                assert!(
-                    report.graph.nodes.iter().all(|n| n.pose.is_some()),
-                    "{file}: subgoal poses"
-                );
-            }
+            .map(|s| s.mode.to_string())
+            .collect::<Vec<_>>()
+            .join(" -> "),
+        started.elapsed().as_secs_f64(),
+        p.cost.value,
+        if r.passed { "passed" } else { "FAILED" },
+        r.final_position_error_m,
+        r.final_angle_error_deg
+    );
+    // The README's "Known failures" (issue 14): these plans fail the mode
+    // verdict and nothing else; every other plan passes in full. A known
+    // failure that starts to pass must leave this list (and the README).
+    if KNOWN_MODE_FAILURES.contains(&file) {
+        assert!(
+            !r.passed && r.failures.iter().all(|f| f.is_mode()),
+            "{file}: verification {:?}",
+            r.failures
+        );
+    } else {
+        assert!(r.passed, "{file}: verification {:?}", r.failures);
+    }
+    segments_keep_segment_min(file, scenario, &p, &report);
+    let modes: Vec<Mode> = p
+        .segments
+        .iter()
+        .map(|s| Mode::from_label(&s.mode, &model).unwrap())
+        .collect();
+    match feature {
+        Feature::Any => {}
+        Feature::WholeArm => assert!(
+            modes
+                .iter()
+                .any(|m| m.contacts.len() > scenario.task.initial_contacts.len()),
+            "{file}: no whole-arm contact in the chosen plan"
+        ),
+        Feature::Sliding => assert!(
+            modes.iter().any(|m| m.n_sliding() > 0),
+            "{file}: no sliding in the chosen plan"
+        ),
+        Feature::GeneratedPath => {
+            let path = report.path.as_ref().expect("a path block");
+            assert!(path.attempt >= 1, "{file}: planned along the scenario's own path");
+            assert!(!path.via_poses.is_empty());
+            assert_eq!(
+                p.scenario.task.via_poses, chosen.via_poses,
+                "{file}: the plan carries its path"
+            );
+            assert!(
+                report.graph.nodes.iter().all(|n| n.pose.is_some()),
+                "{file}: subgoal poses"
+            );
         }
     }
 }

@@ -4,7 +4,7 @@
 //! The search of section 4.2 draws switching times at random and takes the
 //! first initial grasp whose graph reaches the goal; the selection (31)
 //! picks the cheapest of what it happened to find. Refinement improves on
-//! that choice with three moves, each candidate judged by the same code as
+//! that choice with these moves, each candidate judged by the same code as
 //! the search ([`run_sequence`]: conditions (22)–(28), friction, geometry
 //! and joint limits stay hard constraints) plus the whole-arm touch rule:
 //!
@@ -12,10 +12,17 @@
 //!    (e.g. R1R2 → R1R2 → R1R2 becomes one R1R2), for every found sequence.
 //! 2. **Grasp**: the incumbent's segments are run from every other member of
 //!    the ranked initial-grasp family.
-//! 3. **Switching times**: a pattern search moves each interior switching
+//! 3. **Structure** (with as many evaluations again as it has moves): the
+//!    incumbent merged and collapsed to one mode per contact set again (the
+//!    grasp move may have made that feasible), and, for each whole-arm
+//!    touch, the touching segment left before the touch (at the fractions
+//!    [`LEAVE_BEFORE_TOUCH`] of the way) in each other mode of its contact
+//!    set, kept to the goal: a slide of the contacts already made may avoid
+//!    a touch that the search's random switching times made.
+//! 4. **Switching times**: a pattern search moves each interior switching
 //!    time by ±h steps (h halving from [`PATTERN_START_STEPS`] to 1); every
 //!    segment keeps at least `segment_min_s`.
-//! 4. **Via-poses** (only on a path through via-poses, with as many
+//! 5. **Via-poses** (only on a path through via-poses, with as many
 //!    evaluations again): a pattern search moves each via-pose's `x`, `z`
 //!    by ±h ([`VIA_START_M`], halving [`VIA_HALVINGS`] times) and its angle
 //!    by ±h·[`VIA_DEG_PER_M`]; a moved pose must keep the object clear of
@@ -27,8 +34,10 @@
 //! new contact coincides with a switching time, as in the search. Each
 //! move batch is evaluated in parallel and reduced in index order (lowest
 //! cost, then lowest index), so the result does not depend on the thread
-//! count. At most `refine_evaluations` candidates are run; 0 turns
-//! refinement off. The refined cost is never above the search's.
+//! count. The merge, grasp and switching-time moves run at most
+//! `refine_evaluations` candidates (the structure and via-pose moves add
+//! their own budgets, the continuous grasp move after them its own); 0
+//! turns refinement off. The refined cost is never above the search's.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -38,7 +47,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use wholearm_formats::scenario::{CostKind, LinkRef, Scenario, ViaPose};
 
-use crate::contact_mode::Mode;
+use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;
 use crate::initial_grasp::{GraspCandidate, Placement, placed_grasp};
 use crate::inverse::{HandObjectState, KinematicRun, SegmentOutcome};
@@ -76,6 +85,11 @@ pub const GRASP_HALVINGS: usize = 4;
 /// the exact paper task they take the cost from 80.24 to 79.68, and at
 /// friction margin 1.0 from 75.55 to 75.48).
 pub const GRASP_BUDGET_DIVISOR: usize = 4;
+
+/// Where the structure moves leave a segment that ends at a whole-arm
+/// touch for another mode of its contact set, as fractions of the way from
+/// its start to the touch ([`structure_moves`]).
+pub const LEAVE_BEFORE_TOUCH: [f64; 2] = [0.5, 0.75];
 
 /// What refinement did.
 #[derive(Debug, Clone, PartialEq)]
@@ -703,6 +717,51 @@ pub fn merge_same_modes(segments: &[SegmentSpec]) -> Vec<SegmentSpec> {
     out
 }
 
+/// Structure moves on `segments` (run after the grasp move): their merge,
+/// their collapse to one mode per contact set, and, for each whole-arm
+/// touch, the sequences that leave the touching segment before the touch
+/// in each other mode of its contact set and keeps that mode to the
+/// goal `k_goal` (merged; left at the fractions [`LEAVE_BEFORE_TOUCH`] of
+/// the way): the touch the search's random switching times
+/// happened to make is not always worth making, a slide of the contacts
+/// already made may avoid it. Every segment keeps `min_steps`; candidates
+/// equal to `segments` or to an earlier one are left out.
+fn structure_moves(model: &Model, segments: &[SegmentSpec], k_goal: usize, min_steps: usize) -> Vec<Vec<SegmentSpec>> {
+    let mut out = vec![merge_same_modes(segments), one_mode_per_contact_set(segments)];
+    for i in 0..segments.len().saturating_sub(1) {
+        let s = &segments[i];
+        if !ends_at_touch(s, &segments[i + 1]) {
+            continue;
+        }
+        let cuts = LEAVE_BEFORE_TOUCH.map(|f| s.k0 + ((s.k1 - s.k0) as f64 * f).round() as usize);
+        for cut in cuts
+            .into_iter()
+            .filter(|&k| segment_ends_ok(s.k0, k, k_goal, min_steps))
+        {
+            for mode in allowed_modes(model, &s.mode.links())
+                .into_iter()
+                .filter(|m| *m != s.mode)
+            {
+                let mut c = segments[..i].to_vec();
+                c.push(SegmentSpec {
+                    k1: cut,
+                    pose_shift_s: [s.pose_shift_s[0], 0.0],
+                    ..s.clone()
+                });
+                c.push(SegmentSpec::new(cut, k_goal, mode));
+                out.push(merge_same_modes(&c));
+            }
+        }
+    }
+    let mut unique: Vec<Vec<SegmentSpec>> = Vec::with_capacity(out.len());
+    for c in out {
+        if c != segments && !unique.contains(&c) {
+            unique.push(c);
+        }
+    }
+    unique
+}
+
 /// The segments with interior switching time `i` (the start of segment
 /// `i + 1`) moved by `delta` steps, if every segment keeps `min_steps`.
 fn shifted(segments: &[SegmentSpec], i: usize, delta: isize, min_steps: usize) -> Option<Vec<SegmentSpec>> {
@@ -816,6 +875,16 @@ impl Search<'_> {
         }
     }
 
+    /// The incumbent's grasp and path with other segments.
+    fn incumbent_with(&self, segments: Vec<SegmentSpec>) -> Chosen {
+        Chosen {
+            grasp: self.best.grasp,
+            segments,
+            via_poses: self.best.via_poses.clone(),
+            moved: None,
+        }
+    }
+
     fn exhausted(&self) -> bool {
         self.evaluations >= self.budget || self.deadline.is_some_and(|d| Instant::now() >= d)
     }
@@ -887,8 +956,20 @@ pub fn refine(
             .collect();
         s.try_batch(batch);
     }
-    // 3. Pattern search on the switching times.
+    // 3. Structure moves on the incumbent (merge and collapse again after
+    // the grasp move; a touch avoided by a slide), with a budget of their
+    // own: as many evaluations as there are moves, so that the moves after
+    // them keep theirs.
     let min_steps = min_segment_steps(settings);
+    if !s.exhausted() {
+        let batch: Vec<Chosen> = structure_moves(model, &s.best.segments, scenario.n_steps(), min_steps)
+            .into_iter()
+            .map(|segments| s.incumbent_with(segments))
+            .collect();
+        s.budget += batch.len();
+        s.try_batch(batch);
+    }
+    // 4. Pattern search on the switching times.
     let mut h = PATTERN_START_STEPS;
     while h >= 1 && !s.exhausted() {
         let n = s.best.segments.len();
@@ -897,18 +978,13 @@ pub fn refine(
             .filter(|&i| !ends_at_touch(&segs[i], &segs[i + 1]))
             .flat_map(|i| [-(h as isize), h as isize].map(|d| (i, d)))
             .filter_map(|(i, d)| shifted(&s.best.segments, i, d, min_steps))
-            .map(|segments| Chosen {
-                grasp: s.best.grasp,
-                segments,
-                via_poses: s.best.via_poses.clone(),
-                moved: None,
-            })
+            .map(|segments| s.incumbent_with(segments))
             .collect();
         if batch.is_empty() || !s.try_batch(batch) {
             h /= 2;
         }
     }
-    // 4. Pattern search on the via-poses, with a budget of its own.
+    // 5. Pattern search on the via-poses, with a budget of its own.
     if !s.best.via_poses.is_empty() {
         s.budget += settings.refine_evaluations;
         let mut h = VIA_START_M;
@@ -1100,6 +1176,35 @@ mod tests {
             shifted(&segs, 0, 1500, 200),
             Some(vec![seg(0, 1800, &a), seg(1800, 2000, &a)])
         );
+    }
+
+    #[test]
+    fn structure_moves_leave_a_touching_segment_in_each_other_mode() {
+        let scenario = Scenario::paper();
+        let model = Model::new(&scenario);
+        let m = |l: &str| Mode::parse(l, &model).expect("mode");
+        let mut touched = seg(700, 2000, &m("S1.1S1R2"));
+        touched.pose_shift_s = [3e-4, 0.0];
+        let mut touching = seg(300, 700, &m("R1R2"));
+        touching.pose_shift_s = [0.0, 3e-4];
+        let segs = vec![seg(0, 300, &m("R1R2")), touching, touched];
+        let moves = structure_moves(&model, &segs, 2000, 50);
+        // The merge and the collapse (equal here), then for each cut (at 1/2
+        // and 3/4 of [300, 700]) the two other modes of {1.2, 2.2} to the
+        // goal, the leading R1R2 merged, the cut off the touch's pose shift.
+        let mut expected = vec![vec![seg(0, 700, &m("R1R2")), segs[2].clone()]];
+        for cut in [500, 600] {
+            for mode in ["R1S2", "S1R2"] {
+                expected.push(vec![seg(0, cut, &m("R1R2")), seg(cut, 2000, &m(mode))]);
+            }
+        }
+        assert_eq!(moves, expected);
+        // A cut that would leave a segment shorter than `min_steps` is left
+        // out, and so is a sequence without a touch (its merge is itself).
+        let short = structure_moves(&model, &segs, 2000, 250);
+        assert_eq!(short.len(), 1 + 2, "{short:?}");
+        assert!(short[1..].iter().all(|c| c[0].k1 == 600));
+        assert!(structure_moves(&model, &[seg(0, 2000, &m("R1R2"))], 2000, 50).is_empty());
     }
 
     #[test]
