@@ -14,7 +14,6 @@ use wholearm_formats::scenario::{PAPER_SCENARIO_JSON, Scenario};
 use wholearm_formats::search::SearchReport;
 use wholearm_planner::initial_grasp::GraspError;
 use wholearm_planner::pipeline::{PlanFailure, PlanRequest, Planned, plan_scenario_within};
-use wholearm_reference::{ReferenceSettings, compare};
 use wholearm_verify::{ModeSpan, VerifyReport, VerifySettings, verify_plan};
 
 /// The planner allocates small per-step vectors by the million; mimalloc
@@ -741,14 +740,14 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
     let started = Instant::now();
     let report = verify_plan(&plan, &settings);
     let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
-    let comparison = args
-        .reference
-        .as_ref()
-        .map(|_| compare(&plan, &settings, &ReferenceSettings::default()));
-    let mut value = serde_json::to_value(&report).expect("reports serialise");
-    if let Some(c) = &comparison {
-        value["reference"] = serde_json::to_value(c).expect("comparisons serialise");
-    }
+    let rapier = match &args.reference {
+        Some(_) => Some(
+            wholearm::pipeline::rapier_reference(&plan, &settings)
+                .map_err(|e| BadInput(format!("{}: {e}", args.plan.display())))?,
+        ),
+        None => None,
+    };
+    let mut value = wholearm::pipeline::report_value(&report, rapier.as_ref());
     if args.series {
         let series = wholearm::series::rollout_series(&plan, &settings);
         value["series"] = serde_json::to_value(&series).expect("series serialise");
@@ -761,11 +760,17 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
         write_output(Path::new("-"), &(text + "\n"))?;
     } else {
         print_verdict(&args.plan, &report, elapsed_ms);
-        if let Some(c) = &comparison {
-            out!("reference simulator (rapier2d):\n{c}");
+        if let Some(r) = &rapier {
+            out!("reference simulator (rapier2d):\n{}", r.comparison);
+            let name = "rapier closed loop (the planner's controller, the plan's own world)";
+            let l = &r.closed_loop;
+            out!("{}", robust_cli::world_line(name, &l.report, l.dropped));
+            if let Some(m) = robust_cli::modes_line(name, &l.report) {
+                out!("{m}");
+            }
         }
     }
-    let rapier_agrees = comparison.as_ref().is_none_or(|c| c.verdict.passed);
+    let rapier_agrees = rapier.as_ref().is_none_or(|r| r.comparison.verdict.passed);
     Ok(if report.passed && rapier_agrees {
         ExitCode::SUCCESS
     } else {

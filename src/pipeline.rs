@@ -6,9 +6,13 @@
 
 use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{FieldError, Scenario};
+use wholearm_planner::controller::ControllerGains;
 use wholearm_planner::pipeline::{self as planner_pipeline, PlanFailure, plan_scenario};
-use wholearm_reference::{ReferenceSettings, compare};
-use wholearm_verify::{VerifySettings, verify_plan};
+use wholearm_reference::closed_loop::{rapier_execute, rapier_judging};
+use wholearm_reference::{ComparisonReport, ReferenceSettings, compare};
+use wholearm_verify::monte_carlo::{WorldOutcome, judge_world};
+use wholearm_verify::world_sampling::nominal_world;
+use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 
 use crate::render::{RenderError, RenderedFile};
 
@@ -104,18 +108,62 @@ pub fn check_verify_settings(settings: &VerifySettings) -> Result<(), FieldError
     Ok(())
 }
 
-/// The report of `wholearm verify --json` (with `--reference rapier` when
-/// `reference` is set): the verifier's report, plus the rapier comparison
-/// under `reference`. Preconditions: `plan` validated, `settings` checked
-/// ([`check_verify_settings`]).
-pub fn verify_report_value(plan: &Plan, settings: &VerifySettings, reference: bool) -> serde_json::Value {
-    let report = verify_plan(plan, settings);
-    let mut value = serde_json::to_value(&report).expect("reports serialise");
-    if reference {
-        let c = compare(plan, settings, &ReferenceSettings::default());
-        value["reference"] = serde_json::to_value(&c).expect("comparisons serialise");
+/// What `verify --reference rapier` adds: the replay of the plan's torques
+/// in rapier beside the verifier's rollout (open loop and tracked; its
+/// verdict decides, [`compare`]), and the planner's closed loop executed in
+/// rapier in the plan's own world (no noise, no delay), judged as the Monte
+/// Carlo judges its worlds and reported, not judged (the closed loop
+/// corrects the object's drift that joint PD tracking cannot).
+#[derive(Debug, Clone)]
+pub struct RapierReference {
+    /// The replay's comparison and verdict.
+    pub comparison: ComparisonReport,
+    /// The closed loop in rapier.
+    pub closed_loop: WorldOutcome,
+}
+
+/// [`RapierReference`] of `plan`. Errors: a segment's mode does not parse
+/// for the controller (names `segments`). Preconditions: `plan` validated,
+/// `settings` checked ([`check_verify_settings`]).
+pub fn rapier_reference(plan: &Plan, settings: &VerifySettings) -> Result<RapierReference, FieldError> {
+    let rapier = ReferenceSettings::default();
+    let comparison = compare(plan, settings, &rapier);
+    let factory = crate::robust::planner_controller(plan, ControllerGains::default())
+        .map_err(|e| FieldError::new("segments", e))?;
+    let world = nominal_world(plan);
+    let mut controller = factory();
+    let traj = rapier_execute(plan, &world, Some(controller.as_mut()), &rapier);
+    let closed_loop = judge_world(plan, &world, &traj, &rapier_judging(settings));
+    Ok(RapierReference {
+        comparison,
+        closed_loop,
+    })
+}
+
+/// The report of `wholearm verify --json`: the verifier's `report`, plus,
+/// with `--reference rapier`, the rapier comparison under `reference` and
+/// the closed loop in rapier under `reference.closed_loop`.
+pub fn report_value(report: &VerifyReport, reference: Option<&RapierReference>) -> serde_json::Value {
+    let mut value = serde_json::to_value(report).expect("reports serialise");
+    if let Some(r) = reference {
+        value["reference"] = serde_json::to_value(&r.comparison).expect("comparisons serialise");
+        value["reference"]["closed_loop"] = serde_json::to_value(&r.closed_loop).expect("reports serialise");
     }
     value
+}
+
+/// The report of `wholearm verify --json` (with `--reference rapier` when
+/// `reference` is set, [`report_value`]). Errors: those of
+/// [`rapier_reference`]. Preconditions: `plan` validated, `settings` checked
+/// ([`check_verify_settings`]).
+pub fn verify_report_value(
+    plan: &Plan,
+    settings: &VerifySettings,
+    reference: bool,
+) -> Result<serde_json::Value, FieldError> {
+    let report = verify_plan(plan, settings);
+    let rapier = reference.then(|| rapier_reference(plan, settings)).transpose()?;
+    Ok(report_value(&report, rapier.as_ref()))
 }
 
 /// The files of `wholearm render`: the plan verified with default settings,

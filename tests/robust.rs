@@ -504,7 +504,7 @@ fn three_links_worlds_keep_the_planned_posture() {
 #[test]
 fn three_links_rapier_world_uses_the_largest_feasible_correction() {
     use wholearm_reference::ReferenceSettings;
-    use wholearm_reference::closed_loop::rapier_execute;
+    use wholearm_reference::closed_loop::{rapier_execute, rapier_judging};
     // The plan `wholearm plan` writes (search, refinement, grasp move).
     let path = format!("{}/data/three_links.json", env!("CARGO_MANIFEST_DIR"));
     let scenario = Scenario::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap();
@@ -513,7 +513,7 @@ fn three_links_rapier_world_uses_the_largest_feasible_correction() {
     let w = &worlds[27];
     let mut c = PlanController::new(&plan, ControllerGains::default()).unwrap();
     let traj = rapier_execute(&plan, w, Some(&mut c), &ReferenceSettings::default());
-    let outcome = judge_world(&plan, w, &traj, &VerifySettings::default());
+    let outcome = judge_world(&plan, w, &traj, &rapier_judging(&VerifySettings::default()));
     assert!(outcome.success, "world 27: {:?}", outcome.report.failures);
     assert!(
         c.stats.scaled > 0,

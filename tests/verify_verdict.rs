@@ -109,8 +109,10 @@ fn the_rapier_verdict_sets_the_exit_code() {
     assert!(stdout(&o).contains("rapier verdict: PASSED"), "{}", stdout(&o));
     assert!(stdout(&o).contains("slip where the plan rolls: rapier "));
     // heavy_low_friction (seed 1): the verifier passes it, but in rapier
-    // (tracked) link 1.1 closes some 60 ms after its planned touch at rest
-    // (measured 1.207–1.269 s): a rapier disagreement, exit 1, named.
+    // (tracked) link 1.1 closes some 20 ms after its planned touch at rest
+    // (measured 1.192–1.215 s): a rapier disagreement, exit 1, named. The
+    // planner's closed loop in rapier is reported beside it and does not
+    // change the verdict.
     let scenario = data("heavy_low_friction.json");
     let o = run(
         &["plan", scenario.to_str().unwrap(), "--out", "heavy.json", "--quiet"],
@@ -137,10 +139,20 @@ fn the_rapier_verdict_sets_the_exit_code() {
             .any(|m| m.starts_with("rapier (tracked): planned contact of link 1.1 lost at ")),
         "{messages:?}"
     );
+    let closed = &r["reference"]["closed_loop"];
+    assert_eq!(closed["success"], true, "{closed}");
+    let agreement = closed["report"]["mode_agreement"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&agreement), "{agreement}");
     let o = run(&["verify", "heavy.json", "--reference", "rapier"], dir.path());
     assert_eq!(o.status.code(), Some(1));
     assert!(
         stdout(&o).contains("heavy.json: PASSED") && stdout(&o).contains("rapier verdict: FAILED"),
+        "{}",
+        stdout(&o)
+    );
+    assert!(
+        stdout(&o).contains("rapier closed loop (the planner's controller, the plan's own world): PASSED")
+            && stdout(&o).contains("modes (reported, not judged): agreement "),
         "{}",
         stdout(&o)
     );

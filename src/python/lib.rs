@@ -612,7 +612,8 @@ fn plan(
 /// Verify `plan` with the independent forward simulation, as `wholearm
 /// verify --json` does (the GIL is released meanwhile); the report has the
 /// same fields. `reference="rapier"` adds the rapier2d comparison under
-/// `reference`. `substeps` defaults to the CLI's (32,
+/// `reference` (and the planner's closed loop in rapier under
+/// `reference["closed_loop"]`). `substeps` defaults to the CLI's (32,
 /// `wholearm_verify::verifier::DEFAULT_SUBSTEPS`). Raises `InputError`
 /// naming a bad option.
 #[pyfunction]
@@ -641,7 +642,9 @@ fn verify(
     };
     pipeline::check_verify_settings(&settings).map_err(|e| input_error(py, &e, None))?;
     let data = &plan.inner;
-    let value = py.detach(|| pipeline::verify_report_value(data, &settings, rapier));
+    let value = py
+        .detach(|| pipeline::verify_report_value(data, &settings, rapier))
+        .map_err(|e| input_error(py, &e, None))?;
     Report::new(py, &value)
 }
 

@@ -9,7 +9,10 @@
 //! angles and velocities from the link bodies) goes to the actuator, whose
 //! torques are applied for one rapier step of `dt`. rapier has no LCP and
 //! no `A` (21), so the rollout's LCP and P-matrix counts are zero; its
-//! penetration is that of rapier's soft contacts.
+//! penetration is that of rapier's soft contacts. Its realised modes are
+//! rapier's, per plan step ([`crate::rapier_modes`]), so the verdict
+//! reports the mode agreement of the execution (not required for success,
+//! as in the verifier's worlds).
 
 use rayon::prelude::*;
 use wholearm_formats::control::Controller;
@@ -19,12 +22,13 @@ use wholearm_verify::saturation::TorqueLimits;
 use wholearm_verify::verifier::{Trajectory, VerifySettings};
 use wholearm_verify::world_sampling::World;
 
-use crate::ReferenceSettings;
 use crate::scene::Scene;
+use crate::{ReferenceContact, ReferenceSettings, modes_of_steps};
 
 /// Roll `plan` out in rapier in `world`, open loop (`controller: None`) or
-/// closed loop; the result in the verifier's [`Trajectory`] form (states at
-/// every step; no modes, LCP or P-matrix figures), the applied torques
+/// closed loop; the result in the verifier's [`Trajectory`] form (states and
+/// realised modes at every step, at the plan step's resolution: judge it
+/// with [`rapier_judging`]; no LCP or P-matrix figures), the applied torques
 /// saturated at the world's `max_torque_n_m`.
 pub fn rapier_execute(
     plan: &Plan,
@@ -39,6 +43,7 @@ pub fn rapier_execute(
     let mut traj = Trajectory::start(dt, init, plan.tau.len());
     let mut limits = TorqueLimits::new(&world.scenario);
     let mut applied = vec![0.0; plan.scenario.n_joints()];
+    let mut step_contacts: Vec<Vec<ReferenceContact>> = Vec::with_capacity(plan.tau.len());
     let (mut q, mut th, mut thd) = (
         init.object,
         init.joint_angles_rad.clone(),
@@ -54,9 +59,11 @@ pub fn rapier_execute(
         scene.joint_state(&prev, &mut th, &mut thd);
         let (qn, qd) = scene.object_state(q[2]);
         q = qn;
-        for contact in scene.contacts(dt, settings.slip_velocity_m_s) {
+        let contacts = scene.contacts(dt, settings.slip_velocity_m_s);
+        for contact in &contacts {
             traj.max_penetration_m = traj.max_penetration_m.max(-contact.gap_m);
         }
+        step_contacts.push(contacts);
         traj.substeps += 1;
         if !q.iter().chain(&qd).chain(&th).chain(&thd).all(|v| v.is_finite()) {
             traj.non_finite_at_s = Some(k as f64 * dt);
@@ -70,7 +77,19 @@ pub fn rapier_execute(
         });
     }
     traj.saturation = limits.report();
+    let steps = step_contacts.iter().map(Vec::as_slice);
+    traj.raw_modes = modes_of_steps(steps, dt, &plan.links_per_finger());
+    traj.modes = traj.raw_modes.clone();
     traj
+}
+
+/// The settings to judge a rapier execution of [`rapier_execute`] with:
+/// `verify`'s at one substep (its modes have the plan step's resolution).
+pub fn rapier_judging(verify: &VerifySettings) -> VerifySettings {
+    VerifySettings {
+        substeps: 1,
+        ..verify.clone()
+    }
 }
 
 /// The closed loop (a fresh controller per world) in rapier over `worlds`,
@@ -88,7 +107,7 @@ pub fn rapier_closed_loop(
         .map(|w| {
             let mut c = controller();
             let traj = rapier_execute(plan, w, Some(c.as_mut()), settings);
-            judge_world(plan, w, &traj, verify)
+            judge_world(plan, w, &traj, &rapier_judging(verify))
         })
         .collect();
     summarise(worlds, &outcomes)

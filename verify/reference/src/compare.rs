@@ -19,7 +19,7 @@ use wholearm_verify::mode_verdict::{ModeVerdict, mode_failures, mode_verdict};
 use wholearm_verify::verifier::{ModeSpan, Trajectory, VerifyFailure, VerifySettings, rollout};
 
 use super::lemke::lemke_rollout;
-use super::{ReferenceSettings, ReferenceTrajectory, Tracking, rapier_rollout};
+use super::{ReferenceContact, ReferenceSettings, ReferenceTrajectory, Tracking, rapier_rollout};
 
 /// A body the object can touch: `Some((finger, link))` or `None` for the palm.
 type BodyId = Option<(usize, usize)>;
@@ -305,10 +305,20 @@ fn reference_failures_with_messages<S: serde::Serializer>(
 /// contact slips, `|v_T|` above [`ReferenceSettings::slip_velocity_m_s`],
 /// else `R`), equal neighbours joined.
 pub fn rapier_modes(traj: &ReferenceTrajectory, links_per_finger: &[usize]) -> Vec<ModeSpan> {
+    let steps = traj.steps.iter().skip(1).map(|s| s.contacts.as_slice());
+    modes_of_steps(steps, traj.dt_s, links_per_finger)
+}
+
+/// [`rapier_modes`] from the contacts of each step (the step ending at
+/// `(k + 1)·dt` first), however the rollout stored them.
+pub fn modes_of_steps<'a>(
+    steps: impl Iterator<Item = &'a [ReferenceContact]>,
+    dt_s: f64,
+    links_per_finger: &[usize],
+) -> Vec<ModeSpan> {
     let mut spans: Vec<ModeSpan> = Vec::new();
-    for (k, step) in traj.steps.iter().enumerate().skip(1) {
-        let mut tokens: Vec<ModeToken> = step
-            .contacts
+    for (k, contacts) in steps.enumerate().map(|(i, c)| (i + 1, c)) {
+        let mut tokens: Vec<ModeToken> = contacts
             .iter()
             .map(|c| ModeToken {
                 kind: if c.slipping {
@@ -332,7 +342,7 @@ pub fn rapier_modes(traj: &ReferenceTrajectory, links_per_finger: &[usize]) -> V
         tokens.dedup_by_key(|t| t.body);
         let mut mode = ModeLabel::new();
         tokens.into_iter().for_each(|t| mode.push(t));
-        let (t0_s, t1_s) = ((k - 1) as f64 * traj.dt_s, k as f64 * traj.dt_s);
+        let (t0_s, t1_s) = ((k - 1) as f64 * dt_s, k as f64 * dt_s);
         match spans.last_mut() {
             Some(last) if last.mode == mode => last.t1_s = t1_s,
             _ => spans.push(ModeSpan { t0_s, t1_s, mode }),

@@ -44,7 +44,7 @@ mod tracking;
 
 pub use compare::{
     BodyAgreement, ComparisonReport, ExecutionComparison, ReferenceFailure, ReferenceVerdict, SimulatorSummary,
-    SweepAxes, SweepPoint, SweepReport, compare, rapier_modes, sensitivity_sweep,
+    SweepAxes, SweepPoint, SweepReport, compare, modes_of_steps, rapier_modes, sensitivity_sweep,
 };
 pub use lemke::lemke_rollout;
 pub use scene::ellipse_polygon;

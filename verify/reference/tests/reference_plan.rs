@@ -157,3 +157,37 @@ fn the_rapier_replay_saturates_at_the_torque_limit() {
     assert!(free.saturation.is_empty());
     assert!(serde_json::to_value(&free).unwrap().get("saturation").is_none());
 }
+
+#[test]
+fn an_open_loop_execution_in_the_plans_own_world_is_the_open_loop_replay() {
+    // `closed_loop::rapier_execute` (the Monte Carlo's and the closed loop's
+    // rapier execution) without a controller in the plan's own world applies
+    // the plan's torques as `rapier_rollout` does: the same states, step by
+    // step, and the same realised modes, now recorded for the mode verdict.
+    use wholearm_reference::closed_loop::{rapier_execute, rapier_judging};
+    use wholearm_verify::monte_carlo::judge_world;
+    use wholearm_verify::world_sampling::nominal_world;
+    let plan = plan();
+    let settings = ReferenceSettings::default();
+    let world = nominal_world(&plan);
+    let executed = rapier_execute(&plan, &world, None, &settings);
+    let replayed = rapier_rollout(&plan, &settings, None);
+    assert_eq!(executed.states.len(), replayed.steps.len());
+    for (a, b) in executed.states.iter().zip(&replayed.steps) {
+        assert_eq!(a.object, b.object);
+        assert_eq!(a.joint_angles_rad, b.joint_angles_rad);
+    }
+    let modes = wholearm_reference::rapier_modes(&replayed, &plan.links_per_finger());
+    assert!(!modes.is_empty());
+    assert_eq!(executed.raw_modes, modes);
+    // Judged at the plan step's resolution, the execution has a mode verdict
+    // over the whole task.
+    let outcome = judge_world(&plan, &world, &executed, &rapier_judging(&VerifySettings::default()));
+    let verdict = outcome.report.modes.expect("rapier's modes are judged");
+    assert!(
+        (0.0..=1.0).contains(&verdict.mode_agreement),
+        "{}",
+        verdict.mode_agreement
+    );
+    assert_eq!(modes.last().unwrap().t1_s, plan.tau.len() as f64 * plan.dt_s);
+}
