@@ -16,7 +16,7 @@ use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::Uncertainty;
 use wholearm_planner::controller::{ControllerGains, PlanController};
 use wholearm_reference::ReferenceSettings;
-use wholearm_reference::closed_loop::rapier_execute;
+use wholearm_reference::closed_loop::{rapier_execute, rapier_judging};
 use wholearm_verify::VerifySettings;
 use wholearm_verify::contact::{all_bodies, gap};
 use wholearm_verify::monte_carlo::{execute, judge_world, sample_worlds};
@@ -57,7 +57,11 @@ fn main() {
         (Some(u), false) => u.clone(),
         _ => Uncertainty::zero(),
     };
-    let settings = VerifySettings::default();
+    let settings = if rapier {
+        rapier_judging(&VerifySettings::default())
+    } else {
+        VerifySettings::default()
+    };
     let worlds = sample_worlds(&plan, &u, n, 1);
     let proto = PlanController::new(&plan, ControllerGains::default()).expect("the plan's modes parse");
     let reference = proto.reference().to_vec();

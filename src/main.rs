@@ -740,13 +740,10 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
     let started = Instant::now();
     let report = verify_plan(&plan, &settings);
     let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
-    let rapier = match &args.reference {
-        Some(_) => Some(
-            wholearm::pipeline::rapier_reference(&plan, &settings)
-                .map_err(|e| BadInput(format!("{}: {e}", args.plan.display())))?,
-        ),
-        None => None,
-    };
+    let rapier = args
+        .reference
+        .as_ref()
+        .map(|_| wholearm::pipeline::rapier_reference(&plan, &settings));
     let mut value = wholearm::pipeline::report_value(&report, rapier.as_ref());
     if args.series {
         let series = wholearm::series::rollout_series(&plan, &settings);
@@ -762,11 +759,15 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
         print_verdict(&args.plan, &report, elapsed_ms);
         if let Some(r) = &rapier {
             out!("reference simulator (rapier2d):\n{}", r.comparison);
-            let name = "rapier closed loop (the planner's controller, the plan's own world)";
-            let l = &r.closed_loop;
-            out!("{}", robust_cli::world_line(name, &l.report, l.dropped));
-            if let Some(m) = robust_cli::modes_line(name, &l.report) {
-                out!("{m}");
+            let name = "rapier closed loop (the planner's controller, the plan's own world; reported, not judged)";
+            match &r.closed_loop {
+                Ok(l) => {
+                    out!("{}", robust_cli::world_line(name, &l.report, l.dropped));
+                    if let Some(m) = robust_cli::modes_line("rapier closed loop", &l.report) {
+                        out!("{m}");
+                    }
+                }
+                Err(reason) => out!("{name}: not run: {reason}"),
             }
         }
     }

@@ -118,52 +118,52 @@ pub fn check_verify_settings(settings: &VerifySettings) -> Result<(), FieldError
 pub struct RapierReference {
     /// The replay's comparison and verdict.
     pub comparison: ComparisonReport,
-    /// The closed loop in rapier.
-    pub closed_loop: WorldOutcome,
+    /// The closed loop in rapier, or why it did not run (the planner's
+    /// controller takes no plan with a mode it does not plan, e.g. a palm
+    /// contact inside a segment; the replay's verdict stands alone then).
+    pub closed_loop: Result<WorldOutcome, String>,
 }
 
-/// [`RapierReference`] of `plan`. Errors: a segment's mode does not parse
-/// for the controller (names `segments`). Preconditions: `plan` validated,
+/// [`RapierReference`] of `plan`. Preconditions: `plan` validated,
 /// `settings` checked ([`check_verify_settings`]).
-pub fn rapier_reference(plan: &Plan, settings: &VerifySettings) -> Result<RapierReference, FieldError> {
+pub fn rapier_reference(plan: &Plan, settings: &VerifySettings) -> RapierReference {
     let rapier = ReferenceSettings::default();
     let comparison = compare(plan, settings, &rapier);
-    let factory = crate::robust::planner_controller(plan, ControllerGains::default())
-        .map_err(|e| FieldError::new("segments", e))?;
-    let world = nominal_world(plan);
-    let mut controller = factory();
-    let traj = rapier_execute(plan, &world, Some(controller.as_mut()), &rapier);
-    let closed_loop = judge_world(plan, &world, &traj, &rapier_judging(settings));
-    Ok(RapierReference {
+    let closed_loop = crate::robust::planner_controller(plan, ControllerGains::default()).map(|factory| {
+        let world = nominal_world(plan);
+        let mut controller = factory();
+        let traj = rapier_execute(plan, &world, Some(controller.as_mut()), &rapier);
+        judge_world(plan, &world, &traj, &rapier_judging(settings))
+    });
+    RapierReference {
         comparison,
         closed_loop,
-    })
+    }
 }
 
 /// The report of `wholearm verify --json`: the verifier's `report`, plus,
 /// with `--reference rapier`, the rapier comparison under `reference` and
-/// the closed loop in rapier under `reference.closed_loop`.
+/// the closed loop in rapier under `reference.closed_loop` (`{"not_run":
+/// reason}` when it did not run).
 pub fn report_value(report: &VerifyReport, reference: Option<&RapierReference>) -> serde_json::Value {
     let mut value = serde_json::to_value(report).expect("reports serialise");
     if let Some(r) = reference {
         value["reference"] = serde_json::to_value(&r.comparison).expect("comparisons serialise");
-        value["reference"]["closed_loop"] = serde_json::to_value(&r.closed_loop).expect("reports serialise");
+        value["reference"]["closed_loop"] = match &r.closed_loop {
+            Ok(outcome) => serde_json::to_value(outcome).expect("reports serialise"),
+            Err(reason) => serde_json::json!({ "not_run": reason }),
+        };
     }
     value
 }
 
 /// The report of `wholearm verify --json` (with `--reference rapier` when
-/// `reference` is set, [`report_value`]). Errors: those of
-/// [`rapier_reference`]. Preconditions: `plan` validated, `settings` checked
-/// ([`check_verify_settings`]).
-pub fn verify_report_value(
-    plan: &Plan,
-    settings: &VerifySettings,
-    reference: bool,
-) -> Result<serde_json::Value, FieldError> {
+/// `reference` is set, [`report_value`]). Preconditions: `plan` validated,
+/// `settings` checked ([`check_verify_settings`]).
+pub fn verify_report_value(plan: &Plan, settings: &VerifySettings, reference: bool) -> serde_json::Value {
     let report = verify_plan(plan, settings);
-    let rapier = reference.then(|| rapier_reference(plan, settings)).transpose()?;
-    Ok(report_value(&report, rapier.as_ref()))
+    let rapier = reference.then(|| rapier_reference(plan, settings));
+    report_value(&report, rapier.as_ref())
 }
 
 /// The files of `wholearm render`: the plan verified with default settings,

@@ -205,6 +205,34 @@ fn given_world_reports_open_and_closed_loop() {
     assert!(w["open_loop"]["success"].is_boolean());
     let nominal = v["passed"].as_bool().unwrap();
     assert_eq!(o.status.code(), Some(if closed && nominal { 0 } else { 1 }));
+    // With `--reference rapier` the closed loop in rapier is judged alike and
+    // reports rapier's realised modes.
+    let o = run(
+        &[
+            "verify",
+            "paper.plan.json",
+            "--world",
+            &world,
+            "--reference",
+            "rapier",
+            "--json",
+        ],
+        dir,
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rapier = &v["world"]["rapier_closed_loop"]["report"];
+    assert!(rapier["mode_agreement"].as_f64().is_some(), "{rapier}");
+    assert!(!rapier["realised_modes"].as_array().unwrap().is_empty());
+    assert_eq!(v["world"]["closed_loop"]["success"].as_bool(), Some(closed));
+    let o = run(
+        &["verify", "paper.plan.json", "--world", &world, "--reference", "rapier"],
+        dir,
+    );
+    assert!(
+        text(&o.stdout).contains("rapier closed loop modes (reported, not judged): agreement "),
+        "{}",
+        text(&o.stdout)
+    );
 }
 
 #[test]

@@ -9,7 +9,7 @@ use std::process::Output;
 use wholearm_formats::plan::{Plan, scenario_digest};
 
 mod binary;
-use binary::{data, run};
+use binary::{data, run, text};
 
 fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
@@ -139,10 +139,18 @@ fn the_rapier_verdict_sets_the_exit_code() {
             .any(|m| m.starts_with("rapier (tracked): planned contact of link 1.1 lost at ")),
         "{messages:?}"
     );
+    // In the closed loop the contacts are the planned ones (README, "The
+    // planner's closed loop in rapier"): no interval beyond the window.
     let closed = &r["reference"]["closed_loop"];
     assert_eq!(closed["success"], true, "{closed}");
-    let agreement = closed["report"]["mode_agreement"].as_f64().unwrap();
-    assert!((0.0..=1.0).contains(&agreement), "{agreement}");
+    assert!(closed["report"]["mode_agreement"].as_f64().unwrap() > 0.98, "{closed}");
+    for list in ["unplanned_contacts", "lost_contacts"] {
+        let intervals = closed["report"][list].as_array().unwrap();
+        assert!(
+            intervals.iter().all(|i| i["beyond_window"] == false),
+            "{list}: {intervals:?}"
+        );
+    }
     let o = run(&["verify", "heavy.json", "--reference", "rapier"], dir.path());
     assert_eq!(o.status.code(), Some(1));
     assert!(
@@ -151,8 +159,38 @@ fn the_rapier_verdict_sets_the_exit_code() {
         stdout(&o)
     );
     assert!(
-        stdout(&o).contains("rapier closed loop (the planner's controller, the plan's own world): PASSED")
-            && stdout(&o).contains("modes (reported, not judged): agreement "),
+        stdout(&o).contains(
+            "rapier closed loop (the planner's controller, the plan's own world; reported, not judged): PASSED"
+        ) && stdout(&o).contains("rapier closed loop modes (reported, not judged): agreement "),
+        "{}",
+        stdout(&o)
+    );
+}
+
+#[test]
+fn a_plan_the_controller_cannot_take_keeps_the_replay_verdict() {
+    // A plan claiming a palm contact inside a segment is a valid plan file
+    // (the verifier judges it: the palm never closes), but the planner's
+    // closed-loop controller plans no palm contacts: the closed loop in
+    // rapier is "not run", named, and the replay's verdict and exit 1 stand
+    // (not bad input).
+    let dir = tempfile::tempdir().unwrap();
+    let mut plan = serde_json::to_value(lift_plan(dir.path())).unwrap();
+    plan["segments"][0]["mode"] = serde_json::json!("R1R2RP");
+    std::fs::write(dir.path().join("palm.json"), plan.to_string()).unwrap();
+    let o = run(&["verify", "palm.json", "--reference", "rapier", "--json"], dir.path());
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["reference"]["verdict"]["passed"], false);
+    let reason = r["reference"]["closed_loop"]["not_run"].as_str().unwrap();
+    assert!(
+        reason.contains("segments[0].mode") && reason.contains("palm"),
+        "{reason}"
+    );
+    let o = run(&["verify", "palm.json", "--reference", "rapier"], dir.path());
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stdout(&o).contains("reported, not judged): not run: segments[0].mode"),
         "{}",
         stdout(&o)
     );

@@ -318,10 +318,12 @@ pub struct PlannerSettings {
     /// A link that comes this close to the object at the end of a shortened
     /// segment becomes a new (whole-arm) contact there, m [1e-4].
     pub touch_tolerance_m: f64,
-    /// Candidate sequences the refinement after the search may run
-    /// (merging same-mode segments, other initial grasps, a pattern search
-    /// on the switching times, each judged like the search); 0 turns
-    /// refinement off [48]. Written only when it differs from the default,
+    /// Candidate sequences the refinement after the search may run in its
+    /// merge, grasp and switching-time moves (merging same-mode segments,
+    /// other initial grasps, a pattern search on the switching times, each
+    /// judged like the search); its structure moves, the via-pose search
+    /// (as many again) and the continuous grasp move (a quarter) add budgets
+    /// of their own (`planner::refine`); 0 turns refinement off [48]. Written only when it differs from the default,
     /// so that plans made before the field existed keep their
     /// `scenario_digest` (the digest is taken over the written scenario).
     #[serde(skip_serializing_if = "is_default_refine_evaluations")]

@@ -886,13 +886,18 @@ impl Search<'_> {
     }
 
     fn exhausted(&self) -> bool {
-        self.evaluations >= self.budget || self.deadline.is_some_and(|d| Instant::now() >= d)
+        self.evaluations >= self.budget || self.past_deadline()
+    }
+
+    fn past_deadline(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 }
 
 /// Refine the search's choice: merge moves on every found sequence, the
-/// grasp move, then the pattern search on the switching times (see the
-/// module doc). `found` holds every complete sequence of the search with its
+/// grasp move, the structure moves, the pattern search on the switching
+/// times, then on the via-poses of a generated path (see the module doc;
+/// the continuous grasp move, [`refine_grasp`], runs after it). `found` holds every complete sequence of the search with its
 /// grasp rank and cost, `chosen` the selection (31) among them, all along
 /// `scenario`'s nominal path. No batch starts after `deadline`.
 pub fn refine(
@@ -961,7 +966,7 @@ pub fn refine(
     // own: as many evaluations as there are moves, so that the moves after
     // them keep theirs.
     let min_steps = min_segment_steps(settings);
-    if !s.exhausted() {
+    if !s.past_deadline() {
         let batch: Vec<Chosen> = structure_moves(model, &s.best.segments, scenario.n_steps(), min_steps)
             .into_iter()
             .map(|segments| s.incumbent_with(segments))
@@ -1205,6 +1210,30 @@ mod tests {
         assert_eq!(short.len(), 1 + 2, "{short:?}");
         assert!(short[1..].iter().all(|c| c[0].k1 == 600));
         assert!(structure_moves(&model, &[seg(0, 2000, &m("R1R2"))], 2000, 50).is_empty());
+        // A touching segment that starts at a touch itself keeps its start's
+        // pose shift when cut and drops its end's (the cut is off the touch).
+        let mut first = seg(300, 700, &m("S1.1S1R2"));
+        first.pose_shift_s = [2e-4, 3e-4];
+        let mut second = seg(700, 2000, &m("S1.1S1S2.1S2"));
+        second.pose_shift_s = [3e-4, 0.0];
+        let mut lead = seg(0, 300, &m("R1R2"));
+        lead.pose_shift_s = [0.0, 2e-4];
+        let two_touches = vec![lead.clone(), first, second];
+        let moves = structure_moves(&model, &two_touches, 2000, 50);
+        let after_second: Vec<&Vec<SegmentSpec>> = moves.iter().filter(|c| c.len() == 3 && c[0] == lead).collect();
+        assert_eq!(
+            after_second.len(),
+            2 * (allowed_modes(&model, &m("S1.1S1R2").links()).len() - 1)
+        );
+        for c in after_second {
+            assert_eq!(
+                (c[1].k0, c[1].mode.clone(), c[1].pose_shift_s),
+                (300, m("S1.1S1R2"), [2e-4, 0.0])
+            );
+            assert!([500, 600].contains(&c[1].k1), "{c:?}");
+            assert_eq!((c[2].k0, c[2].k1, c[2].pose_shift_s), (c[1].k1, 2000, [0.0; 2]));
+            assert_ne!(c[2].mode, m("S1.1S1R2"));
+        }
     }
 
     #[test]

@@ -642,9 +642,7 @@ fn verify(
     };
     pipeline::check_verify_settings(&settings).map_err(|e| input_error(py, &e, None))?;
     let data = &plan.inner;
-    let value = py
-        .detach(|| pipeline::verify_report_value(data, &settings, rapier))
-        .map_err(|e| input_error(py, &e, None))?;
+    let value = py.detach(|| pipeline::verify_report_value(data, &settings, rapier));
     Report::new(py, &value)
 }
 

@@ -49,6 +49,11 @@ def test_rapier_reference_is_reported(paper_plan):
     assert set(ref) >= {"settings", "open_loop", "tracked", "goal"}
     assert ref["tracked"]["rapier"]["completed"] is True
     assert ref["tracked"]["rapier"]["final_position_error_m"] < 1e-3
+    # The planner's closed loop in rapier, reported beside the replay.
+    closed = ref["closed_loop"]
+    assert closed["success"] is True
+    assert 0.98 < closed["report"]["mode_agreement"] <= 1.0
+    assert closed["report"]["realised_modes"]
 
 
 def test_open_loop_rollout_ends_where_the_verifier_says(paper_plan):

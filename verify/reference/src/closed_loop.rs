@@ -27,9 +27,12 @@ use crate::{ReferenceContact, ReferenceSettings, modes_of_steps};
 
 /// Roll `plan` out in rapier in `world`, open loop (`controller: None`) or
 /// closed loop; the result in the verifier's [`Trajectory`] form (states and
-/// realised modes at every step, at the plan step's resolution: judge it
-/// with [`rapier_judging`]; no LCP or P-matrix figures), the applied torques
-/// saturated at the world's `max_torque_n_m`.
+/// realised modes at every recorded step, at the plan step's resolution:
+/// judge it with [`rapier_judging`]; `modes` are the unmerged `raw_modes`,
+/// every change of rapier's label however short; no LCP or P-matrix
+/// figures), the applied torques saturated at the world's `max_torque_n_m`.
+/// Its `substeps` count plan steps (rapier's own solver substeps are
+/// [`ReferenceSettings::substeps`]).
 pub fn rapier_execute(
     plan: &Plan,
     world: &World,
@@ -63,12 +66,12 @@ pub fn rapier_execute(
         for contact in &contacts {
             traj.max_penetration_m = traj.max_penetration_m.max(-contact.gap_m);
         }
-        step_contacts.push(contacts);
         traj.substeps += 1;
         if !q.iter().chain(&qd).chain(&th).chain(&thd).all(|v| v.is_finite()) {
             traj.non_finite_at_s = Some(k as f64 * dt);
             break;
         }
+        step_contacts.push(contacts);
         traj.states.push(State {
             object: q,
             object_velocity: qd,

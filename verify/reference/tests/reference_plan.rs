@@ -180,14 +180,13 @@ fn an_open_loop_execution_in_the_plans_own_world_is_the_open_loop_replay() {
     let modes = wholearm_reference::rapier_modes(&replayed, &plan.links_per_finger());
     assert!(!modes.is_empty());
     assert_eq!(executed.raw_modes, modes);
-    // Judged at the plan step's resolution, the execution has a mode verdict
-    // over the whole task.
-    let outcome = judge_world(&plan, &world, &executed, &rapier_judging(&VerifySettings::default()));
+    // Judged at the plan step's resolution, the execution's mode verdict is
+    // the verdict of rapier's modes over the whole task.
+    let settings = rapier_judging(&VerifySettings::default());
+    assert_eq!(settings.substeps, 1);
+    let outcome = judge_world(&plan, &world, &executed, &settings);
     let verdict = outcome.report.modes.expect("rapier's modes are judged");
-    assert!(
-        (0.0..=1.0).contains(&verdict.mode_agreement),
-        "{}",
-        verdict.mode_agreement
-    );
+    let expected = wholearm_verify::mode_verdict::mode_verdict(&plan, &modes, plan.dt_s, &settings.modes);
+    assert_eq!(verdict, expected);
     assert_eq!(modes.last().unwrap().t1_s, plan.tau.len() as f64 * plan.dt_s);
 }
