@@ -1275,13 +1275,7 @@ mod tests {
     /// dynamic one, on full-rank and rank-deficient matrices.
     #[test]
     fn fixed_size_pseudo_inverse_step_matches_dynamic() {
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::centred_uniform(0x2545_f491_4f6c_dd1d);
         for case in 0..2000 {
             let k = 3 + case % 2;
             let mut j = DMatrix::from_fn(k, 4, |_, _| next());

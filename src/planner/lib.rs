@@ -74,3 +74,5 @@ pub mod trajectory;
 
 #[cfg(test)]
 mod fast_paths;
+#[cfg(test)]
+mod test_rng;

@@ -47,7 +47,7 @@ pub struct PMatrixReport {
 pub fn pmatrix_test(A: &DMatrix<f64>) -> PMatrixReport {
     let n = A.nrows();
     assert_eq!(n, A.ncols(), "pmatrix_test: A is {n}×{}, not square", A.ncols());
-    if A.iter().any(|x| !x.is_finite()) {
+    if A.as_slice().iter().any(|x| !x.is_finite()) {
         return PMatrixReport {
             is_p: false,
             min_minor: f64::NAN,
@@ -61,7 +61,7 @@ pub fn pmatrix_test(A: &DMatrix<f64>) -> PMatrixReport {
             min_scaled_minor: f64::INFINITY,
         };
     }
-    let s = A.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    let s = A.as_slice().iter().fold(0.0_f64, |m, x| m.max(x.abs()));
     if s == 0.0 {
         return PMatrixReport {
             is_p: false,
@@ -69,11 +69,10 @@ pub fn pmatrix_test(A: &DMatrix<f64>) -> PMatrixReport {
             min_scaled_minor: 0.0,
         };
     }
-    let scaled = A / s;
     let minima = if n <= EXHAUSTIVE_MAX_N {
-        minima_exhaustive(&scaled, s)
+        minima_exhaustive(&scaled_on_stack(A, s), n, s)
     } else {
-        minima_recursive(scaled, s)
+        minima_recursive(A / s, s)
     };
     PMatrixReport {
         is_p: minima.scaled > PMATRIX_TOL,
@@ -105,23 +104,62 @@ impl Minima {
     }
 }
 
-/// Determinant of the principal submatrix of `a` (n×n) on the indices of
-/// the bit mask `alpha`, by Gaussian elimination with partial pivoting.
-/// Returns the determinant and the order `|α|`. `N` (≥ n) sizes the
-/// scratch on the stack; the arithmetic does not depend on it.
-fn principal_minor<const N: usize>(a: &DMatrix<f64>, alpha: usize) -> (f64, usize) {
-    let mut idx = [0usize; N];
-    let mut k = 0;
-    for (i, slot) in (0..a.nrows()).filter(|i| alpha >> i & 1 == 1).zip(0..) {
-        idx[slot] = i;
-        k += 1;
-    }
-    let mut m = [[0.0_f64; N]; N];
-    for r in 0..k {
-        for c in 0..k {
-            m[r][c] = a[(idx[r], idx[c])];
+/// `A / s` (n×n, n ≤ [`EXHAUSTIVE_MAX_N`]) on the stack, row by row:
+/// entry `(i, j)` is `A[(i, j)] / s`, as nalgebra's `A / s` computes it.
+type Scaled = [[f64; EXHAUSTIVE_MAX_N]; EXHAUSTIVE_MAX_N];
+
+/// `A / s` into a [`Scaled`] (`A` n×n, n ≤ [`EXHAUSTIVE_MAX_N`]).
+fn scaled_on_stack(A: &DMatrix<f64>, s: f64) -> Scaled {
+    let mut a = [[0.0; EXHAUSTIVE_MAX_N]; EXHAUSTIVE_MAX_N];
+    for (i, row) in a[..A.nrows()].iter_mut().enumerate() {
+        for (j, x) in row[..A.ncols()].iter_mut().enumerate() {
+            *x = A[(i, j)] / s;
         }
     }
+    a
+}
+
+/// Determinant of the principal submatrix of `a` (n×n) on the indices of
+/// the bit mask `alpha`, by Gaussian elimination with partial pivoting
+/// ([`det_by_elimination`]). Returns the determinant and the order `|α|`.
+/// The orders of the paper's modes (k ≤ 4) are compiled for their size, so
+/// their loops unroll; the arithmetic is the same at every size (test
+/// `sized_minors_match_the_general_elimination`).
+fn principal_minor(a: &Scaled, alpha: usize) -> (f64, usize) {
+    // The set bits of α, lowest first.
+    let (mut idx, mut k, mut rest) = ([0usize; EXHAUSTIVE_MAX_N], 0, alpha);
+    while rest != 0 {
+        idx[k] = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        k += 1;
+    }
+    let idx = &idx[..k];
+    let det = match k {
+        1 => det_by_elimination(principal_submatrix::<1>(a, idx), 1),
+        2 => det_by_elimination(principal_submatrix::<2>(a, idx), 2),
+        3 => det_by_elimination(principal_submatrix::<3>(a, idx), 3),
+        4 => det_by_elimination(principal_submatrix::<4>(a, idx), 4),
+        _ => det_by_elimination(principal_submatrix::<EXHAUSTIVE_MAX_N>(a, idx), k),
+    };
+    (det, k)
+}
+
+/// The rows and columns `idx` of `a` (`idx.len() ≤ N`) in the top-left of
+/// an `N × N` array.
+fn principal_submatrix<const N: usize>(a: &Scaled, idx: &[usize]) -> [[f64; N]; N] {
+    let mut m = [[0.0_f64; N]; N];
+    for (row, &r) in m.iter_mut().zip(idx) {
+        for (x, &c) in row.iter_mut().zip(idx) {
+            *x = a[r][c];
+        }
+    }
+    m
+}
+
+/// Determinant of the `k × k` top-left block of `m` (`k ≤ N`) by Gaussian
+/// elimination with partial pivoting (backward stable); 0 at the first
+/// zero pivot. `N` sizes the array; the arithmetic does not depend on it.
+fn det_by_elimination<const N: usize>(mut m: [[f64; N]; N], k: usize) -> f64 {
     let mut det = 1.0;
     for col in 0..k {
         let mut pivot_row = col;
@@ -131,7 +169,7 @@ fn principal_minor<const N: usize>(a: &DMatrix<f64>, alpha: usize) -> (f64, usiz
             }
         }
         if m[pivot_row][col] == 0.0 {
-            return (0.0, k);
+            return 0.0;
         }
         if pivot_row != col {
             m.swap(pivot_row, col);
@@ -148,26 +186,22 @@ fn principal_minor<const N: usize>(a: &DMatrix<f64>, alpha: usize) -> (f64, usiz
             }
         }
     }
-    (det, k)
+    det
 }
 
-/// Largest `A` whose minors [`principal_minor`] computes on a 4×4 scratch.
-const SMALL_N: usize = 4;
-
-/// The minima over all `2ⁿ − 1` principal minors of `a = A / s`.
-fn minima_exhaustive(a: &DMatrix<f64>, s: f64) -> Minima {
-    // Scratch of the size needed (the paper's modes have n ≤ 4).
-    let minor = if a.nrows() <= SMALL_N {
-        principal_minor::<SMALL_N>
-    } else {
-        principal_minor::<EXHAUSTIVE_MAX_N>
-    };
-    (1..1usize << a.nrows())
+/// The minima over all `2ⁿ − 1` principal minors of `a = A / s` (n×n).
+fn minima_exhaustive(a: &Scaled, n: usize, s: f64) -> Minima {
+    // sᵏ for each order k, as `s.powi(k)` gives it.
+    let mut s_pow = [0.0; EXHAUSTIVE_MAX_N + 1];
+    for (k, p) in s_pow.iter_mut().enumerate().take(n + 1) {
+        *p = s.powi(k as i32);
+    }
+    (1..1usize << n)
         .map(|alpha| {
-            let (minor, order) = minor(a, alpha);
+            let (minor, order) = principal_minor(a, alpha);
             Minima {
                 scaled: minor,
-                raw: minor * s.powi(order as i32),
+                raw: minor * s_pow[order],
             }
         })
         .fold(Minima::NONE, Minima::min)
@@ -227,6 +261,30 @@ mod tests {
         a[(1, 2)] = f64::NAN;
         let r = pmatrix_test(&a);
         assert!(!r.is_p && r.min_minor.is_nan());
+    }
+
+    /// The minors compiled for their order give the same bits as the
+    /// elimination sized for the largest order, on random matrices with
+    /// ties, zeros and sign changes.
+    #[test]
+    fn sized_minors_match_the_general_elimination() {
+        let mut next = crate::test_rng::centred_uniform(0x9e37_79b9_7f4a_7c15);
+        for case in 0..400 {
+            let n = 1 + case % 6;
+            let A = DMatrix::from_fn(n, n, |i, j| match (case / 6 % 4, i, j) {
+                (1, _, 0) => 0.0,
+                (2, 0, _) => 0.25,
+                _ => next(),
+            });
+            let a = scaled_on_stack(&A, 1.0);
+            for alpha in 1..1usize << n {
+                let idx: Vec<usize> = (0..n).filter(|i| alpha >> i & 1 == 1).collect();
+                let general = det_by_elimination(principal_submatrix::<EXHAUSTIVE_MAX_N>(&a, &idx), idx.len());
+                let (sized, order) = principal_minor(&a, alpha);
+                assert_eq!(order, idx.len());
+                assert_eq!(sized.to_bits(), general.to_bits(), "case {case}, alpha {alpha:b}");
+            }
+        }
     }
 
     #[test]
