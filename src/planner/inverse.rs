@@ -324,7 +324,7 @@ pub const OPEN_GAP: f64 = 1e-9;
 const INHERITED_SLIP_MAX: f64 = 1e-5;
 /// Relative singular-value cut-off of the pseudo-inverse `J_A⁺` of (33).
 const PINV_TOL: f64 = 1e-12;
-/// Gram–Schmidt in [`min_norm_solve`] gives up (and the SVD decides) when a
+/// Gram–Schmidt in [`min_norm_solve_in`] gives up (and the SVD decides) when a
 /// row of `J_A` keeps less than this fraction of its norm after removing
 /// its components along the earlier rows.
 const GRAM_SCHMIDT_DEPENDENCE: f64 = 1e-8;
@@ -414,9 +414,10 @@ pub fn joint_accelerations_fast(
 }
 
 /// (33) as `θ̈ = v + J_A⁺ (rhs − J_A v)` with `v = −c θ̇` (the same
-/// solution), the least-norm step by [`min_norm_solve`]; on the stack, each
-/// sum taken in the order nalgebra's products use. `None` when the sizes
-/// exceed the stack buffers or a row of `J_A` is nearly dependent.
+/// solution), the least-norm step by [`min_norm_solve_in`]; on the stack,
+/// each sum taken in the order nalgebra's products use. `None` when the
+/// sizes exceed the stack buffers, `J_A` has more rows than columns or a
+/// row of `J_A` is nearly dependent.
 fn joint_accelerations_gram_schmidt(
     settings: &PlannerSettings,
     g: &GraspMatrices,
@@ -424,17 +425,39 @@ fn joint_accelerations_gram_schmidt(
     q_ddot: [f64; 3],
     theta_dot: &[f64],
 ) -> Option<Vec<f64>> {
+    let step = (settings, g, gap_reference, q_ddot, theta_dot);
+    // The paper hand's shapes compiled for their size (the loops unroll),
+    // others in the smallest stack buffers that fit: the same arithmetic.
+    match g.J_A.shape() {
+        (2, 4) => gram_schmidt_step::<2, 4>(step, 2, 4),
+        (3, 4) => gram_schmidt_step::<3, 4>(step, 3, 4),
+        (4, 4) => gram_schmidt_step::<4, 4>(step, 4, 4),
+        (k, n) if k > n => None,
+        (k, n) if n <= 4 => gram_schmidt_step::<4, 4>(step, k, n),
+        (k, n) if n <= 8 => gram_schmidt_step::<8, 8>(step, k, n),
+        (k, n) if k <= MN_ROWS && n <= MN_COLS => gram_schmidt_step::<MN_ROWS, MN_COLS>(step, k, n),
+        _ => None,
+    }
+}
+
+/// The arguments of [`joint_accelerations_gram_schmidt`].
+type StepInputs<'a> = (&'a PlannerSettings, &'a GraspMatrices, &'a [f64], [f64; 3], &'a [f64]);
+
+/// [`joint_accelerations_gram_schmidt`] for `J_A` of `k ≤ R` rows and
+/// `k ≤ n ≤ C` columns, in buffers of those sizes.
+#[inline(always)]
+fn gram_schmidt_step<const R: usize, const C: usize>(
+    (settings, g, gap_reference, q_ddot, theta_dot): StepInputs,
+    k: usize,
+    n: usize,
+) -> Option<Vec<f64>> {
     let w = settings.stabilisation_omega;
     let damping = -settings.nullspace_damping;
-    let (k, n) = g.J_A.shape();
-    if k > MN_ROWS || n > MN_COLS {
-        return None;
-    }
-    let mut v = [0.0; MN_COLS];
-    for (vj, &td) in v.iter_mut().zip(theta_dot) {
+    let mut v = [0.0; C];
+    for (vj, &td) in v[..n].iter_mut().zip(theta_dot) {
         *vj = td * damping;
     }
-    let mut r = [0.0; MN_ROWS];
+    let mut r = [0.0; R];
     for (i, ri) in r[..k].iter_mut().enumerate() {
         let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + gap_reference[i];
         let mut gq = g.G_A[(0, i)] * q_ddot[0];
@@ -450,7 +473,10 @@ fn joint_accelerations_gram_schmidt(
         }
         *ri = rhs - jv;
     }
-    let x = min_norm_solve(&g.J_A, &r[..k])?;
+    let mut x = [0.0; C];
+    if !min_norm_solve_in::<R, C>(&g.J_A, k, n, &r[..k], &mut x) {
+        return None;
+    }
     Some(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b).collect())
 }
 
@@ -480,38 +506,27 @@ macro_rules! pseudo_inverse_step_fixed {
 pseudo_inverse_step_fixed!(pseudo_inverse_step_3x4, 3, 4);
 pseudo_inverse_step_fixed!(pseudo_inverse_step_4x4, 4, 4);
 
-/// Largest number of rows [`min_norm_solve`] handles on the stack.
+/// Largest number of rows [`min_norm_solve_in`] handles on the stack.
 const MN_ROWS: usize = 16;
-/// Largest number of columns [`min_norm_solve`] handles on the stack.
+/// Largest number of columns [`min_norm_solve_in`] handles on the stack.
 const MN_COLS: usize = 32;
 
-/// The least-norm solution `x = J⁺ b` of `J x = b` for a `k × n` matrix `J`
-/// (`b` length k) of full row rank, by classical Gram–Schmidt applied twice
-/// to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`). `None` when a row is
-/// within a relative [`GRAM_SCHMIDT_DEPENDENCE`] of the span of the earlier
-/// ones (then the caller uses the SVD), or the sizes exceed the stack buffers.
-fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
-    let (k, n) = J.shape();
-    if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {
-        return None;
-    }
-    // The smallest stack buffers that fit (the same arithmetic either way).
-    let mut x = [0.0; MN_COLS];
-    let solved = if n <= 4 {
-        min_norm_solve_in::<4, 4>(J, b, &mut x)
-    } else if n <= 8 {
-        min_norm_solve_in::<8, 8>(J, b, &mut x)
-    } else {
-        min_norm_solve_in::<MN_ROWS, MN_COLS>(J, b, &mut x)
-    };
-    solved.then_some(x)
-}
-
-/// [`min_norm_solve`] with buffers for `k ≤ R` rows and `n ≤ C` columns,
-/// into `x` (length ≥ n); false where it returns `None`.
+/// The least-norm solution `x = J⁺ b` of `J x = b` for the `k × n` matrix
+/// `J` (`k ≤ n`, `b` length k) of full row rank, by classical Gram–Schmidt
+/// applied twice to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`), into `x`
+/// (length ≥ n), in buffers for `k ≤ R` rows and `n ≤ C` columns. False
+/// when a row is within a relative [`GRAM_SCHMIDT_DEPENDENCE`] of the span
+/// of the earlier ones (then the caller uses the SVD) or the solution is
+/// not finite.
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
-fn min_norm_solve_in<const R: usize, const C: usize>(J: &DMatrix<f64>, b: &[f64], x: &mut [f64]) -> bool {
-    let (k, n) = J.shape();
+#[inline(always)]
+fn min_norm_solve_in<const R: usize, const C: usize>(
+    J: &DMatrix<f64>,
+    k: usize,
+    n: usize,
+    b: &[f64],
+    x: &mut [f64],
+) -> bool {
     let mut q = [[0.0; C]; R];
     let mut l = [[0.0; R]; R];
     for i in 0..k {
