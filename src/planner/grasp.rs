@@ -138,33 +138,34 @@ fn fill_grasp_matrices<J: JacobianRow>(
 ) {
     let k = mode.k();
     let n = kin.first().map_or(0, |c| c.j_n.as_slice().len());
-    let zero_matrix = |m: &mut DMatrix<f64>, r: usize, c: usize| {
-        if m.shape() == (r, c) {
-            m.as_mut_slice().fill(0.0);
-        } else {
+    // Every entry of `G_A`, `J_A`, `bias`, `velocity` (and, with `force`,
+    // of `G_Aμ`, `J_Aμ`) is written below, one column or row per force
+    // component; only the gaps of tangential rows stay as they are, zero.
+    let sized_matrix = |m: &mut DMatrix<f64>, r: usize, c: usize| {
+        if m.shape() != (r, c) {
             *m = DMatrix::zeros(r, c);
         }
     };
-    let zero_vector = |v: &mut DVector<f64>| {
-        if v.len() == k {
-            v.as_mut_slice().fill(0.0);
-        } else {
+    let sized_vector = |v: &mut DVector<f64>| {
+        if v.len() != k {
             *v = DVector::zeros(k);
         }
     };
-    zero_matrix(&mut g.G_A, 3, k);
-    zero_matrix(&mut g.J_A, k, n);
+    sized_matrix(&mut g.G_A, 3, k);
+    sized_matrix(&mut g.J_A, k, n);
     if force.is_some() {
-        zero_matrix(&mut g.G_Amu, 3, k);
-        zero_matrix(&mut g.J_Amu, k, n);
+        sized_matrix(&mut g.G_Amu, 3, k);
+        sized_matrix(&mut g.J_Amu, k, n);
     }
-    zero_vector(&mut g.bias);
-    zero_vector(&mut g.velocity);
-    zero_vector(&mut g.gap);
+    sized_vector(&mut g.bias);
+    sized_vector(&mut g.velocity);
+    sized_vector(&mut g.gap);
+    g.gap.as_mut_slice().fill(0.0);
     g.is_normal.clear();
     // Column-major storage: `G` entry (i, c) at `3c + i`, `J` entry (r, j) at `jk + r`.
     let (G_A, G_Amu) = (g.G_A.as_mut_slice(), g.G_Amu.as_mut_slice());
     let (J_A, J_Amu) = (g.J_A.as_mut_slice(), g.J_Amu.as_mut_slice());
+    let (bias, velocity, gap) = (g.bias.as_mut_slice(), g.velocity.as_mut_slice(), g.gap.as_mut_slice());
     let set_row = |m: &mut [f64], row: usize, v: &J| {
         for (j, &x) in v.as_slice().iter().enumerate() {
             m[j * k + row] = x;
@@ -174,9 +175,9 @@ fn fill_grasp_matrices<J: JacobianRow>(
     for (i, (c, kc)) in mode.contacts.iter().zip(kin).enumerate() {
         G_A[3 * row..3 * row + 3].copy_from_slice(kc.g_n.as_slice());
         set_row(J_A, row, &kc.j_n);
-        g.bias[row] = kc.bias_n;
-        g.velocity[row] = kc.v_n;
-        g.gap[row] = kc.gap;
+        bias[row] = kc.bias_n;
+        velocity[row] = kc.v_n;
+        gap[row] = kc.gap;
         g.is_normal.push(true);
         match (c.kind, force) {
             (ContactKind::Rolling, _) => {
@@ -189,8 +190,8 @@ fn fill_grasp_matrices<J: JacobianRow>(
                 row += 1;
                 G_A[3 * row..3 * row + 3].copy_from_slice(kc.g_t.as_slice());
                 set_row(J_A, row, &kc.j_t);
-                g.bias[row] = kc.bias_t;
-                g.velocity[row] = kc.v_t;
+                bias[row] = kc.bias_t;
+                velocity[row] = kc.v_t;
                 g.is_normal.push(false);
             }
             (ContactKind::Sliding, None) => {}
@@ -383,23 +384,40 @@ pub fn a_matrix_into(model: &Model, g: &GraspMatrices, Ma_inv: &DMatrix<f64>, a:
         *a = a_matrix(model, g, Ma_inv);
         return;
     }
-    let mo_inv = |i: usize, j: usize| if i == j { d[i] } else { 0.0 };
     if a.shape() != (k, k) {
         *a = DMatrix::zeros(k, k);
     }
+    // The paper hand's shapes compiled for their size (the loops unroll),
+    // others with the row `J_A Ma⁻¹` on the stack or the heap: the same sums.
+    match (k, n) {
+        (2, 4) => a_matrix_entries(d, g, Ma_inv, a, 2, &mut [0.0; 4]),
+        (3, 4) => a_matrix_entries(d, g, Ma_inv, a, 3, &mut [0.0; 4]),
+        (4, 4) => a_matrix_entries(d, g, Ma_inv, a, 4, &mut [0.0; 4]),
+        _ if n <= A_MATRIX_STACK => a_matrix_entries(d, g, Ma_inv, a, k, &mut [0.0; A_MATRIX_STACK][..n]),
+        _ => a_matrix_entries(d, g, Ma_inv, a, k, &mut vec![0.0; n]),
+    }
+}
+
+/// The entries of [`a_matrix_into`] for `k` rows and `n = z.len()` joints
+/// (`a` already k × k; `d` the diagonal of `Mo⁻¹`; `z` scratch for a row
+/// of `J_A Ma⁻¹`).
+#[inline(always)]
+fn a_matrix_entries(
+    d: [f64; 3],
+    g: &GraspMatrices,
+    Ma_inv: &DMatrix<f64>,
+    a: &mut DMatrix<f64>,
+    k: usize,
+    z: &mut [f64],
+) {
+    let n = z.len();
+    let mo_inv = |i: usize, j: usize| if i == j { d[i] } else { 0.0 };
     // Column-major storage: `G` (3 × k) entry (i, c) at `3c + i`, `J` (k × n)
     // entry (r, j) at `jk + r`, `Ma⁻¹` (n × n) entry (j, c) at `cn + j`.
     let (G_A, G_Amu) = (g.G_A.as_slice(), g.G_Amu.as_slice());
     let (J_A, J_Amu, Mi) = (g.J_A.as_slice(), g.J_Amu.as_slice(), Ma_inv.as_slice());
     let out = a.as_mut_slice();
     let mut x = [0.0; 3];
-    let (mut z_stack, mut z_heap) = ([0.0; A_MATRIX_STACK], Vec::new());
-    let z: &mut [f64] = if n <= z_stack.len() {
-        &mut z_stack[..n]
-    } else {
-        z_heap.resize(n, 0.0);
-        &mut z_heap
-    };
     for i in 0..k {
         let gi = &G_A[3 * i..3 * i + 3];
         for (c, xc) in x.iter_mut().enumerate() {
