@@ -398,8 +398,22 @@ pub fn joint_accelerations_fast(
     q_ddot: [f64; 3],
     theta_dot: &[f64],
 ) -> Result<Vec<f64>, Failure> {
-    if let Some(x) = joint_accelerations_gram_schmidt(settings, g, gap_reference, q_ddot, theta_dot) {
-        return Ok(x);
+    let mut theta_ddot = Vec::new();
+    joint_accelerations_fast_into(settings, g, gap_reference, q_ddot, theta_dot, &mut theta_ddot)?;
+    Ok(theta_ddot)
+}
+
+/// [`joint_accelerations_fast`] into `theta_ddot` (its buffer reused).
+pub fn joint_accelerations_fast_into(
+    settings: &PlannerSettings,
+    g: &GraspMatrices,
+    gap_reference: &[f64],
+    q_ddot: [f64; 3],
+    theta_dot: &[f64],
+    theta_ddot: &mut Vec<f64>,
+) -> Result<(), Failure> {
+    if joint_accelerations_gram_schmidt((settings, g, gap_reference, q_ddot, theta_dot), theta_ddot) {
+        return Ok(());
     }
     let rhs = stabilised_rhs(settings, g, gap_reference, q_ddot);
     let v = nullspace_motion(settings, theta_dot);
@@ -408,39 +422,34 @@ pub fn joint_accelerations_fast(
         (4, 4) => pseudo_inverse_step_4x4(&g.J_A, &rhs, &v),
         _ => pseudo_inverse_step(&g.J_A, &rhs, &v),
     };
-    x.ok_or(Failure::NonFinite {
+    *theta_ddot = x.ok_or(Failure::NonFinite {
         stage: "pseudo-inverse",
-    })
+    })?;
+    Ok(())
 }
 
 /// (33) as `θ̈ = v + J_A⁺ (rhs − J_A v)` with `v = −c θ̇` (the same
-/// solution), the least-norm step by [`min_norm_solve_in`]; on the stack,
-/// each sum taken in the order nalgebra's products use. `None` when the
-/// sizes exceed the stack buffers, `J_A` has more rows than columns or a
-/// row of `J_A` is nearly dependent.
-fn joint_accelerations_gram_schmidt(
-    settings: &PlannerSettings,
-    g: &GraspMatrices,
-    gap_reference: &[f64],
-    q_ddot: [f64; 3],
-    theta_dot: &[f64],
-) -> Option<Vec<f64>> {
-    let step = (settings, g, gap_reference, q_ddot, theta_dot);
+/// solution), the least-norm step by [`min_norm_solve_in`], into
+/// `theta_ddot`; on the stack, each sum taken in the order nalgebra's
+/// products use. False (`theta_ddot` untouched) when the sizes exceed the
+/// stack buffers, `J_A` has more rows than columns or a row of `J_A` is
+/// nearly dependent.
+fn joint_accelerations_gram_schmidt(step: StepInputs, theta_ddot: &mut Vec<f64>) -> bool {
     // The paper hand's shapes compiled for their size (the loops unroll),
     // others in the smallest stack buffers that fit: the same arithmetic.
-    match g.J_A.shape() {
-        (2, 4) => gram_schmidt_step::<2, 4>(step, 2, 4),
-        (3, 4) => gram_schmidt_step::<3, 4>(step, 3, 4),
-        (4, 4) => gram_schmidt_step::<4, 4>(step, 4, 4),
-        (k, n) if k > n => None,
-        (k, n) if n <= 4 => gram_schmidt_step::<4, 4>(step, k, n),
-        (k, n) if n <= 8 => gram_schmidt_step::<8, 8>(step, k, n),
-        (k, n) if k <= MN_ROWS && n <= MN_COLS => gram_schmidt_step::<MN_ROWS, MN_COLS>(step, k, n),
-        _ => None,
+    match step.1.J_A.shape() {
+        (2, 4) => gram_schmidt_step::<2, 4>(step, 2, 4, theta_ddot),
+        (3, 4) => gram_schmidt_step::<3, 4>(step, 3, 4, theta_ddot),
+        (4, 4) => gram_schmidt_step::<4, 4>(step, 4, 4, theta_ddot),
+        (k, n) if k > n => false,
+        (k, n) if n <= 4 => gram_schmidt_step::<4, 4>(step, k, n, theta_ddot),
+        (k, n) if n <= 8 => gram_schmidt_step::<8, 8>(step, k, n, theta_ddot),
+        (k, n) if k <= MN_ROWS && n <= MN_COLS => gram_schmidt_step::<MN_ROWS, MN_COLS>(step, k, n, theta_ddot),
+        _ => false,
     }
 }
 
-/// The arguments of [`joint_accelerations_gram_schmidt`].
+/// The inputs of [`joint_accelerations_fast`]: settings, `g`, gap references, `q̈`, `θ̇`.
 type StepInputs<'a> = (&'a PlannerSettings, &'a GraspMatrices, &'a [f64], [f64; 3], &'a [f64]);
 
 /// [`joint_accelerations_gram_schmidt`] for `J_A` of `k ≤ R` rows and
@@ -450,7 +459,8 @@ fn gram_schmidt_step<const R: usize, const C: usize>(
     (settings, g, gap_reference, q_ddot, theta_dot): StepInputs,
     k: usize,
     n: usize,
-) -> Option<Vec<f64>> {
+    theta_ddot: &mut Vec<f64>,
+) -> bool {
     let w = settings.stabilisation_omega;
     let damping = -settings.nullspace_damping;
     let mut v = [0.0; C];
@@ -475,9 +485,11 @@ fn gram_schmidt_step<const R: usize, const C: usize>(
     }
     let mut x = [0.0; C];
     if !min_norm_solve_in::<R, C>(&g.J_A, k, n, &r[..k], &mut x) {
-        return None;
+        return false;
     }
-    Some(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b).collect())
+    theta_ddot.clear();
+    theta_ddot.extend(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b));
+    true
 }
 
 /// `J⁺ rhs + (I − J⁺J) v` for a `k × n` matrix `J` by the SVD (`None` if
@@ -584,6 +596,9 @@ struct Workspace {
     ga: DVector<f64>,
     /// `A` of (21).
     a: DMatrix<f64>,
+    /// The joint accelerations (33) that predict the mid-step state
+    /// ([`InverseInstant::mid_step`]).
+    predicted: Vec<f64>,
 }
 
 impl Workspace {
@@ -596,6 +611,7 @@ impl Workspace {
             coriolis: DMatrix::zeros(0, 0),
             ga: DVector::zeros(0),
             a: DMatrix::zeros(0, 0),
+            predicted: Vec::new(),
         }
     }
 }
@@ -680,13 +696,22 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
     /// Stage 1: the frames of `s` (kept for the stages that follow) and the
     /// kinematics (15)–(20) of every mode contact, in the mode's order.
     pub fn contact_kinematics(&mut self, s: &HandObjectState) -> Vec<ContactKinematics<J>> {
+        let mut kin = Vec::with_capacity(self.links.len());
+        self.contact_kinematics_into(s, &mut kin);
+        kin
+    }
+
+    /// [`InverseInstant::contact_kinematics`] into `kin` (its buffer reused).
+    pub fn contact_kinematics_into(&mut self, s: &HandObjectState, kin: &mut Vec<ContactKinematics<J>>) {
         let (model, fr) = (self.model, &mut self.ws.frames);
         model.update_frames(fr, s.q, s.q_dot, &s.theta, &s.theta_dot);
-        self.links
-            .iter()
-            .zip(self.sides)
-            .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot))
-            .collect()
+        kin.clear();
+        kin.extend(
+            self.links
+                .iter()
+                .zip(self.sides)
+                .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot)),
+        );
     }
 
     /// Stage 2: the geometry check ([`check_geometry_at`]) of the state whose
@@ -707,14 +732,28 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         theta_dot: &[f64],
         gap_reference: &[f64],
     ) -> Result<Vec<f64>, Failure> {
+        let mut theta_ddot = Vec::new();
+        self.joint_accelerations_into(kin, q_ddot, theta_dot, gap_reference, &mut theta_ddot)?;
+        Ok(theta_ddot)
+    }
+
+    /// [`InverseInstant::joint_accelerations`] into `theta_ddot` (its buffer reused).
+    pub fn joint_accelerations_into(
+        &mut self,
+        kin: &[ContactKinematics<J>],
+        q_ddot: [f64; 3],
+        theta_dot: &[f64],
+        gap_reference: &[f64],
+        theta_ddot: &mut Vec<f64>,
+    ) -> Result<(), Failure> {
         constraint_matrices_into(&mut self.ws.g, self.mode, kin);
-        let theta_ddot = joint_accelerations_fast(self.settings, &self.ws.g, gap_reference, q_ddot, theta_dot)?;
+        joint_accelerations_fast_into(self.settings, &self.ws.g, gap_reference, q_ddot, theta_dot, theta_ddot)?;
         if theta_ddot.iter().any(|x| !x.is_finite()) {
             return Err(Failure::NonFinite {
                 stage: "joint accelerations (33)",
             });
         }
-        Ok(theta_ddot)
+        Ok(())
     }
 
     /// Stages 1 and 3 over a step of `dt` from state `s` (kinematics
@@ -738,8 +777,11 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         reference: &mut [f64],
     ) -> Result<MidStep<J>, Failure> {
         fill(reference, 0.0);
-        let predicted = self.joint_accelerations(start_kin, q_ddot, &s.theta_dot, reference)?;
+        // The prediction's θ̈ in the workspace's buffer.
+        let mut predicted = std::mem::take(&mut self.ws.predicted);
+        self.joint_accelerations_into(start_kin, q_ddot, &s.theta_dot, reference, &mut predicted)?;
         let mid = integrate(s, q_ddot, &predicted, 0.5 * dt);
+        self.ws.predicted = predicted;
         let kin = self.contact_kinematics(&mid);
         fill(reference, 0.5 * dt);
         let theta_ddot = self.joint_accelerations(&kin, q_ddot, &mid.theta_dot, reference)?;
@@ -1083,17 +1125,19 @@ fn kinematic_pass<J: JacobianRow>(
     start: &HandObjectState,
 ) -> Result<(Vec<KinematicStep<J>>, HandObjectState), TimedFailure> {
     let dt = problem.settings.dt_s;
-    // The start's kinematics give the gap references and serve the first step.
-    let start_kin = solver.contact_kinematics(start);
+    // The start's kinematics give the gap references and serve the first
+    // step; each later step's start fills the same buffer.
+    let mut start_kin = solver.contact_kinematics(start);
     let steering = GapSteering::new(problem, &start_kin);
-    let mut start_kin = Some(start_kin);
     let mut reference = vec![0.0; problem.mode.k()];
     let mut state = start.clone();
     let mut steps = Vec::with_capacity(problem.k1 - problem.k0);
     for k in problem.k0..problem.k1 {
         let t = problem.time(k);
         let fail = |failure| TimedFailure { t, failure };
-        let start_kin = start_kin.take().unwrap_or_else(|| solver.contact_kinematics(&state));
+        if k > problem.k0 {
+            solver.contact_kinematics_into(&state, &mut start_kin);
+        }
         solver.check_geometry(&start_kin, &state.theta).map_err(fail)?;
         let q_ddot = problem.object_acceleration(k, &state);
         let MidStep {
@@ -1121,9 +1165,9 @@ fn kinematic_pass<J: JacobianRow>(
         });
         state = next;
     }
-    let end_kin = solver.contact_kinematics(&state);
+    solver.contact_kinematics_into(&state, &mut start_kin);
     solver
-        .check_geometry(&end_kin, &state.theta)
+        .check_geometry(&start_kin, &state.theta)
         .map_err(|failure| TimedFailure {
             t: problem.time(problem.k1),
             failure,
