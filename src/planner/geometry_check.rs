@@ -163,32 +163,42 @@ fn check_link_clear_of_palm(model: &Model, fr: &Frames, l: LinkRef) -> Result<()
 
 /// Every pair of links clear of each other (thickened by their radii);
 /// jointed neighbours instead must not fold onto each other ([`folded`]).
+/// Pairs in the order of [`Model::links`] (each link with the links after
+/// it), finger by finger and link by link.
 fn check_links_clear_of_each_other(model: &Model, fr: &Frames, theta: &[f64]) -> Result<(), Failure> {
-    for (i, la) in model.links().enumerate() {
-        for lb in model.links().skip(i + 1) {
-            if la.finger == lb.finger && lb.link == la.link + 1 {
-                if folded(theta[model.joint_index(lb)]) {
-                    return Err(Failure::Penetration {
-                        a: Body::Link(la),
-                        b: Body::Link(lb),
-                        depth: 0.0,
-                    });
-                }
-                continue;
-            }
+    let fingers = &model.fingers;
+    for (fa, finger_a) in fingers.iter().enumerate() {
+        for (ia, link_a) in finger_a.links.iter().enumerate() {
+            let la = LinkRef { finger: fa, link: ia };
             let (a0, a1) = link_segment_at(model, fr, la);
-            let (b0, b1) = link_segment_at(model, fr, lb);
-            let (ra, rb) = (model.link(la).radius, model.link(lb).radius);
-            if boxes_apart(a0, a1, b0, b1, ra + rb) {
-                continue;
-            }
-            let d = segment_distance(a0, a1, b0, b1) - ra - rb;
-            if d <= 0.0 {
-                return Err(Failure::Penetration {
-                    a: Body::Link(la),
-                    b: Body::Link(lb),
-                    depth: -d,
-                });
+            for (fb, finger_b) in fingers.iter().enumerate().skip(fa) {
+                let first = if fb == fa { ia + 1 } else { 0 };
+                for (ib, link_b) in finger_b.links.iter().enumerate().skip(first) {
+                    let lb = LinkRef { finger: fb, link: ib };
+                    if fb == fa && ib == ia + 1 {
+                        if folded(theta[finger_b.offset + ib]) {
+                            return Err(Failure::Penetration {
+                                a: Body::Link(la),
+                                b: Body::Link(lb),
+                                depth: 0.0,
+                            });
+                        }
+                        continue;
+                    }
+                    let (b0, b1) = link_segment_at(model, fr, lb);
+                    let (ra, rb) = (link_a.radius, link_b.radius);
+                    if boxes_apart(a0, a1, b0, b1, ra + rb) {
+                        continue;
+                    }
+                    let d = segment_distance(a0, a1, b0, b1) - ra - rb;
+                    if d <= 0.0 {
+                        return Err(Failure::Penetration {
+                            a: Body::Link(la),
+                            b: Body::Link(lb),
+                            depth: -d,
+                        });
+                    }
+                }
             }
         }
     }
