@@ -229,9 +229,11 @@ impl Model {
     /// Recompute `fr` for `(q, q̇, θ, θ̇)` in place (its buffers are reused).
     /// `θ`, `θ̇` have length nθ.
     pub fn update_frames(&self, fr: &mut Frames, q: [f64; 3], q_dot: [f64; 3], theta: &[f64], theta_dot: &[f64]) {
-        fr.p.clear();
-        fr.e.clear();
-        fr.tip.clear();
+        // Sized once (nθ entries, overwritten below; a no-op when reused).
+        let zero = V2::<Dual>::cst([0.0, 0.0]);
+        for v in [&mut fr.p, &mut fr.e, &mut fr.tip] {
+            v.resize(self.n_joints, zero);
+        }
         // The operations of `finger_points` / `link_frame`, once per link.
         for f in &self.fingers {
             let mut p = V2::<Dual>::cst(f.base);
@@ -240,10 +242,10 @@ impl Model {
                 let j = f.offset + k;
                 alpha = alpha + Dual::new(theta[j], theta_dot[j]);
                 let e = V2::unit(alpha);
-                fr.p.push(p);
-                fr.e.push(e);
+                fr.p[j] = p;
+                fr.e[j] = e;
                 p = p + e.scale(Dual::cst(link.length));
-                fr.tip.push(p);
+                fr.tip[j] = p;
             }
         }
         fr.q = std::array::from_fn(|i| Dual::new(q[i], q_dot[i]));
