@@ -324,7 +324,7 @@ pub const OPEN_GAP: f64 = 1e-9;
 const INHERITED_SLIP_MAX: f64 = 1e-5;
 /// Relative singular-value cut-off of the pseudo-inverse `J_A⁺` of (33).
 const PINV_TOL: f64 = 1e-12;
-/// Gram–Schmidt in [`min_norm_solve`] gives up (and the SVD decides) when a
+/// Gram–Schmidt in [`min_norm_solve_in`] gives up (and the SVD decides) when a
 /// row of `J_A` keeps less than this fraction of its norm after removing
 /// its components along the earlier rows.
 const GRAM_SCHMIDT_DEPENDENCE: f64 = 1e-8;
@@ -398,8 +398,22 @@ pub fn joint_accelerations_fast(
     q_ddot: [f64; 3],
     theta_dot: &[f64],
 ) -> Result<Vec<f64>, Failure> {
-    if let Some(x) = joint_accelerations_gram_schmidt(settings, g, gap_reference, q_ddot, theta_dot) {
-        return Ok(x);
+    let mut theta_ddot = Vec::new();
+    joint_accelerations_fast_into(settings, g, gap_reference, q_ddot, theta_dot, &mut theta_ddot)?;
+    Ok(theta_ddot)
+}
+
+/// [`joint_accelerations_fast`] into `theta_ddot` (its buffer reused).
+pub fn joint_accelerations_fast_into(
+    settings: &PlannerSettings,
+    g: &GraspMatrices,
+    gap_reference: &[f64],
+    q_ddot: [f64; 3],
+    theta_dot: &[f64],
+    theta_ddot: &mut Vec<f64>,
+) -> Result<(), Failure> {
+    if joint_accelerations_gram_schmidt((settings, g, gap_reference, q_ddot, theta_dot), theta_ddot) {
+        return Ok(());
     }
     let rhs = stabilised_rhs(settings, g, gap_reference, q_ddot);
     let v = nullspace_motion(settings, theta_dot);
@@ -408,33 +422,52 @@ pub fn joint_accelerations_fast(
         (4, 4) => pseudo_inverse_step_4x4(&g.J_A, &rhs, &v),
         _ => pseudo_inverse_step(&g.J_A, &rhs, &v),
     };
-    x.ok_or(Failure::NonFinite {
+    *theta_ddot = x.ok_or(Failure::NonFinite {
         stage: "pseudo-inverse",
-    })
+    })?;
+    Ok(())
 }
 
 /// (33) as `θ̈ = v + J_A⁺ (rhs − J_A v)` with `v = −c θ̇` (the same
-/// solution), the least-norm step by [`min_norm_solve`]; on the stack, each
-/// sum taken in the order nalgebra's products use. `None` when the sizes
-/// exceed the stack buffers or a row of `J_A` is nearly dependent.
-fn joint_accelerations_gram_schmidt(
-    settings: &PlannerSettings,
-    g: &GraspMatrices,
-    gap_reference: &[f64],
-    q_ddot: [f64; 3],
-    theta_dot: &[f64],
-) -> Option<Vec<f64>> {
+/// solution), the least-norm step by [`min_norm_solve_in`], into
+/// `theta_ddot`; on the stack, each sum taken in the order nalgebra's
+/// products use. False (`theta_ddot` untouched) when the sizes exceed the
+/// stack buffers, `J_A` has more rows than columns or a row of `J_A` is
+/// nearly dependent.
+fn joint_accelerations_gram_schmidt(step: StepInputs, theta_ddot: &mut Vec<f64>) -> bool {
+    // The paper hand's shapes compiled for their size (the loops unroll),
+    // others in the smallest stack buffers that fit: the same arithmetic.
+    match step.1.J_A.shape() {
+        (2, 4) => gram_schmidt_step::<2, 4>(step, 2, 4, theta_ddot),
+        (3, 4) => gram_schmidt_step::<3, 4>(step, 3, 4, theta_ddot),
+        (4, 4) => gram_schmidt_step::<4, 4>(step, 4, 4, theta_ddot),
+        (k, n) if k > n => false,
+        (k, n) if n <= 4 => gram_schmidt_step::<4, 4>(step, k, n, theta_ddot),
+        (k, n) if n <= 8 => gram_schmidt_step::<8, 8>(step, k, n, theta_ddot),
+        (k, n) if k <= MN_ROWS && n <= MN_COLS => gram_schmidt_step::<MN_ROWS, MN_COLS>(step, k, n, theta_ddot),
+        _ => false,
+    }
+}
+
+/// The inputs of [`joint_accelerations_fast`]: settings, `g`, gap references, `q̈`, `θ̇`.
+type StepInputs<'a> = (&'a PlannerSettings, &'a GraspMatrices, &'a [f64], [f64; 3], &'a [f64]);
+
+/// [`joint_accelerations_gram_schmidt`] for `J_A` of `k ≤ R` rows and
+/// `k ≤ n ≤ C` columns, in buffers of those sizes.
+#[inline(always)]
+fn gram_schmidt_step<const R: usize, const C: usize>(
+    (settings, g, gap_reference, q_ddot, theta_dot): StepInputs,
+    k: usize,
+    n: usize,
+    theta_ddot: &mut Vec<f64>,
+) -> bool {
     let w = settings.stabilisation_omega;
     let damping = -settings.nullspace_damping;
-    let (k, n) = g.J_A.shape();
-    if k > MN_ROWS || n > MN_COLS {
-        return None;
-    }
-    let mut v = [0.0; MN_COLS];
-    for (vj, &td) in v.iter_mut().zip(theta_dot) {
+    let mut v = [0.0; C];
+    for (vj, &td) in v[..n].iter_mut().zip(theta_dot) {
         *vj = td * damping;
     }
-    let mut r = [0.0; MN_ROWS];
+    let mut r = [0.0; R];
     for (i, ri) in r[..k].iter_mut().enumerate() {
         let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + gap_reference[i];
         let mut gq = g.G_A[(0, i)] * q_ddot[0];
@@ -450,8 +483,13 @@ fn joint_accelerations_gram_schmidt(
         }
         *ri = rhs - jv;
     }
-    let x = min_norm_solve(&g.J_A, &r[..k])?;
-    Some(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b).collect())
+    let mut x = [0.0; C];
+    if !min_norm_solve_in::<R, C>(&g.J_A, k, n, &r[..k], &mut x) {
+        return false;
+    }
+    theta_ddot.clear();
+    theta_ddot.extend(v[..n].iter().zip(&x[..n]).map(|(a, b)| a + b));
+    true
 }
 
 /// `J⁺ rhs + (I − J⁺J) v` for a `k × n` matrix `J` by the SVD (`None` if
@@ -480,38 +518,27 @@ macro_rules! pseudo_inverse_step_fixed {
 pseudo_inverse_step_fixed!(pseudo_inverse_step_3x4, 3, 4);
 pseudo_inverse_step_fixed!(pseudo_inverse_step_4x4, 4, 4);
 
-/// Largest number of rows [`min_norm_solve`] handles on the stack.
+/// Largest number of rows [`min_norm_solve_in`] handles on the stack.
 const MN_ROWS: usize = 16;
-/// Largest number of columns [`min_norm_solve`] handles on the stack.
+/// Largest number of columns [`min_norm_solve_in`] handles on the stack.
 const MN_COLS: usize = 32;
 
-/// The least-norm solution `x = J⁺ b` of `J x = b` for a `k × n` matrix `J`
-/// (`b` length k) of full row rank, by classical Gram–Schmidt applied twice
-/// to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`). `None` when a row is
-/// within a relative [`GRAM_SCHMIDT_DEPENDENCE`] of the span of the earlier
-/// ones (then the caller uses the SVD), or the sizes exceed the stack buffers.
-fn min_norm_solve(J: &DMatrix<f64>, b: &[f64]) -> Option<[f64; MN_COLS]> {
-    let (k, n) = J.shape();
-    if k > MN_ROWS || n > MN_COLS || k > n || b.len() != k {
-        return None;
-    }
-    // The smallest stack buffers that fit (the same arithmetic either way).
-    let mut x = [0.0; MN_COLS];
-    let solved = if n <= 4 {
-        min_norm_solve_in::<4, 4>(J, b, &mut x)
-    } else if n <= 8 {
-        min_norm_solve_in::<8, 8>(J, b, &mut x)
-    } else {
-        min_norm_solve_in::<MN_ROWS, MN_COLS>(J, b, &mut x)
-    };
-    solved.then_some(x)
-}
-
-/// [`min_norm_solve`] with buffers for `k ≤ R` rows and `n ≤ C` columns,
-/// into `x` (length ≥ n); false where it returns `None`.
+/// The least-norm solution `x = J⁺ b` of `J x = b` for the `k × n` matrix
+/// `J` (`k ≤ n`, `b` length k) of full row rank, by classical Gram–Schmidt
+/// applied twice to the rows of `J` (`J = L Qᵀ`, `x = Q L⁻¹ b`), into `x`
+/// (length ≥ n), in buffers for `k ≤ R` rows and `n ≤ C` columns. False
+/// when a row is within a relative [`GRAM_SCHMIDT_DEPENDENCE`] of the span
+/// of the earlier ones (then the caller uses the SVD) or the solution is
+/// not finite.
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN fails too.
-fn min_norm_solve_in<const R: usize, const C: usize>(J: &DMatrix<f64>, b: &[f64], x: &mut [f64]) -> bool {
-    let (k, n) = J.shape();
+#[inline(always)]
+fn min_norm_solve_in<const R: usize, const C: usize>(
+    J: &DMatrix<f64>,
+    k: usize,
+    n: usize,
+    b: &[f64],
+    x: &mut [f64],
+) -> bool {
     let mut q = [[0.0; C]; R];
     let mut l = [[0.0; R]; R];
     for i in 0..k {
@@ -569,6 +596,9 @@ struct Workspace {
     ga: DVector<f64>,
     /// `A` of (21).
     a: DMatrix<f64>,
+    /// The joint accelerations (33) that predict the mid-step state
+    /// ([`InverseInstant::mid_step`]).
+    predicted: Vec<f64>,
 }
 
 impl Workspace {
@@ -581,6 +611,7 @@ impl Workspace {
             coriolis: DMatrix::zeros(0, 0),
             ga: DVector::zeros(0),
             a: DMatrix::zeros(0, 0),
+            predicted: Vec::new(),
         }
     }
 }
@@ -665,13 +696,22 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
     /// Stage 1: the frames of `s` (kept for the stages that follow) and the
     /// kinematics (15)–(20) of every mode contact, in the mode's order.
     pub fn contact_kinematics(&mut self, s: &HandObjectState) -> Vec<ContactKinematics<J>> {
+        let mut kin = Vec::with_capacity(self.links.len());
+        self.contact_kinematics_into(s, &mut kin);
+        kin
+    }
+
+    /// [`InverseInstant::contact_kinematics`] into `kin` (its buffer reused).
+    pub fn contact_kinematics_into(&mut self, s: &HandObjectState, kin: &mut Vec<ContactKinematics<J>>) {
         let (model, fr) = (self.model, &mut self.ws.frames);
         model.update_frames(fr, s.q, s.q_dot, &s.theta, &s.theta_dot);
-        self.links
-            .iter()
-            .zip(self.sides)
-            .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot))
-            .collect()
+        kin.clear();
+        kin.extend(
+            self.links
+                .iter()
+                .zip(self.sides)
+                .map(|(&l, &side)| contact_kinematics_at(model, fr, l, side, s.q_dot, &s.theta_dot)),
+        );
     }
 
     /// Stage 2: the geometry check ([`check_geometry_at`]) of the state whose
@@ -692,14 +732,28 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         theta_dot: &[f64],
         gap_reference: &[f64],
     ) -> Result<Vec<f64>, Failure> {
+        let mut theta_ddot = Vec::new();
+        self.joint_accelerations_into(kin, q_ddot, theta_dot, gap_reference, &mut theta_ddot)?;
+        Ok(theta_ddot)
+    }
+
+    /// [`InverseInstant::joint_accelerations`] into `theta_ddot` (its buffer reused).
+    pub fn joint_accelerations_into(
+        &mut self,
+        kin: &[ContactKinematics<J>],
+        q_ddot: [f64; 3],
+        theta_dot: &[f64],
+        gap_reference: &[f64],
+        theta_ddot: &mut Vec<f64>,
+    ) -> Result<(), Failure> {
         constraint_matrices_into(&mut self.ws.g, self.mode, kin);
-        let theta_ddot = joint_accelerations_fast(self.settings, &self.ws.g, gap_reference, q_ddot, theta_dot)?;
+        joint_accelerations_fast_into(self.settings, &self.ws.g, gap_reference, q_ddot, theta_dot, theta_ddot)?;
         if theta_ddot.iter().any(|x| !x.is_finite()) {
             return Err(Failure::NonFinite {
                 stage: "joint accelerations (33)",
             });
         }
-        Ok(theta_ddot)
+        Ok(())
     }
 
     /// Stages 1 and 3 over a step of `dt` from state `s` (kinematics
@@ -723,8 +777,11 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         reference: &mut [f64],
     ) -> Result<MidStep<J>, Failure> {
         fill(reference, 0.0);
-        let predicted = self.joint_accelerations(start_kin, q_ddot, &s.theta_dot, reference)?;
+        // The prediction's θ̈ in the workspace's buffer.
+        let mut predicted = std::mem::take(&mut self.ws.predicted);
+        self.joint_accelerations_into(start_kin, q_ddot, &s.theta_dot, reference, &mut predicted)?;
         let mid = integrate(s, q_ddot, &predicted, 0.5 * dt);
+        self.ws.predicted = predicted;
         let kin = self.contact_kinematics(&mid);
         fill(reference, 0.5 * dt);
         let theta_ddot = self.joint_accelerations(&kin, q_ddot, &mid.theta_dot, reference)?;
@@ -1068,17 +1125,19 @@ fn kinematic_pass<J: JacobianRow>(
     start: &HandObjectState,
 ) -> Result<(Vec<KinematicStep<J>>, HandObjectState), TimedFailure> {
     let dt = problem.settings.dt_s;
-    // The start's kinematics give the gap references and serve the first step.
-    let start_kin = solver.contact_kinematics(start);
+    // The start's kinematics give the gap references and serve the first
+    // step; each later step's start fills the same buffer.
+    let mut start_kin = solver.contact_kinematics(start);
     let steering = GapSteering::new(problem, &start_kin);
-    let mut start_kin = Some(start_kin);
     let mut reference = vec![0.0; problem.mode.k()];
     let mut state = start.clone();
     let mut steps = Vec::with_capacity(problem.k1 - problem.k0);
     for k in problem.k0..problem.k1 {
         let t = problem.time(k);
         let fail = |failure| TimedFailure { t, failure };
-        let start_kin = start_kin.take().unwrap_or_else(|| solver.contact_kinematics(&state));
+        if k > problem.k0 {
+            solver.contact_kinematics_into(&state, &mut start_kin);
+        }
         solver.check_geometry(&start_kin, &state.theta).map_err(fail)?;
         let q_ddot = problem.object_acceleration(k, &state);
         let MidStep {
@@ -1106,9 +1165,9 @@ fn kinematic_pass<J: JacobianRow>(
         });
         state = next;
     }
-    let end_kin = solver.contact_kinematics(&state);
+    solver.contact_kinematics_into(&state, &mut start_kin);
     solver
-        .check_geometry(&end_kin, &state.theta)
+        .check_geometry(&start_kin, &state.theta)
         .map_err(|failure| TimedFailure {
             t: problem.time(problem.k1),
             failure,
@@ -1275,13 +1334,7 @@ mod tests {
     /// dynamic one, on full-rank and rank-deficient matrices.
     #[test]
     fn fixed_size_pseudo_inverse_step_matches_dynamic() {
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::centred_uniform(0x2545_f491_4f6c_dd1d);
         for case in 0..2000 {
             let k = 3 + case % 2;
             let mut j = DMatrix::from_fn(k, 4, |_, _| next());
