@@ -246,7 +246,9 @@ pub struct ExecutionSummary {
     pub worst_trajectory_deviation_m: f64,
     /// Failure against each parameter, largest |correlation| first.
     pub failure_correlation: Vec<ParameterCorrelation>,
-    /// Up to five failed samples: index and the first failure line.
+    /// Up to five failed samples: index and the first failure that decides
+    /// (not the mode verdict, which success does not require; "the object
+    /// was dropped" when only the drop does).
     pub example_failures: Vec<(usize, String)>,
 }
 
@@ -338,10 +340,13 @@ pub fn summarise(worlds: &[World], outcomes: &[WorldOutcome]) -> ExecutionSummar
             .filter(|(o, _)| !o.success)
             .take(5)
             .map(|(o, w)| {
+                // Success does not require the mode verdict: the first
+                // failure that decides it, else the drop.
                 let why = o
                     .report
                     .failures
-                    .first()
+                    .iter()
+                    .find(|f| !f.is_mode())
                     .map_or_else(|| "the object was dropped".to_string(), |f| f.to_string());
                 (w.index, why)
             })

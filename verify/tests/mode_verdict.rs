@@ -3,7 +3,10 @@
 //! links closed all the way) passes; edited to claim a contact that never
 //! closes, or to leave out one that is closed, it fails naming the contact.
 //! Torque limits below the plan's peak saturate, are reported, and the plan
-//! misses; limits above it change nothing but the saturation record.
+//! misses; limits above it change nothing but the saturation record. A
+//! Monte Carlo world failed only by the drop says so.
+
+mod common;
 
 use wholearm_formats::mode::ModeLabel;
 use wholearm_formats::plan::{Plan, scenario_digest};
@@ -162,4 +165,44 @@ fn limits_above_the_peak_change_nothing_but_the_record() {
         serde_json::to_value(&free).unwrap().get("saturation").is_none(),
         "absent without limits"
     );
+}
+
+#[test]
+fn a_dropped_worlds_example_failure_is_the_drop_not_its_modes() {
+    // Success in a world does not require the mode verdict, so a world that
+    // failed with only mode failures in its report failed by the drop: the
+    // Monte Carlo's example names that, and otherwise the first failure that
+    // decides (the checks come before the mode verdict).
+    use wholearm_verify::monte_carlo::{WorldOutcome, summarise};
+    use wholearm_verify::world_sampling::nominal_world;
+    let (sc, state, tau, _) = common::disk_hold();
+    let plan = common::constant_plan(&sc, &state, &tau);
+    let world = nominal_world(&plan);
+    let mut report = verify_plan(&plan, &VerifySettings::default());
+    let mode = VerifyFailure::ModeDisagreement {
+        mode_agreement: 0.5,
+        min_agreement: 0.99,
+    };
+    report.failures = vec![mode.clone()];
+    let dropped = WorldOutcome {
+        success: false,
+        dropped: true,
+        report: report.clone(),
+    };
+    let s = summarise(std::slice::from_ref(&world), std::slice::from_ref(&dropped));
+    assert_eq!(s.example_failures, vec![(0, "the object was dropped".to_string())]);
+    let goal = VerifyFailure::GoalNotReached {
+        position_error_m: 0.01,
+        position_tolerance_m: 0.002,
+        angle_error_deg: 0.0,
+        angle_tolerance_deg: 0.5,
+    };
+    report.failures = vec![mode, goal.clone()];
+    let missed = WorldOutcome {
+        success: false,
+        dropped: false,
+        report,
+    };
+    let s = summarise(std::slice::from_ref(&world), std::slice::from_ref(&missed));
+    assert_eq!(s.example_failures, vec![(0, goal.to_string())]);
 }
