@@ -225,8 +225,21 @@ fn summary_line(name: &str, s: &ExecutionSummary) -> String {
             )
         })
         .unwrap_or_default();
+    let modes = s
+        .modes
+        .as_ref()
+        .map(|m| {
+            format!(
+                "; modes (reported, not judged): agreement median {:.2} %, worst {:.2} %, {} of {} with a contact beyond the window",
+                100.0 * m.median_mode_agreement,
+                100.0 * m.worst_mode_agreement,
+                m.beyond_window,
+                m.judged
+            )
+        })
+        .unwrap_or_default();
     format!(
-        "{name}: success {:.3} (95 % interval [{:.3}, {:.3}]), {} drops; final error worst {:.3e} m / {:.3} deg, median {:.3e} m / {:.3} deg{top}",
+        "{name}: success {:.3} (95 % interval [{:.3}, {:.3}]), {} drops; final error worst {:.3e} m / {:.3} deg, median {:.3e} m / {:.3} deg{top}{modes}",
         s.success_rate,
         s.success_interval_95[0],
         s.success_interval_95[1],

@@ -26,6 +26,7 @@ use wholearm_formats::scenario::Uncertainty;
 
 use crate::contact::{ContactBody, all_bodies, gap};
 use crate::forward::StateRef;
+use crate::mode_verdict::ModeVerdict;
 use crate::verifier::{Trajectory, VerifyFailure, VerifyReport, VerifySettings, judge, rollout_with_state_feedback};
 use crate::world::Model;
 use crate::world_sampling::{World, sample_world};
@@ -244,12 +245,54 @@ pub struct ExecutionSummary {
     pub median_final_angle_error_deg: f64,
     /// Largest deviation from the planned trajectory, m.
     pub worst_trajectory_deviation_m: f64,
+    /// The executions' mode verdicts (reported, not required for success):
+    /// median and smallest `mode_agreement` and the executions with an
+    /// unplanned or lost contact beyond the window; absent when no
+    /// execution recorded its modes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modes: Option<ModesSummary>,
     /// Failure against each parameter, largest |correlation| first.
     pub failure_correlation: Vec<ParameterCorrelation>,
     /// Up to five failed samples: index and the first failure that decides
     /// (not the mode verdict, which success does not require; "the object
     /// was dropped" when only the drop does).
     pub example_failures: Vec<(usize, String)>,
+}
+
+/// The mode verdicts of a set of executions ([`ExecutionSummary::modes`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModesSummary {
+    /// Median `mode_agreement` over the executions with a mode verdict.
+    pub median_mode_agreement: f64,
+    /// Smallest `mode_agreement`.
+    pub worst_mode_agreement: f64,
+    /// Executions with an unplanned or a lost contact beyond the window.
+    pub beyond_window: usize,
+    /// Executions with a mode verdict.
+    pub judged: usize,
+}
+
+impl ModesSummary {
+    /// Over the mode verdicts of `outcomes` (`None` if none has one).
+    fn of(outcomes: &[WorldOutcome]) -> Option<Self> {
+        let verdicts: Vec<&ModeVerdict> = outcomes.iter().filter_map(|o| o.report.modes.as_ref()).collect();
+        if verdicts.is_empty() {
+            return None;
+        }
+        let agreement: Vec<f64> = verdicts.iter().map(|m| m.mode_agreement).collect();
+        let beyond = |m: &&&ModeVerdict| {
+            m.unplanned_contacts
+                .iter()
+                .chain(&m.lost_contacts)
+                .any(|i| i.beyond_window)
+        };
+        Some(ModesSummary {
+            median_mode_agreement: median(agreement.clone()),
+            worst_mode_agreement: agreement.iter().fold(f64::INFINITY, |a, &b| a.min(b)),
+            beyond_window: verdicts.iter().filter(beyond).count(),
+            judged: verdicts.len(),
+        })
+    }
 }
 
 /// The Monte Carlo verdict (the `monte_carlo` object of `verify --json`).
@@ -333,6 +376,7 @@ pub fn summarise(worlds: &[World], outcomes: &[WorldOutcome]) -> ExecutionSummar
         worst_trajectory_deviation_m: outcomes
             .iter()
             .fold(0.0f64, |m, o| m.max(o.report.max_object_deviation_m)),
+        modes: ModesSummary::of(outcomes),
         failure_correlation,
         example_failures: outcomes
             .iter()

@@ -191,6 +191,20 @@ fn a_dropped_worlds_example_failure_is_the_drop_not_its_modes() {
     };
     let s = summarise(std::slice::from_ref(&world), std::slice::from_ref(&dropped));
     assert_eq!(s.example_failures, vec![(0, "the object was dropped".to_string())]);
+    // The summary of the executions' mode verdicts (here one, the held
+    // disk's, which agrees throughout).
+    let verdict = report.modes.clone().expect("the verifier records modes");
+    let modes = s.modes.expect("a mode summary");
+    assert_eq!(
+        (modes.judged, modes.median_mode_agreement, modes.worst_mode_agreement),
+        (1, verdict.mode_agreement, verdict.mode_agreement)
+    );
+    let beyond = verdict
+        .unplanned_contacts
+        .iter()
+        .chain(&verdict.lost_contacts)
+        .any(|i| i.beyond_window);
+    assert_eq!(modes.beyond_window, usize::from(beyond));
     let goal = VerifyFailure::GoalNotReached {
         position_error_m: 0.01,
         position_tolerance_m: 0.002,
