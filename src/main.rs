@@ -763,7 +763,7 @@ fn cmd_verify(args: &VerifyArgs) -> Result<ExitCode, BadInput> {
             match &r.closed_loop {
                 Ok(l) => {
                     out!("{}", robust_cli::world_line(name, &l.report, l.dropped));
-                    if let Some(m) = robust_cli::modes_line("rapier closed loop", &l.report) {
+                    if let Some(m) = verify_report::modes_line("rapier closed loop", &l.report) {
                         out!("{m}");
                     }
                 }

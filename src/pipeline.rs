@@ -8,9 +8,9 @@ use wholearm_formats::plan::Plan;
 use wholearm_formats::scenario::{FieldError, Scenario};
 use wholearm_planner::controller::ControllerGains;
 use wholearm_planner::pipeline::{self as planner_pipeline, PlanFailure, plan_scenario};
-use wholearm_reference::closed_loop::{rapier_execute, rapier_judging};
+use wholearm_reference::closed_loop::rapier_closed_loop_in;
 use wholearm_reference::{ComparisonReport, ReferenceSettings, compare};
-use wholearm_verify::monte_carlo::{WorldOutcome, judge_world};
+use wholearm_verify::monte_carlo::WorldOutcome;
 use wholearm_verify::world_sampling::nominal_world;
 use wholearm_verify::{VerifyReport, VerifySettings, verify_plan};
 
@@ -130,10 +130,8 @@ pub fn rapier_reference(plan: &Plan, settings: &VerifySettings) -> RapierReferen
     let rapier = ReferenceSettings::default();
     let comparison = compare(plan, settings, &rapier);
     let closed_loop = crate::robust::planner_controller(plan, ControllerGains::default()).map(|factory| {
-        let world = nominal_world(plan);
         let mut controller = factory();
-        let traj = rapier_execute(plan, &world, Some(controller.as_mut()), &rapier);
-        judge_world(plan, &world, &traj, &rapier_judging(settings))
+        rapier_closed_loop_in(plan, &nominal_world(plan), controller.as_mut(), settings, &rapier)
     });
     RapierReference {
         comparison,

@@ -9,7 +9,7 @@ use std::time::Instant;
 use wholearm_formats::scenario::Uncertainty;
 use wholearm_planner::controller::ControllerGains;
 use wholearm_reference::ReferenceSettings;
-use wholearm_reference::closed_loop::{rapier_closed_loop, rapier_execute, rapier_judging};
+use wholearm_reference::closed_loop::{rapier_closed_loop, rapier_closed_loop_in};
 use wholearm_verify::monte_carlo::{
     ExecutionSummary, MONTE_CARLO_SUBSTEPS, MonteCarloReport, execute, judge_world, monte_carlo,
 };
@@ -98,10 +98,15 @@ pub fn cmd_verify_robust(
         ];
         if args.reference.is_some() {
             let mut controller = factory();
-            let traj = rapier_execute(&plan, &world, Some(controller.as_mut()), &ReferenceSettings::default());
-            let rapier = judge_world(&plan, &world, &traj, &rapier_judging(settings));
+            let rapier = rapier_closed_loop_in(
+                &plan,
+                &world,
+                controller.as_mut(),
+                settings,
+                &ReferenceSettings::default(),
+            );
             lines.push(world_line("rapier closed loop", &rapier.report, rapier.dropped));
-            lines.extend(modes_line("rapier closed loop", &rapier.report));
+            lines.extend(crate::verify_report::modes_line("rapier closed loop", &rapier.report));
             value["world"]["rapier_closed_loop"] = serde_json::to_value(&rapier).expect("reports serialise");
         }
         lines.extend([format!(
@@ -180,37 +185,6 @@ pub fn world_line(name: &str, r: &VerifyReport, dropped: bool) -> String {
         r.max_object_angle_deviation_deg,
         first.map(|f| format!("; {f}")).unwrap_or_default()
     )
-}
-
-/// The mode verdict of an execution judged by [`judge_world`] (reported,
-/// not required): its agreement and the intervals beyond the window.
-pub fn modes_line(name: &str, r: &VerifyReport) -> Option<String> {
-    let m = r.modes.as_ref()?;
-    let beyond: Vec<String> = [("unplanned", &m.unplanned_contacts), ("lost", &m.lost_contacts)]
-        .into_iter()
-        .flat_map(|(what, list)| {
-            list.iter().filter(|i| i.beyond_window).map(move |i| {
-                format!(
-                    "{what} {} {:.3}–{:.3} s ({:.1} ms)",
-                    i.body,
-                    i.t0_s,
-                    i.t1_s,
-                    1e3 * i.duration_s
-                )
-            })
-        })
-        .collect();
-    Some(format!(
-        "{name} modes (reported, not judged): agreement {:.2} %, {} unplanned and {} lost contact intervals{}",
-        100.0 * m.mode_agreement,
-        m.unplanned_contacts.len(),
-        m.lost_contacts.len(),
-        if beyond.is_empty() {
-            String::new()
-        } else {
-            format!("; beyond the window: {}", beyond.join(", "))
-        }
-    ))
 }
 
 fn summary_line(name: &str, s: &ExecutionSummary) -> String {

@@ -30,6 +30,38 @@ pub fn print_modes(modes: &ModeVerdict) {
     modes.lost_contacts.iter().for_each(|i| line("lost     ", i));
 }
 
+/// One line on the mode verdict of an execution judged as the Monte Carlo
+/// judges its worlds (reported, not required): its agreement, the interval
+/// counts and the intervals beyond the window.
+pub fn modes_line(name: &str, r: &VerifyReport) -> Option<String> {
+    let m = r.modes.as_ref()?;
+    let beyond: Vec<String> = [("unplanned", &m.unplanned_contacts), ("lost", &m.lost_contacts)]
+        .into_iter()
+        .flat_map(|(what, list)| {
+            list.iter().filter(|i| i.beyond_window).map(move |i| {
+                format!(
+                    "{what} {} {:.3}–{:.3} s ({:.1} ms)",
+                    i.body,
+                    i.t0_s,
+                    i.t1_s,
+                    1e3 * i.duration_s
+                )
+            })
+        })
+        .collect();
+    Some(format!(
+        "{name} modes (reported, not judged): agreement {:.2} %, {} unplanned and {} lost contact intervals{}",
+        100.0 * m.mode_agreement,
+        m.unplanned_contacts.len(),
+        m.lost_contacts.len(),
+        if beyond.is_empty() {
+            String::new()
+        } else {
+            format!("; beyond the window: {}", beyond.join(", "))
+        }
+    ))
+}
+
 /// One line per torque-limited joint: the limit, the peak commanded ratio and
 /// the saturated fraction (nothing without limits).
 pub fn print_saturation(saturation: &[JointSaturation]) {

@@ -109,12 +109,15 @@ impl ModeVerdict {
     /// `mode_agreement` reaches [`ModeVerdictSettings::min_agreement`] and no
     /// interval is beyond the window.
     pub fn passed(&self, settings: &ModeVerdictSettings) -> bool {
-        self.mode_agreement >= settings.min_agreement
-            && self
-                .unplanned_contacts
-                .iter()
-                .chain(&self.lost_contacts)
-                .all(|i| !i.beyond_window)
+        self.mode_agreement >= settings.min_agreement && !self.any_beyond_window()
+    }
+
+    /// An unplanned or a lost contact interval is beyond the window.
+    pub fn any_beyond_window(&self) -> bool {
+        self.unplanned_contacts
+            .iter()
+            .chain(&self.lost_contacts)
+            .any(|i| i.beyond_window)
     }
 }
 

@@ -280,16 +280,10 @@ impl ModesSummary {
             return None;
         }
         let agreement: Vec<f64> = verdicts.iter().map(|m| m.mode_agreement).collect();
-        let beyond = |m: &&&ModeVerdict| {
-            m.unplanned_contacts
-                .iter()
-                .chain(&m.lost_contacts)
-                .any(|i| i.beyond_window)
-        };
         Some(ModesSummary {
             median_mode_agreement: median(agreement.clone()),
             worst_mode_agreement: agreement.iter().fold(f64::INFINITY, |a, &b| a.min(b)),
-            beyond_window: verdicts.iter().filter(beyond).count(),
+            beyond_window: verdicts.iter().filter(|m| m.any_beyond_window()).count(),
             judged: verdicts.len(),
         })
     }

@@ -17,7 +17,9 @@
 use rayon::prelude::*;
 use wholearm_formats::control::Controller;
 use wholearm_formats::plan::{Plan, State};
-use wholearm_verify::monte_carlo::{Actuator, ControllerFactory, ExecutionSummary, judge_world, summarise};
+use wholearm_verify::monte_carlo::{
+    Actuator, ControllerFactory, ExecutionSummary, WorldOutcome, judge_world, summarise,
+};
 use wholearm_verify::saturation::TorqueLimits;
 use wholearm_verify::verifier::{Trajectory, VerifySettings};
 use wholearm_verify::world_sampling::World;
@@ -95,6 +97,20 @@ pub fn rapier_judging(verify: &VerifySettings) -> VerifySettings {
     }
 }
 
+/// One closed-loop execution of `plan` in rapier in `world` with
+/// `controller`, judged as the verifier judges its own executions
+/// ([`judge_world`] with [`rapier_judging`]).
+pub fn rapier_closed_loop_in(
+    plan: &Plan,
+    world: &World,
+    controller: &mut dyn Controller,
+    verify: &VerifySettings,
+    settings: &ReferenceSettings,
+) -> WorldOutcome {
+    let traj = rapier_execute(plan, world, Some(controller), settings);
+    judge_world(plan, world, &traj, &rapier_judging(verify))
+}
+
 /// The closed loop (a fresh controller per world) in rapier over `worlds`,
 /// judged as the verifier judges its own executions; in parallel, in the
 /// order of `worlds`.
@@ -109,8 +125,7 @@ pub fn rapier_closed_loop(
         .par_iter()
         .map(|w| {
             let mut c = controller();
-            let traj = rapier_execute(plan, w, Some(c.as_mut()), settings);
-            judge_world(plan, w, &traj, &rapier_judging(verify))
+            rapier_closed_loop_in(plan, w, c.as_mut(), verify, settings)
         })
         .collect();
     summarise(worlds, &outcomes)
