@@ -80,6 +80,15 @@ fn monte_carlo_json_is_deterministic_at_any_thread_count() {
         ] {
             assert!(mc[mode][key].is_number(), "{mode}.{key} missing: {}", mc[mode]);
         }
+        // Every execution's mode verdict, summarised (reported, not judged).
+        let modes = &mc[mode]["modes"];
+        assert_eq!(modes["judged"], 6, "{mode}: {modes}");
+        let (median, worst) = (
+            modes["median_mode_agreement"].as_f64().unwrap(),
+            modes["worst_mode_agreement"].as_f64().unwrap(),
+        );
+        assert!(0.0 <= worst && worst <= median && median <= 1.0, "{mode}: {modes}");
+        assert!(modes["beyond_window"].as_u64().unwrap() <= 6);
     }
     // The nominal verdict is still the report's top level.
     assert!(v["passed"].is_boolean());
