@@ -39,6 +39,7 @@
 //! their own budgets, the continuous grasp move after them its own); 0
 //! turns refinement off. The refined cost is never above the search's.
 
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -54,7 +55,7 @@ use crate::inverse::{HandObjectState, KinematicRun, SegmentOutcome};
 use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
-use crate::sequence::{SegmentSpec, close_touch, finish_one, join_if_idle, kinematics_of, run_one};
+use crate::sequence::{SegmentSpec, close_touch, finish_one, kinematics_of, run_one};
 use crate::trajectory::NominalTrajectory;
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
@@ -177,13 +178,15 @@ pub fn evaluate(
 /// How [`TouchEnd::end`] brackets a touch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Bracket {
-    /// Bisection between the segment's start and the proposed end (or one
-    /// step before the next segment's end): about log₂ of the segment's
-    /// steps runs wherever the touch is.
+    /// The bracket between the segment's start and the proposed end (or
+    /// one step before the next segment's end), narrowed by interpolation
+    /// of the end gap, safeguarded by bisection ([`narrow_to_touch`]): at
+    /// most about 4·log₂ of the segment's steps runs wherever the touch is,
+    /// a few where the gap falls smoothly to it.
     Bisect,
     /// Galloping from the proposed end (steps 1, 2, 4, … down while
-    /// touched, up while not), then bisection: a few runs when the touch
-    /// moved little, as after a small move of the grasp.
+    /// touched, up while not), then narrowed the same way: a few runs when
+    /// the touch moved little, as after a small move of the grasp.
     Gallop,
 }
 
@@ -258,14 +261,19 @@ struct MemoKey {
 
 /// Whether a segment from a [`RunBase`] to an end step has touched its
 /// link by then ([`TouchEnd::end`]'s test, without the kinematic pass).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Probe {
-    /// Not touched, and the segment to that end is feasible.
-    Free,
-    /// Touched, but not admissible there.
-    Fail,
-    /// Touched within `touch_tolerance_m`, its kinematic pass feasible.
-    Touch,
+    /// Not touched, and the segment to that end is feasible; the end gap, m.
+    Free(f64),
+    /// Touched, but not admissible there; the end gap (m) when the
+    /// kinematic pass reached the end.
+    Fail(Option<f64>),
+    /// Touched within `touch_tolerance_m`, its kinematic pass feasible; the
+    /// end gap, m.
+    Touch(f64),
+    /// Not touched by the kinematic pass, which is all that was run; the end
+    /// gap, m.
+    KinematicsFree(f64),
 }
 
 /// Runs of one refinement by their inputs: candidates that share a start
@@ -512,132 +520,217 @@ impl TouchEnd<'_> {
         }
     }
 
-    /// The end step where the link touches the object: found by bisection
-    /// on whether the link has touched by then (the segment to that end
-    /// fails with a new contact of the link, or ends with it within
-    /// `touch_tolerance_m`), between the segment's first step and its
-    /// proposed end (or, when the link has not touched by the proposed end,
-    /// one step before the next segment's end). The end taken is the first
-    /// touched one; it must run feasibly with the link within the
-    /// tolerance. With [`Bracket::Gallop`] the bisection's bracket is first
+    /// The end step where the link touches the object: the first end step
+    /// by which the link has touched (the segment to that end fails with a
+    /// new contact of the link, or ends with it within `touch_tolerance_m`),
+    /// between the segment's first step and its proposed end (or, when the
+    /// link has not touched by the proposed end, one step before the next
+    /// segment's end). The kinematic passes alone bracket it and narrow the
+    /// bracket to adjacent steps (interpolating the end gap,
+    /// [`narrow_to_touch`]); the end before is then run in full, as a
+    /// failure there counts as touched ([`first_touch`]: the same end as
+    /// bisection with full runs whenever "touched by this end" changes once
+    /// in the bracket). The end taken must run feasibly with the link
+    /// within the tolerance. With [`Bracket::Gallop`] the bracket is first
     /// narrowed around the proposed end. A touched end needs only its
     /// kinematic pass to be told apart (the run is completed at the end
-    /// taken); an untouched one is run in full, as a failure there counts
-    /// as touched. Each end's test is kept in the memo, if any. Returns the
+    /// taken). Each end's test is kept in the memo, if any. Returns the
     /// end step and its kinematic pass (`None` when the end's test came
     /// from the memo), or `None` when the end taken is not admissible.
     fn end(&self) -> Option<(usize, Option<KinematicRun>)> {
         let (segs, j) = (self.segs, self.j);
         let s = &segs[j];
-        let pending = Mutex::new(None);
-        let touched = |k1: usize| self.touched(k1, None, &pending);
-        let (mut lo, mut hi, mut at_hi) = match self.bracket {
+        // End gaps seen: the start's (the end of a segment of no length) and
+        // each tested end's whose kinematic pass reached it.
+        let start_gap = link_object_distance(self.model, self.link, self.state.q, &self.state.theta);
+        let gaps = RefCell::new(vec![(s.k0, start_gap)]);
+        let test = |k1: usize, full: bool| {
+            let (r, gap) = self.touched(k1, full);
+            if let Some(g) = gap {
+                gaps.borrow_mut().push((k1, g));
+            }
+            r
+        };
+        let kinematics = |k1: usize| test(k1, false);
+        let bracket = match self.bracket {
             Bracket::Bisect => {
                 let (mut hi, limit) = (s.k1, segs[j + 1].k1 - 1);
-                let mut at_hi = self.touched(hi, Some(limit), &pending);
+                let mut at_hi = kinematics(hi);
                 if at_hi.is_err() {
                     hi = limit;
-                    at_hi = touched(hi);
+                    at_hi = kinematics(hi);
                 }
                 (s.k0, hi, at_hi.ok()?)
             }
-            Bracket::Gallop => gallop_to_touch(&touched, s.k0, s.k1, segs[j + 1].k1 - 1)?,
+            Bracket::Gallop => gallop_to_touch(&kinematics, s.k0, s.k1, segs[j + 1].k1 - 1)?,
         };
-        while hi > lo + 1 {
-            let mid = (lo + hi) / 2;
-            let ahead = (hi > mid + 1).then_some((mid + hi) / 2);
-            match self.touched(mid, ahead, &pending) {
-                Ok(r) => {
-                    hi = mid;
-                    at_hi = r;
-                }
-                Err(()) => lo = mid,
-            }
-        }
+        let tol = self.scenario.planner.touch_tolerance_m;
+        let (hi, at_hi) = first_touch(&kinematics, &|k1| test(k1, true), &gaps, tol, s.k0, bracket);
         Some((hi, at_hi?))
     }
 
     /// Whether the link has touched by end step `k1` ([`TouchEnd::end`]):
     /// `Ok(Some(kinematic pass, when at hand))` when touched, `Ok(None)`
     /// when touched but not admissible there, `Err` when not touched (and
-    /// feasible). The test comes from the memo or `pending` when there
-    /// ([`TouchEnd::test`] otherwise, testing `ahead` too when a thread is
-    /// idle), and goes into the memo.
-    fn touched(&self, k1: usize, ahead: Option<usize>, pending: &Pending) -> Result<Option<Option<KinematicRun>>, ()> {
-        let early = {
-            let mut p = pending.lock().expect("pending lock");
-            match p.take() {
-                Some((k, test)) if k == k1 => Some(test),
-                other => {
-                    *p = other;
-                    None
-                }
-            }
-        };
+    /// feasible); with the end gap when the kinematic pass reached the end.
+    /// Unless `full`, an end that the kinematic pass leaves untouched counts
+    /// as untouched without its full run. The test comes from the memo when
+    /// there ([`TouchEnd::test`] otherwise), and goes into the memo.
+    #[allow(clippy::type_complexity)]
+    fn touched(&self, k1: usize, full: bool) -> (Result<Option<Option<KinematicRun>>, ()>, Option<f64>) {
         let key = self.entries.map(|e| (e.base.clone(), k1, self.link));
         let hit = match (self.entries, &key) {
             (Some(e), Some(key)) => e.memo.probes.lock().expect("memo lock").get(key).copied(),
             _ => None,
-        };
-        let (probe, run) = match (hit, early) {
-            (Some(probe), _) => (probe, None),
-            (None, Some(test)) => test,
-            (None, None) => self.test(k1, ahead, pending),
+        }
+        .filter(|p| !(full && matches!(p, Probe::KinematicsFree(_))));
+        let (probe, run) = match hit {
+            Some(probe) => (probe, None),
+            None => self.test(k1, full),
         };
         if let (Some(e), Some(key), None) = (self.entries, key, hit) {
             e.memo.probes.lock().expect("memo lock").insert(key, probe);
         }
         match probe {
-            Probe::Free => Err(()),
-            Probe::Fail => Ok(None),
-            Probe::Touch => Ok(Some(run)),
+            Probe::Free(g) | Probe::KinematicsFree(g) => (Err(()), Some(g)),
+            Probe::Fail(Some(g)) if !full => (Err(()), Some(g)),
+            Probe::Fail(g) => (Ok(None), g),
+            Probe::Touch(g) => (Ok(Some(run)), Some(g)),
         }
     }
 
     /// The test of end step `k1`, with the kinematic pass when touched (the
     /// segment's run to that end, admissible or not, is only needed at the
-    /// end taken: it is completed there). While an untouched end is run in
-    /// full, an idle thread tests `ahead`, if any (the end the bisection
-    /// tests next when this one is untouched), into `pending`
-    /// ([`join_if_idle`]: only a thread that would wait otherwise does it,
-    /// and what it finds is what the test there gives, so the result does
-    /// not depend on the thread count).
-    fn test(&self, k1: usize, ahead: Option<usize>, pending: &Pending) -> (Probe, Option<KinematicRun>) {
+    /// end taken: it is completed there). Unless `full`, an end that the
+    /// kinematic pass leaves untouched is not run in full.
+    fn test(&self, k1: usize, full: bool) -> (Probe, Option<KinematicRun>) {
         let (model, scenario, nominal, state, link) = (self.model, self.scenario, self.nominal, self.state, self.link);
         let spec = self.spec(k1);
         match kinematics_of(model, scenario, nominal, &spec, state) {
-            Ok(run)
-                if link_object_distance(model, link, run.end.q, &run.end.theta)
-                    <= scenario.planner.touch_tolerance_m =>
-            {
-                (Probe::Touch, Some(run))
-            }
             Ok(run) => {
-                let full = || finish_one(model, scenario, nominal, &spec, state, run).is_ok();
-                let (feasible, next) = match ahead {
-                    Some(n) => join_if_idle(full, || (n, self.test(n, None, pending))),
-                    None => (full(), None),
-                };
-                if let Some(next) = next {
-                    *pending.lock().expect("pending lock") = Some(next);
-                }
-                if feasible {
-                    (Probe::Free, None)
+                let gap = link_object_distance(model, link, run.end.q, &run.end.theta);
+                if gap <= scenario.planner.touch_tolerance_m {
+                    (Probe::Touch(gap), Some(run))
+                } else if !full {
+                    (Probe::KinematicsFree(gap), None)
+                } else if finish_one(model, scenario, nominal, &spec, state, run).is_ok() {
+                    (Probe::Free(gap), None)
                 } else {
                     // Another failure before the end: the touch (if any) is
                     // earlier.
-                    (Probe::Fail, None)
+                    (Probe::Fail(Some(gap)), None)
                 }
             }
             // A touch of `link`, or another failure, before the end.
-            Err(_) => (Probe::Fail, None),
+            Err(_) => (Probe::Fail(None), None),
         }
     }
 }
 
-/// A test of one end step that an idle thread ran ahead of the bisection
-/// ([`TouchEnd::test`]).
-type Pending = Mutex<Option<(usize, (Probe, Option<KinematicRun>))>>;
+/// The next end step to test in the bracket `(lo, hi)` (`lo` untouched,
+/// `hi` touched, `hi > lo + 1`), from the end gaps seen (`(end, gap)`) and
+/// the bracket's width four steps before (`wide`): the first end at which
+/// the gap, interpolated through the gaps nearest the bracket, falls to
+/// `tol` (the latest untouched ends at or before `lo`, and `hi` when its
+/// gap is within `tol`: the touch is the gap's doing there). The
+/// interpolation is inverse quadratic through three such gaps (the end as a
+/// quadratic in the gap, as in Brent's method: the gap closes faster as the
+/// link nears the object), else linear through two. The middle when there
+/// are fewer, when the interpolation does not place the end in the bracket
+/// (`hi` touched for another reason than its gap), or when the bracket is
+/// still wider than half of `wide` (so the bracket at least halves every
+/// four steps, whatever the gaps do).
+fn next_end(gaps: &[(usize, f64)], tol: f64, lo: usize, hi: usize, wide: usize) -> usize {
+    let mid = (lo + hi) / 2;
+    if 2 * (hi - lo) > wide {
+        return mid;
+    }
+    let mut near: Vec<(f64, f64)> = Vec::with_capacity(3);
+    if let Some(&(_, g)) = gaps.iter().rev().find(|p| p.0 == hi && p.1 <= tol) {
+        near.push((hi as f64, g));
+    }
+    let mut below: Vec<(usize, f64)> = gaps.iter().copied().filter(|p| p.0 <= lo).collect();
+    below.sort_by_key(|p| std::cmp::Reverse(p.0));
+    below.dedup_by_key(|p| p.0);
+    near.extend(below.iter().take(3 - near.len()).map(|&(k, g)| (k as f64, g)));
+    // Only gaps that fall towards the touch (the link may first move away).
+    if let Some(rise) = near.windows(2).position(|w| w[0].1 >= w[1].1) {
+        near.truncate(rise + 1);
+    }
+    let x = match near[..] {
+        [(k0, g0), (k1, g1), (k2, g2)] => {
+            k0 * (tol - g1) * (tol - g2) / ((g0 - g1) * (g0 - g2))
+                + k1 * (tol - g0) * (tol - g2) / ((g1 - g0) * (g1 - g2))
+                + k2 * (tol - g0) * (tol - g1) / ((g2 - g0) * (g2 - g1))
+        }
+        [(k0, g0), (k1, g1)] => k0 + (tol - g0) * (k1 - k0) / (g1 - g0),
+        _ => return mid,
+    }
+    .ceil();
+    if !(x > lo as f64 && x <= hi as f64) {
+        return mid;
+    }
+    (x as usize).clamp(lo + 1, hi - 1)
+}
+
+/// Narrow the bracket `(lo, hi)` of the first touched end step (`lo`
+/// untouched, `hi` touched with outcome `at_hi`) to adjacent steps with
+/// `touched` (which records the end gaps it sees in `gaps`), testing the
+/// ends [`next_end`] gives. Returns `hi` and its outcome: the first touched
+/// end when "touched by this end" changes once in the bracket, as
+/// bisection finds it, in fewer tests where the end gap falls smoothly to
+/// the touch.
+fn narrow_to_touch<T>(
+    touched: &dyn Fn(usize) -> Result<Option<T>, ()>,
+    gaps: &RefCell<Vec<(usize, f64)>>,
+    tol: f64,
+    mut lo: usize,
+    mut hi: usize,
+    mut at_hi: Option<T>,
+) -> (usize, Option<T>) {
+    // The bracket's widths after the last four steps.
+    let mut widths = [usize::MAX, usize::MAX, usize::MAX, hi - lo];
+    while hi > lo + 1 {
+        let k = next_end(&gaps.borrow(), tol, lo, hi, widths[0]);
+        match touched(k) {
+            Ok(r) => {
+                hi = k;
+                at_hi = r;
+            }
+            Err(()) => lo = k,
+        }
+        widths = [widths[1], widths[2], widths[3], hi - lo];
+    }
+    (hi, at_hi)
+}
+
+/// The first end step by which a link has touched (`full`: the segment to
+/// that end fails with a new contact of the link or another failure, or
+/// ends with it within `tol`; the outcome there), from a bracket
+/// `(lo, hi, outcome at hi)` of `kinematics`, the same test on the
+/// kinematic pass alone (an end it calls touched is touched; one it calls
+/// untouched may still fail its full run). `kinematics` narrows the
+/// bracket ([`narrow_to_touch`]); the end before the touch it finds is then
+/// tested in full: when it is untouched, that touch is the first; when not,
+/// the touch is earlier, and `full` narrows `(k0, that end)` (`k0`, the
+/// segment's start, untouched). Both tests record the end gaps they see in
+/// `gaps`. When "touched by this end" changes once between `k0` and `hi`,
+/// for `full` and for `kinematics`, this is the end that bisection with
+/// `full` finds, with the full run of one untouched end instead of each.
+fn first_touch<T>(
+    kinematics: &dyn Fn(usize) -> Result<Option<T>, ()>,
+    full: &dyn Fn(usize) -> Result<Option<T>, ()>,
+    gaps: &RefCell<Vec<(usize, f64)>>,
+    tol: f64,
+    k0: usize,
+    (lo, hi, at_hi): (usize, usize, Option<T>),
+) -> (usize, Option<T>) {
+    let (t, at_t) = narrow_to_touch(kinematics, gaps, tol, lo, hi, at_hi);
+    match (t > k0 + 1).then(|| full(t - 1)) {
+        None | Some(Err(())) => (t, at_t),
+        Some(Ok(at_before)) => narrow_to_touch(full, gaps, tol, k0, t - 1, at_before),
+    }
+}
 
 /// A bracket `(lo, hi, outcome at hi)` of the first touched end step, by
 /// galloping from the proposed end `k1` (steps 1, 2, 4, … down to `k0`
@@ -1142,6 +1235,126 @@ pub fn refine_grasp(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// A synthetic end test over `(0, width]`: touched from end `t` on; the
+    /// end gap `gap(k)` seen at every untouched end, and at a touched one
+    /// when `gap_when_touched`. Counts its tests.
+    struct Oracle<G: Fn(usize) -> f64> {
+        t: usize,
+        gap: G,
+        gap_when_touched: bool,
+        tests: std::cell::Cell<usize>,
+    }
+
+    impl<G: Fn(usize) -> f64> Oracle<G> {
+        fn test(&self, gaps: &RefCell<Vec<(usize, f64)>>, k: usize) -> Result<Option<usize>, ()> {
+            self.tests.set(self.tests.get() + 1);
+            let touched = k >= self.t;
+            if !touched || self.gap_when_touched {
+                gaps.borrow_mut().push((k, (self.gap)(k)));
+            }
+            if touched { Ok(Some(k)) } else { Err(()) }
+        }
+    }
+
+    const TOL: f64 = 1e-4;
+
+    /// The most tests [`narrow_to_touch`] may take for a bracket of `width`.
+    fn test_bound(width: usize) -> usize {
+        5 * (usize::BITS - width.leading_zeros()) as usize + 2
+    }
+
+    proptest! {
+        /// Whatever the end gaps do (smooth, noisy, or unseen at touched
+        /// ends), narrowing finds the one change of "touched", as bisection
+        /// does, within the bisection-safeguard's bound of tests.
+        #[test]
+        fn narrowing_finds_the_change_bisection_finds(
+            width in 2usize..3000,
+            t_frac in 0.0f64..1.0,
+            shape in 0usize..4,
+            rate in 1e-6f64..1e-3,
+            seed in 0u64..1000,
+            gap_when_touched: bool,
+        ) {
+            let t = 1 + ((width - 1) as f64 * t_frac) as usize;
+            let x = t as f64 - 0.5;
+            let noise = |k: usize| ((k as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11) as f64 / (1u64 << 53) as f64;
+            let gap = |k: usize| -> f64 {
+                let d = x - k as f64;
+                match shape {
+                    // Linear, and convex (closing faster near the touch).
+                    0 => TOL + rate * d,
+                    1 => TOL + rate * d * (1.0 + d / width as f64).max(0.0),
+                    // First rising (the link moves away), then falling.
+                    2 => TOL + rate * d - 50.0 * rate * (d / width as f64) * (1.0 - d / width as f64) * width as f64,
+                    // Noise: no relation to the touch at all.
+                    _ => noise(k),
+                }
+            };
+            let oracle = Oracle { t, gap, gap_when_touched, tests: std::cell::Cell::new(0) };
+            let gaps = RefCell::new(vec![(0, gap(0))]);
+            let at_hi = oracle.test(&gaps, width).expect("the bracket's end is touched");
+            let (hi, at) = narrow_to_touch(&|k| oracle.test(&gaps, k), &gaps, TOL, 0, width, at_hi);
+            prop_assert_eq!((hi, at), (t, Some(t)));
+            prop_assert!(oracle.tests.get() <= test_bound(width) + 1, "{} tests for width {width}", oracle.tests.get());
+        }
+
+        /// With the kinematic test touched from `t_kinematics` on and the
+        /// full one from `t_full ≤ t_kinematics` (a failure of the full run
+        /// counts as touched), [`first_touch`] finds `t_full`, as bisection
+        /// with the full test does; where the two agree, with one full test.
+        #[test]
+        fn the_first_touch_is_the_full_tests_change(
+            width in 2usize..3000,
+            full_frac in 0.0f64..1.0,
+            kin_frac in 0.0f64..1.0,
+            rate in 1e-6f64..1e-3,
+        ) {
+            let t_full = 1 + ((width - 1) as f64 * full_frac) as usize;
+            let t_kin = t_full + ((width - t_full) as f64 * kin_frac) as usize;
+            let gap = move |k: usize| TOL + rate * (t_kin as f64 - 0.5 - k as f64);
+            let kin = Oracle { t: t_kin, gap, gap_when_touched: true, tests: std::cell::Cell::new(0) };
+            let full = Oracle { t: t_full, gap, gap_when_touched: true, tests: std::cell::Cell::new(0) };
+            let gaps = RefCell::new(vec![(0, gap(0))]);
+            let at_hi = kin.test(&gaps, width).expect("the bracket's end is touched");
+            let (hi, at) = first_touch(
+                &|k| kin.test(&gaps, k),
+                &|k| full.test(&gaps, k),
+                &gaps,
+                TOL,
+                0,
+                (0, width, at_hi),
+            );
+            prop_assert_eq!((hi, at), (t_full, Some(t_full)));
+            if t_kin == t_full {
+                prop_assert!(full.tests.get() <= 1);
+            }
+        }
+    }
+
+    #[test]
+    fn a_gap_that_falls_linearly_takes_two_tests_after_the_bracket() {
+        for (width, t) in [(1664, 917), (1664, 2), (1664, 1664), (300, 150)] {
+            let gap = |k: usize| TOL + 3e-5 * (t as f64 - 0.5 - k as f64);
+            let oracle = Oracle {
+                t,
+                gap,
+                gap_when_touched: true,
+                tests: std::cell::Cell::new(0),
+            };
+            let gaps = RefCell::new(vec![(0, gap(0))]);
+            let at_hi = oracle.test(&gaps, width).expect("touched");
+            let (hi, _) = narrow_to_touch(&|k| oracle.test(&gaps, k), &gaps, TOL, 0, width, at_hi);
+            assert_eq!(hi, t);
+            assert!(
+                oracle.tests.get() <= 3,
+                "width {width}, touch {t}: {} tests",
+                oracle.tests.get()
+            );
+        }
+    }
 
     fn seg(k0: usize, k1: usize, mode: &Mode) -> SegmentSpec {
         SegmentSpec::new(k0, k1, mode.clone())
