@@ -248,7 +248,7 @@ pub(crate) fn join_if_idle<A: Send, B: Send>(
 /// the touch.
 const TOUCH_TARGET_GAP_M: f64 = 0.5 * OPEN_GAP;
 
-/// Secant iterations of [`close_touch`] (each one or two kinematic passes).
+/// Iterations of [`close_touch`] (each one or two kinematic passes).
 const TOUCH_ITERATIONS: usize = 6;
 
 /// Close a whole-arm touch exactly (issue 14). Segment `spec` from `start`
@@ -258,19 +258,24 @@ const TOUCH_ITERATIONS: usize = 6;
 /// which no forward simulation reproduces: the link would meet the object
 /// only some milliseconds later and the object would drift off the plan.
 /// So the segment's end pose is moved along the nominal path by a fraction
-/// of a step ([`SegmentSpec::pose_shift_s`]), found by the secant method on
-/// the end gap as a function of that pose's path time, until the link ends
-/// within [`OPEN_GAP`] of the object (aiming at [`TOUCH_TARGET_GAP_M`]).
-/// Each trial is the segment's kinematic pass alone (its geometry checks
-/// included, [`kinematics_of`]); a trial that fails (the link touching
-/// before the end) is drawn back halfway to the last feasible one (that
-/// trial run alongside by an idle thread, [`join_if_idle`]). The
-/// closed end's run is then completed ([`finish_one`]), with every check
-/// of the search. Returns
-/// the moved segment and its outcome, or `spec` and `out` unchanged when
-/// the gap is already closed or beyond `touch_tolerance_m`, when no closed
-/// end is found within [`TOUCH_ITERATIONS`] trials, or when the full run of
-/// the closed end fails.
+/// of a step ([`SegmentSpec::pose_shift_s`]) until the link ends within
+/// [`OPEN_GAP`] of the object. The shift is found on the end gap as a
+/// function of that pose's path time, aiming at [`TOUCH_TARGET_GAP_M`]:
+/// interpolated inverse-quadratically through the three feasible trials of
+/// smallest gap (the secant through the first two), so that the error
+/// falls by more than the secant's second order where the gap curves (the
+/// secant alone overshoots into the touch again and again there, and
+/// needed five or six iterations). Each trial is the segment's kinematic
+/// pass alone (its geometry checks included, [`kinematics_of`]); a trial
+/// that fails (the link touching before the end) is drawn back halfway to
+/// the nearest feasible one (that trial run alongside by an idle thread,
+/// [`join_if_idle`]), and no later trial goes past it (halfway to it
+/// instead). The closed end's run is then completed ([`finish_one`]), with
+/// every check of the search. Returns the moved segment and its outcome,
+/// or `spec` and `out` unchanged when the gap is already closed or beyond
+/// `touch_tolerance_m`, when no closed end is found within
+/// [`TOUCH_ITERATIONS`] iterations, or when the full run of the closed end
+/// fails.
 pub fn close_touch(
     model: &Model,
     scenario: &Scenario,
@@ -303,13 +308,36 @@ pub fn close_touch(
     let Ok((_, g_b)) = end_gap(s_a0 - 0.5 * dt) else {
         return (spec, out);
     };
-    let mut b = (s_a0 - 0.5 * dt, g_b);
+    // Feasible trials (shift, end gap), and the failed shift nearest the
+    // feasible ones (the link touched before the end there).
+    let mut feasible = vec![(s_a0 - 0.5 * dt, g_b), a];
+    let mut failed: Option<f64> = None;
     for _ in 0..TOUCH_ITERATIONS {
-        let slope = (a.1 - b.1) / (a.0 - b.0);
-        if !slope.is_finite() || slope == 0.0 {
+        // The shift where the end gap meets the target, interpolated through
+        // the feasible trials nearest it: inverse quadratic through three,
+        // else the secant through two.
+        feasible.sort_by(|p, q| p.1.total_cmp(&q.1));
+        a = feasible[0];
+        let predicted = match feasible[..] {
+            [(x0, g0), (x1, g1), (x2, g2), ..] => {
+                let t = TOUCH_TARGET_GAP_M;
+                x0 * (t - g1) * (t - g2) / ((g0 - g1) * (g0 - g2))
+                    + x1 * (t - g0) * (t - g2) / ((g1 - g0) * (g1 - g2))
+                    + x2 * (t - g0) * (t - g1) / ((g2 - g0) * (g2 - g1))
+            }
+            [(x0, g0), (x1, g1)] => x0 + (TOUCH_TARGET_GAP_M - g0) * (x1 - x0) / (g1 - g0),
+            _ => break,
+        };
+        if !predicted.is_finite() {
             break;
         }
-        let mut next = (a.0 + (TOUCH_TARGET_GAP_M - a.1) / slope).clamp(s_a0 - 10.0 * dt, s_a0 + 10.0 * dt);
+        let mut next = predicted.clamp(s_a0 - 10.0 * dt, s_a0 + 10.0 * dt);
+        // Not past a shift already seen to fail: halfway to it instead.
+        if let Some(f) = failed
+            && (next - a.0) * (next - f) >= 0.0
+        {
+            next = 0.5 * (a.0 + f);
+        }
         // The trial halfway back, run ahead by an idle thread.
         let back = 0.5 * (next + a.0);
         let (trial, early) = join_if_idle(|| end_gap(next), || end_gap(back));
@@ -317,6 +345,7 @@ pub fn close_touch(
             Ok(r) => r,
             // Past the touch: back halfway toward the last feasible end.
             Err(_) => {
+                failed = Some(next);
                 next = back;
                 match early.unwrap_or_else(|| end_gap(back)) {
                     Ok(r) => r,
@@ -332,8 +361,7 @@ pub fn close_touch(
                 Err(_) => (spec, out),
             };
         }
-        b = a;
-        a = (next, g);
+        feasible.push((next, g));
     }
     (spec, out)
 }
