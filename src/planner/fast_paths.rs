@@ -198,11 +198,17 @@ proptest! {
         for i in 0..k {
             let target = g.velocity[i] * (-2.0 * w) - g.gap[i] * (w * w) + r[i];
             // Round-off of the row's sums is relative to the sizes of their
-            // terms (|J_A θ̈| can far exceed |target|), not to the target.
+            // terms (|J_A θ̈| can far exceed |target|), not to the target;
+            // and θ̈'s own round-off is relative to its largest component
+            // (about cond · ε · ‖θ̈‖), which reaches the row through every
+            // entry of J_A's row, also where that row's θ̈ components are
+            // small (a saved case: ‖θ̈‖ = 2.5e4, a row's terms 2.9e-8).
             let terms: f64 = (0..readable.len()).map(|j| (g.J_A[(i, j)] * readable[j]).abs()).sum::<f64>()
                 + (0..3).map(|j| (g.G_A[(j, i)] * q_ddot[j]).abs()).sum::<f64>()
                 + g.bias[i].abs();
-            let scale = 1.0 + target.abs() + terms;
+            let largest = readable.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let row: f64 = (0..readable.len()).map(|j| g.J_A[(i, j)].abs()).sum();
+            let scale = 1.0 + target.abs() + terms + row * largest;
             prop_assert!((residual[i] - target).abs() <= 1e-10 * scale, "row {}: {} vs {} (terms {})", i, residual[i], target, terms);
         }
     }
