@@ -51,12 +51,12 @@ use wholearm_formats::scenario::{CostKind, LinkRef, Scenario, ViaPose};
 use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;
 use crate::initial_grasp::{GraspCandidate, Placement, placed_grasp};
-use crate::inverse::{HandObjectState, KinematicRun, SegmentOutcome};
+use crate::inverse::{Failure, HandObjectState, KinematicRun, SegmentOutcome, TimedFailure};
 use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
 use crate::sequence::{SegmentSpec, close_touch, finish_one, kinematics_of, run_one};
-use crate::trajectory::NominalTrajectory;
+use crate::trajectory::{NominalTrajectory, min_jerk};
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
 /// at the default 1 ms).
@@ -274,6 +274,10 @@ enum Probe {
     /// Not touched by the kinematic pass, which is all that was run; the end
     /// gap, m.
     KinematicsFree(f64),
+    /// Touched: the kinematic pass met the link before the end; the end
+    /// step at which a segment would arrive at rest at the pose of that
+    /// touch ([`touch_end_estimate`]).
+    TouchedBefore(f64),
 }
 
 /// Runs of one refinement by their inputs: candidates that share a start
@@ -543,11 +547,18 @@ impl TouchEnd<'_> {
         // End gaps seen: the start's (the end of a segment of no length) and
         // each tested end's whose kinematic pass reached it.
         let start_gap = link_object_distance(self.model, self.link, self.state.q, &self.state.theta);
-        let gaps = RefCell::new(vec![(s.k0, start_gap)]);
+        let seen = RefCell::new(Seen {
+            gaps: vec![(s.k0, start_gap)],
+            touch_ends: Vec::new(),
+        });
         let test = |k1: usize, full: bool| {
-            let (r, gap) = self.touched(k1, full);
+            let (r, gap, touch_end) = self.touched(k1, full);
+            let mut seen = seen.borrow_mut();
             if let Some(g) = gap {
-                gaps.borrow_mut().push((k1, g));
+                seen.gaps.push((k1, g));
+            }
+            if let Some(e) = touch_end {
+                seen.touch_ends.push((k1, e));
             }
             r
         };
@@ -565,19 +576,20 @@ impl TouchEnd<'_> {
             Bracket::Gallop => gallop_to_touch(&kinematics, s.k0, s.k1, segs[j + 1].k1 - 1)?,
         };
         let tol = self.scenario.planner.touch_tolerance_m;
-        let (hi, at_hi) = first_touch(&kinematics, &|k1| test(k1, true), &gaps, tol, s.k0, bracket);
+        let (hi, at_hi) = first_touch(&kinematics, &|k1| test(k1, true), &seen, tol, s.k0, bracket);
         Some((hi, at_hi?))
     }
 
     /// Whether the link has touched by end step `k1` ([`TouchEnd::end`]):
     /// `Ok(Some(kinematic pass, when at hand))` when touched, `Ok(None)`
     /// when touched but not admissible there, `Err` when not touched (and
-    /// feasible); with the end gap when the kinematic pass reached the end.
+    /// feasible); with the end gap when the kinematic pass reached the end,
+    /// and the estimated end of a touch it met before the end.
     /// Unless `full`, an end that the kinematic pass leaves untouched counts
     /// as untouched without its full run. The test comes from the memo when
     /// there ([`TouchEnd::test`] otherwise), and goes into the memo.
     #[allow(clippy::type_complexity)]
-    fn touched(&self, k1: usize, full: bool) -> (Result<Option<Option<KinematicRun>>, ()>, Option<f64>) {
+    fn touched(&self, k1: usize, full: bool) -> (Result<Option<Option<KinematicRun>>, ()>, Option<f64>, Option<f64>) {
         let key = self.entries.map(|e| (e.base.clone(), k1, self.link));
         let hit = match (self.entries, &key) {
             (Some(e), Some(key)) => e.memo.probes.lock().expect("memo lock").get(key).copied(),
@@ -592,10 +604,11 @@ impl TouchEnd<'_> {
             e.memo.probes.lock().expect("memo lock").insert(key, probe);
         }
         match probe {
-            Probe::Free(g) | Probe::KinematicsFree(g) => (Err(()), Some(g)),
-            Probe::Fail(Some(g)) if !full => (Err(()), Some(g)),
-            Probe::Fail(g) => (Ok(None), g),
-            Probe::Touch(g) => (Ok(Some(run)), Some(g)),
+            Probe::Free(g) | Probe::KinematicsFree(g) => (Err(()), Some(g), None),
+            Probe::Fail(Some(g)) if !full => (Err(()), Some(g), None),
+            Probe::Fail(g) => (Ok(None), g, None),
+            Probe::Touch(g) => (Ok(Some(run)), Some(g), None),
+            Probe::TouchedBefore(e) => (Ok(None), None, Some(e)),
         }
     }
 
@@ -621,10 +634,39 @@ impl TouchEnd<'_> {
                     (Probe::Fail(Some(gap)), None)
                 }
             }
-            // A touch of `link`, or another failure, before the end.
+            // A touch of `link` before the end.
+            Err(TimedFailure {
+                t,
+                failure: Failure::NewContact { link: l },
+            }) if l == link => (
+                Probe::TouchedBefore(touch_end_estimate(nominal, scenario, &spec, t)),
+                None,
+            ),
+            // Another failure before the end.
             Err(_) => (Probe::Fail(None), None),
         }
     }
+}
+
+/// What the tests of one touch search saw: end gaps `(end, gap)` where a
+/// kinematic pass reached its end, and `(end, estimated touch end)` where
+/// it met the link before its end ([`touch_end_estimate`]).
+struct Seen {
+    gaps: Vec<(usize, f64)>,
+    touch_ends: Vec<(usize, f64)>,
+}
+
+/// The end step (fractional) at which a segment like `spec` would arrive
+/// at rest at the object's pose where `spec`'s kinematic pass met the link
+/// at time `t`: the path time of that pose ([`NominalTrajectory::blend_path_time`],
+/// the pose the segment's blend reached at `t`) in steps. The hand's
+/// configuration differs between arriving at rest and passing, so this is
+/// an estimate ([`next_end`] tests it; it decides nothing).
+fn touch_end_estimate(nominal: &NominalTrajectory, scenario: &Scenario, spec: &SegmentSpec, t: f64) -> f64 {
+    let dt = scenario.planner.dt_s;
+    let (t0, t1) = (spec.k0 as f64 * dt, spec.k1 as f64 * dt);
+    let s = min_jerk(((t - t0) / (t1 - t0)).clamp(0.0, 1.0));
+    nominal.blend_path_time(spec.pose_times(dt), s) / dt
 }
 
 /// The next end step to test in the bracket `(lo, hi)` (`lo` untouched,
@@ -637,14 +679,28 @@ impl TouchEnd<'_> {
 /// quadratic in the gap, as in Brent's method: the gap closes faster as the
 /// link nears the object), else linear through two. The middle when there
 /// are fewer, when the interpolation does not place the end in the bracket
-/// (`hi` touched for another reason than its gap), or when the bracket is
+/// (`hi` touched for another reason than its gap; with fewer gaps, the end
+/// estimated from where `hi`'s kinematic pass met the link, if that lies
+/// in the bracket, [`touch_end_estimate`]), or when the bracket is
 /// still wider than half of `wide` (so the bracket at least halves every
 /// four steps, whatever the gaps do).
-fn next_end(gaps: &[(usize, f64)], tol: f64, lo: usize, hi: usize, wide: usize) -> usize {
+fn next_end(seen: &Seen, tol: f64, lo: usize, hi: usize, wide: usize) -> usize {
     let mid = (lo + hi) / 2;
     if 2 * (hi - lo) > wide {
         return mid;
     }
+    let gaps = &seen.gaps;
+    // Where the touch that `hi`'s kinematic pass met would be reached at
+    // rest (rounded down: the first touched end is at or before it).
+    let estimated = || {
+        seen.touch_ends
+            .iter()
+            .rev()
+            .find(|p| p.0 == hi)
+            .map(|p| p.1.floor())
+            .filter(|&e| e > lo as f64 && e < hi as f64)
+            .map_or(mid, |e| e as usize)
+    };
     let mut near: Vec<(f64, f64)> = Vec::with_capacity(3);
     if let Some(&(_, g)) = gaps.iter().rev().find(|p| p.0 == hi && p.1 <= tol) {
         near.push((hi as f64, g));
@@ -664,7 +720,7 @@ fn next_end(gaps: &[(usize, f64)], tol: f64, lo: usize, hi: usize, wide: usize) 
                 + k2 * (tol - g0) * (tol - g1) / ((g2 - g0) * (g2 - g1))
         }
         [(k0, g0), (k1, g1)] => k0 + (tol - g0) * (k1 - k0) / (g1 - g0),
-        _ => return mid,
+        _ => return estimated(),
     }
     .ceil();
     if !(x > lo as f64 && x <= hi as f64) {
@@ -682,7 +738,7 @@ fn next_end(gaps: &[(usize, f64)], tol: f64, lo: usize, hi: usize, wide: usize) 
 /// the touch.
 fn narrow_to_touch<T>(
     touched: &dyn Fn(usize) -> Result<Option<T>, ()>,
-    gaps: &RefCell<Vec<(usize, f64)>>,
+    seen: &RefCell<Seen>,
     tol: f64,
     mut lo: usize,
     mut hi: usize,
@@ -691,7 +747,7 @@ fn narrow_to_touch<T>(
     // The bracket's widths after the last four steps.
     let mut widths = [usize::MAX, usize::MAX, usize::MAX, hi - lo];
     while hi > lo + 1 {
-        let k = next_end(&gaps.borrow(), tol, lo, hi, widths[0]);
+        let k = next_end(&seen.borrow(), tol, lo, hi, widths[0]);
         match touched(k) {
             Ok(r) => {
                 hi = k;
@@ -720,15 +776,15 @@ fn narrow_to_touch<T>(
 fn first_touch<T>(
     kinematics: &dyn Fn(usize) -> Result<Option<T>, ()>,
     full: &dyn Fn(usize) -> Result<Option<T>, ()>,
-    gaps: &RefCell<Vec<(usize, f64)>>,
+    seen: &RefCell<Seen>,
     tol: f64,
     k0: usize,
     (lo, hi, at_hi): (usize, usize, Option<T>),
 ) -> (usize, Option<T>) {
-    let (t, at_t) = narrow_to_touch(kinematics, gaps, tol, lo, hi, at_hi);
+    let (t, at_t) = narrow_to_touch(kinematics, seen, tol, lo, hi, at_hi);
     match (t > k0 + 1).then(|| full(t - 1)) {
         None | Some(Err(())) => (t, at_t),
-        Some(Ok(at_before)) => narrow_to_touch(full, gaps, tol, k0, t - 1, at_before),
+        Some(Ok(at_before)) => narrow_to_touch(full, seen, tol, k0, t - 1, at_before),
     }
 }
 
@@ -1239,23 +1295,45 @@ mod tests {
 
     /// A synthetic end test over `(0, width]`: touched from end `t` on; the
     /// end gap `gap(k)` seen at every untouched end, and at a touched one
-    /// when `gap_when_touched`. Counts its tests.
+    /// when `gap_when_touched` (else the touch end estimated as
+    /// `t + estimate_off`, right or wrong). Counts its tests.
     struct Oracle<G: Fn(usize) -> f64> {
         t: usize,
         gap: G,
         gap_when_touched: bool,
+        estimate_off: f64,
         tests: std::cell::Cell<usize>,
     }
 
     impl<G: Fn(usize) -> f64> Oracle<G> {
-        fn test(&self, gaps: &RefCell<Vec<(usize, f64)>>, k: usize) -> Result<Option<usize>, ()> {
+        fn new(t: usize, gap: G, gap_when_touched: bool) -> Self {
+            Oracle {
+                t,
+                gap,
+                gap_when_touched,
+                estimate_off: 0.0,
+                tests: std::cell::Cell::new(0),
+            }
+        }
+
+        fn test(&self, seen: &RefCell<Seen>, k: usize) -> Result<Option<usize>, ()> {
             self.tests.set(self.tests.get() + 1);
             let touched = k >= self.t;
+            let mut seen = seen.borrow_mut();
             if !touched || self.gap_when_touched {
-                gaps.borrow_mut().push((k, (self.gap)(k)));
+                seen.gaps.push((k, (self.gap)(k)));
+            } else {
+                seen.touch_ends.push((k, self.t as f64 + self.estimate_off));
             }
             if touched { Ok(Some(k)) } else { Err(()) }
         }
+    }
+
+    fn seen_from(gap0: f64) -> RefCell<Seen> {
+        RefCell::new(Seen {
+            gaps: vec![(0, gap0)],
+            touch_ends: Vec::new(),
+        })
     }
 
     const TOL: f64 = 1e-4;
@@ -1277,6 +1355,7 @@ mod tests {
             rate in 1e-6f64..1e-3,
             seed in 0u64..1000,
             gap_when_touched: bool,
+            estimate_off in -200.0f64..200.0,
         ) {
             let t = 1 + ((width - 1) as f64 * t_frac) as usize;
             let x = t as f64 - 0.5;
@@ -1293,10 +1372,10 @@ mod tests {
                     _ => noise(k),
                 }
             };
-            let oracle = Oracle { t, gap, gap_when_touched, tests: std::cell::Cell::new(0) };
-            let gaps = RefCell::new(vec![(0, gap(0))]);
-            let at_hi = oracle.test(&gaps, width).expect("the bracket's end is touched");
-            let (hi, at) = narrow_to_touch(&|k| oracle.test(&gaps, k), &gaps, TOL, 0, width, at_hi);
+            let oracle = Oracle { estimate_off, ..Oracle::new(t, gap, gap_when_touched) };
+            let seen = seen_from(gap(0));
+            let at_hi = oracle.test(&seen, width).expect("the bracket's end is touched");
+            let (hi, at) = narrow_to_touch(&|k| oracle.test(&seen, k), &seen, TOL, 0, width, at_hi);
             prop_assert_eq!((hi, at), (t, Some(t)));
             prop_assert!(oracle.tests.get() <= test_bound(width) + 1, "{} tests for width {width}", oracle.tests.get());
         }
@@ -1315,14 +1394,14 @@ mod tests {
             let t_full = 1 + ((width - 1) as f64 * full_frac) as usize;
             let t_kin = t_full + ((width - t_full) as f64 * kin_frac) as usize;
             let gap = move |k: usize| TOL + rate * (t_kin as f64 - 0.5 - k as f64);
-            let kin = Oracle { t: t_kin, gap, gap_when_touched: true, tests: std::cell::Cell::new(0) };
-            let full = Oracle { t: t_full, gap, gap_when_touched: true, tests: std::cell::Cell::new(0) };
-            let gaps = RefCell::new(vec![(0, gap(0))]);
-            let at_hi = kin.test(&gaps, width).expect("the bracket's end is touched");
+            let kin = Oracle::new(t_kin, gap, true);
+            let full = Oracle::new(t_full, gap, true);
+            let seen = seen_from(gap(0));
+            let at_hi = kin.test(&seen, width).expect("the bracket's end is touched");
             let (hi, at) = first_touch(
-                &|k| kin.test(&gaps, k),
-                &|k| full.test(&gaps, k),
-                &gaps,
+                &|k| kin.test(&seen, k),
+                &|k| full.test(&seen, k),
+                &seen,
                 TOL,
                 0,
                 (0, width, at_hi),
@@ -1338,15 +1417,10 @@ mod tests {
     fn a_gap_that_falls_linearly_takes_two_tests_after_the_bracket() {
         for (width, t) in [(1664, 917), (1664, 2), (1664, 1664), (300, 150)] {
             let gap = |k: usize| TOL + 3e-5 * (t as f64 - 0.5 - k as f64);
-            let oracle = Oracle {
-                t,
-                gap,
-                gap_when_touched: true,
-                tests: std::cell::Cell::new(0),
-            };
-            let gaps = RefCell::new(vec![(0, gap(0))]);
-            let at_hi = oracle.test(&gaps, width).expect("touched");
-            let (hi, _) = narrow_to_touch(&|k| oracle.test(&gaps, k), &gaps, TOL, 0, width, at_hi);
+            let oracle = Oracle::new(t, gap, true);
+            let seen = seen_from(gap(0));
+            let at_hi = oracle.test(&seen, width).expect("touched");
+            let (hi, _) = narrow_to_touch(&|k| oracle.test(&seen, k), &seen, TOL, 0, width, at_hi);
             assert_eq!(hi, t);
             assert!(
                 oracle.tests.get() <= 3,

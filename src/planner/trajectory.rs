@@ -89,6 +89,37 @@ impl NominalTrajectory {
         std::array::from_fn(|k| qa[k] + (qb[k] - qa[k]) * s)
     }
 
+    /// The path time at which the path passes the pose that a rest-to-rest
+    /// segment between the path's poses at `u[0]` and `u[1]` reaches at
+    /// blend fraction `s` ([`RestToRest`]): on a path through via-poses the
+    /// segment follows the path, `u0 + (u1 − u0)·s`; on the straight path
+    /// the segment blends straight between the two poses, which the path
+    /// passes where its own timing law has come the same fraction of the
+    /// way from start to goal (inverted by bisection, to round-off).
+    pub fn blend_path_time(&self, u: [f64; 2], s: f64) -> f64 {
+        if !self.via.is_empty() {
+            return u[0] + (u[1] - u[0]) * s;
+        }
+        let fraction = |t: f64| {
+            let tau = (t / self.duration).clamp(0.0, 1.0);
+            match self.shape {
+                Nominal::Linear => tau,
+                Nominal::MinJerk => min_jerk(tau),
+            }
+        };
+        let target = fraction(u[0]) + (fraction(u[1]) - fraction(u[0])) * s;
+        let (mut a, mut b) = (u[0].min(u[1]), u[0].max(u[1]));
+        for _ in 0..64 {
+            let m = 0.5 * (a + b);
+            if fraction(m) < target {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+        0.5 * (a + b)
+    }
+
     /// `dq̃/dt` at `t` (zero outside `[0, duration]`, one-sided at a knot
     /// of a via-pose path, where both sides are zero).
     pub fn velocity(&self, t: f64) -> [f64; 3] {
@@ -272,6 +303,28 @@ mod tests {
         }
         assert_eq!(min_jerk_derivatives(0.0), (0.0, 0.0, 0.0));
         assert_eq!(min_jerk_derivatives(1.0), (1.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn the_blend_path_time_is_where_the_path_passes_the_blended_pose() {
+        let scenario = wholearm_formats::scenario::Scenario::paper();
+        for shape in [Nominal::Linear, Nominal::MinJerk] {
+            let nominal = NominalTrajectory::new(&scenario.task, shape);
+            let (t0, t1) = (0.3, 1.1);
+            let u = [0.3002, 1.0993];
+            let seg = RestToRest::between_poses(&nominal, t0, t1, u);
+            for tau in [0.0, 0.1, 0.37, 0.5, 0.9, 1.0] {
+                let t = t0 + (t1 - t0) * tau;
+                let at = nominal.at(nominal.blend_path_time(u, min_jerk(tau)));
+                let want = seg.at(t);
+                for i in 0..3 {
+                    assert!(
+                        (at[i] - want[i]).abs() < 1e-12,
+                        "{shape:?} tau {tau}: {at:?} vs {want:?}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
