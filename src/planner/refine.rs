@@ -55,7 +55,7 @@ use crate::inverse::{Failure, HandObjectState, KinematicRun, SegmentOutcome, Tim
 use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
-use crate::sequence::{SegmentSpec, close_touch, finish_one, kinematics_of, run_one};
+use crate::sequence::{SegmentSpec, close_touch, finish_one, inverse_interpolation, kinematics_of, run_one};
 use crate::trajectory::{NominalTrajectory, min_jerk};
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
@@ -181,7 +181,7 @@ pub enum Bracket {
     /// The bracket between the segment's start and the proposed end (or
     /// one step before the next segment's end), narrowed by interpolation
     /// of the end gap, safeguarded by bisection ([`narrow_to_touch`]): at
-    /// most about 4·log₂ of the segment's steps runs wherever the touch is,
+    /// most about 5·log₂ of the segment's steps runs wherever the touch is,
     /// a few where the gap falls smoothly to it.
     Bisect,
     /// Galloping from the proposed end (steps 1, 2, 4, … down while
@@ -676,14 +676,14 @@ fn touch_end_estimate(nominal: &NominalTrajectory, scenario: &Scenario, spec: &S
 /// `tol` (the latest untouched ends at or before `lo`, and `hi` when its
 /// gap is within `tol`: the touch is the gap's doing there). The
 /// interpolation is inverse quadratic through three such gaps (the end as a
-/// quadratic in the gap, as in Brent's method: the gap closes faster as the
-/// link nears the object), else linear through two. The middle when there
-/// are fewer, when the interpolation does not place the end in the bracket
-/// (`hi` touched for another reason than its gap; with fewer gaps, the end
-/// estimated from where `hi`'s kinematic pass met the link, if that lies
-/// in the bracket, [`touch_end_estimate`]), or when the bracket is
-/// still wider than half of `wide` (so the bracket at least halves every
-/// four steps, whatever the gaps do).
+/// quadratic in the gap, [`inverse_interpolation`]: the gap closes faster
+/// as the link nears the object), else linear through two. With fewer, the
+/// end estimated from where `hi`'s kinematic pass met the link, if that
+/// lies in the bracket ([`touch_end_estimate`]). The middle otherwise, when
+/// the interpolation does not place the end in the bracket (`hi` touched
+/// for another reason than its gap), or when the bracket is still wider
+/// than half of `wide` (so the bracket at least halves every four steps,
+/// whatever the gaps do).
 fn next_end(seen: &Seen, tol: f64, lo: usize, hi: usize, wide: usize) -> usize {
     let mid = (lo + hi) / 2;
     if 2 * (hi - lo) > wide {
@@ -713,16 +713,10 @@ fn next_end(seen: &Seen, tol: f64, lo: usize, hi: usize, wide: usize) -> usize {
     if let Some(rise) = near.windows(2).position(|w| w[0].1 >= w[1].1) {
         near.truncate(rise + 1);
     }
-    let x = match near[..] {
-        [(k0, g0), (k1, g1), (k2, g2)] => {
-            k0 * (tol - g1) * (tol - g2) / ((g0 - g1) * (g0 - g2))
-                + k1 * (tol - g0) * (tol - g2) / ((g1 - g0) * (g1 - g2))
-                + k2 * (tol - g0) * (tol - g1) / ((g2 - g0) * (g2 - g1))
-        }
-        [(k0, g0), (k1, g1)] => k0 + (tol - g0) * (k1 - k0) / (g1 - g0),
-        _ => return estimated(),
-    }
-    .ceil();
+    let Some(x) = inverse_interpolation(&near, tol) else {
+        return estimated();
+    };
+    let x = x.ceil();
     if !(x > lo as f64 && x <= hi as f64) {
         return mid;
     }
@@ -731,7 +725,7 @@ fn next_end(seen: &Seen, tol: f64, lo: usize, hi: usize, wide: usize) -> usize {
 
 /// Narrow the bracket `(lo, hi)` of the first touched end step (`lo`
 /// untouched, `hi` touched with outcome `at_hi`) to adjacent steps with
-/// `touched` (which records the end gaps it sees in `gaps`), testing the
+/// `touched` (which records what it sees in `seen`), testing the
 /// ends [`next_end`] gives. Returns `hi` and its outcome: the first touched
 /// end when "touched by this end" changes once in the bracket, as
 /// bisection finds it, in fewer tests where the end gap falls smoothly to
@@ -769,8 +763,8 @@ fn narrow_to_touch<T>(
 /// bracket ([`narrow_to_touch`]); the end before the touch it finds is then
 /// tested in full: when it is untouched, that touch is the first; when not,
 /// the touch is earlier, and `full` narrows `(k0, that end)` (`k0`, the
-/// segment's start, untouched). Both tests record the end gaps they see in
-/// `gaps`. When "touched by this end" changes once between `k0` and `hi`,
+/// segment's start, untouched). Both tests record what they see in
+/// `seen`. When "touched by this end" changes once between `k0` and `hi`,
 /// for `full` and for `kinematics`, this is the end that bisection with
 /// `full` finds, with the full run of one untouched end instead of each.
 fn first_touch<T>(

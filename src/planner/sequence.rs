@@ -248,6 +248,23 @@ pub(crate) fn join_if_idle<A: Send, B: Send>(
 /// the touch.
 const TOUCH_TARGET_GAP_M: f64 = 0.5 * OPEN_GAP;
 
+/// Where `y` meets `target` by inverse interpolation through the first
+/// points `(x, y)` of `points`: `x` as a quadratic in `y` through three
+/// (as in Brent's method), else as a line through two; `None` with fewer.
+/// Serves the closing of a touch ([`close_touch`], `y` the end gap over the
+/// end pose's shift) and its finding (`crate::refine`, over the end step).
+pub(crate) fn inverse_interpolation(points: &[(f64, f64)], target: f64) -> Option<f64> {
+    match points {
+        [(x0, y0), (x1, y1), (x2, y2), ..] => Some(
+            x0 * (target - y1) * (target - y2) / ((y0 - y1) * (y0 - y2))
+                + x1 * (target - y0) * (target - y2) / ((y1 - y0) * (y1 - y2))
+                + x2 * (target - y0) * (target - y1) / ((y2 - y0) * (y2 - y1)),
+        ),
+        [(x0, y0), (x1, y1)] => Some(x0 + (target - y0) * (x1 - x0) / (y1 - y0)),
+        _ => None,
+    }
+}
+
 /// Iterations of [`close_touch`] (each one or two kinematic passes).
 const TOUCH_ITERATIONS: usize = 6;
 
@@ -318,15 +335,8 @@ pub fn close_touch(
         // else the secant through two.
         feasible.sort_by(|p, q| p.1.total_cmp(&q.1));
         a = feasible[0];
-        let predicted = match feasible[..] {
-            [(x0, g0), (x1, g1), (x2, g2), ..] => {
-                let t = TOUCH_TARGET_GAP_M;
-                x0 * (t - g1) * (t - g2) / ((g0 - g1) * (g0 - g2))
-                    + x1 * (t - g0) * (t - g2) / ((g1 - g0) * (g1 - g2))
-                    + x2 * (t - g0) * (t - g1) / ((g2 - g0) * (g2 - g1))
-            }
-            [(x0, g0), (x1, g1)] => x0 + (TOUCH_TARGET_GAP_M - g0) * (x1 - x0) / (g1 - g0),
-            _ => break,
+        let Some(predicted) = inverse_interpolation(&feasible, TOUCH_TARGET_GAP_M) else {
+            break;
         };
         if !predicted.is_finite() {
             break;
@@ -578,5 +588,25 @@ pub fn build_plan(
             friction_margin: grasp.friction_margin,
         }),
         search,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::inverse_interpolation;
+
+    #[test]
+    fn inverse_interpolation_is_exact_for_a_quadratic_or_a_line_in_y() {
+        let quadratic = |y: f64| 1.0 + 2.0 * y - 3.0 * y * y;
+        let points: Vec<(f64, f64)> = [0.1, 0.4, 0.7, 5.0].iter().map(|&y| (quadratic(y), y)).collect();
+        // The first three points only (the fourth would change nothing for
+        // a quadratic, but a line through any two would miss it).
+        let x = inverse_interpolation(&points, 0.25).expect("three points");
+        assert!((x - quadratic(0.25)).abs() < 1e-12, "{x}");
+        let line = |y: f64| 0.5 - 4.0 * y;
+        let two = [(line(0.2), 0.2), (line(0.9), 0.9)];
+        let x = inverse_interpolation(&two, -0.3).expect("two points");
+        assert!((x - line(-0.3)).abs() < 1e-12, "{x}");
+        assert_eq!(inverse_interpolation(&two[..1], 0.0), None);
     }
 }
