@@ -144,6 +144,11 @@ fn bad_cases() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::Value)>, &'stat
             "planner.touch_tolerance_m",
         ),
         (
+            "negative least normal force",
+            Box::new(|s| s["planner"]["min_normal_force_n"] = json!(-0.1)),
+            "planner.min_normal_force_n",
+        ),
+        (
             "no transition graph wanted",
             Box::new(|s| s["planner"]["graphs"] = json!(0)),
             "planner.graphs",

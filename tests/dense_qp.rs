@@ -61,19 +61,75 @@ fn instance(rng: &mut ChaCha8Rng) -> (Mode, DMatrix<f64>, Vector3<f64>, f64) {
 
 #[test]
 fn dense_qp_agrees_with_clarabel() {
-    let mut rng = ChaCha8Rng::seed_from_u64(32);
-    let (mut feasible, mut infeasible, mut undecided, mut active) = (0, 0, 0, 0);
+    let counts = agreement(32, |_, _| 0.0);
+    counts.assert_both_kinds();
+    assert!(
+        counts.active > 300,
+        "only {} instances with active friction constraints",
+        counts.active
+    );
+}
+
+/// With a floor `f_N ≥ f_min` (`planner.min_normal_force_n`) up to the
+/// wrench's size over the contacts: the same agreement, every normal force
+/// at least the floor, and floors that bind.
+#[test]
+fn dense_qp_agrees_with_clarabel_with_a_normal_force_floor() {
+    let counts = agreement(33, |rng, w| rng.random_range(0.0..1.0) * w.norm() / 3.0);
+    counts.assert_both_kinds();
+    assert!(
+        counts.floor_active > 300,
+        "only {} instances with a binding floor",
+        counts.floor_active
+    );
+}
+
+#[derive(Default)]
+struct Counts {
+    feasible: usize,
+    infeasible: usize,
+    undecided: usize,
+    /// Feasible instances whose optimum differs from the least-norm force.
+    active: usize,
+    /// Feasible instances with a normal force at the floor.
+    floor_active: usize,
+}
+
+impl Counts {
+    /// Many feasible and infeasible instances, and few undecided ones.
+    fn assert_both_kinds(&self) {
+        assert!(
+            self.feasible > 1000 && self.infeasible > 500,
+            "{} feasible, {} infeasible",
+            self.feasible,
+            self.infeasible
+        );
+        assert!(
+            self.undecided * 100 <= self.feasible + self.infeasible,
+            "{} undecided",
+            self.undecided
+        );
+    }
+}
+
+/// 5000 random instances (seed `seed`) with the floor `floor(rng, wrench)`:
+/// the dense QP and the fast path agree with clarabel to 1e-8, infeasible
+/// ones included, and every solution meets the floor.
+fn agreement(seed: u64, floor: impl Fn(&mut ChaCha8Rng, &Vector3<f64>) -> f64) -> Counts {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut counts = Counts::default();
     for case in 0..5000 {
         let (mode, g, w, mu_r) = instance(&mut rng);
+        let f_min = floor(&mut rng, &w);
         // The planner's domain: k ≥ 3 (23) and rank G_Aμ = 3 (27).
         if mode.k() < 3 || g.clone().svd(false, false).singular_values.min() < 1e-6 {
             continue;
         }
-        let reference = contact_forces(&mode, &g, &w, mu_r);
-        let qp = force_qp(&mode, &g, &w, mu_r).expect("fits");
+        let reference = contact_forces(&mode, &g, &w, mu_r, f_min);
+        let qp = force_qp(&mode, &g, &w, mu_r, f_min).expect("fits");
         match (qp.solve(), &reference) {
             (QpOutcome::Solved(f), Ok(r)) => {
-                feasible += 1;
+                counts.feasible += 1;
                 let scale = 1.0 + r.amax();
                 let diff = (0..mode.k()).map(|i| (f[i] - r[i]).abs()).fold(0.0, f64::max);
                 assert!(
@@ -83,24 +139,41 @@ fn dense_qp_agrees_with_clarabel() {
                 );
                 let f0 = g.clone().pseudo_inverse(1e-12).unwrap() * w;
                 if (0..mode.k()).any(|i| (f0[i] - r[i]).abs() > 1e-6 * scale) {
-                    active += 1;
+                    counts.active += 1;
+                }
+                let normals = normal_rows(&mode);
+                for &i in &normals {
+                    assert!(
+                        f[i] >= f_min - 1e-10 * scale,
+                        "case {case}: f_N {} below the floor {f_min}",
+                        f[i]
+                    );
+                }
+                if f_min > 0.0 && normals.iter().any(|&i| (f[i] - f_min).abs() <= 1e-9 * scale) {
+                    counts.floor_active += 1;
                 }
             }
-            (QpOutcome::Infeasible, Err(Failure::FrictionCone { .. })) => infeasible += 1,
-            (QpOutcome::Undecided, _) => undecided += 1,
+            (QpOutcome::Infeasible, Err(Failure::FrictionCone { .. })) => counts.infeasible += 1,
+            (QpOutcome::Undecided, _) => counts.undecided += 1,
             (mine, theirs) => panic!("case {case}: dense QP {mine:?}, clarabel {theirs:?}"),
         }
         // The fast path (dense solver with clarabel fallback) agrees too.
-        match (contact_forces_fast(&mode, &g, &w, mu_r), reference) {
+        match (contact_forces_fast(&mode, &g, &w, mu_r, f_min), reference) {
             (Ok(a), Ok(b)) => assert!((a - &b).amax() <= 1e-8 * (1.0 + b.amax()), "case {case}"),
             (Err(a), Err(b)) => assert_eq!(a, b, "case {case}"),
             (a, b) => panic!("case {case}: contact_forces_fast {a:?}, clarabel {b:?}"),
         }
     }
-    assert!(
-        feasible > 1000 && infeasible > 500,
-        "{feasible} feasible, {infeasible} infeasible"
-    );
-    assert!(active > 300, "only {active} instances with active friction constraints");
-    assert!(undecided * 100 <= feasible + infeasible, "{undecided} undecided");
+    counts
+}
+
+/// The row of each contact's normal force in `f_A`.
+fn normal_rows(mode: &Mode) -> Vec<usize> {
+    let mut rows = Vec::new();
+    let mut at = 0;
+    for c in &mode.contacts {
+        rows.push(at);
+        at += if c.kind == ContactKind::Rolling { 2 } else { 1 };
+    }
+    rows
 }

@@ -80,7 +80,7 @@ fn static_qp(beta: f64, mu_r: f64) -> Result<nalgebra::DVector<f64>, Failure> {
     }
     let g = grasp_matrices(&mode, &kin, &[0.0, 0.0], MU);
     let wrench = -model.object_gravity(); // Mo·0 − go
-    contact_forces_fast(&mode, &g.G_Amu, &Vector3::from(wrench), mu_r)
+    contact_forces_fast(&mode, &g.G_Amu, &Vector3::from(wrench), mu_r, 0.0)
 }
 
 #[test]

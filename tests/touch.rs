@@ -73,3 +73,54 @@ fn a_given_sequence_has_its_touch_closed_too() {
     let r = verify_plan(&planned.plan, &VerifySettings::default());
     assert!(r.passed, "{:?}", r.failures);
 }
+
+/// A contact planned with no normal force carries nothing, and the rollout
+/// may open it (issue 14): on the paper task with the goal at x −0.05 m,
+/// z 0.20 m, −8°, the QP (32) with the paper's `f_N ≥ 0` puts link 1.1 at
+/// 0 N after its touch, and the verifier loses that contact for most of the
+/// rest of the task. With the default `planner.min_normal_force_n` every
+/// planned link contact presses with at least that force, and the plan
+/// realises its modes.
+#[test]
+fn planned_contacts_press_and_stay_closed() {
+    let mut scenario = Scenario::paper();
+    scenario.task.goal.x_m = -0.05;
+    scenario.task.goal.z_m = 0.20;
+    scenario.task.goal.angle_deg = -8.0;
+    let floor = scenario.planner.min_normal_force_n;
+    assert!(floor > 0.0, "the default floor is {floor}");
+
+    let pressed = plan_scenario(&scenario, PlanRequest::Search, |_| {}).expect("plans");
+    let link_forces: Vec<f64> = pressed
+        .plan
+        .states
+        .iter()
+        .flat_map(|s| s.contacts.iter().filter(|c| c.body.is_none()).map(|c| c.f_n))
+        .collect();
+    assert!(!link_forces.is_empty());
+    let least = link_forces.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(least >= floor * (1.0 - 1e-9), "a planned link contact at {least} N");
+    assert!(
+        pressed
+            .plan
+            .segments
+            .iter()
+            .any(|s| s.mode.to_string().contains("S1.1")),
+        "no whole-arm contact of link 1.1 to check: {:?}",
+        pressed.plan.segments
+    );
+    let r = verify_plan(&pressed.plan, &VerifySettings::default());
+    assert!(r.passed, "with the floor: {:?}", r.failures);
+
+    scenario.planner.min_normal_force_n = 0.0;
+    let unpressed = plan_scenario(&scenario, PlanRequest::Search, |_| {}).expect("plans");
+    let r = verify_plan(&unpressed.plan, &VerifySettings::default());
+    assert!(!r.passed, "without the floor the plan was expected to lose link 1.1");
+    let m = r.modes.expect("a mode verdict");
+    let lost: Vec<_> = m.lost_contacts.iter().filter(|c| c.beyond_window).collect();
+    assert!(
+        lost.iter().any(|c| c.body == "link 1.1" && c.duration_s > 0.1),
+        "lost contacts: {:?}",
+        m.lost_contacts
+    );
+}

@@ -286,6 +286,16 @@ pub struct PlannerSettings {
     /// Rolling contacts are planned against `rolling_friction_margin · μ`, so
     /// that a forward simulation does not sit on the cone's edge [0.9].
     pub rolling_friction_margin: f64,
+    /// Least normal force of every planned link contact, N [0.2]: the QP
+    /// (32) holds `f_N ≥ min_normal_force_n` (the paper's `f_N ≥ 0` is 0),
+    /// so that a contact the plan keeps also presses and a forward
+    /// simulation does not open it at the first round-off. A contact
+    /// planned at `f_N = 0` carries nothing: the rollout may open it, and
+    /// the mode verdict then counts it lost (README, "Which contacts the
+    /// planner plans"). Written only when it differs from the default (as
+    /// `refine_evaluations`).
+    #[serde(skip_serializing_if = "is_default_min_normal_force")]
+    pub min_normal_force_n: f64,
     /// Nominal trajectory shape [min_jerk].
     pub nominal: Nominal,
     /// Shortest segment the planner draws, s [0.2].
@@ -337,6 +347,13 @@ pub struct PlannerSettings {
     pub generated_paths: usize,
 }
 
+/// Default of [`PlannerSettings::min_normal_force_n`], N.
+pub const DEFAULT_MIN_NORMAL_FORCE_N: f64 = 0.2;
+
+fn is_default_min_normal_force(f: &f64) -> bool {
+    *f == DEFAULT_MIN_NORMAL_FORCE_N
+}
+
 /// Default of [`PlannerSettings::generated_paths`].
 pub const DEFAULT_GENERATED_PATHS: usize = 8;
 
@@ -380,6 +397,7 @@ impl Default for PlannerSettings {
             itmax: 2,
             graphs: 3,
             rolling_friction_margin: 0.9,
+            min_normal_force_n: DEFAULT_MIN_NORMAL_FORCE_N,
             nominal: Nominal::MinJerk,
             segment_min_s: 0.2,
             segment_max_s: 1.0,
@@ -677,6 +695,10 @@ impl PlannerSettings {
         positive("planner.rolling_friction_margin", self.rolling_friction_margin)?;
         if self.rolling_friction_margin > 1.0 {
             return Err(FieldError::new("planner.rolling_friction_margin", "must be at most 1"));
+        }
+        finite("planner.min_normal_force_n", self.min_normal_force_n)?;
+        if self.min_normal_force_n < 0.0 {
+            return Err(FieldError::new("planner.min_normal_force_n", "must not be negative"));
         }
         positive("planner.segment_min_s", self.segment_min_s)?;
         positive("planner.segment_max_s", self.segment_max_s)?;

@@ -24,7 +24,7 @@
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::contact_mode::{ContactKind, Mode};
-use crate::force_qp::{clarabel_qp, cone_rows};
+use crate::force_qp::{clarabel_qp, cone_rhs, cone_rows};
 use crate::inverse::Failure;
 use crate::model::Model;
 
@@ -67,6 +67,7 @@ pub fn limited_contact_forces(
     G_Amu: &DMatrix<f64>,
     wrench: &Vector3<f64>,
     mu_r: f64,
+    f_min: f64,
     J_Amu: &DMatrix<f64>,
     tau0: &[f64],
     limits: &[f64],
@@ -84,7 +85,7 @@ pub fn limited_contact_forces(
         rows.push((column.clone(), max - t0));
         rows.push((column.iter().map(|x| -x).collect(), max + t0));
     }
-    forces_qp(&kinds, G_Amu, wrench, mu_r, rows).map_err(|f| match f {
+    forces_qp(&kinds, G_Amu, wrench, mu_r, f_min, rows).map_err(|f| match f {
         Failure::FrictionCone { .. } => Failure::TorqueLimit {
             joint: worst_excess(unlimited_tau, limits).map_or(0, |(j, _)| j),
         },
@@ -102,12 +103,13 @@ pub fn forces_qp(
     G_Amu: &DMatrix<f64>,
     wrench: &Vector3<f64>,
     mu_r: f64,
+    f_min: f64,
     extra: Vec<(Vec<f64>, f64)>,
 ) -> Result<DVector<f64>, Failure> {
     let k = G_Amu.ncols();
     // Inequalities r·f ≤ b: the friction rows of (14), then `extra`.
     let mut rows = cone_rows(kinds, k, mu_r);
-    let mut rhs = vec![0.0; rows.len()];
+    let mut rhs = cone_rhs(kinds, f_min);
     for (r, b) in extra {
         rows.push(r);
         rhs.push(b);
@@ -148,7 +150,7 @@ mod tests {
         let (mode, g, w, j) = one_contact();
         let tau0 = [1.0];
         let tau = 1.0 + 0.3 * 2.0 + 0.5 * 0.1; // 1.65
-        let f = limited_contact_forces(&mode, &g, &w, 0.5, &j, &tau0, &[1.7], &[tau]).expect("feasible");
+        let f = limited_contact_forces(&mode, &g, &w, 0.5, 0.0, &j, &tau0, &[1.7], &[tau]).expect("feasible");
         assert!((f[0] - 2.0).abs() < 1e-7 && (f[1] - 0.1).abs() < 1e-7, "{f}");
         let t = tau0[0] + 0.3 * f[0] + 0.5 * f[1];
         assert!(t.abs() <= 1.7, "{t}");
@@ -159,7 +161,7 @@ mod tests {
     #[test]
     fn limit_below_the_determined_torque_is_infeasible_and_names_the_joint() {
         let (mode, g, w, j) = one_contact();
-        let r = limited_contact_forces(&mode, &g, &w, 0.5, &j, &[1.0], &[1.6], &[1.65]);
+        let r = limited_contact_forces(&mode, &g, &w, 0.5, 0.0, &j, &[1.0], &[1.6], &[1.65]);
         assert_eq!(r, Err(Failure::TorqueLimit { joint: 0 }));
     }
 
@@ -185,14 +187,26 @@ mod tests {
         let w = Vector3::new(0.0, 2.0, 0.0);
         // Joint 0 carries f_1, joint 1 carries f_2; unlimited optimum f = (1, 1).
         let j = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
-        let f = limited_contact_forces(&mode, &g, &w, 0.5, &j, &[0.0, 0.0], &[0.5, f64::INFINITY], &[1.0, 1.0]);
+        let limited = |g: &DMatrix<f64>| {
+            limited_contact_forces(
+                &mode,
+                g,
+                &w,
+                0.5,
+                0.0,
+                &j,
+                &[0.0, 0.0],
+                &[0.5, f64::INFINITY],
+                &[1.0, 1.0],
+            )
+        };
+        let f = limited(&g);
         // The moment row fixes f_1 = f_2 = 1: the limit 0.5 on joint 0 is infeasible.
         assert_eq!(f, Err(Failure::TorqueLimit { joint: 0 }));
         // Without the moment row constraint (a disk's centre on the line of both), the
         // limit can be met: f = (0.5, 1.5).
         let g = DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 1.0, 1.0, 0.0, 0.0]);
-        let f = limited_contact_forces(&mode, &g, &w, 0.5, &j, &[0.0, 0.0], &[0.5, f64::INFINITY], &[1.0, 1.0])
-            .expect("feasible");
+        let f = limited(&g).expect("feasible");
         assert!(
             f[0] <= 0.5 && (f[0] - 0.5).abs() < 1e-5 && (f[0] + f[1] - 2.0).abs() < 1e-7,
             "{f}"

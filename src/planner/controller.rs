@@ -685,7 +685,7 @@ fn controller_forces(
     cones[..n]
         .iter()
         .chain(std::iter::once(&correction_rolling_cone(model, mode, margin)))
-        .find_map(|&mu_r| dense_contact_forces(mode, G_Amu, wrench, mu_r))
+        .find_map(|&mu_r| dense_contact_forces(mode, G_Amu, wrench, mu_r, settings.min_normal_force_n))
 }
 
 /// The contact forces of QP (32) by the dense active-set solver alone
@@ -694,8 +694,14 @@ fn controller_forces(
 /// the QP infeasible or cannot decide. A controller runs every millisecond;
 /// an undecided QP is treated as infeasible (the correction is reduced)
 /// rather than handed to the interior-point solver.
-fn dense_contact_forces(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Option<Vec<f64>> {
-    match force_qp(mode, G_Amu, wrench, mu_r)?.solve() {
+fn dense_contact_forces(
+    mode: &Mode,
+    G_Amu: &DMatrix<f64>,
+    wrench: &Vector3<f64>,
+    mu_r: f64,
+    f_min: f64,
+) -> Option<Vec<f64>> {
+    match force_qp(mode, G_Amu, wrench, mu_r, f_min)?.solve() {
         QpOutcome::Solved(f) => Some(f[..mode.k()].to_vec()),
         QpOutcome::Infeasible | QpOutcome::Undecided => None,
     }

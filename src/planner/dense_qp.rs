@@ -3,7 +3,7 @@
 //! stays the solver of record and is called whenever this one cannot give a
 //! certified answer.
 //!
-//! Problem: `min ½ fᵀf` s.t. `E f = w` (`me` rows) and `C f ≤ 0` (`mi` rows),
+//! Problem: `min ½ fᵀf` s.t. `E f = w` (`me` rows) and `C f ≤ d` (`mi` rows),
 //! `f ∈ R^k`, `k ≤` [`KMAX`], `me + mi ≤` [`RMAX`]. The Hessian is the
 //! identity, so the optimum is the projection of the origin onto the
 //! feasible polyhedron; it is unique when the polyhedron is nonempty.
@@ -68,7 +68,7 @@ pub enum QpOutcome {
 }
 
 /// The data of one QP: rows `0..me` are equalities `a·f = b`, rows
-/// `me..me+mi` inequalities `a·f ≤ 0`.
+/// `me..me+mi` inequalities `a·f ≤ d` (stored negated, `−a·f ≥ −d`).
 ///
 /// The capacities are parameters so that small problems live in small stack
 /// buffers: at most `K ≤ KMAX` unknowns, `R` rows, and `A` active rows,
@@ -118,14 +118,19 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
 
     /// Add the inequality `row·f ≤ 0`. Returns false if it does not fit.
     pub fn inequality(&mut self, row: &[f64]) -> bool {
+        self.inequality_at_most(row, 0.0)
+    }
+
+    /// Add the inequality `row·f ≤ rhs`. Returns false if it does not fit.
+    pub fn inequality_at_most(&mut self, row: &[f64], rhs: f64) -> bool {
         if !self.fits(row) {
             return false;
         }
-        // Stored as n·f ≥ 0 with n = −row (Goldfarb–Idnani's convention).
+        // Stored as n·f ≥ b with n = −row, b = −rhs (Goldfarb–Idnani's convention).
         for (x, &r) in self.a[self.m][..self.k].iter_mut().zip(row) {
             *x = -r;
         }
-        self.b[self.m] = 0.0;
+        self.b[self.m] = -rhs;
         self.m += 1;
         true
     }
@@ -297,7 +302,7 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
             if set.is_active[i] || norms[i] == 0.0 {
                 continue;
             }
-            let s = self.dot(i, f) / norms[i];
+            let s = (self.dot(i, f) - self.b[i]) / norms[i];
             if s < worst {
                 worst = s;
                 p = Some(i);
@@ -346,7 +351,7 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
             }
             // Full step: along z, to where p holds at equality.
             let zz: f64 = z[..k].iter().map(|x| x * x).sum();
-            let s_p = self.dot(p, &set.f);
+            let s_p = self.dot(p, &set.f) - self.b[p];
             let t2 = if zz > NULL_STEP_TOL * norms[p] * norms[p] {
                 -s_p / zz
             } else {
@@ -408,7 +413,8 @@ impl<const K: usize, const R: usize, const A: usize> SmallQp<K, R, A> {
             .map(|i| (self.dot(i, &g) - self.b[i]).powi(2))
             .sum::<f64>()
             .sqrt();
-        let ineq_ok = (self.me..self.m).all(|i| self.dot(i, &g) >= -CERT_INEQ_TOL * scale * norms[i].max(1.0));
+        let ineq_ok =
+            (self.me..self.m).all(|i| self.dot(i, &g) - self.b[i] >= -CERT_INEQ_TOL * scale * norms[i].max(1.0));
         let close = f[..k]
             .iter()
             .zip(&g[..k])

@@ -1,6 +1,8 @@
 //! The contact forces of the inverse problem, QP (32): `min ½ f_Aᵀ f_A`
 //! subject to the object's equation of motion (12), `G_Aμ f_A = Mo q̈ − go`,
-//! and the friction constraints (14): `f_N ≥ 0` per contact and, for rolling
+//! and the friction constraints (14): `f_N ≥ f_min` per contact (`f_min` =
+//! `planner.min_normal_force_n`, 0 in the paper, so that a planned contact
+//! presses and a forward simulation keeps it closed) and, for rolling
 //! contacts, `|f_T| ≤ μ_r f_N`.
 //!
 //! [`contact_forces`] states the QP as written and hands it to clarabel, the
@@ -50,6 +52,7 @@ pub fn contact_forces_fast(
     G_Amu: &DMatrix<f64>,
     wrench: &Vector3<f64>,
     mu_r: f64,
+    f_min: f64,
 ) -> Result<DVector<f64>, Failure> {
     let k = mode.k();
     let rows: usize = 3 + mode
@@ -59,15 +62,15 @@ pub fn contact_forces_fast(
         .sum::<usize>();
     // Small problems (the paper hand's) in small buffers: the same arithmetic.
     let dense = if k <= 4 && rows <= 9 {
-        force_qp_in::<4, 9, 9>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+        force_qp_in::<4, 9, 9>(mode, G_Amu, wrench, mu_r, f_min).map(|qp| dense_forces(mode, &qp, mu_r, f_min))
     } else if k <= 8 && rows <= 12 {
-        force_qp_in::<8, 12, 12>(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+        force_qp_in::<8, 12, 12>(mode, G_Amu, wrench, mu_r, f_min).map(|qp| dense_forces(mode, &qp, mu_r, f_min))
     } else {
-        force_qp(mode, G_Amu, wrench, mu_r).map(|qp| dense_forces(mode, &qp, mu_r))
+        force_qp(mode, G_Amu, wrench, mu_r, f_min).map(|qp| dense_forces(mode, &qp, mu_r, f_min))
     };
     match dense {
         Some(Some(outcome)) => outcome,
-        _ => contact_forces(mode, G_Amu, wrench, mu_r),
+        _ => contact_forces(mode, G_Amu, wrench, mu_r, f_min),
     }
 }
 
@@ -77,13 +80,14 @@ fn dense_forces<const K: usize, const R: usize, const A: usize>(
     mode: &Mode,
     qp: &SmallQp<K, R, A>,
     mu_r: f64,
+    f_min: f64,
 ) -> Option<Result<DVector<f64>, Failure>> {
     let k = mode.k();
     match qp.solve() {
         QpOutcome::Solved(f) => Some(Ok(DVector::from_column_slice(&f[..k]))),
         QpOutcome::Infeasible => {
             let f0 = qp.equality_least_norm()?;
-            let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r);
+            let violation = cone_violations(mode, &DVector::from_column_slice(&f0[..k]), mu_r, f_min);
             Some(Err(Failure::FrictionCone {
                 link: mode.contacts[worst_index(&violation)].link,
             }))
@@ -93,10 +97,10 @@ fn dense_forces<const K: usize, const R: usize, const A: usize>(
 }
 
 /// The QP (32) as a [`SmallQp`]: the three rows of (12) as equalities, then
-/// per contact `−f_N ≤ 0` and, rolling, `±f_T − μ_r f_N ≤ 0`. `None` if it
-/// does not fit.
-pub fn force_qp(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64) -> Option<SmallQp> {
-    force_qp_in(mode, G_Amu, wrench, mu_r)
+/// per contact `−f_N ≤ −f_min` and, rolling, `±f_T − μ_r f_N ≤ 0`. `None`
+/// if it does not fit.
+pub fn force_qp(mode: &Mode, G_Amu: &DMatrix<f64>, wrench: &Vector3<f64>, mu_r: f64, f_min: f64) -> Option<SmallQp> {
+    force_qp_in(mode, G_Amu, wrench, mu_r, f_min)
 }
 
 /// [`force_qp`] with the capacities of `SmallQp<K, R, A>`.
@@ -105,6 +109,7 @@ fn force_qp_in<const K: usize, const R: usize, const A: usize>(
     G_Amu: &DMatrix<f64>,
     wrench: &Vector3<f64>,
     mu_r: f64,
+    f_min: f64,
 ) -> Option<SmallQp<K, R, A>> {
     let k = mode.k();
     if k > K || G_Amu.ncols() != k {
@@ -124,7 +129,7 @@ fn force_qp_in<const K: usize, const R: usize, const A: usize>(
     for c in &mode.contacts {
         row.fill(0.0);
         row[at] = -1.0;
-        let mut ok = qp.inequality(&row[..k]);
+        let mut ok = qp.inequality_at_most(&row[..k], -f_min);
         if c.kind == ContactKind::Rolling {
             row[at] = -mu_r;
             row[at + 1] = 1.0;
@@ -152,8 +157,9 @@ fn worst_index(violation: &[f64]) -> usize {
 }
 
 /// Contact forces by QP (32): `min ½ f_Aᵀ f_A` s.t. `G_Aμ f_A = Mo q̈ − go`
-/// (12) and the friction constraints (14): `f_N ≥ 0`, and for rolling
-/// contacts `|f_T| ≤ μ_r f_N` (`μ_r` = `rolling_friction_margin · μ`).
+/// (12) and the friction constraints (14): `f_N ≥ f_min`, and for rolling
+/// contacts `|f_T| ≤ μ_r f_N` (`μ_r` = `rolling_friction_margin · μ`,
+/// `f_min` = `min_normal_force_n`).
 /// `G_Aμ` is 3 × k, `wrench` the right-hand side `Mo q̈ − go` (N, N, N·m);
 /// returns `f_A` (length k, ordered as in [`crate::grasp`]).
 ///
@@ -167,30 +173,33 @@ pub fn contact_forces(
     G_Amu: &DMatrix<f64>,
     wrench: &Vector3<f64>,
     mu_r: f64,
+    f_min: f64,
 ) -> Result<DVector<f64>, Failure> {
     let k = mode.k();
     let pinv = G_Amu.clone().pseudo_inverse(PINV_TOL).map_err(|_| Failure::NonFinite {
         stage: "force pseudo-inverse",
     })?;
     let f0 = pinv * wrench;
-    let violation = cone_violations(mode, &f0, mu_r);
+    let violation = cone_violations(mode, &f0, mu_r, f_min);
     let eq_residual = (G_Amu * &f0 - wrench).norm();
     if eq_residual <= LEAST_NORM_RESIDUAL * (1.0 + wrench.norm()) && violation.iter().all(|&v| v <= 0.0) {
         return Ok(f0);
     }
     let kinds: Vec<ContactKind> = mode.contacts.iter().map(|c| c.kind).collect();
     let rows = cone_rows(&kinds, k, mu_r);
-    match clarabel_qp(G_Amu, wrench, &rows, &vec![0.0; rows.len()])? {
-        Some(x) => Ok(polish(G_Amu, wrench, &rows, x)),
+    let rhs = cone_rhs(&kinds, f_min);
+    match clarabel_qp(G_Amu, wrench, &rows, &rhs)? {
+        Some(x) => Ok(polish(G_Amu, wrench, &rows, &rhs, x)),
         None => Err(Failure::FrictionCone {
             link: mode.contacts[worst_index(&violation)].link,
         }),
     }
 }
 
-/// The friction rows (14) as inequalities `r·f ≤ 0` over `f_A` (length `k`),
-/// for contacts of the kinds `kinds` in row order: `−f_N ≤ 0`, and for a
-/// rolling contact `f_T − μ_r f_N ≤ 0`, `−f_T − μ_r f_N ≤ 0`.
+/// The friction rows (14) as inequalities `r·f ≤ d` over `f_A` (length `k`),
+/// for contacts of the kinds `kinds` in row order: `−f_N ≤ −f_min`, and for a
+/// rolling contact `f_T − μ_r f_N ≤ 0`, `−f_T − μ_r f_N ≤ 0` (the right-hand
+/// sides `d`: [`cone_rhs`]).
 pub(crate) fn cone_rows(kinds: &[ContactKind], k: usize, mu_r: f64) -> Vec<Vec<f64>> {
     let mut rows = Vec::new();
     let mut at = 0;
@@ -211,6 +220,19 @@ pub(crate) fn cone_rows(kinds: &[ContactKind], k: usize, mu_r: f64) -> Vec<Vec<f
         }
     }
     rows
+}
+
+/// The right-hand sides of [`cone_rows`]: `−f_min` for each normal row, 0
+/// for each rolling contact's two tangential rows.
+pub(crate) fn cone_rhs(kinds: &[ContactKind], f_min: f64) -> Vec<f64> {
+    let mut rhs = Vec::new();
+    for &kind in kinds {
+        rhs.push(-f_min);
+        if kind == ContactKind::Rolling {
+            rhs.extend([0.0, 0.0]);
+        }
+    }
+    rhs
 }
 
 /// `min ½ fᵀf` s.t. `G_Amu f = wrench`, `rows[i]·f ≤ rhs[i]`, by clarabel.
@@ -248,19 +270,20 @@ pub(crate) fn clarabel_qp(
 }
 
 /// Polish an interior-point solution of (32): take the inequality rows
-/// `rows` (`r·f ≤ 0`) that are active at `x` (within [`ACTIVE_ROW_TOL`]), and solve the equality
-/// problem `min ½|f|²` s.t. `G f = w`, `r·f = 0` (active) exactly by the
+/// `rows` (`r·f ≤ d`, `d` from `rhs`) that are active at `x` (within [`ACTIVE_ROW_TOL`]), and solve the equality
+/// problem `min ½|f|²` s.t. `G f = w`, `r·f = d` (active) exactly by the
 /// least-norm solution. A row taken as active whose KKT multiplier comes out
 /// negative (`f = −Gᵀλ − Σ μᵢ rᵢ` with `μᵢ < 0`: only nearly active at `x`, and
 /// holding it at equality costs optimality) is released and the polish
 /// repeated. The polished point is kept only if it satisfies every
 /// constraint to round-off; otherwise `x` is returned as it is.
-fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], x: DVector<f64>) -> DVector<f64> {
+fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], rhs: &[f64], x: DVector<f64>) -> DVector<f64> {
     let k = x.len();
     let scale = 1.0 + x.amax();
-    let mut active: Vec<&Vec<f64>> = rows
+    let mut active: Vec<(&Vec<f64>, f64)> = rows
         .iter()
-        .filter(|r| r.iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() > -ACTIVE_ROW_TOL * scale)
+        .zip(rhs.iter().copied())
+        .filter(|(r, d)| r.iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() - d > -ACTIVE_ROW_TOL * scale)
         .collect();
     loop {
         let m = 3 + active.len();
@@ -270,10 +293,11 @@ fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], x: DVector<f64>
             a.set_row(i, &G.row(i));
             b[i] = w[i];
         }
-        for (j, r) in active.iter().enumerate() {
+        for (j, (r, d)) in active.iter().enumerate() {
             for c in 0..k {
                 a[(3 + j, c)] = r[c];
             }
+            b[3 + j] = *d;
         }
         let Ok(f) = a.clone().svd(true, true).solve(&b, PINV_TOL) else {
             return x;
@@ -293,7 +317,8 @@ fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], x: DVector<f64>
         let eq_ok = (G * &f - w).norm() <= POLISH_EQ_TOL * (1.0 + w.norm());
         let ineq_ok = rows
             .iter()
-            .all(|r| r.iter().zip(f.iter()).map(|(a, b)| a * b).sum::<f64>() <= POLISH_INEQ_TOL * scale);
+            .zip(rhs)
+            .all(|(r, d)| r.iter().zip(f.iter()).map(|(a, b)| a * b).sum::<f64>() - d <= POLISH_INEQ_TOL * scale);
         return if eq_ok && ineq_ok && (&f - &x).amax() <= POLISH_MOVE_TOL * scale {
             f
         } else {
@@ -304,12 +329,12 @@ fn polish(G: &DMatrix<f64>, w: &Vector3<f64>, rows: &[Vec<f64>], x: DVector<f64>
 
 /// Per contact of `mode`: how far `f` is outside its friction constraints
 /// (positive: violated), relative to `f_N`'s scale.
-fn cone_violations(mode: &Mode, f: &DVector<f64>, mu_r: f64) -> Vec<f64> {
+fn cone_violations(mode: &Mode, f: &DVector<f64>, mu_r: f64, f_min: f64) -> Vec<f64> {
     let mut out = Vec::with_capacity(mode.contacts.len());
     let mut row = 0;
     for c in &mode.contacts {
         let f_n = f[row];
-        let mut v = -f_n;
+        let mut v = f_min - f_n;
         if c.kind == ContactKind::Rolling {
             v = v.max(f[row + 1].abs() - mu_r * f_n);
             row += 2;

@@ -817,6 +817,7 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         invert_mass_matrix(&ws.ma, &mut ws.ma_inv)?;
         let wrench = model.required_contact_wrench(q_ddot);
         let margin = settings.rolling_friction_margin;
+        let f_min = settings.min_normal_force_n;
         if checks_friction_worlds(model, mode) {
             // The worlds at the ends of the friction set (crate::robust):
             // sliding at their μ', rolling inside m μ' and inside the widest
@@ -826,7 +827,7 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
                 grasp_matrices_into(&mut ws.g, mode, kin, sigma, mu);
                 check_conditions(model, mode, &ws.g, &ws.ma_inv, settings.rank_tolerance, &mut ws.a)
                     .map_err(condition_failure)?;
-                contact_forces_fast(mode, &ws.g.G_Amu, &wrench, (margin * mu).min(widest))?;
+                contact_forces_fast(mode, &ws.g.G_Amu, &wrench, (margin * mu).min(widest), f_min)?;
             }
         }
         grasp_matrices_into(&mut ws.g, mode, kin, sigma, model.mu);
@@ -835,11 +836,11 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         // The planned forces: the first of the planned rolling cones that holds.
         let (cones, n) = planned_rolling_cones(model, mode, margin);
         let mut mu_r = cones[0];
-        let mut f_A = contact_forces_fast(mode, &ws.g.G_Amu, &wrench, mu_r);
+        let mut f_A = contact_forces_fast(mode, &ws.g.G_Amu, &wrench, mu_r, f_min);
         for &wider in &cones[1..n] {
             if matches!(f_A, Err(Failure::FrictionCone { .. })) {
                 mu_r = wider;
-                f_A = contact_forces_fast(mode, &ws.g.G_Amu, &wrench, mu_r);
+                f_A = contact_forces_fast(mode, &ws.g.G_Amu, &wrench, mu_r, f_min);
             }
         }
         let f_A = f_A?;
@@ -854,7 +855,17 @@ impl<'a, J: JacobianRow> InverseInstant<'a, J> {
         {
             // The limits bind: (32) again with them as constraints (crate::actuator).
             let tau0 = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &DVector::zeros(f_A.len()), &ws.ga);
-            f_A = limited_contact_forces(mode, &ws.g.G_Amu, &wrench, mu_r, &ws.g.J_Amu, &tau0, limits, &tau)?;
+            f_A = limited_contact_forces(
+                mode,
+                &ws.g.G_Amu,
+                &wrench,
+                mu_r,
+                f_min,
+                &ws.g.J_Amu,
+                &tau0,
+                limits,
+                &tau,
+            )?;
             tau = joint_torques_fast(&ws.ma, theta_ddot, &ws.g.J_Amu, &f_A, &ws.ga);
             if let Some((joint, _)) = worst_excess(&tau, limits) {
                 return Err(Failure::TorqueLimit { joint });

@@ -130,6 +130,7 @@ pub fn static_forces(
     model: &Model,
     mu: f64,
     mu_r: f64,
+    f_min: f64,
     contacts: &[StaticContact],
 ) -> Result<Vec<(f64, f64)>, Failure> {
     let kinds: Vec<ContactKind> = contacts.iter().map(|c| c.kind).collect();
@@ -153,7 +154,7 @@ pub fn static_forces(
         }
     }
     let wrench = -model.object_gravity();
-    let f = forces_qp(&kinds, &g, &wrench, mu_r, Vec::new()).map_err(|e| match e {
+    let f = forces_qp(&kinds, &g, &wrench, mu_r, f_min, Vec::new()).map_err(|e| match e {
         Failure::FrictionCone { .. } => match contacts.iter().find_map(|c| match c.body {
             Body::Link(l) => Some(l),
             _ => None,
@@ -328,13 +329,13 @@ mod tests {
             g_t: c.g_t,
             sigma: 0.0,
         };
-        let f = static_forces(&m, m.mu, 0.9 * m.mu, &[contact]).expect("held");
+        let f = static_forces(&m, m.mu, 0.9 * m.mu, 0.0, &[contact]).expect("held");
         let weight = m.object.mass * 9.81;
         assert!((f[0].0 - weight).abs() < 1e-7 * weight, "{:?} vs {weight}", f[0]);
         assert!(f[0].1.abs() < 1e-7 * weight, "{:?}", f[0]);
         // Gravity away from the palm: the palm cannot pull.
         let m = model_with(Shape::Disk { radius_m: 0.1 }, [0.0, 9.81]);
-        assert!(static_forces(&m, m.mu, 0.9 * m.mu, &[contact]).is_err());
+        assert!(static_forces(&m, m.mu, 0.9 * m.mu, 0.0, &[contact]).is_err());
     }
 
     #[test]

@@ -443,8 +443,10 @@ fn to_state(s: &HandObjectState) -> State {
 /// The contacts of the last state (at rest at the goal) when the goal lies
 /// on the palm (the object within `touch_tolerance_m` of it, issue 14): the
 /// last mode's contacts and the palm (rolling: at rest it sticks), with the
-/// static forces that hold the object there ([`static_forces`]; a sliding
-/// contact keeps the direction of its last slip). Empty when the goal is off
+/// static forces that hold the object there ([`static_forces`], without
+/// `planner.min_normal_force_n`: that floor is for contacts the plan's
+/// torques load, and the palm carries none of them; a sliding contact keeps
+/// the direction of its last slip). Empty when the goal is off
 /// the palm, as before, or when no static support exists.
 fn goal_support(model: &Model, scenario: &Scenario, run: &SequenceRun) -> Vec<PlannedContact> {
     let end = &run.end;
@@ -484,7 +486,7 @@ fn goal_support(model: &Model, scenario: &Scenario, run: &SequenceRun) -> Vec<Pl
         sigma: 0.0,
     });
     points.push(palm.point);
-    let Ok(forces) = static_forces(model, mu, settings.rolling_friction_margin * mu, &contacts) else {
+    let Ok(forces) = static_forces(model, mu, settings.rolling_friction_margin * mu, 0.0, &contacts) else {
         return Vec::new();
     };
     contacts
