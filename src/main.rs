@@ -520,6 +520,12 @@ fn plan_failed(failure: &PlanFailure, scenario: &Scenario, time_limit: Option<f6
                     p.paths_tried
                 );
             }
+            if let Some(n) = report.widened_family {
+                out!(
+                    "a family of {n} initial grasps (planner.grasp_candidates × {}) was searched too, along the scenario's own path: none complete",
+                    wholearm_planner::pipeline::WIDEN_FAMILY
+                );
+            }
             let limit = time_limit.map_or(String::new(), |t| format!(" (--time-limit {t} s)"));
             eprintln!(
                 "infeasible: {failure} of {} s{}{limit}",

@@ -124,3 +124,52 @@ fn planned_contacts_press_and_stay_closed() {
         m.lost_contacts
     );
 }
+
+/// A grasp that holds the object well at rest may still fail on the way:
+/// the paper task (exact model) at μ = 0.6 fails from every member of its
+/// 24-member initial-grasp family, whose best-ranked members (by static
+/// friction margin) all fail along the path, and plans from the family
+/// widened to 48 (`pipeline::WIDEN_FAMILY`). The plan records the wider
+/// family in its scenario and search report, its grasp rank reproduces
+/// there, and it verifies.
+#[test]
+fn a_wider_grasp_family_is_searched_when_the_first_finds_nothing() {
+    let mut scenario = Scenario::paper();
+    scenario.uncertainty = None;
+    scenario.friction = 0.6;
+    // The scenario's own path only (generated paths fail here too, slowly).
+    scenario.planner.generated_paths = 0;
+    let family = scenario.planner.grasp_candidates;
+    let planned = plan_scenario(&scenario, PlanRequest::Search, |_| {}).expect("plans from the wider family");
+    let plan = &planned.plan;
+    let report = plan.search.as_ref().expect("a searched plan");
+    assert_eq!(report.widened_family, Some(2 * family));
+    assert_eq!(plan.scenario.planner.grasp_candidates, 2 * family);
+    assert!(
+        planned.grasp_rank < 2 * family,
+        "grasp rank {} of the wider family",
+        planned.grasp_rank
+    );
+    let r = verify_plan(plan, &VerifySettings::default());
+    assert!(r.passed, "{:?}", r.failures);
+    // The same sequence from the same rank in the plan's own scenario.
+    let sequence: Vec<String> = plan
+        .segments
+        .iter()
+        .map(|s| format!("{}:{}:{}", s.t0_s, s.t1_s, s.mode))
+        .collect();
+    let sequence = sequence.join(",");
+    let psi = wholearm_planner::pipeline::grasp_psi_arg(&planned.grasp).filter(|_| planned.moved);
+    let again = plan_scenario(
+        &plan.scenario,
+        PlanRequest::Sequence {
+            spec: &sequence,
+            grasp: planned.grasp_rank,
+            grasp_psi: psi.as_deref(),
+        },
+        |_| {},
+    )
+    .expect("the rank reproduces in the plan's scenario");
+    let (a, b) = (again.plan.cost.value, plan.cost.value);
+    assert!((a - b).abs() <= 1e-9 * b, "reproduced cost {a} against {b}");
+}

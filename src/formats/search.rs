@@ -149,6 +149,14 @@ pub struct SearchReport {
     pub refinement: Option<RefinementReport>,
     /// Seed used.
     pub seed: u64,
+    /// When the search over the scenario's initial-grasp family
+    /// (`planner.grasp_candidates` members) found no complete sequence on
+    /// any path, the size of the wider family then searched along the
+    /// scenario's own path (absent otherwise, as before it existed). A plan
+    /// found there carries that size as its scenario's
+    /// `planner.grasp_candidates`, so that its grasp rank reproduces.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub widened_family: Option<usize>,
     /// Segment tries in all.
     pub segment_tries: usize,
     /// The complete sequences, in the order found.

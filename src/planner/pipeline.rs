@@ -171,7 +171,10 @@ pub fn plan_scenario_within(
         )),
     };
     let started = Instant::now();
-    let grasps = initial_grasps(&model, scenario, scenario.planner.grasp_candidates).map_err(|e| match e {
+    // The scenario with a widened initial-grasp family, when the plan was
+    // found only there ([`widened_search`]).
+    let mut family: Option<Scenario> = None;
+    let mut grasps = initial_grasps(&model, scenario, scenario.planner.grasp_candidates).map_err(|e| match e {
         GraspError::Input(f) => PlanFailure::Input(f),
         e => PlanFailure::NoGrasp(e),
     })?;
@@ -190,11 +193,28 @@ pub fn plan_scenario_within(
         }
         None => {
             let started = Instant::now();
-            let (report, chosen) = planner::plan_within(&model, scenario, &grasps, deadline, progress);
-            let Some(chosen) = chosen else {
-                return Err(PlanFailure::NoSequence(Box::new(report)));
+            let mut progress = progress;
+            let (report, chosen) = match planner::plan_within(&model, scenario, &grasps, deadline, &mut progress) {
+                (report, Some(chosen)) => (report, chosen),
+                (mut report, None) => match widened_search(&model, scenario, grasps.len(), deadline, &mut progress) {
+                    Some(Widened {
+                        scenario: wide,
+                        grasps: wide_grasps,
+                        report,
+                        chosen: Some(chosen),
+                    }) => {
+                        family = Some(wide);
+                        grasps = wide_grasps;
+                        (report, chosen)
+                    }
+                    failed => {
+                        report.widened_family = failed.map(|w| w.grasps.len());
+                        return Err(PlanFailure::NoSequence(Box::new(report)));
+                    }
+                },
             };
-            let along = (chosen.via_poses != scenario.task.via_poses).then(|| chosen.scenario(scenario));
+            let base = family.as_ref().unwrap_or(scenario);
+            let along = (chosen.via_poses != base.task.via_poses || family.is_some()).then(|| chosen.scenario(base));
             (
                 chosen.grasp,
                 chosen.moved,
@@ -237,6 +257,59 @@ pub fn plan_scenario_within(
             search_s,
             run_s: started.elapsed().as_secs_f64(),
         },
+    })
+}
+
+/// How much wider than `planner.grasp_candidates` the family searched
+/// after the first search found nothing is ([`widened_search`]).
+pub const WIDEN_FAMILY: usize = 2;
+
+/// A search over a widened initial-grasp family ([`widened_search`]).
+struct Widened {
+    /// The scenario with `planner.grasp_candidates` widened.
+    scenario: Scenario,
+    /// Its family.
+    grasps: Vec<GraspCandidate>,
+    report: SearchReport,
+    chosen: Option<planner::Chosen>,
+}
+
+/// When the search over the scenario's initial-grasp family found no
+/// complete sequence on any path: the search again along the scenario's
+/// own path over a family [`WIDEN_FAMILY`] times wider (evenly spaced over
+/// the same ranking, so it holds members the first did not). The members
+/// the search tries are those best ranked by static friction margin, and
+/// a grasp that holds the object well at rest may still fail on the way
+/// (measured: the paper task at μ = 0.6 fails from every member of its
+/// 24, and plans from the 48). `None` when the family has no more members
+/// than `found` (the size of the first) or the deadline has passed.
+fn widened_search(
+    model: &Model,
+    scenario: &Scenario,
+    found: usize,
+    deadline: Option<Instant>,
+    progress: impl FnMut(&SearchReport),
+) -> Option<Widened> {
+    if deadline.is_some_and(|d| Instant::now() >= d) {
+        return None;
+    }
+    let mut wide = scenario.clone();
+    wide.planner.grasp_candidates = scenario.planner.grasp_candidates.saturating_mul(WIDEN_FAMILY);
+    let grasps = initial_grasps(model, &wide, wide.planner.grasp_candidates).ok()?;
+    if grasps.len() <= found {
+        return None;
+    }
+    // Along the scenario's own path only: generated paths were searched
+    // with the first family already.
+    let mut own = wide.clone();
+    own.planner.generated_paths = 0;
+    let (mut report, chosen) = planner::plan_within(model, &own, &grasps, deadline, progress);
+    report.widened_family = Some(grasps.len());
+    Some(Widened {
+        scenario: wide,
+        grasps,
+        report,
+        chosen,
     })
 }
 
