@@ -651,19 +651,12 @@ fn print_planned(planned: &Planned) {
 /// grasp (moved grasps included), for the plan's scenario (which carries a
 /// generated path, if any, as `task.via_poses`).
 fn print_reproduction(planned: &Planned) {
-    let plan = &planned.plan;
-    let decimal = |t: f64| wholearm_planner::pipeline::trimmed_decimal(t, 6);
-    let sequence: Vec<String> = plan
-        .segments
-        .iter()
-        .map(|s| format!("{}:{}:{}", decimal(s.t0_s), decimal(s.t1_s), s.mode))
-        .collect();
     let psi = wholearm_planner::pipeline::grasp_psi_arg(&planned.grasp)
         .filter(|_| planned.moved)
         .map_or(String::new(), |p| format!(" --grasp-psi {p}"));
     out!(
         "reproduce: --sequence {} --grasp {}{psi}",
-        sequence.join(","),
+        wholearm_planner::pipeline::sequence_arg(&planned.plan),
         planned.grasp_rank
     );
 }

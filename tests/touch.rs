@@ -152,13 +152,8 @@ fn a_wider_grasp_family_is_searched_when_the_first_finds_nothing() {
     );
     let r = verify_plan(plan, &VerifySettings::default());
     assert!(r.passed, "{:?}", r.failures);
-    // The same sequence from the same rank in the plan's own scenario.
-    let sequence: Vec<String> = plan
-        .segments
-        .iter()
-        .map(|s| format!("{}:{}:{}", s.t0_s, s.t1_s, s.mode))
-        .collect();
-    let sequence = sequence.join(",");
+    // What `plan` prints to reproduce it, in the plan's own scenario.
+    let sequence = wholearm_planner::pipeline::sequence_arg(plan);
     let psi = wholearm_planner::pipeline::grasp_psi_arg(&planned.grasp).filter(|_| planned.moved);
     let again = plan_scenario(
         &plan.scenario,

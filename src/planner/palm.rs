@@ -121,7 +121,9 @@ pub struct StaticContact {
 
 /// The contact forces `(f_N, f_T)` per contact that hold the object at rest
 /// (`q̈ = 0`, so `G_Aμ f_A = −go` (12)) with the least `½ f_Aᵀ f_A` inside
-/// the friction constraints (14): the QP (32) at rest, by clarabel.
+/// the friction constraints (14): the QP (32) at rest, by clarabel, with
+/// the paper's `f_N ≥ 0` (not `planner.min_normal_force_n`: the palm and the
+/// last state's links carry no torque of the plan here).
 /// `mu_r` bounds rolling contacts, `mu` sets sliding friction. Infeasible:
 /// [`Failure::FrictionCone`] naming the first link contact (or
 /// [`Failure::Penetration`] of the object into the palm when the palm
@@ -130,7 +132,6 @@ pub fn static_forces(
     model: &Model,
     mu: f64,
     mu_r: f64,
-    f_min: f64,
     contacts: &[StaticContact],
 ) -> Result<Vec<(f64, f64)>, Failure> {
     let kinds: Vec<ContactKind> = contacts.iter().map(|c| c.kind).collect();
@@ -154,7 +155,7 @@ pub fn static_forces(
         }
     }
     let wrench = -model.object_gravity();
-    let f = forces_qp(&kinds, &g, &wrench, mu_r, f_min, Vec::new()).map_err(|e| match e {
+    let f = forces_qp(&kinds, &g, &wrench, mu_r, 0.0, Vec::new()).map_err(|e| match e {
         Failure::FrictionCone { .. } => match contacts.iter().find_map(|c| match c.body {
             Body::Link(l) => Some(l),
             _ => None,
@@ -329,13 +330,13 @@ mod tests {
             g_t: c.g_t,
             sigma: 0.0,
         };
-        let f = static_forces(&m, m.mu, 0.9 * m.mu, 0.0, &[contact]).expect("held");
+        let f = static_forces(&m, m.mu, 0.9 * m.mu, &[contact]).expect("held");
         let weight = m.object.mass * 9.81;
         assert!((f[0].0 - weight).abs() < 1e-7 * weight, "{:?} vs {weight}", f[0]);
         assert!(f[0].1.abs() < 1e-7 * weight, "{:?}", f[0]);
         // Gravity away from the palm: the palm cannot pull.
         let m = model_with(Shape::Disk { radius_m: 0.1 }, [0.0, 9.81]);
-        assert!(static_forces(&m, m.mu, 0.9 * m.mu, 0.0, &[contact]).is_err());
+        assert!(static_forces(&m, m.mu, 0.9 * m.mu, &[contact]).is_err());
     }
 
     #[test]

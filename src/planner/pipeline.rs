@@ -214,7 +214,7 @@ pub fn plan_scenario_within(
                 },
             };
             let base = family.as_ref().unwrap_or(scenario);
-            let along = (chosen.via_poses != base.task.via_poses || family.is_some()).then(|| chosen.scenario(base));
+            let along = (chosen.via_poses != base.task.via_poses).then(|| chosen.scenario(base));
             (
                 chosen.grasp,
                 chosen.moved,
@@ -227,8 +227,9 @@ pub fn plan_scenario_within(
             )
         }
     };
-    // A plan made along a generated path carries it in its scenario.
-    let scenario = along.as_ref().unwrap_or(scenario);
+    // A plan made along a generated path carries it in its scenario, one
+    // found in a widened family that family's size.
+    let scenario = along.as_ref().or(family.as_ref()).unwrap_or(scenario);
     let start = match (&moved, &placed) {
         (Some(g), _) => GraspStart::Moved(g),
         (_, Some(g)) => GraspStart::Placed(g),
@@ -405,6 +406,18 @@ pub fn trimmed_decimal(x: f64, decimals: usize) -> String {
 /// by joint angles (no placements).
 pub fn grasp_psi_arg(g: &GraspCandidate) -> Option<String> {
     (!g.placements.is_empty()).then(|| psi_text(g, |x| trimmed_decimal(x, 6), ","))
+}
+
+/// `plan`'s segments as the `--sequence` argument that runs them again
+/// (`t0:t1:MODE,…`, times as [`trimmed_decimal`] writes them): what `plan`
+/// prints to reproduce a plan, with [`grasp_psi_arg`].
+pub fn sequence_arg(plan: &Plan) -> String {
+    let decimal = |t: f64| trimmed_decimal(t, 6);
+    plan.segments
+        .iter()
+        .map(|s| format!("{}:{}:{}", decimal(s.t0_s), decimal(s.t1_s), s.mode))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 /// Parse `--grasp-psi` for the ranked grasp `g`: per contact (in `g`'s

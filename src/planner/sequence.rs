@@ -444,9 +444,8 @@ fn to_state(s: &HandObjectState) -> State {
 /// on the palm (the object within `touch_tolerance_m` of it, issue 14): the
 /// last mode's contacts and the palm (rolling: at rest it sticks), with the
 /// static forces that hold the object there ([`static_forces`], without
-/// `planner.min_normal_force_n`: that floor is for contacts the plan's
-/// torques load, and the palm carries none of them; a sliding contact keeps
-/// the direction of its last slip). Empty when the goal is off
+/// the `planner.min_normal_force_n` floor; a sliding contact keeps the
+/// direction of its last slip). Empty when the goal is off
 /// the palm, as before, or when no static support exists.
 fn goal_support(model: &Model, scenario: &Scenario, run: &SequenceRun) -> Vec<PlannedContact> {
     let end = &run.end;
@@ -486,7 +485,7 @@ fn goal_support(model: &Model, scenario: &Scenario, run: &SequenceRun) -> Vec<Pl
         sigma: 0.0,
     });
     points.push(palm.point);
-    let Ok(forces) = static_forces(model, mu, settings.rolling_friction_margin * mu, 0.0, &contacts) else {
+    let Ok(forces) = static_forces(model, mu, settings.rolling_friction_margin * mu, &contacts) else {
         return Vec::new();
     };
     contacts
