@@ -288,6 +288,32 @@ fn bad_sequences_exit_2() {
     }
 }
 
+/// A search that finds nothing from the scenario's initial-grasp family
+/// searches a family twice as wide along the scenario's own path, and says
+/// so when that fails too: the paper task (default uncertainty) from a 40°
+/// start, generated paths off (they fail here as well, slowly).
+#[test]
+fn infeasible_search_exits_1_saying_the_wider_family_failed_too_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = paper_json();
+    s["task"]["start"]["angle_deg"] = serde_json::json!(40.0);
+    s["planner"]["generated_paths"] = serde_json::json!(0);
+    std::fs::write(dir.path().join("s.json"), s.to_string()).unwrap();
+    let o = run(&["plan", "s.json", "--out", "p.json"], dir.path());
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("a family of 48 initial grasps (planner.grasp_candidates × 2) was searched too"),
+        "{out}"
+    );
+    assert!(
+        stderr(&o).contains("infeasible: no complete sequence"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.path().join("p.json").exists());
+}
+
 #[test]
 fn infeasible_sequence_exits_1_naming_cause_and_time_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
