@@ -280,6 +280,10 @@ fn bad_sequences_exit_2() {
         "0:2:R1R3",
         "0:0.0005:R1R2,0.0005:2:R1R2",
         "1:2:R1R2",
+        "0:2:R1R2:400:0",
+        "0:2:R1R2:4",
+        "0:2:R1R2:x:0",
+        "0:2:R1R2:NaN:0",
     ] {
         let o = run(&["plan", "--sequence", spec, "--out", "p.json"], dir.path());
         assert_eq!(o.status.code(), Some(2), "{spec}: {}", stderr(&o));
@@ -559,6 +563,11 @@ fn bad_states_and_segments() -> Vec<(&'static str, Box<dyn Fn(&mut serde_json::V
             "segments[0].t1_s",
         ),
         (
+            "a time law that stops the object inside its segment",
+            Box::new(|p| p["segments"][0]["timing_law"] = json!([400.0, 0.0])),
+            "segments[0].timing_law",
+        ),
+        (
             "a segment that starts late",
             Box::new(|p| p["segments"][0]["t0_s"] = json!(0.5)),
             "segments[0].t0_s",
@@ -658,8 +667,20 @@ fn the_printed_grasp_psi_reproduces_a_moved_grasp() {
     let (a, b) = (searched.cost.value, given.cost.value);
     assert!((a - b).abs() <= 1e-9 * a, "searched {a} vs reproduced {b}");
     assert_eq!(
-        searched.segments.iter().map(|s| (s.t0_s, &s.mode)).collect::<Vec<_>>(),
-        given.segments.iter().map(|s| (s.t0_s, &s.mode)).collect::<Vec<_>>()
+        searched
+            .segments
+            .iter()
+            .map(|s| (s.t0_s, &s.mode, s.timing_law))
+            .collect::<Vec<_>>(),
+        given
+            .segments
+            .iter()
+            .map(|s| (s.t0_s, &s.mode, s.timing_law))
+            .collect::<Vec<_>>()
+    );
+    assert!(
+        searched.segments.iter().any(|s| s.timing_law != [0.0, 0.0]),
+        "refinement moves the exact paper plan's time laws: {line}"
     );
     let angles = |p: &Plan| p.initial_grasp.as_ref().unwrap().joint_angles_deg.clone();
     for (x, y) in angles(&searched).iter().zip(angles(&given)) {

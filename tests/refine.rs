@@ -8,7 +8,9 @@ use wholearm_planner::initial_grasp::{initial_grasps, placed_grasp};
 use wholearm_planner::model::Model;
 use wholearm_planner::pipeline::{PlanRequest, plan_scenario};
 use wholearm_planner::planner::{Chosen, chosen_plan, plan};
-use wholearm_planner::refine::{Bracket, Rejection, evaluate, evaluate_with, refine, refine_grasp};
+use wholearm_planner::refine::{
+    Bracket, GRASP_BUDGET_DIVISOR, Rejection, TIMING_BUDGET_DIVISOR, evaluate, evaluate_with, refine, refine_grasp,
+};
 use wholearm_planner::sequence::SegmentSpec;
 use wholearm_planner::trajectory::NominalTrajectory;
 use wholearm_verify::{VerifySettings, verify_plan};
@@ -24,7 +26,16 @@ fn the_refined_paper_plan_is_no_dearer_and_verifies() {
     let searched = report.sequences[report.chosen.unwrap()].cost;
     assert_eq!(r.cost_before, searched);
     assert!(r.cost_after <= r.cost_before, "{} > {}", r.cost_after, r.cost_before);
-    assert!(r.evaluations <= scenario.planner.refine_evaluations);
+    // The merge, grasp and switching-time moves share `refine_evaluations`;
+    // the structure moves (a few here) and the continuous grasp and
+    // time-law moves bring their own budgets.
+    let n = scenario.planner.refine_evaluations;
+    let budgets = n + n / GRASP_BUDGET_DIVISOR + n / TIMING_BUDGET_DIVISOR;
+    assert!(
+        r.evaluations <= budgets,
+        "{} evaluations, budgets {budgets}",
+        r.evaluations
+    );
     let p = chosen_plan(&model, &scenario, &grasps, &report, &chosen).unwrap();
     // The written plan is the refined one, with the refined cost, and it
     // states why it starts from its grasp (not only how grasps are ranked).

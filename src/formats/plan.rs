@@ -83,12 +83,47 @@ pub struct Segment {
     /// the controller (the planned motion); the verifier ignores it.
     #[serde(default, skip_serializing_if = "is_zero_shift")]
     pub pose_shift_s: [f64; 2],
+    /// The object's time law over the segment, `[a, b]` of
+    /// `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ + τ⁴(1 − τ)⁴ (a + b(2τ − 1))`, `τ` the
+    /// segment's normalised time; written only when not `[0, 0]` (minimum
+    /// jerk). Admissible when the object never stops inside the segment
+    /// ([`timing_law_speed_floor`] at least [`MIN_RELATIVE_SPEED`]). Read by
+    /// the controller (the planned motion); the verifier ignores it.
+    #[serde(default, skip_serializing_if = "is_zero_shift")]
+    pub timing_law: [f64; 2],
 }
 
-/// Whether both pose shifts are zero (then not written).
+/// Whether both values are zero (then not written).
 fn is_zero_shift(shift: &[f64; 2]) -> bool {
     shift == &[0.0, 0.0]
 }
+
+/// Smallest [`timing_law_speed_floor`] of an admissible time law.
+pub const MIN_RELATIVE_SPEED: f64 = 0.1;
+
+/// The time law `[a, b]`'s smallest speed relative to minimum jerk's shape:
+/// its speed is `s′(τ) = τ²(1 − τ)² h(u)` with `u = 2τ − 1`, `w = τ(1 − τ)
+/// = (1 − u²)/4` and `h(u) = 30 − 4wu(a + bu) + 2bw²` (minimum jerk: `h ≡
+/// 30`); this is the minimum of `h/30` on `[−1, 1]`, over
+/// [`SPEED_FLOOR_SAMPLES`] evenly spaced `u` (the quartic `h` moves by at
+/// most `1.5(|a| + |b|)·10⁻⁶` between samples), NaN for a non-finite law.
+pub fn timing_law_speed_floor([a, b]: [f64; 2]) -> f64 {
+    if !a.is_finite() || !b.is_finite() {
+        return f64::NAN;
+    }
+    let h = |u: f64| {
+        let w = 0.25 * (1.0 - u * u);
+        30.0 - 4.0 * w * u * (a + b * u) + 2.0 * b * w * w
+    };
+    let n = SPEED_FLOOR_SAMPLES - 1;
+    (0..=n)
+        .map(|i| h(-1.0 + 2.0 * i as f64 / n as f64))
+        .fold(f64::INFINITY, f64::min)
+        / 30.0
+}
+
+/// Samples of [`timing_law_speed_floor`].
+pub const SPEED_FLOOR_SAMPLES: usize = 2001;
 
 /// A planned state at a time, with the planned contact forces.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -313,6 +348,17 @@ impl Plan {
                 return Err(FieldError::new(
                     format!("{f}.pose_shift_s"),
                     "must be finite and no longer than the segment",
+                ));
+            }
+            let floor = timing_law_speed_floor(s.timing_law);
+            if floor.is_nan() || floor < MIN_RELATIVE_SPEED {
+                return Err(FieldError::new(
+                    format!("{f}.timing_law"),
+                    format!(
+                        "{:?} is not an admissible time law [a, b]: it must be finite and keep the object moving \
+                         inside the segment (smallest relative speed {floor:.3}, at least {MIN_RELATIVE_SPEED} needed)",
+                        s.timing_law
+                    ),
                 ));
             }
             s.mode

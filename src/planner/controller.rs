@@ -52,7 +52,7 @@ use crate::grasp::{GraspMatrices, constraint_matrices_into, grasp_matrices_into}
 use crate::inverse::{HandObjectState, advance_held, integrate, joint_accelerations_fast};
 use crate::model::{Frames, Model};
 use crate::robust::{correction_rolling_cone, planned_rolling_cones};
-use crate::trajectory::{NominalTrajectory, RestToRest, min_jerk_derivatives};
+use crate::trajectory::{NominalTrajectory, RestToRest, TimingLaw, min_jerk_derivatives};
 
 /// A planned contact whose gap exceeds this at the estimated state is open:
 /// it carries no force until it closes, m (the verifier's contact
@@ -767,7 +767,8 @@ pub fn planned_object_motion(plan: &Plan) -> Vec<PlannedObjectStep> {
     for s in &plan.segments {
         let (k0, k1) = ((s.t0_s / dt).round() as usize, (s.t1_s / dt).round() as usize);
         let (t0, t1) = (k0 as f64 * dt, k1 as f64 * dt);
-        let traj = RestToRest::between_poses(&nominal, t0, t1, [t0 + s.pose_shift_s[0], t1 + s.pose_shift_s[1]]);
+        let traj = RestToRest::between_poses(&nominal, t0, t1, [t0 + s.pose_shift_s[0], t1 + s.pose_shift_s[1]])
+            .with_law(TimingLaw::from_pair(s.timing_law));
         for k in k0..k1 {
             let q_ddot = traj.acceleration_at_step(k - k0, k1 - k0, dt, q_dot);
             out.push(PlannedObjectStep { q, q_dot, q_ddot });

@@ -321,7 +321,7 @@ proptest! {
         let seg = if along {
             RestToRest::new(&path, t0, t1)
         } else {
-            RestToRest { t0, t1, q0, q1, along: None, u: [t0, t1] }
+            RestToRest { t0, t1, q0, q1, along: None, u: [t0, t1], law: crate::trajectory::TimingLaw::MIN_JERK }
         };
         let (t, h) = (t0 + x * len, 1e-6 * len);
         let (a, b) = (seg.at(t + h), seg.at(t - h));

@@ -409,13 +409,20 @@ pub fn grasp_psi_arg(g: &GraspCandidate) -> Option<String> {
 }
 
 /// `plan`'s segments as the `--sequence` argument that runs them again
-/// (`t0:t1:MODE,…`, times as [`trimmed_decimal`] writes them): what `plan`
+/// (`t0:t1:MODE,…`, times as [`trimmed_decimal`] writes them, `t0:t1:MODE:A:B`
+/// where the time law is not minimum jerk, exactly): what `plan`
 /// prints to reproduce a plan, with [`grasp_psi_arg`].
 pub fn sequence_arg(plan: &Plan) -> String {
     let decimal = |t: f64| trimmed_decimal(t, 6);
     plan.segments
         .iter()
-        .map(|s| format!("{}:{}:{}", decimal(s.t0_s), decimal(s.t1_s), s.mode))
+        .map(|s| {
+            let [a, b] = s.timing_law;
+            match a == 0.0 && b == 0.0 {
+                true => format!("{}:{}:{}", decimal(s.t0_s), decimal(s.t1_s), s.mode),
+                false => format!("{}:{}:{}:{a}:{b}", decimal(s.t0_s), decimal(s.t1_s), s.mode),
+            }
+        })
         .collect::<Vec<_>>()
         .join(",")
 }

@@ -40,7 +40,7 @@ use crate::inverse::{Failure, HandObjectState, SegmentOutcome, TimedFailure};
 use crate::model::Model;
 use crate::path::{generated_path, with_via_poses};
 use crate::pipeline::{GraspStart, search_generator};
-use crate::refine::{GRASP_BUDGET_DIVISOR, refine, refine_grasp};
+use crate::refine::{GRASP_BUDGET_DIVISOR, TIMING_BUDGET_DIVISOR, refine, refine_grasp, refine_timing};
 use crate::sequence::{SegmentSpec, SequenceFailure, close_touch, run_one};
 use crate::trajectory::NominalTrajectory;
 
@@ -261,6 +261,7 @@ pub fn plan_within(
         // Along the path refinement left (its via-poses may have moved).
         let refined_path = chosen.scenario(scenario);
         chosen.moved = move_grasp(model, &refined_path, grasps, &mut report, &mut chosen, deadline);
+        move_timing(model, &refined_path, grasps, &mut report, &mut chosen, deadline);
         return (report, Some(chosen));
     }
     let mut report = own.expect("the scenario's own path is always searched");
@@ -717,15 +718,57 @@ fn move_grasp(
     );
     refinement.evaluations += r.evaluations;
     let grasp = r.grasp?;
-    refinement.cost_after = r.cost;
-    refinement.switching_times_s = r
-        .segments
-        .iter()
-        .skip(1)
-        .map(|s| s.k0 as f64 * scenario.planner.dt_s)
-        .collect();
-    chosen.segments = r.segments;
+    take_segments(refinement, chosen, r.segments, r.cost, scenario.planner.dt_s);
     Some(grasp)
+}
+
+/// A cheaper result of a refinement move: `chosen` takes its `segments`,
+/// the report its `cost` and switching times (`dt` apart).
+fn take_segments(
+    refinement: &mut RefinementReport,
+    chosen: &mut Chosen,
+    segments: Vec<SegmentSpec>,
+    cost: f64,
+    dt: f64,
+) {
+    refinement.cost_after = cost;
+    refinement.switching_times_s = segments.iter().skip(1).map(|s| s.k0 as f64 * dt).collect();
+    chosen.segments = segments;
+}
+
+/// The time-law move after the continuous grasp move ([`refine_timing`],
+/// with `refine_evaluations / TIMING_BUDGET_DIVISOR` evaluations more):
+/// when a cheaper set of laws is found, `chosen` takes its segments and
+/// `report.refinement` its cost, evaluations and switching times.
+/// `scenario` is the one the sequence runs in. Nothing when refinement is off.
+fn move_timing(
+    model: &Model,
+    scenario: &Scenario,
+    grasps: &[GraspCandidate],
+    report: &mut SearchReport,
+    chosen: &mut Chosen,
+    deadline: Option<Instant>,
+) {
+    let budget = scenario.planner.refine_evaluations / TIMING_BUDGET_DIVISOR;
+    let Some(refinement) = report.refinement.as_mut() else {
+        return;
+    };
+    if budget == 0 || past(deadline) {
+        return;
+    }
+    let r = refine_timing(
+        model,
+        scenario,
+        chosen.start(grasps),
+        &chosen.segments,
+        refinement.cost_after,
+        budget,
+        deadline,
+    );
+    refinement.evaluations += r.evaluations;
+    if r.moved {
+        take_segments(refinement, chosen, r.segments, r.cost, scenario.planner.dt_s);
+    }
 }
 
 fn path_to(nodes: &[Node], mut i: usize) -> Vec<usize> {

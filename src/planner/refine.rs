@@ -28,6 +28,11 @@
 //!    by ±h·[`VIA_DEG_PER_M`]; a moved pose must keep the object clear of
 //!    the palm (the scenario validates).
 //!
+//! 6. **Time laws** ([`refine_timing`], after the continuous grasp move,
+//!    with a budget of its own): each segment's time law ([`TimingLaw`],
+//!    minimum jerk as searched) moved by fitted quadratics, the geometry,
+//!    switching times and grasp kept.
+//!
 //! A candidate is *admissible* when it runs to the goal and every link a
 //! mode adds to the contact set (a whole-arm contact) is within
 //! `touch_tolerance_m` of the object at the switching time that adds it: a
@@ -56,7 +61,7 @@ use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
 use crate::sequence::{SegmentSpec, close_touch, finish_one, inverse_interpolation, kinematics_of, run_one};
-use crate::trajectory::{NominalTrajectory, min_jerk};
+use crate::trajectory::{NominalTrajectory, TimingLaw};
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
 /// at the default 1 ms).
@@ -86,6 +91,26 @@ pub const GRASP_HALVINGS: usize = 4;
 /// the exact paper task they take the cost from 80.24 to 79.68, and at
 /// friction margin 1.0 from 75.55 to 75.48).
 pub const GRASP_BUDGET_DIVISOR: usize = 4;
+
+/// First step of the time-law move ([`refine_timing`]), in units of the
+/// law's coefficients `a`, `b` (admissible laws reach about ±80 along `a = −b`;
+/// round one reaches ±16, round two ±24; from a first step of 16 the paper
+/// plan was cheaper still, but exact `spin_disk`'s slide, moved to
+/// (−32, −16), failed the mode verdict: 98.95 %).
+pub const TIMING_START: f64 = 8.0;
+
+/// The time-law move's lattice: fitted laws are rounded to multiples of
+/// this (a plan's `reproduce:` line prints them exactly).
+pub const TIMING_LATTICE: f64 = 0.125;
+
+/// The time-law move runs up to `refine_evaluations / TIMING_BUDGET_DIVISOR`
+/// candidates after the continuous grasp move (16 by default: the
+/// incumbent, then two rounds of five probes and a fitted candidate).
+pub const TIMING_BUDGET_DIVISOR: usize = 3;
+
+/// The probes of a time-law round, applied to every segment's law at once:
+/// with the centre they fix a quadratic in `(a, b)` per segment.
+const TIMING_PROBES: [[f64; 2]; 5] = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [1.0, 1.0]];
 
 /// Where the structure moves leave a segment that ends at a whole-arm
 /// touch for another mode of its contact set, as fractions of the way from
@@ -153,6 +178,8 @@ pub struct Evaluated {
     pub segments: Vec<SegmentSpec>,
     /// Cost (31).
     pub cost: f64,
+    /// Each segment's part of `cost`.
+    pub segment_costs: Vec<f64>,
 }
 
 /// Run `segments` from `grasp`, segment by segment with the search's own
@@ -214,8 +241,8 @@ struct SegmentRun {
 
 /// What every run of a segment from one start shares within one refinement
 /// (the model and scenario fixed): the path (its via-poses), the start
-/// state, the first step, the mode and the start pose's shift; floats by
-/// their bits.
+/// state, the first step, the mode, the start pose's shift and the time
+/// law; floats by their bits.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 struct RunBase {
     path: Vec<u64>,
@@ -223,6 +250,7 @@ struct RunBase {
     k0: usize,
     mode: Mode,
     shift0: u64,
+    law: [u64; 2],
 }
 
 impl RunBase {
@@ -242,6 +270,7 @@ impl RunBase {
             k0: seg.k0,
             mode: seg.mode.clone(),
             shift0: seg.pose_shift_s[0].to_bits(),
+            law: seg.law.pair().map(f64::to_bits),
         }
     }
 }
@@ -369,24 +398,13 @@ fn evaluate_memo(
     let mut state = grasp.state(scenario.task.start.to_q());
     let mut contacts: Vec<LinkRef> = grasp.links.clone();
     let mut cost = 0.0;
+    let mut segment_costs = Vec::with_capacity(segs.len());
     // The path time by which the current subgoal's pose is off the grid.
     let mut shift = 0.0;
     for j in 0..segs.len() {
         segs[j].pose_shift_s = [shift, 0.0];
         let links = segs[j].mode.links();
-        if contacts.iter().any(|l| !links.contains(l)) {
-            return Err(Rejection::Infeasible { segment: j });
-        }
-        for &link in links.iter().filter(|l| !contacts.contains(l)) {
-            let gap_m = link_object_distance(model, link, state.q, &state.theta);
-            if gap_m > tol {
-                return Err(Rejection::TouchGap {
-                    segment: j,
-                    link,
-                    gap_m,
-                });
-            }
-        }
+        touch_rule(model, tol, &contacts, &links, &state, j)?;
         contacts = links;
         let added: Vec<LinkRef> = segs
             .get(j + 1)
@@ -443,6 +461,7 @@ fn evaluate_memo(
         }
         segs[j] = done.spec;
         cost += done.cost;
+        segment_costs.push(done.cost);
         if bound.is_some_and(|b| b.out(cost)) {
             return Err(Rejection::Costlier { segment: j });
         }
@@ -459,7 +478,80 @@ fn evaluate_memo(
     if let Some(b) = bound {
         b.offer(cost);
     }
-    Ok(Evaluated { segments: segs, cost })
+    Ok(Evaluated {
+        segments: segs,
+        cost,
+        segment_costs,
+    })
+}
+
+/// The touch rule at the start of segment `j` (contact set `links`, from
+/// `state`, after the contact set `contacts`): no contact is let go, and
+/// every link the segment adds is within `tol` of the object.
+fn touch_rule(
+    model: &Model,
+    tol: f64,
+    contacts: &[LinkRef],
+    links: &[LinkRef],
+    state: &HandObjectState,
+    j: usize,
+) -> Result<(), Rejection> {
+    if contacts.iter().any(|l| !links.contains(l)) {
+        return Err(Rejection::Infeasible { segment: j });
+    }
+    for &link in links.iter().filter(|l| !contacts.contains(l)) {
+        let gap_m = link_object_distance(model, link, state.q, &state.theta);
+        if gap_m > tol {
+            return Err(Rejection::TouchGap {
+                segment: j,
+                link,
+                gap_m,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// `segments` run from `grasp` with their ends as they are (as
+/// [`crate::sequence::run_sequence`] runs a plan: a touch the next segment
+/// makes a contact closed exactly, [`close_touch`]) and the touch rule
+/// checked ([`touch_rule`]): for moves that leave every segment's
+/// geometry, hence its touch step, as it is ([`refine_timing`]).
+fn evaluate_fixed_ends(
+    model: &Model,
+    scenario: &Scenario,
+    nominal: &NominalTrajectory,
+    grasp: &GraspCandidate,
+    segments: &[SegmentSpec],
+) -> Result<Evaluated, Rejection> {
+    let tol = scenario.planner.touch_tolerance_m;
+    let mut segs = segments.to_vec();
+    let mut state = grasp.state(scenario.task.start.to_q());
+    let mut contacts: Vec<LinkRef> = grasp.links.clone();
+    let mut segment_costs = Vec::with_capacity(segs.len());
+    for j in 0..segs.len() {
+        let links = segs[j].mode.links();
+        touch_rule(model, tol, &contacts, &links, &state, j)?;
+        let mut out =
+            run_one(model, scenario, nominal, &segs[j], &state).map_err(|_| Rejection::Infeasible { segment: j })?;
+        let added: Vec<LinkRef> = segs.get(j + 1).map_or_else(Vec::new, |next| {
+            next.mode.links().into_iter().filter(|l| !links.contains(l)).collect()
+        });
+        if let [link] = added[..] {
+            let (closed, closed_out) = close_touch(model, scenario, nominal, segs[j].clone(), out, &state, link);
+            out = closed_out;
+            segs[j + 1].pose_shift_s[0] = closed.pose_shift_s[1];
+            segs[j] = closed;
+        }
+        contacts = links;
+        segment_costs.push(segment_cost(scenario.planner.cost, &out));
+        state = out.end;
+    }
+    Ok(Evaluated {
+        segments: segs,
+        cost: segment_costs.iter().sum(),
+        segment_costs,
+    })
 }
 
 /// Segment `j` of `segs` from `state`, to be ended where `link` touches
@@ -665,7 +757,7 @@ struct Seen {
 fn touch_end_estimate(nominal: &NominalTrajectory, scenario: &Scenario, spec: &SegmentSpec, t: f64) -> f64 {
     let dt = scenario.planner.dt_s;
     let (t0, t1) = (spec.k0 as f64 * dt, spec.k1 as f64 * dt);
-    let s = min_jerk(((t - t0) / (t1 - t0)).clamp(0.0, 1.0));
+    let s = spec.law.value((t - t0) / (t1 - t0));
     nominal.blend_path_time(spec.pose_times(dt), s) / dt
 }
 
@@ -1282,6 +1374,199 @@ pub fn refine_grasp(
     best
 }
 
+/// What the time-law move did ([`refine_timing`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimingRefinement {
+    /// The segments with their laws, as run (touch switching times re-found).
+    pub segments: Vec<SegmentSpec>,
+    /// Cost (31) (≤ the incumbent's).
+    pub cost: f64,
+    /// Candidate sequences run.
+    pub evaluations: usize,
+    /// Whether a law moved.
+    pub moved: bool,
+}
+
+/// The minimiser of the quadratic through the centre `(0, 0)` (cost `j0`)
+/// and the probes `h·TIMING_PROBES[k]` (costs `j[k]`), within `±2h` in each
+/// coordinate; `None` when the quadratic has no minimum (its Hessian is not
+/// positive definite).
+fn quadratic_minimiser(j0: f64, j: &[f64; 5], h: f64) -> Option<[f64; 2]> {
+    // J(x, y) = j0 + gx x + gy y + ½(hxx x² + 2 hxy x y + hyy y²) in units of h.
+    let (gx, hxx) = ((j[0] - j[1]) / 2.0, j[0] + j[1] - 2.0 * j0);
+    let (gy, hyy) = ((j[2] - j[3]) / 2.0, j[2] + j[3] - 2.0 * j0);
+    // J(1, 1) = j0 + gx + gy + ½hxx + hxy + ½hyy.
+    let hxy = j[4] - j0 - gx - gy - 0.5 * hxx - 0.5 * hyy;
+    let det = hxx * hyy - hxy * hxy;
+    if !(hxx > 0.0 && det > 0.0) {
+        return None;
+    }
+    let x = -(hyy * gx - hxy * gy) / det;
+    let y = -(hxx * gy - hxy * gx) / det;
+    Some([x.clamp(-2.0, 2.0) * h, y.clamp(-2.0, 2.0) * h])
+}
+
+/// `law` moved by `d`, rounded to [`TIMING_LATTICE`]; pulled back towards
+/// `law` (halving `d`) until admissible, `None` when nothing moves.
+fn moved_law(law: TimingLaw, d: [f64; 2]) -> Option<TimingLaw> {
+    // `+ 0.0`: no negative zero.
+    let round = |v: f64| (v / TIMING_LATTICE).round() * TIMING_LATTICE + 0.0;
+    let mut d = d;
+    for _ in 0..8 {
+        let m = TimingLaw {
+            a: round(law.a + d[0]),
+            b: round(law.b + d[1]),
+        };
+        if m == law {
+            return None;
+        }
+        if m.admissible() {
+            return Some(m);
+        }
+        d = [d[0] / 2.0, d[1] / 2.0];
+    }
+    None
+}
+
+/// The time-law move (issue 15: the timing law of each segment): each
+/// segment's law ([`TimingLaw`], minimum jerk as searched) is moved to
+/// lower the cost (31), its path, switching times and grasp kept. A
+/// segment's geometry does not depend on its law (the object passes the
+/// same poses, the hand the same configurations) and each segment starts
+/// at rest, so the cost is close to a sum of one function of each
+/// segment's `(a, b)`, each close to a quadratic (the torques are nearly
+/// linear in the accelerations). A round probes every segment's law at
+/// once by `h·`[`TIMING_PROBES`] (one candidate each, its per-segment
+/// costs read off), fits per segment the quadratic through its centre and
+/// probes, and runs the sequence with each segment's law at its
+/// quadratic's minimum (within `±2h`; the best probe where the quadratic
+/// has none or a probe failed), rounded to [`TIMING_LATTICE`] and kept
+/// admissible. The cheapest of that candidate and the probes replaces the
+/// incumbent when cheaper; `h` halves after every round (from
+/// [`TIMING_START`]). Every candidate is judged by [`evaluate`]'s code
+/// (conditions (22)–(28), the touch rule), batches run in parallel and are
+/// reduced in index order: the result does not depend on the thread
+/// count. At most `budget` sequences run, none after `deadline`; `cost` is
+/// the incumbent's. `scenario` is the one the sequence runs in.
+pub fn refine_timing(
+    model: &Model,
+    scenario: &Scenario,
+    grasp: &GraspCandidate,
+    segments: &[SegmentSpec],
+    cost: f64,
+    budget: usize,
+    deadline: Option<Instant>,
+) -> TimingRefinement {
+    let nominal = NominalTrajectory::new(&scenario.task, scenario.planner.nominal);
+    let mut best = TimingRefinement {
+        segments: segments.to_vec(),
+        cost,
+        evaluations: 0,
+        moved: false,
+    };
+    let past = || deadline.is_some_and(|d| Instant::now() >= d);
+    let run = |segs: &[SegmentSpec]| -> Option<Option<Evaluated>> {
+        if past() {
+            return None;
+        }
+        Some(evaluate_fixed_ends(model, scenario, &nominal, grasp, segs).ok())
+    };
+    // The incumbent's per-segment costs.
+    if budget == 0 || past() {
+        return best;
+    }
+    best.evaluations += 1;
+    let Some(Some(centre)) = run(segments) else {
+        return best;
+    };
+    let mut centre_costs = centre.segment_costs;
+    let mut h = TIMING_START;
+    while best.evaluations + TIMING_PROBES.len() < budget && !past() {
+        let with_laws = |laws: &[Option<TimingLaw>]| -> Vec<SegmentSpec> {
+            best.segments
+                .iter()
+                .zip(laws)
+                .map(|(s, l)| SegmentSpec {
+                    law: l.unwrap_or(s.law),
+                    ..s.clone()
+                })
+                .collect()
+        };
+        let probes: Vec<Vec<Option<TimingLaw>>> = TIMING_PROBES
+            .iter()
+            .map(|p| {
+                let d = [p[0] * h, p[1] * h];
+                best.segments
+                    .iter()
+                    .map(|s| {
+                        let m = TimingLaw {
+                            a: s.law.a + d[0],
+                            b: s.law.b + d[1],
+                        };
+                        m.admissible().then_some(m)
+                    })
+                    .collect()
+            })
+            .collect();
+        let results: Vec<Option<Option<Evaluated>>> = probes.par_iter().map(|laws| run(&with_laws(laws))).collect();
+        best.evaluations += results.iter().filter(|r| r.is_some()).count();
+        if results.iter().any(Option::is_none) {
+            break;
+        }
+        // Per segment: the fitted (or best probed) move.
+        let n = best.segments.len();
+        let moves: Vec<Option<TimingLaw>> = (0..n)
+            .map(|i| {
+                let law = best.segments[i].law;
+                let sampled: Vec<Option<f64>> = results
+                    .iter()
+                    .zip(&probes)
+                    .map(|(r, laws)| match (r, laws[i]) {
+                        (Some(Some(e)), Some(_)) => e.segment_costs.get(i).copied(),
+                        _ => None,
+                    })
+                    .collect();
+                let full: Option<[f64; 5]> = sampled
+                    .iter()
+                    .copied()
+                    .collect::<Option<Vec<f64>>>()
+                    .map(|v| [v[0], v[1], v[2], v[3], v[4]]);
+                let d = full
+                    .and_then(|j| quadratic_minimiser(centre_costs[i], &j, h))
+                    .or_else(|| {
+                        sampled
+                            .iter()
+                            .enumerate()
+                            .filter_map(|(k, c)| c.map(|c| (k, c)))
+                            .filter(|&(_, c)| c < centre_costs[i])
+                            .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
+                            .map(|(k, _)| [TIMING_PROBES[k][0] * h, TIMING_PROBES[k][1] * h])
+                    });
+                d.and_then(|d| moved_law(law, d))
+            })
+            .collect();
+        let fitted = if moves.iter().any(Option::is_some) && best.evaluations < budget {
+            best.evaluations += 1;
+            match run(&with_laws(&moves)) {
+                Some(r) => r,
+                None => break,
+            }
+        } else {
+            None
+        };
+        let mut pool: Vec<Option<Option<Evaluated>>> = results;
+        pool.push(Some(fitted));
+        if let Some((_, r)) = cheapest(pool).filter(|(_, r)| r.cost < best.cost) {
+            centre_costs = r.segment_costs.clone();
+            best.segments = r.segments;
+            best.cost = r.cost;
+            best.moved = true;
+        }
+        h /= 2.0;
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1422,6 +1707,39 @@ mod tests {
                 oracle.tests.get()
             );
         }
+    }
+
+    /// The time-law move's fit is exact for a quadratic with a minimum
+    /// inside the trust region, clamps one outside it to `±2h`, and finds
+    /// none for an indefinite or concave one.
+    #[test]
+    fn the_time_law_fit_finds_the_minimum_of_a_quadratic() {
+        let h = 0.5;
+        let fit = |f: &dyn Fn(f64, f64) -> f64| {
+            let j = TIMING_PROBES.map(|p| f(p[0] * h, p[1] * h));
+            quadratic_minimiser(f(0.0, 0.0), &j, h)
+        };
+        let bowl = |x: f64, y: f64| 3.0 + 2.0 * (x - 0.3).powi(2) + 0.8 * (x - 0.3) * (y + 0.6) + (y + 0.6).powi(2);
+        let [x, y] = fit(&bowl).expect("a minimum");
+        assert!((x - 0.3).abs() < 1e-12 && (y + 0.6).abs() < 1e-12, "{x} {y}");
+        let far = |x: f64, y: f64| (x - 5.0).powi(2) + (y - 0.2).powi(2);
+        assert_eq!(fit(&far).map(|[x, _]| x), Some(2.0 * h));
+        assert_eq!(fit(&|x, y| x * x - y * y), None);
+        assert_eq!(fit(&|x, y| -(x * x) - y * y), None);
+    }
+
+    /// A moved law is rounded to the lattice (without a negative zero) and
+    /// pulled back until admissible.
+    #[test]
+    fn a_moved_time_law_is_on_the_lattice_and_admissible() {
+        let law = TimingLaw { a: 0.0, b: 0.0 };
+        let moved = moved_law(law, [1.3, -0.06]);
+        assert_eq!(moved, Some(TimingLaw { a: 1.25, b: 0.0 }));
+        assert!(moved.unwrap().b.is_sign_positive());
+        assert_eq!(moved_law(law, [0.01, 0.01]), None);
+        assert!(!TimingLaw { a: 400.0, b: 0.0 }.admissible());
+        let far = moved_law(law, [400.0, 0.0]).expect("pulled back");
+        assert!(far.admissible() && far.a > 0.0 && far.a < 400.0, "{far:?}");
     }
 
     fn seg(k0: usize, k1: usize, mode: &Mode) -> SegmentSpec {

@@ -26,7 +26,7 @@ use crate::inverse::{
 };
 use crate::model::Model;
 use crate::palm::{StaticContact, palm_contact, static_forces, touches_palm};
-use crate::trajectory::{NominalTrajectory, RestToRest};
+use crate::trajectory::{NominalTrajectory, RestToRest, TimingLaw};
 
 /// A sequence time counts as a whole number of steps when within this many
 /// steps of one.
@@ -46,16 +46,21 @@ pub struct SegmentSpec {
     /// whole-arm touch, whose subgoal pose is moved by a fraction of a step
     /// so that the link meets the object exactly ([`close_touch`]).
     pub pose_shift_s: [f64; 2],
+    /// The object's time law over the segment (minimum jerk unless
+    /// refinement moved it, [`crate::refine::refine_timing`]).
+    pub law: TimingLaw,
 }
 
 impl SegmentSpec {
-    /// Steps `k0..k1` in `mode`, with its poses on the step grid.
+    /// Steps `k0..k1` in `mode`, with its poses on the step grid and the
+    /// minimum-jerk time law.
     pub fn new(k0: usize, k1: usize, mode: Mode) -> Self {
         Self {
             k0,
             k1,
             mode,
             pose_shift_s: [0.0; 2],
+            law: TimingLaw::MIN_JERK,
         }
     }
 
@@ -68,8 +73,10 @@ impl SegmentSpec {
     }
 }
 
-/// Parse `T0:T1:MODE,…` for `scenario`; times must fall on whole steps,
-/// start at 0, be contiguous and end at the task's duration.
+/// Parse `T0:T1:MODE[:A:B],…` for `scenario`; times must fall on whole
+/// steps, start at 0, be contiguous and end at the task's duration. `A:B`
+/// is the segment's time law ([`TimingLaw`], admissible; absent: minimum
+/// jerk).
 pub fn parse_sequence(spec: &str, scenario: &Scenario, model: &Model) -> Result<Vec<SegmentSpec>, String> {
     let dt = scenario.planner.dt_s;
     let n = scenario.n_steps();
@@ -93,8 +100,11 @@ pub fn parse_sequence(spec: &str, scenario: &Scenario, model: &Model) -> Result<
     let mut out: Vec<SegmentSpec> = Vec::new();
     for (i, part) in spec.split(',').enumerate() {
         let fields: Vec<&str> = part.split(':').collect();
-        if fields.len() != 3 {
-            return Err(format!("segment {}: '{part}' is not T0:T1:MODE", i + 1));
+        if fields.len() != 3 && fields.len() != 5 {
+            return Err(format!(
+                "segment {}: '{part}' is not T0:T1:MODE or T0:T1:MODE:A:B",
+                i + 1
+            ));
         }
         let k0 = to_step(fields[0], "start", i)?;
         let k1 = to_step(fields[1], "end", i)?;
@@ -112,7 +122,27 @@ pub fn parse_sequence(spec: &str, scenario: &Scenario, model: &Model) -> Result<
         }
         let mode =
             Mode::parse(fields[2], model).map_err(|e| format!("segment {}: mode '{}': {e}", i + 1, fields[2]))?;
-        out.push(SegmentSpec::new(k0, k1, mode));
+        let mut seg = SegmentSpec::new(k0, k1, mode);
+        if let [_, _, _, a, b] = fields[..] {
+            let coefficient = |v: &str, name: &str| -> Result<f64, String> {
+                v.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| format!("segment {}: time law {name} '{v}' is not a finite number", i + 1))
+            };
+            seg.law = TimingLaw {
+                a: coefficient(a, "A")?,
+                b: coefficient(b, "B")?,
+            };
+            if !seg.law.admissible() {
+                return Err(format!(
+                    "segment {}: time law A:B {a}:{b} stops the object inside the segment (see the README, \"Sequence syntax\")",
+                    i + 1
+                ));
+            }
+        }
+        out.push(seg);
     }
     match out.last() {
         Some(s) if s.k1 == n => Ok(out),
@@ -202,7 +232,8 @@ fn with_problem<T>(
     f: impl FnOnce(&SegmentProblem) -> T,
 ) -> T {
     let dt = scenario.planner.dt_s;
-    let traj = RestToRest::between_poses(nominal, spec.k0 as f64 * dt, spec.k1 as f64 * dt, spec.pose_times(dt));
+    let traj = RestToRest::between_poses(nominal, spec.k0 as f64 * dt, spec.k1 as f64 * dt, spec.pose_times(dt))
+        .with_law(spec.law);
     let sides: Vec<f64> = spec
         .mode
         .links()
@@ -569,6 +600,7 @@ pub fn build_plan(
                 t1_s: s.k1 as f64 * dt,
                 mode: s.mode.label(model),
                 pose_shift_s: s.pose_shift_s,
+                timing_law: s.law.pair(),
             })
             .collect(),
         states,

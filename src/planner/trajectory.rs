@@ -1,6 +1,7 @@
 //! The nominal object trajectory `q̃(t)` and the rest-to-rest segments
 //! between its samples (29), (30).
 
+use wholearm_formats::plan::{MIN_RELATIVE_SPEED, timing_law_speed_floor};
 use wholearm_formats::scenario::{Nominal, Task, ViaPose};
 
 /// Minimum-jerk blend `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` on `τ ∈ [0, 1]`, clamped.
@@ -24,6 +25,82 @@ pub fn min_jerk_derivatives(tau: f64) -> (f64, f64, f64) {
         30.0 * t * t * (1.0 + t * (-2.0 + t)),
         60.0 * t * (1.0 + t * (-3.0 + 2.0 * t)),
     )
+}
+
+/// The time law `s(τ)` of a rest-to-rest segment (issue 15: refinement
+/// moves it): the minimum-jerk blend plus an eighth-degree term that keeps
+/// its boundary values and its first three derivatives at both ends,
+///
+/// `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ + τ⁴(1 − τ)⁴ (a + b(2τ − 1))`,
+///
+/// so the segment still starts and ends at rest with zero acceleration
+/// (29), (30), and with minimum jerk's jerk: near its ends a segment moves
+/// as the minimum-jerk blend does to third order (a whole-arm touch at
+/// rest, the start and end of a slide and the arrival at the goal keep
+/// their timing; laws with a free boundary jerk, `τ³(1 − τ)³(a + b(2τ −
+/// 1))`, were cheaper but made touches come early and slides stick, and
+/// failed the verifier). `a` makes the motion more (a > 0) or less peaked
+/// in the middle, `b` moves it later (b > 0) or earlier; `a = b = 0` is
+/// [`min_jerk`], bit for bit. With `u = 2τ − 1` and `w = τ(1 − τ)` the
+/// speed is `s′(τ) = τ²(1 − τ)² h(u)`, `h(u) = 30 − 4wu(a + bu) + 2bw²`; a
+/// law is admissible ([`TimingLaw::admissible`]) when `h` stays at least
+/// [`MIN_RELATIVE_SPEED`]` · 30` on `[−1, 1]` (min-jerk's `h` is 30
+/// throughout): the object never stops inside a segment. A plan writes it
+/// as its segments' `timing_law`, `[a, b]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TimingLaw {
+    /// Shape coefficient `a` (peakedness).
+    pub a: f64,
+    /// Shape coefficient `b` (skew).
+    pub b: f64,
+}
+
+impl TimingLaw {
+    /// The minimum-jerk blend, `a = b = 0`.
+    pub const MIN_JERK: TimingLaw = TimingLaw { a: 0.0, b: 0.0 };
+
+    /// The law of a plan's segment (`timing_law`).
+    pub fn from_pair([a, b]: [f64; 2]) -> Self {
+        TimingLaw { a, b }
+    }
+
+    /// `[a, b]`, as a plan writes it.
+    pub fn pair(&self) -> [f64; 2] {
+        [self.a, self.b]
+    }
+
+    /// Whether this is [`TimingLaw::MIN_JERK`].
+    pub fn is_min_jerk(&self) -> bool {
+        self.a == 0.0 && self.b == 0.0
+    }
+
+    /// Finite, and the object never stops inside the segment: the smallest
+    /// `h(u)/30` on `[−1, 1]` ([`timing_law_speed_floor`]) is at least
+    /// [`MIN_RELATIVE_SPEED`].
+    pub fn admissible(&self) -> bool {
+        timing_law_speed_floor(self.pair()) >= MIN_RELATIVE_SPEED
+    }
+
+    /// `s(τ)`, clamped to `[0, 1]` outside.
+    pub fn value(&self, tau: f64) -> f64 {
+        self.derivatives(tau.clamp(0.0, 1.0)).0
+    }
+
+    /// `(s, s′, s″)` at `τ`; zero derivatives outside `[0, 1]`.
+    pub fn derivatives(&self, tau: f64) -> (f64, f64, f64) {
+        let (m, m1, m2) = min_jerk_derivatives(tau);
+        if self.is_min_jerk() || tau <= 0.0 || tau >= 1.0 {
+            return (m, m1, m2);
+        }
+        let (t, r) = (tau, 1.0 - tau);
+        let (t2, r2) = (t * t, r * r);
+        let p = t2 * t2 * r2 * r2;
+        let p1 = 4.0 * t2 * t * r2 * r * (1.0 - 2.0 * t);
+        let p2 = 4.0 * t2 * r2 * (3.0 - 14.0 * t * r);
+        let g = self.a + self.b * (2.0 * t - 1.0);
+        let g1 = 2.0 * self.b;
+        (m + p * g, m1 + p1 * g + p * g1, m2 + p2 * g + 2.0 * p1 * g1)
+    }
 }
 
 /// The nominal trajectory from the task's start to its goal, through the
@@ -147,8 +224,8 @@ impl NominalTrajectory {
 }
 
 /// A rest-to-rest segment from `q̃(t0)` to `q̃(t1)`: boundary values (29)
-/// and zero velocity at both ends (30), with the minimum-jerk time law
-/// `s(τ)`. On the straight path the pose is blended straight from `q0` to
+/// and zero velocity at both ends (30), with the time law `s(τ)` of
+/// [`TimingLaw`] (minimum jerk unless refinement moved it). On the straight path the pose is blended straight from `q0` to
 /// `q1`; on a path through via-poses (`along`) the object follows the path
 /// itself, `q(t) = q̃(t0 + (t1 − t0)·s(τ))`, so the segment passes the
 /// via-poses it spans instead of cutting their corner.
@@ -169,6 +246,8 @@ pub struct RestToRest<'a> {
     /// a whole-arm touch, whose pose lies a fraction of a step along the
     /// path ([`crate::sequence::SegmentSpec::pose_shift_s`]).
     pub u: [f64; 2],
+    /// The time law.
+    pub law: TimingLaw,
 }
 
 impl<'a> RestToRest<'a> {
@@ -187,19 +266,25 @@ impl<'a> RestToRest<'a> {
             q1: nominal.at(u[1]),
             along: (!nominal.is_straight()).then_some(nominal),
             u,
+            law: TimingLaw::MIN_JERK,
         }
+    }
+
+    /// This segment with time law `law`.
+    pub fn with_law(self, law: TimingLaw) -> Self {
+        Self { law, ..self }
     }
 
     /// Pose at `t` (clamped to the segment).
     pub fn at(&self, t: f64) -> [f64; 3] {
-        self.blend(min_jerk((t - self.t0) / (self.t1 - self.t0)))
+        self.blend(self.law.value((t - self.t0) / (self.t1 - self.t0)))
     }
 
     /// Velocity at `t`, `dq/dt` of [`RestToRest::at`] (zero at and beyond
     /// both ends (30)).
     pub fn velocity(&self, t: f64) -> [f64; 3] {
         let duration = self.t1 - self.t0;
-        let (s, ds, _) = min_jerk_derivatives((t - self.t0) / duration);
+        let (s, ds, _) = self.law.derivatives((t - self.t0) / duration);
         let ds = ds / duration;
         match self.along {
             None => std::array::from_fn(|i| (self.q1[i] - self.q0[i]) * ds),
@@ -243,21 +328,24 @@ impl<'a> RestToRest<'a> {
 mod tests {
     use super::*;
 
-    /// The held accelerations of [`RestToRest::acceleration_at_step`],
-    /// integrated exactly (`q += dt q̇ + dt²/2 q̈`, `q̇ += dt q̈`), bring the
-    /// object to rest exactly at the segment's end and onto its end pose to
-    /// round-off, and follow the blend on the way to `O(dt²)`.
-    #[test]
-    fn held_accelerations_land_at_rest_on_the_end_pose() {
-        let seg = RestToRest {
+    /// A straight segment over `[0.2, 0.5]` s with time law `law`.
+    fn straight_segment(law: TimingLaw) -> RestToRest<'static> {
+        RestToRest {
             t0: 0.2,
             t1: 0.5,
             q0: [0.0, 0.3, 0.2],
             q1: [0.1, 0.2, 0.0],
             along: None,
             u: [0.2, 0.5],
-        };
-        let (n, dt) = (300, 1e-3);
+            law,
+        }
+    }
+
+    /// `seg`'s `n` steps of `dt` with the held accelerations of
+    /// [`RestToRest::acceleration_at_step`], integrated exactly: the end
+    /// pose and velocity, and the largest distance from the blend's pose
+    /// on the way.
+    fn land(seg: &RestToRest, n: usize, dt: f64) -> ([f64; 3], [f64; 3], f64) {
         let (mut q, mut v) = (seg.q0, [0.0; 3]);
         let mut worst = 0.0f64;
         for j in 0..n {
@@ -269,6 +357,18 @@ mod tests {
             let on = seg.at(seg.t0 + (j + 1) as f64 * dt);
             worst = worst.max((0..3).map(|i| (q[i] - on[i]).abs()).fold(0.0, f64::max));
         }
+        (q, v, worst)
+    }
+
+    /// The held accelerations of [`RestToRest::acceleration_at_step`],
+    /// integrated exactly (`q += dt q̇ + dt²/2 q̈`, `q̇ += dt q̈`), bring the
+    /// object to rest exactly at the segment's end and onto its end pose to
+    /// round-off, and follow the blend on the way to `O(dt²)`.
+    #[test]
+    fn held_accelerations_land_at_rest_on_the_end_pose() {
+        let seg = straight_segment(TimingLaw::MIN_JERK);
+        let (n, dt) = (300, 1e-3);
+        let (q, v, worst) = land(&seg, n, dt);
         assert_eq!(v, [0.0; 3]);
         // The trapezoidal rule's dt² term vanishes with the blend's end
         // accelerations; what is left is its dt⁴ term, (dt⁴/720)·Δq·(s⁗(1) −
@@ -337,6 +437,78 @@ mod tests {
             let expect = h * h * h * (10.0 - 15.0 * h + 6.0 * h * h);
             assert!((min_jerk(h) - expect).abs() < 1e-15);
             assert!((1.0 - min_jerk(1.0 - h) - expect).abs() < 1e-13);
+        }
+    }
+
+    /// A [`TimingLaw`] is rest-to-rest: `s(0) = 0`, `s(1) = 1`, and its
+    /// speed and acceleration vanish at both ends (at `τ` and `1 − τ` for
+    /// small `τ` the speed is `O(τ²)`, the acceleration `O(τ)`); its
+    /// derivatives are those of its value (central differences); the law
+    /// `[0, 0]` is [`min_jerk`] bit for bit; and an admissible law's speed
+    /// never falls below its floor's share of the shape `30τ²(1 − τ)²`
+    /// (near the ends `s′ ≈ 3(10 ± a − b)τ²`),
+    /// while an inadmissible one dips below [`MIN_RELATIVE_SPEED`] somewhere.
+    #[test]
+    fn timing_laws_are_rest_to_rest_and_their_derivatives_match() {
+        use proptest::prelude::*;
+        let mut runner = proptest::test_runner::TestRunner::deterministic();
+        runner
+            .run(&(-30.0f64..30.0, -30.0f64..30.0, 0.001f64..0.999), |(a, b, tau)| {
+                let law = TimingLaw { a, b };
+                prop_assert_eq!(law.value(0.0), 0.0);
+                prop_assert_eq!(law.value(1.0), 1.0);
+                prop_assert_eq!(law.derivatives(0.0), (0.0, 0.0, 0.0));
+                prop_assert_eq!(law.derivatives(1.0), (1.0, 0.0, 0.0));
+                for e in [1e-3, 1e-4] {
+                    for t in [e, 1.0 - e] {
+                        let (_, d1, d2) = law.derivatives(t);
+                        prop_assert!(
+                            d1.abs() <= 300.0 * e * e && d2.abs() <= 600.0 * e,
+                            "{a} {b} at {t}: {d1} {d2}"
+                        );
+                    }
+                }
+                let h = 1e-6;
+                let (s, d1, d2) = law.derivatives(tau);
+                prop_assert_eq!(s, law.value(tau));
+                let fd1 = (law.value(tau + h) - law.value(tau - h)) / (2.0 * h);
+                let fd2 = (law.derivatives(tau + h).1 - law.derivatives(tau - h).1) / (2.0 * h);
+                prop_assert!((d1 - fd1).abs() < 1e-6 * (1.0 + d1.abs()), "s' {d1} vs {fd1}");
+                prop_assert!((d2 - fd2).abs() < 1e-5 * (1.0 + d2.abs()), "s'' {d2} vs {fd2}");
+                let floor = timing_law_speed_floor([a, b]);
+                let shape = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau);
+                prop_assert!(
+                    d1 >= floor * shape - 1e-9,
+                    "speed {d1} under the floor {floor} x {shape}"
+                );
+                if !law.admissible() {
+                    let dips = (1..2000).map(|i| i as f64 / 2000.0).any(|t| {
+                        let shape = 30.0 * t * t * (1.0 - t) * (1.0 - t);
+                        law.derivatives(t).1 < (MIN_RELATIVE_SPEED + 1e-3) * shape
+                    });
+                    prop_assert!(dips, "{a} {b}: floor {floor} but no dip found");
+                }
+                let mj = TimingLaw::MIN_JERK;
+                prop_assert_eq!(mj.derivatives(tau), min_jerk_derivatives(tau));
+                prop_assert_eq!(mj.value(tau).to_bits(), min_jerk(tau).to_bits());
+                Ok(())
+            })
+            .unwrap();
+    }
+
+    /// With a time law other than minimum jerk the held accelerations still
+    /// bring the object to rest exactly at the segment's end, onto its end
+    /// pose to round-off and the trapezoidal rule's small error.
+    #[test]
+    fn held_accelerations_land_at_rest_under_any_admissible_law() {
+        for law in [TimingLaw { a: 12.0, b: -12.0 }, TimingLaw { a: -8.0, b: 3.0 }] {
+            assert!(law.admissible());
+            let seg = straight_segment(law);
+            let (q, v, _) = land(&seg, 300, 1e-3);
+            assert_eq!(v, [0.0; 3]);
+            for i in 0..3 {
+                assert!((q[i] - seg.q1[i]).abs() < 1e-9, "{law:?}: end {q:?} vs {:?}", seg.q1);
+            }
         }
     }
 }

@@ -138,6 +138,7 @@ pub fn constant_plan(sc: &Scenario, state: &State, tau: &[f64]) -> Plan {
             t1_s: sc.task.duration_s,
             mode: "R1R2".parse().expect("a valid label"),
             pose_shift_s: [0.0; 2],
+            timing_law: [0.0; 2],
         }],
         states: vec![sample(0.0), sample(sc.task.duration_s)],
         cost: Cost {
