@@ -81,21 +81,21 @@ pub struct Segment {
     /// both zero: the planner moves the pose of a whole-arm touch by a
     /// fraction of a step so that the link meets the object exactly. Read by
     /// the controller (the planned motion); the verifier ignores it.
-    #[serde(default, skip_serializing_if = "is_zero_shift")]
+    #[serde(default, skip_serializing_if = "is_zero_pair")]
     pub pose_shift_s: [f64; 2],
     /// The object's time law over the segment, `[a, b]` of
     /// `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ + τ⁴(1 − τ)⁴ (a + b(2τ − 1))`, `τ` the
     /// segment's normalised time; written only when not `[0, 0]` (minimum
     /// jerk). Admissible when the object never stops inside the segment
-    /// ([`timing_law_speed_floor`] at least [`MIN_RELATIVE_SPEED`]). Read by
-    /// the controller (the planned motion); the verifier ignores it.
-    #[serde(default, skip_serializing_if = "is_zero_shift")]
+    /// ([`timing_law_admissible`]). Read by the controller (the planned
+    /// motion); the verifier ignores it.
+    #[serde(default, skip_serializing_if = "is_zero_pair")]
     pub timing_law: [f64; 2],
 }
 
 /// Whether both values are zero (then not written).
-fn is_zero_shift(shift: &[f64; 2]) -> bool {
-    shift == &[0.0, 0.0]
+fn is_zero_pair(pair: &[f64; 2]) -> bool {
+    pair == &[0.0, 0.0]
 }
 
 /// Smallest [`timing_law_speed_floor`] of an admissible time law.
@@ -124,6 +124,13 @@ pub fn timing_law_speed_floor([a, b]: [f64; 2]) -> f64 {
 
 /// Samples of [`timing_law_speed_floor`].
 pub const SPEED_FLOOR_SAMPLES: usize = 2001;
+
+/// Whether the time law `[a, b]` is admissible: finite, and the object never
+/// stops inside the segment ([`timing_law_speed_floor`] at least
+/// [`MIN_RELATIVE_SPEED`]).
+pub fn timing_law_admissible(law: [f64; 2]) -> bool {
+    timing_law_speed_floor(law) >= MIN_RELATIVE_SPEED
+}
 
 /// A planned state at a time, with the planned contact forces.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -350,8 +357,8 @@ impl Plan {
                     "must be finite and no longer than the segment",
                 ));
             }
-            let floor = timing_law_speed_floor(s.timing_law);
-            if floor.is_nan() || floor < MIN_RELATIVE_SPEED {
+            if !timing_law_admissible(s.timing_law) {
+                let floor = timing_law_speed_floor(s.timing_law);
                 return Err(FieldError::new(
                     format!("{f}.timing_law"),
                     format!(

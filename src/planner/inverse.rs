@@ -304,6 +304,16 @@ pub struct SegmentOutcome {
     pub stats: SegmentStats,
 }
 
+impl SegmentOutcome {
+    /// The segment's cost (31) of kind `kind`.
+    pub fn cost(&self, kind: CostKind) -> f64 {
+        match kind {
+            CostKind::TauSquared => self.cost_tau_squared,
+            CostKind::AbsPower => self.cost_abs_power,
+        }
+    }
+}
+
 /// Velocity below which a sliding contact counts as not (yet) sliding, m/s:
 /// `SLIP_REL` times the segment's peak slip speed, within
 /// `[SLIP_EPS, SLIP_EPS_MAX]`.

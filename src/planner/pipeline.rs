@@ -417,10 +417,10 @@ pub fn sequence_arg(plan: &Plan) -> String {
     plan.segments
         .iter()
         .map(|s| {
-            let [a, b] = s.timing_law;
-            match a == 0.0 && b == 0.0 {
-                true => format!("{}:{}:{}", decimal(s.t0_s), decimal(s.t1_s), s.mode),
-                false => format!("{}:{}:{}:{a}:{b}", decimal(s.t0_s), decimal(s.t1_s), s.mode),
+            let segment = format!("{}:{}:{}", decimal(s.t0_s), decimal(s.t1_s), s.mode);
+            match s.timing_law {
+                [a, b] if a != 0.0 || b != 0.0 => format!("{segment}:{a}:{b}"),
+                _ => segment,
             }
         })
         .collect::<Vec<_>>()

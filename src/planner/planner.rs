@@ -27,7 +27,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use wholearm_formats::plan::Plan;
-use wholearm_formats::scenario::{CostKind, LinkRef, PlannerSettings, Scenario, ViaPose};
+use wholearm_formats::scenario::{LinkRef, PlannerSettings, Scenario, ViaPose};
 use wholearm_formats::search::NodeMode;
 pub use wholearm_formats::search::{
     FoundSequence, GraphEdge, GraphNode, PathReport, RefinementReport, SearchGraph, SearchReport,
@@ -92,13 +92,6 @@ enum Try {
     /// start: the segment ending at it would be too short (the failures
     /// met, the last a [`Failure::ShortSegment`]).
     TouchTooSoon(Vec<TimedFailure>),
-}
-
-fn segment_cost(kind: CostKind, out: &SegmentOutcome) -> f64 {
-    match kind {
-        CostKind::TauSquared => out.cost_tau_squared,
-        CostKind::AbsPower => out.cost_abs_power,
-    }
 }
 
 fn link_name(l: LinkRef) -> String {
@@ -621,7 +614,7 @@ impl Tree {
             contacts.push(l);
             contacts.sort();
         }
-        let seg_cost = segment_cost(settings.cost, &out);
+        let seg_cost = out.cost(settings.cost);
         let child = Node {
             k: spec.k1,
             state: out.end.clone(),

@@ -51,16 +51,18 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
-use wholearm_formats::scenario::{CostKind, LinkRef, Scenario, ViaPose};
+use wholearm_formats::scenario::{LinkRef, Scenario, ViaPose};
 
 use crate::contact_mode::{Mode, allowed_modes};
 use crate::geometry::link_object_distance;
 use crate::initial_grasp::{GraspCandidate, Placement, placed_grasp};
-use crate::inverse::{Failure, HandObjectState, KinematicRun, SegmentOutcome, TimedFailure};
+use crate::inverse::{Failure, HandObjectState, KinematicRun, TimedFailure};
 use crate::model::Model;
 use crate::path::with_via_poses;
 use crate::planner::{Chosen, min_segment_steps, segment_ends_ok};
-use crate::sequence::{SegmentSpec, close_touch, finish_one, inverse_interpolation, kinematics_of, run_one};
+use crate::sequence::{
+    SegmentSpec, close_touch, finish_one, inverse_interpolation, kinematics_of, run_one, run_sequence,
+};
 use crate::trajectory::{NominalTrajectory, TimingLaw};
 
 /// First step of the switching-time pattern search, in time steps (0.128 s
@@ -161,13 +163,6 @@ pub enum Rejection {
         /// The segment, 0-based.
         segment: usize,
     },
-}
-
-fn segment_cost(kind: CostKind, out: &SegmentOutcome) -> f64 {
-    match kind {
-        CostKind::TauSquared => out.cost_tau_squared,
-        CostKind::AbsPower => out.cost_abs_power,
-    }
 }
 
 /// An admissible candidate: its segments as run (touch switching times
@@ -436,7 +431,7 @@ fn evaluate_memo(
                     let out = run_one(model, scenario, nominal, &segs[j], &state).ok()?;
                     Some(SegmentRun {
                         spec: segs[j].clone(),
-                        cost: segment_cost(scenario.planner.cost, &out),
+                        cost: out.cost(scenario.planner.cost),
                         end: out.end,
                     })
                 }
@@ -512,45 +507,30 @@ fn touch_rule(
     Ok(())
 }
 
-/// `segments` run from `grasp` with their ends as they are (as
-/// [`crate::sequence::run_sequence`] runs a plan: a touch the next segment
-/// makes a contact closed exactly, [`close_touch`]) and the touch rule
-/// checked ([`touch_rule`]): for moves that leave every segment's
-/// geometry, hence its touch step, as it is ([`refine_timing`]).
+/// `segments` run from `grasp` with their ends as they are, as a plan is
+/// run ([`run_sequence`]: a touch the next segment makes a contact closed
+/// exactly), and the touch rule checked at each segment's start
+/// ([`touch_rule`]): for moves that leave every segment's geometry, hence
+/// its touch step, as it is ([`refine_timing`]).
 fn evaluate_fixed_ends(
     model: &Model,
     scenario: &Scenario,
-    nominal: &NominalTrajectory,
     grasp: &GraspCandidate,
     segments: &[SegmentSpec],
 ) -> Result<Evaluated, Rejection> {
+    let run =
+        run_sequence(model, scenario, grasp, segments).map_err(|f| Rejection::Infeasible { segment: f.segment })?;
     let tol = scenario.planner.touch_tolerance_m;
-    let mut segs = segments.to_vec();
-    let mut state = grasp.state(scenario.task.start.to_q());
     let mut contacts: Vec<LinkRef> = grasp.links.clone();
-    let mut segment_costs = Vec::with_capacity(segs.len());
-    for j in 0..segs.len() {
-        let links = segs[j].mode.links();
-        touch_rule(model, tol, &contacts, &links, &state, j)?;
-        let mut out =
-            run_one(model, scenario, nominal, &segs[j], &state).map_err(|_| Rejection::Infeasible { segment: j })?;
-        let added: Vec<LinkRef> = segs.get(j + 1).map_or_else(Vec::new, |next| {
-            next.mode.links().into_iter().filter(|l| !links.contains(l)).collect()
-        });
-        if let [link] = added[..] {
-            let (closed, closed_out) = close_touch(model, scenario, nominal, segs[j].clone(), out, &state, link);
-            out = closed_out;
-            segs[j + 1].pose_shift_s[0] = closed.pose_shift_s[1];
-            segs[j] = closed;
-        }
+    for (j, seg) in run.segments.iter().enumerate() {
+        let links = seg.mode.links();
+        touch_rule(model, tol, &contacts, &links, &run.steps[seg.k0].state, j)?;
         contacts = links;
-        segment_costs.push(segment_cost(scenario.planner.cost, &out));
-        state = out.end;
     }
     Ok(Evaluated {
-        segments: segs,
-        cost: segment_costs.iter().sum(),
-        segment_costs,
+        cost: run.segment_costs.iter().sum(),
+        segments: run.segments,
+        segment_costs: run.segment_costs,
     })
 }
 
@@ -606,7 +586,7 @@ impl TouchEnd<'_> {
             let (spec, out) = close_touch(model, scenario, nominal, spec.clone(), out, state, link);
             Some(SegmentRun {
                 spec,
-                cost: segment_cost(scenario.planner.cost, &out),
+                cost: out.cost(scenario.planner.cost),
                 end: out.end,
             })
         };
@@ -1377,7 +1357,7 @@ pub fn refine_grasp(
 /// What the time-law move did ([`refine_timing`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TimingRefinement {
-    /// The segments with their laws, as run (touch switching times re-found).
+    /// The segments with their laws, as run (ends kept, touches closed exactly).
     pub segments: Vec<SegmentSpec>,
     /// Cost (31) (≤ the incumbent's).
     pub cost: f64,
@@ -1443,8 +1423,9 @@ fn moved_law(law: TimingLaw, d: [f64; 2]) -> Option<TimingLaw> {
 /// has none or a probe failed), rounded to [`TIMING_LATTICE`] and kept
 /// admissible. The cheapest of that candidate and the probes replaces the
 /// incumbent when cheaper; `h` halves after every round (from
-/// [`TIMING_START`]). Every candidate is judged by [`evaluate`]'s code
-/// (conditions (22)–(28), the touch rule), batches run in parallel and are
+/// [`TIMING_START`]). Every candidate is run as a plan is run, its ends
+/// kept ([`evaluate_fixed_ends`]: the search's segment code, conditions
+/// (22)–(28), and the touch rule); batches run in parallel and are
 /// reduced in index order: the result does not depend on the thread
 /// count. At most `budget` sequences run, none after `deadline`; `cost` is
 /// the incumbent's. `scenario` is the one the sequence runs in.
@@ -1457,7 +1438,6 @@ pub fn refine_timing(
     budget: usize,
     deadline: Option<Instant>,
 ) -> TimingRefinement {
-    let nominal = NominalTrajectory::new(&scenario.task, scenario.planner.nominal);
     let mut best = TimingRefinement {
         segments: segments.to_vec(),
         cost,
@@ -1469,7 +1449,7 @@ pub fn refine_timing(
         if past() {
             return None;
         }
-        Some(evaluate_fixed_ends(model, scenario, &nominal, grasp, segs).ok())
+        Some(evaluate_fixed_ends(model, scenario, grasp, segs).ok())
     };
     // The incumbent's per-segment costs.
     if budget == 0 || past() {
@@ -1530,7 +1510,7 @@ pub fn refine_timing(
                     .iter()
                     .copied()
                     .collect::<Option<Vec<f64>>>()
-                    .map(|v| [v[0], v[1], v[2], v[3], v[4]]);
+                    .and_then(|v| v.try_into().ok());
                 let d = full
                     .and_then(|j| quadratic_minimiser(centre_costs[i], &j, h))
                     .or_else(|| {
@@ -1545,7 +1525,8 @@ pub fn refine_timing(
                 d.and_then(|d| moved_law(law, d))
             })
             .collect();
-        let fitted = if moves.iter().any(Option::is_some) && best.evaluations < budget {
+        // The loop's condition left room for the fitted candidate.
+        let fitted = if moves.iter().any(Option::is_some) {
             best.evaluations += 1;
             match run(&with_laws(&moves)) {
                 Some(r) => r,

@@ -168,6 +168,8 @@ pub struct SequenceRun {
     pub cost_tau_squared: f64,
     /// `Σ |τᵀθ̇| dt`.
     pub cost_abs_power: f64,
+    /// Each segment's cost (31) of the scenario's kind (`planner.cost`).
+    pub segment_costs: Vec<f64>,
     /// Extremes over all segments.
     pub stats: SegmentStats,
 }
@@ -422,6 +424,7 @@ pub fn run_sequence(
         end: state.clone(),
         cost_tau_squared: 0.0,
         cost_abs_power: 0.0,
+        segment_costs: Vec::with_capacity(segments.len()),
         stats: SegmentStats::EMPTY,
     };
     let mut contacts: Vec<LinkRef> = grasp.links.clone();
@@ -455,6 +458,7 @@ pub fn run_sequence(
         state = out.end.clone();
         run.cost_tau_squared += out.cost_tau_squared;
         run.cost_abs_power += out.cost_abs_power;
+        run.segment_costs.push(out.cost(scenario.planner.cost));
         run.stats.merge(&out.stats);
         run.steps.extend(out.steps);
     }

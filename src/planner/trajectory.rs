@@ -1,7 +1,7 @@
 //! The nominal object trajectory `q̃(t)` and the rest-to-rest segments
 //! between its samples (29), (30).
 
-use wholearm_formats::plan::{MIN_RELATIVE_SPEED, timing_law_speed_floor};
+use wholearm_formats::plan::timing_law_admissible;
 use wholearm_formats::scenario::{Nominal, Task, ViaPose};
 
 /// Minimum-jerk blend `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` on `τ ∈ [0, 1]`, clamped.
@@ -44,7 +44,7 @@ pub fn min_jerk_derivatives(tau: f64) -> (f64, f64, f64) {
 /// [`min_jerk`], bit for bit. With `u = 2τ − 1` and `w = τ(1 − τ)` the
 /// speed is `s′(τ) = τ²(1 − τ)² h(u)`, `h(u) = 30 − 4wu(a + bu) + 2bw²`; a
 /// law is admissible ([`TimingLaw::admissible`]) when `h` stays at least
-/// [`MIN_RELATIVE_SPEED`]` · 30` on `[−1, 1]` (min-jerk's `h` is 30
+/// [`MIN_RELATIVE_SPEED`](wholearm_formats::plan::MIN_RELATIVE_SPEED)` · 30` on `[−1, 1]` (min-jerk's `h` is 30
 /// throughout): the object never stops inside a segment. A plan writes it
 /// as its segments' `timing_law`, `[a, b]`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -75,10 +75,10 @@ impl TimingLaw {
     }
 
     /// Finite, and the object never stops inside the segment: the smallest
-    /// `h(u)/30` on `[−1, 1]` ([`timing_law_speed_floor`]) is at least
-    /// [`MIN_RELATIVE_SPEED`].
+    /// `h(u)/30` on `[−1, 1]` ([`timing_law_speed_floor`](wholearm_formats::plan::timing_law_speed_floor)) is at least
+    /// [`MIN_RELATIVE_SPEED`](wholearm_formats::plan::MIN_RELATIVE_SPEED).
     pub fn admissible(&self) -> bool {
-        timing_law_speed_floor(self.pair()) >= MIN_RELATIVE_SPEED
+        timing_law_admissible(self.pair())
     }
 
     /// `s(τ)`, clamped to `[0, 1]` outside.
@@ -327,6 +327,7 @@ impl<'a> RestToRest<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use wholearm_formats::plan::{MIN_RELATIVE_SPEED, timing_law_speed_floor};
 
     /// A straight segment over `[0.2, 0.5]` s with time law `law`.
     fn straight_segment(law: TimingLaw) -> RestToRest<'static> {
